@@ -1,0 +1,218 @@
+//! The tensor-backend interface: MLPs (optionally LayerNorm'd), ensembles of
+//! them computed as one batched call, and the Tanh-Normal policy head, each
+//! with a forward pass and a vector-Jacobian product (VJP).
+//!
+//! dac-core owns the losses and the chain rule between these modules; a
+//! backend owns the heavy arithmetic. Activations cross module boundaries as
+//! host row-major slices: they are small (batch x a few dozen columns), while
+//! parameters, activations inside an MLP and optimiser moments stay in the
+//! backend's own representation.
+//!
+//! # Parameter layout
+//! Every backend converts to and from one canonical flat layout (see
+//! [`MlpSpec::tensors`]) so that checkpoints, initialisation and cross-backend
+//! tests do not depend on a backend's internal layout.
+
+use crate::optim::AdamHyper;
+use crate::real::Real;
+use crate::tanh_normal::{self, TanhNormalBatch};
+
+/// Shape of one MLP, or of an ensemble of `ensemble` MLPs of the same shape
+/// with independent parameters that read the same input.
+///
+/// Each hidden layer is `Dense -> [LayerNorm] -> ReLU`; the output layer is a
+/// plain `Dense`.
+#[derive(Clone, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct MlpSpec {
+    /// Number of members (1 for an actor, k for the critic ensemble).
+    pub ensemble: usize,
+    /// Input width.
+    pub input: usize,
+    /// Hidden widths, one per hidden layer.
+    pub hidden: Vec<usize>,
+    /// Output width.
+    pub output: usize,
+    /// LayerNorm (learnable scale and shift, epsilon [`LAYER_NORM_EPS`])
+    /// before each hidden activation.
+    pub layer_norm: bool,
+}
+
+/// LayerNorm's epsilon, as in the reference code (flax default 1e-6).
+pub const LAYER_NORM_EPS: f64 = 1e-6;
+
+/// One named tensor of the canonical parameter layout.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct TensorInfo {
+    /// Name, e.g. `layer0.weight`.
+    pub name: String,
+    /// Shape, leading dimension the ensemble member.
+    pub shape: Vec<usize>,
+    /// Offset in the flat parameter vector.
+    pub offset: usize,
+}
+
+impl TensorInfo {
+    /// Number of scalars.
+    pub fn len(&self) -> usize {
+        self.shape.iter().product()
+    }
+    /// Whether the tensor is empty.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+impl MlpSpec {
+    /// Widths of every layer boundary: input, hidden..., output.
+    pub fn widths(&self) -> Vec<usize> {
+        let mut w = Vec::with_capacity(self.hidden.len() + 2);
+        w.push(self.input);
+        w.extend_from_slice(&self.hidden);
+        w.push(self.output);
+        w
+    }
+
+    /// Number of dense layers (hidden layers plus the output layer).
+    pub fn layers(&self) -> usize {
+        self.hidden.len() + 1
+    }
+
+    /// The canonical flat layout. For each layer `l` in order:
+    /// `layer{l}.weight` `[ensemble, in, out]` (row-major, so `y = x W + b`),
+    /// `layer{l}.bias` `[ensemble, out]`, and for hidden layers with
+    /// LayerNorm `layer{l}.ln_scale`, `layer{l}.ln_shift` `[ensemble, out]`.
+    pub fn tensors(&self) -> Vec<TensorInfo> {
+        let w = self.widths();
+        let e = self.ensemble;
+        let mut out = Vec::new();
+        let mut offset = 0;
+        let mut push = |name: String, shape: Vec<usize>| {
+            let info = TensorInfo {
+                name,
+                shape,
+                offset,
+            };
+            offset += info.len();
+            out.push(info);
+        };
+        for l in 0..self.layers() {
+            push(format!("layer{l}.weight"), vec![e, w[l], w[l + 1]]);
+            push(format!("layer{l}.bias"), vec![e, w[l + 1]]);
+            if self.layer_norm && l + 1 < self.layers() {
+                push(format!("layer{l}.ln_scale"), vec![e, w[l + 1]]);
+                push(format!("layer{l}.ln_shift"), vec![e, w[l + 1]]);
+            }
+        }
+        out
+    }
+
+    /// Total number of scalars in the canonical layout.
+    pub fn num_params(&self) -> usize {
+        self.tensors().iter().map(TensorInfo::len).sum()
+    }
+
+    /// Multiply-adds of one forward pass over `batch` rows (all members).
+    pub fn forward_macs(&self, batch: usize) -> usize {
+        let w = self.widths();
+        self.ensemble * batch * w.windows(2).map(|p| p[0] * p[1]).sum::<usize>()
+    }
+}
+
+/// A tensor backend: forward passes and VJPs of the modules DAC is built of,
+/// plus the element-wise parameter updates (Adam, Polyak, copy).
+///
+/// Shapes are row-major. An MLP reads `input` `[batch, spec.input]`, shared
+/// by every member, and writes `[ensemble, batch, spec.output]`.
+pub trait Backend: Send + Sync + 'static {
+    /// Scalar type of all computation.
+    type Scalar: Real;
+    /// Parameters of one [`MlpSpec`] (also used for gradients and Adam moments).
+    type Params: Send;
+    /// Activations saved by one forward pass for its VJP, plus scratch; sized
+    /// on first use for a batch size and reused afterwards without allocating.
+    type Tape: Send;
+
+    /// Short name, e.g. `faer`.
+    fn name(&self) -> &'static str;
+
+    /// Parameters from the canonical flat layout ([`MlpSpec::tensors`]).
+    fn params_from_host(&self, spec: &MlpSpec, values: &[Self::Scalar]) -> Self::Params;
+    /// Writes parameters in the canonical flat layout into `out`
+    /// (`out.len() == spec.num_params()`).
+    fn params_to_host(&self, params: &Self::Params, out: &mut [Self::Scalar]);
+    /// The shape these parameters were made for.
+    fn spec<'a>(&self, params: &'a Self::Params) -> &'a MlpSpec;
+    /// Zero-valued parameters of the same shape (gradient or moment buffers).
+    fn zeros_like(&self, params: &Self::Params) -> Self::Params;
+
+    /// An empty tape for `spec`.
+    fn new_tape(&self, spec: &MlpSpec) -> Self::Tape;
+
+    /// Forward pass; records what the VJP needs in `tape` and returns the
+    /// output `[ensemble, batch, output]` (owned by the tape).
+    fn mlp_forward<'t>(
+        &self,
+        params: &Self::Params,
+        input: &[Self::Scalar],
+        batch: usize,
+        tape: &'t mut Self::Tape,
+    ) -> &'t [Self::Scalar];
+
+    /// VJP of the last forward pass recorded in `tape`, with incoming gradient
+    /// `grad_output` `[ensemble, batch, output]`. Writes (overwrites) the
+    /// parameter gradient into `param_grads` and the input gradient, summed
+    /// over members, into `input_grad` `[batch, input]`; either may be skipped.
+    fn mlp_backward(
+        &self,
+        params: &Self::Params,
+        tape: &mut Self::Tape,
+        grad_output: &[Self::Scalar],
+        param_grads: Option<&mut Self::Params>,
+        input_grad: Option<&mut [Self::Scalar]>,
+    );
+
+    /// One Adam step (bias-corrected, step count `t >= 1`) on every scalar.
+    fn adam_step(
+        &self,
+        params: &mut Self::Params,
+        grads: &Self::Params,
+        m: &mut Self::Params,
+        v: &mut Self::Params,
+        hyper: &AdamHyper,
+        t: u64,
+    );
+
+    /// `target <- rate * source + (1 - rate) * target`; `rate = 1` is a hard copy.
+    fn polyak(&self, source: &Self::Params, target: &mut Self::Params, rate: Self::Scalar);
+
+    /// Sets every scalar to zero (resets Adam moments).
+    fn fill_zero(&self, params: &mut Self::Params);
+
+    /// Tanh-Normal head: reads the actor output `head` `[batch, 2 * dim]`
+    /// (mean, then raw log-std) and standard-normal `noise` `[batch, dim]`,
+    /// `dim` the action dimension,
+    /// writes the reparameterised sample at std multiplier `temperature`
+    /// into `out`. A backend may override this with a fused kernel.
+    fn tanh_normal_forward(
+        &self,
+        head: &[Self::Scalar],
+        noise: &[Self::Scalar],
+        dim: usize,
+        temperature: Self::Scalar,
+        out: &mut TanhNormalBatch<Self::Scalar>,
+    ) {
+        tanh_normal::forward(head, noise, dim, temperature, out);
+    }
+
+    /// VJP of the Tanh-Normal head: gradients with respect to the action,
+    /// log-prob, mean and log-std (each optional-by-zero) into `grad_head`
+    /// `[batch, 2 * dim]`.
+    fn tanh_normal_backward(
+        &self,
+        sample: &TanhNormalBatch<Self::Scalar>,
+        grads: tanh_normal::HeadGrads<'_, Self::Scalar>,
+        grad_head: &mut [Self::Scalar],
+    ) {
+        tanh_normal::backward(sample, grads, grad_head);
+    }
+}

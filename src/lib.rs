@@ -1,0 +1,7 @@
+//! dac-rs: Decoupled Actor-Critic in Rust.
+//!
+//! This umbrella crate re-exports the workspace's libraries and hosts the
+//! top-level examples and benchmarks. Depend on [`dac_core`] directly for the
+//! algorithm and on [`dac_nn`] for the backends.
+pub use dac_core;
+pub use dac_nn;
