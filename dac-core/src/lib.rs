@@ -2,9 +2,13 @@
 #![warn(missing_docs)]
 
 pub mod backend;
+pub mod config;
 pub mod env;
+pub mod init;
+pub mod losses;
 pub mod optim;
 pub mod real;
+pub mod replay;
 pub mod tanh_normal;
 
 pub use backend::{Backend, MlpSpec};

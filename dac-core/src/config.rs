@@ -1,0 +1,393 @@
+//! Hyperparameters of the agents and the trainer, with the paper's Table 1
+//! defaults. A config is validated once by `check()` into a [`Checked`]
+//! config; hot code then trusts it.
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+/// An invalid hyperparameter: names the field, the value and what is allowed.
+#[derive(Clone, Debug, Error, PartialEq)]
+#[error("invalid config: `{field}` = {value}; allowed: {allowed}")]
+pub struct ConfigError {
+    /// The offending field.
+    pub field: String,
+    /// Its value, printed.
+    pub value: String,
+    /// The allowed values or range.
+    pub allowed: String,
+}
+
+/// A config that passed validation. Construct with the config's `check()`.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Checked<C>(C);
+
+impl<C> std::ops::Deref for Checked<C> {
+    type Target = C;
+    fn deref(&self) -> &C {
+        &self.0
+    }
+}
+
+impl<C> Checked<C> {
+    /// The validated config.
+    pub fn into_inner(self) -> C {
+        self.0
+    }
+}
+
+fn err(field: &str, value: impl std::fmt::Display, allowed: &str) -> ConfigError {
+    ConfigError {
+        field: field.to_string(),
+        value: value.to_string(),
+        allowed: allowed.to_string(),
+    }
+}
+
+fn positive(field: &str, x: f64) -> Result<(), ConfigError> {
+    if x.is_finite() && x > 0.0 {
+        Ok(())
+    } else {
+        Err(err(field, x, "a finite number > 0"))
+    }
+}
+
+fn unit_half_open(field: &str, x: f64) -> Result<(), ConfigError> {
+    if x > 0.0 && x <= 1.0 {
+        Ok(())
+    } else {
+        Err(err(field, x, "a number in (0, 1]"))
+    }
+}
+
+fn hidden_sizes(field: &str, h: &[usize]) -> Result<(), ConfigError> {
+    if !h.is_empty() && h.iter().all(|&w| w > 0) {
+        Ok(())
+    } else {
+        Err(err(field, format!("{h:?}"), "a non-empty list of positive widths"))
+    }
+}
+
+/// What SAC and DAC share: critic ensemble, conservative actor, temperature.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CommonConfig {
+    /// Hidden widths of each actor (Table 1 "network size": (256, 256)).
+    pub actor_hidden: Vec<usize>,
+    /// Hidden widths of each critic member (Table 1: (256, 256)).
+    pub critic_hidden: Vec<usize>,
+    /// Number of critics k in the ensemble (2).
+    pub num_critics: usize,
+    /// LayerNorm before each critic hidden activation (DAC: true; SAC: false).
+    pub critic_layer_norm: bool,
+    /// Adam learning rate of every network (3e-4).
+    pub learning_rate: f64,
+    /// Minibatch size B (256).
+    pub batch_size: usize,
+    /// Discount gamma (0.99).
+    pub discount: f64,
+    /// Initial entropy temperature alpha_0 (1.0).
+    pub init_temperature: f64,
+    /// Adam learning rate of log(alpha) (3e-4).
+    pub temperature_learning_rate: f64,
+    /// Target entropy H* per action dimension: H* = -`target_entropy_per_dim`
+    /// * |A| (0.5, i.e. Table 1's |A|/2 as a target log-prob).
+    pub target_entropy_per_dim: f64,
+    /// Polyak weight of the target critic (Table 1 "tau", 0.005).
+    pub polyak: f64,
+    /// Pessimism beta_lb, paper convention: Q_lb = Q_mu + beta_lb * Q_sigma.
+    /// The default -1.0 is, for two critics, the minimum of the two.
+    pub pessimism: f64,
+}
+
+impl Default for CommonConfig {
+    fn default() -> Self {
+        Self {
+            actor_hidden: vec![256, 256],
+            critic_hidden: vec![256, 256],
+            num_critics: 2,
+            critic_layer_norm: true,
+            learning_rate: 3e-4,
+            batch_size: 256,
+            discount: 0.99,
+            init_temperature: 1.0,
+            temperature_learning_rate: 3e-4,
+            target_entropy_per_dim: 0.5,
+            polyak: 0.005,
+            pessimism: -1.0,
+        }
+    }
+}
+
+impl CommonConfig {
+    fn validate(&self, prefix: &str) -> Result<(), ConfigError> {
+        let f = |name: &str| format!("{prefix}{name}");
+        hidden_sizes(&f("actor_hidden"), &self.actor_hidden)?;
+        hidden_sizes(&f("critic_hidden"), &self.critic_hidden)?;
+        if self.num_critics < 2 {
+            return Err(err(&f("num_critics"), self.num_critics, "an integer >= 2"));
+        }
+        positive(&f("learning_rate"), self.learning_rate)?;
+        if self.batch_size == 0 {
+            return Err(err(&f("batch_size"), 0, "an integer >= 1"));
+        }
+        unit_half_open(&f("discount"), self.discount)?;
+        positive(&f("init_temperature"), self.init_temperature)?;
+        positive(&f("temperature_learning_rate"), self.temperature_learning_rate)?;
+        if !self.target_entropy_per_dim.is_finite() {
+            return Err(err(&f("target_entropy_per_dim"), self.target_entropy_per_dim, "a finite number"));
+        }
+        unit_half_open(&f("polyak"), self.polyak)?;
+        if !self.pessimism.is_finite() {
+            return Err(err(&f("pessimism"), self.pessimism, "a finite number (-1.0 = min of two critics)"));
+        }
+        Ok(())
+    }
+}
+
+/// SAC, the paper's baseline: one actor maximising the lower bound, a
+/// critic ensemble without LayerNorm by default, auto-tuned temperature.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SacConfig {
+    /// Shared hyperparameters.
+    pub common: CommonConfig,
+}
+
+impl Default for SacConfig {
+    fn default() -> Self {
+        Self {
+            common: CommonConfig {
+                critic_layer_norm: false,
+                ..CommonConfig::default()
+            },
+        }
+    }
+}
+
+impl SacConfig {
+    /// Validates every field.
+    pub fn check(self) -> Result<Checked<SacConfig>, ConfigError> {
+        self.common.validate("")?;
+        Ok(Checked(self))
+    }
+}
+
+/// When the optimistic actor is reset (Algorithm 1, lines 5-7).
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum CopySchedule {
+    /// The paper: hard-copy pi_c into pi_o at these agent steps
+    /// (low replay ratio: 60,000 and 500,000; high: 25k, 125k, 375k, 625k, 875k).
+    AtSteps {
+        /// Agent steps at which to copy.
+        steps: Vec<u64>,
+    },
+    /// Hard copy every `every` agent steps (DAC+: 20,000).
+    Every {
+        /// Period in agent steps.
+        every: u64,
+    },
+    /// The released code's behaviour: pi_o is re-initialised at random
+    /// (never copied) every `every` agent steps (25,000).
+    ReinitEvery {
+        /// Period in agent steps.
+        every: u64,
+    },
+    /// Never reset pi_o (the "-copy" ablation).
+    Never,
+}
+
+/// How pi_o's initial parameters relate to pi_c's.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum OptimisticInit {
+    /// The paper: identical to pi_c's (phi_0 = eta_0).
+    Identical,
+    /// The released code: an independent random draw.
+    Independent,
+}
+
+/// Decoupled Actor-Critic: every Table 1 hyperparameter, paper defaults.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DacConfig {
+    /// Shared hyperparameters (critic with LayerNorm).
+    pub common: CommonConfig,
+    /// Initial optimism beta_ub_0 (paper 0.0; released code -0.5).
+    pub init_optimism: f64,
+    /// Initial KL penalty weight tau_0 (1.0).
+    pub init_kl_weight: f64,
+    /// Cap on tau inside the optimistic loss, min(tau, cap) (20).
+    pub kl_weight_cap: f64,
+    /// Target KL per action dimension KL* (0.5).
+    pub target_kl: f64,
+    /// Std multiplier f_sigma of the optimistic actor (1.25).
+    pub std_multiplier: f64,
+    /// Adam learning rate of log(beta_ub + 1) and log(tau) (3e-5).
+    pub adjustment_learning_rate: f64,
+    /// Adam beta1 of those adjusters (0.5).
+    pub adjustment_beta1: f64,
+    /// When pi_o is reset to pi_c (paper low replay: at 60k and 500k).
+    pub copy_schedule: CopySchedule,
+    /// pi_o's initial parameters (paper: identical to pi_c).
+    pub optimistic_init: OptimisticInit,
+}
+
+impl Default for DacConfig {
+    fn default() -> Self {
+        Self {
+            common: CommonConfig::default(),
+            init_optimism: 0.0,
+            init_kl_weight: 1.0,
+            kl_weight_cap: 20.0,
+            target_kl: 0.5,
+            std_multiplier: 1.25,
+            adjustment_learning_rate: 3e-5,
+            adjustment_beta1: 0.5,
+            copy_schedule: CopySchedule::AtSteps {
+                steps: vec![60_000, 500_000],
+            },
+            optimistic_init: OptimisticInit::Identical,
+        }
+    }
+}
+
+impl DacConfig {
+    /// The released code's choices where they differ from the paper:
+    /// beta_ub_0 = -0.5, independent pi_o initialisation, random
+    /// re-initialisation of pi_o every 25,000 steps.
+    pub fn released_code() -> Self {
+        Self {
+            init_optimism: -0.5,
+            copy_schedule: CopySchedule::ReinitEvery { every: 25_000 },
+            optimistic_init: OptimisticInit::Independent,
+            ..Self::default()
+        }
+    }
+
+    /// Validates every field.
+    pub fn check(self) -> Result<Checked<DacConfig>, ConfigError> {
+        self.common.validate("")?;
+        if !(self.init_optimism.is_finite() && self.init_optimism > -1.0) {
+            return Err(err("init_optimism", self.init_optimism, "a finite number > -1"));
+        }
+        positive("init_kl_weight", self.init_kl_weight)?;
+        positive("kl_weight_cap", self.kl_weight_cap)?;
+        positive("target_kl", self.target_kl)?;
+        positive("std_multiplier", self.std_multiplier)?;
+        positive("adjustment_learning_rate", self.adjustment_learning_rate)?;
+        if !(0.0..1.0).contains(&self.adjustment_beta1) {
+            return Err(err("adjustment_beta1", self.adjustment_beta1, "a number in [0, 1)"));
+        }
+        match &self.copy_schedule {
+            CopySchedule::Every { every } | CopySchedule::ReinitEvery { every } if *every == 0 => {
+                return Err(err("copy_schedule.every", 0, "an integer >= 1"));
+            }
+            _ => {}
+        }
+        Ok(Checked(self))
+    }
+}
+
+/// The training loop's schedule.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrainerConfig {
+    /// Agent steps to train for.
+    pub total_steps: u64,
+    /// Uniform-random steps before learning starts (paper 10,000).
+    pub initial_steps: u64,
+    /// Gradient steps per agent step (low replay 3, high 15).
+    pub replay_ratio: usize,
+    /// Replay capacity in transitions (1,000,000).
+    pub replay_capacity: usize,
+    /// Evaluate every this many agent steps (10,000).
+    pub eval_every: u64,
+    /// Episodes per evaluation (5).
+    pub eval_episodes: usize,
+    /// Master seed of the run (agent, replay sampling, envs).
+    pub seed: u64,
+}
+
+impl Default for TrainerConfig {
+    fn default() -> Self {
+        Self {
+            total_steps: 1_000_000,
+            initial_steps: 10_000,
+            replay_ratio: 3,
+            replay_capacity: 1_000_000,
+            eval_every: 10_000,
+            eval_episodes: 5,
+            seed: 0,
+        }
+    }
+}
+
+impl TrainerConfig {
+    /// Validates every field.
+    pub fn check(self) -> Result<Checked<TrainerConfig>, ConfigError> {
+        if self.total_steps == 0 {
+            return Err(err("total_steps", 0, "an integer >= 1"));
+        }
+        if self.replay_ratio == 0 {
+            return Err(err("replay_ratio", 0, "an integer >= 1"));
+        }
+        if self.replay_capacity == 0 {
+            return Err(err("replay_capacity", 0, "an integer >= 1"));
+        }
+        if self.eval_every == 0 {
+            return Err(err("eval_every", 0, "an integer >= 1"));
+        }
+        if self.eval_episodes == 0 {
+            return Err(err("eval_episodes", 0, "an integer >= 1"));
+        }
+        Ok(Checked(self))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_valid_and_follow_table_1() {
+        let d = DacConfig::default().check().unwrap();
+        assert_eq!(d.common.actor_hidden, vec![256, 256]);
+        assert_eq!(d.common.batch_size, 256);
+        assert_eq!(d.common.discount, 0.99);
+        assert_eq!(d.common.polyak, 0.005);
+        assert_eq!(d.common.pessimism, -1.0);
+        assert_eq!(d.init_optimism, 0.0);
+        assert_eq!(d.target_kl, 0.5);
+        assert_eq!(d.std_multiplier, 1.25);
+        assert_eq!(d.adjustment_learning_rate, 3e-5);
+        assert!(d.common.critic_layer_norm);
+        assert!(!SacConfig::default().check().unwrap().common.critic_layer_norm);
+        TrainerConfig::default().check().unwrap();
+        DacConfig::released_code().check().unwrap();
+    }
+
+    #[test]
+    fn invalid_values_name_the_field_and_range() {
+        let mut c = DacConfig::default();
+        c.common.discount = 1.5;
+        let e = c.check().unwrap_err();
+        assert_eq!(e.field, "discount");
+        assert!(e.to_string().contains("(0, 1]"), "{e}");
+        let c = DacConfig {
+            init_optimism: -1.0,
+            ..DacConfig::default()
+        };
+        assert_eq!(c.check().unwrap_err().field, "init_optimism");
+        let c = DacConfig {
+            std_multiplier: f64::NAN,
+            ..DacConfig::default()
+        };
+        assert_eq!(c.check().unwrap_err().field, "std_multiplier");
+        let t = TrainerConfig {
+            replay_ratio: 0,
+            ..TrainerConfig::default()
+        };
+        assert_eq!(t.check().unwrap_err().field, "replay_ratio");
+    }
+}

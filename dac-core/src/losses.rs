@@ -1,0 +1,197 @@
+//! The paper's objectives on host slices, each returning its value and its
+//! gradient with respect to its inputs. The agents chain these through the
+//! backend's VJPs. Equation numbers refer to the paper.
+//!
+//! Ensemble outputs are `[k, batch]` row-major (member-major).
+
+use crate::real::Real;
+
+/// Mean and population std of the `k` ensemble values of row `j`:
+/// `Q_mu = mean_i q_i`, `Q_sigma = sqrt(mean_i (q_i - Q_mu)^2)`.
+/// For `k = 2` this is `(q1 + q2) / 2` and `|q1 - q2| / 2` (eq. 4).
+#[inline]
+pub fn ensemble_stats<T: Real>(q: &[T], k: usize, batch: usize, j: usize) -> (T, T) {
+    let kt = T::of(k as f64);
+    let mut mean = T::zero();
+    for i in 0..k {
+        mean += q[i * batch + j];
+    }
+    mean /= kt;
+    let mut var = T::zero();
+    for i in 0..k {
+        let d = q[i * batch + j] - mean;
+        var += d * d;
+    }
+    (mean, (var / kt).sqrt())
+}
+
+/// The generalised bound `Q_mu + beta * Q_sigma` (eq. 5; eq. 7's upper bound
+/// with `beta = beta_ub`), averaged over the batch. Writes
+/// `scale * d mean(bound) / d q` into `grad_q` `[k, batch]`.
+pub fn bound_mean<T: Real>(q: &[T], k: usize, batch: usize, beta: T, scale: T, grad_q: &mut [T]) -> T {
+    let kt = T::of(k as f64);
+    let bt = T::of(batch as f64);
+    let mut total = T::zero();
+    for j in 0..batch {
+        let (mean, std) = ensemble_stats(q, k, batch, j);
+        total += mean + beta * std;
+        for i in 0..k {
+            // d std / d q_i = (q_i - mean) / (k std); zero where the members agree.
+            let dstd = if std > T::zero() {
+                (q[i * batch + j] - mean) / (kt * std)
+            } else {
+                T::zero()
+            };
+            grad_q[i * batch + j] = scale * (T::one() / kt + beta * dstd) / bt;
+        }
+    }
+    total / bt
+}
+
+/// Eq. 1's TD target `y = r + gamma * mask * (Q_lb(s', a') - alpha log pi(a'|s'))`
+/// from the target critic's `q_next` `[k, batch]`.
+#[allow(clippy::too_many_arguments)]
+pub fn td_target<T: Real>(
+    reward: &[f32],
+    mask: &[f32],
+    q_next: &[T],
+    k: usize,
+    log_prob_next: &[T],
+    alpha: T,
+    discount: T,
+    pessimism: T,
+    y: &mut [T],
+) {
+    let batch = y.len();
+    for j in 0..batch {
+        let (mean, std) = ensemble_stats(q_next, k, batch, j);
+        let q_lb = mean + pessimism * std;
+        y[j] = T::of_f32(reward[j])
+            + discount * T::of_f32(mask[j]) * (q_lb - alpha * log_prob_next[j]);
+    }
+}
+
+/// Eq. 1's critic loss, summed over members and averaged over the batch:
+/// `sum_i mean_j (q_ij - y_j)^2`. Writes `d loss / d q` into `grad_q`.
+pub fn critic_loss<T: Real>(q: &[T], y: &[T], k: usize, grad_q: &mut [T]) -> T {
+    let batch = y.len();
+    let bt = T::of(batch as f64);
+    let mut loss = T::zero();
+    for i in 0..k {
+        for j in 0..batch {
+            let d = q[i * batch + j] - y[j];
+            loss += d * d;
+            grad_q[i * batch + j] = T::of(2.0) * d / bt;
+        }
+    }
+    loss / bt
+}
+
+/// Eq. 8's closed-form KL between the optimistic and conservative base
+/// Normals, per state `sum_i [log(s_c/s_o) + (s_o^2 + (m_o - m_c)^2)/(2 s_c^2) - 1/2]`
+/// (the released code's orientation, KL(N_o || N_c)), with unscaled stds.
+/// Returns the batch mean; writes `weight * d mean(KL) / d (m_o, log s_o)`
+/// into `grad_mean`, `grad_log_std`, and the batch mean of each dimension's
+/// term into `per_dim` `[dim]`.
+#[allow(clippy::too_many_arguments)]
+pub fn kl_penalty<T: Real>(
+    mean_o: &[T],
+    log_std_o: &[T],
+    mean_c: &[T],
+    log_std_c: &[T],
+    dim: usize,
+    weight: T,
+    grad_mean: &mut [T],
+    grad_log_std: &mut [T],
+    per_dim: &mut [T],
+) -> T {
+    let batch = mean_o.len() / dim;
+    let bt = T::of(batch as f64);
+    let half = T::of(0.5);
+    per_dim.iter_mut().for_each(|x| *x = T::zero());
+    let mut total = T::zero();
+    for j in 0..batch {
+        for i in 0..dim {
+            let n = j * dim + i;
+            let (lo, lc) = (log_std_o[n], log_std_c[n]);
+            let ratio = (T::of(2.0) * (lo - lc)).exp(); // s_o^2 / s_c^2
+            let dm = mean_o[n] - mean_c[n];
+            let inv_var_c = (-T::of(2.0) * lc).exp();
+            let term = (lc - lo) + half * ratio + half * dm * dm * inv_var_c - half;
+            total += term;
+            per_dim[i] += term / bt;
+            grad_mean[n] = weight * dm * inv_var_c / bt;
+            grad_log_std[n] = weight * (ratio - T::one()) / bt;
+        }
+    }
+    total / bt
+}
+
+/// Eq. 3 in its SAC form `alpha (H - H*)` with `alpha = exp(p)`: returns
+/// the loss and `d loss / d p`. A positive gradient (entropy above target)
+/// lowers alpha.
+pub fn temperature_loss(log_alpha: f64, entropy: f64, target_entropy: f64) -> (f64, f64) {
+    let alpha = log_alpha.exp();
+    let l = alpha * (entropy - target_entropy);
+    (l, l)
+}
+
+/// Where the optimism barrier engages: below this beta_ub the adjuster
+/// pushes beta_ub back up whatever the KL says.
+pub const OPTIMISM_FLOOR: f64 = -0.999;
+
+/// Eq. 9 with `beta_ub = exp(p) - 1` (so beta_ub > beta_lb = -1):
+/// `(beta_ub + 1) (KL/|A| - KL*)`, plus, below [`OPTIMISM_FLOOR`], the
+/// barrier `-(beta_ub + 1)` that pushes it back up. Returns the loss and
+/// `d loss / d p`.
+pub fn optimism_loss(log_shifted_beta: f64, kl_per_dim: f64, target_kl: f64) -> (f64, f64) {
+    let shifted = log_shifted_beta.exp(); // beta_ub + 1
+    let mut l = shifted * (kl_per_dim - target_kl);
+    if shifted - 1.0 < OPTIMISM_FLOOR {
+        l -= shifted;
+    }
+    (l, l)
+}
+
+/// Eq. 10 with `tau = exp(p)`: `-tau (KL/|A| - KL*)`. Returns the loss and
+/// `d loss / d p`. KL above target raises tau.
+pub fn kl_weight_loss(log_tau: f64, kl_per_dim: f64, target_kl: f64) -> (f64, f64) {
+    let l = -log_tau.exp() * (kl_per_dim - target_kl);
+    (l, l)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_pessimism_is_the_min_of_two_critics() {
+        let q = [1.0f64, 5.0, -2.0, 3.0]; // members [1, 5] and [-2, 3]
+        let (mut g, k, b) = ([0.0; 4], 2, 2);
+        let m = bound_mean(&q, k, b, -1.0, 1.0, &mut g);
+        assert!((m - (-2.0f64 + 3.0) / 2.0).abs() < 1e-12);
+        let (mu, sd) = ensemble_stats(&q, k, b, 0);
+        assert_eq!((mu, sd), (-0.5, 1.5));
+        // The lower bound's gradient picks the smaller member.
+        assert_eq!(g, [0.0, 0.0, 0.5, 0.5]);
+    }
+
+    #[test]
+    fn td_target_bootstraps_unless_terminal() {
+        let q_next = [2.0f64, 4.0, 2.0, 4.0];
+        let mut y = [0.0; 2];
+        td_target(&[1.0, 1.0], &[1.0, 0.0], &q_next, 2, &[0.5, 0.5], 0.2, 0.9, -1.0, &mut y);
+        assert!((y[0] - (1.0 + 0.9 * (2.0 - 0.1))).abs() < 1e-12);
+        assert_eq!(y[1], 1.0);
+    }
+
+    #[test]
+    fn kl_is_zero_for_equal_policies_and_positive_otherwise() {
+        let m = [0.3f64, -0.2];
+        let l = [-0.5f64, 0.1];
+        let (mut gm, mut gl, mut pd) = ([0.0; 2], [0.0; 2], [0.0; 2]);
+        assert_eq!(kl_penalty(&m, &l, &m, &l, 2, 1.0, &mut gm, &mut gl, &mut pd), 0.0);
+        let m2 = [0.5f64, -0.2];
+        assert!(kl_penalty(&m2, &l, &m, &l, 2, 1.0, &mut gm, &mut gl, &mut pd) > 0.0);
+    }
+}
