@@ -1,6 +1,7 @@
 //! dac-core: Decoupled Actor-Critic, written once, generic over tensor backends.
 #![warn(missing_docs)]
 
+pub mod agents;
 pub mod backend;
 pub mod config;
 pub mod env;

@@ -4,7 +4,7 @@ use std::fmt::{Debug, Display};
 use std::iter::Sum;
 use std::ops::{AddAssign, DivAssign, MulAssign, SubAssign};
 
-use num_traits::{Float, FromPrimitive, ToPrimitive};
+pub use num_traits::{Float, FromPrimitive, One, ToPrimitive, Zero};
 
 /// A real scalar: `f32` for training, `f64` for gradient checks.
 pub trait Real:

@@ -1,0 +1,253 @@
+//! Decoupled Actor-Critic (the paper's Algorithm 1).
+//!
+//! A conservative actor pi_c learns the soft lower-bound objective and serves
+//! TD targets and evaluation; an optimistic actor pi_o learns the KL-regularised
+//! upper bound and is the only one that explores. Per gradient step, in the
+//! reference code's order:
+//! 1. critic (eq. 1) with `a' ~ pi_c`, then the target's Polyak step;
+//! 2. pi_c (eq. 2) with the critic just updated;
+//! 3. pi_o (eq. 7): `-Q_ub(s, a) + min(tau, 20) KL(pi_o, pi_c)`,
+//!    `a ~ f_sigma(pi_o)`, with the critic and pi_c just updated;
+//! 4. alpha (eq. 3), beta_ub (eq. 9) and tau (eq. 10), each one Adam step on
+//!    its log-parameter, from the pre-update entropy and KL.
+
+use rand::SeedableRng;
+use rand_xoshiro::Xoshiro256PlusPlus;
+
+use super::nets::Actor;
+use super::sac::{SoftCore, fill_noise};
+use super::{Agent, UpdateMetrics};
+use crate::backend::Backend;
+use crate::config::{Checked, CopySchedule, DacConfig, OptimisticInit};
+use crate::losses;
+use crate::optim::{AdamHyper, ScalarAdam};
+use crate::real::{One, Real, Zero};
+use crate::replay::Batch;
+use crate::tanh_normal::HeadGrads;
+
+/// Decoupled Actor-Critic.
+pub struct Dac<B: Backend> {
+    /// Critic ensemble, conservative actor pi_c and temperature alpha.
+    pub core: SoftCore<B>,
+    /// The optimistic actor pi_o.
+    pub optimistic: Actor<B>,
+    /// log(beta_ub + 1) with its Adam, so beta_ub = exp(p) - 1 > -1.
+    pub optimism: ScalarAdam,
+    /// log(tau) with its Adam.
+    pub kl_weight: ScalarAdam,
+    config: DacConfig,
+    rng: Xoshiro256PlusPlus,
+    init_rng: Xoshiro256PlusPlus,
+    act_noise: Vec<B::Scalar>,
+    kl_grad_mean: Vec<B::Scalar>,
+    kl_grad_log_std: Vec<B::Scalar>,
+    kl_per_dim: Vec<B::Scalar>,
+    metrics: UpdateMetrics,
+}
+
+impl<B: Backend> Dac<B> {
+    /// DAC for the given sizes; `seed` fixes the initial parameters and the
+    /// agent's noise stream.
+    pub fn new(backend: B, config: Checked<DacConfig>, obs_dim: usize, action_dim: usize, seed: u64) -> Self {
+        let config = config.into_inner();
+        let mut init_rng = Xoshiro256PlusPlus::seed_from_u64(seed);
+        let core = SoftCore::new(backend, config.common.clone(), obs_dim, action_dim, &mut init_rng);
+        // phi_0 = eta_0 (paper), or an independent draw (released code).
+        let values = match config.optimistic_init {
+            OptimisticInit::Identical => core.actor.model.to_host(&core.backend),
+            OptimisticInit::Independent => Actor::<B>::init_values(&core.actor.spec, &mut init_rng),
+        };
+        let hyper = AdamHyper {
+            lr: config.common.learning_rate,
+            ..AdamHyper::NETWORK
+        };
+        let optimistic = Actor::new(&core.backend, core.actor.spec.clone(), &values, hyper);
+        let b = config.common.batch_size * action_dim;
+        let mut dac = Self {
+            optimism: ScalarAdam::new(0.0, AdamHyper::NETWORK),
+            kl_weight: ScalarAdam::new(0.0, AdamHyper::NETWORK),
+            rng: Xoshiro256PlusPlus::seed_from_u64(seed ^ 0x9E37_79B9_7F4A_7C15),
+            init_rng,
+            act_noise: vec![B::Scalar::zero(); action_dim],
+            kl_grad_mean: vec![B::Scalar::zero(); b],
+            kl_grad_log_std: vec![B::Scalar::zero(); b],
+            kl_per_dim: vec![B::Scalar::zero(); action_dim],
+            metrics: UpdateMetrics::default(),
+            core,
+            optimistic,
+            config,
+        };
+        dac.reset_adjusters();
+        dac
+    }
+
+    /// The optimism beta_ub.
+    pub fn beta_ub(&self) -> f64 {
+        self.optimism.value.exp() - 1.0
+    }
+
+    /// The KL penalty weight tau.
+    pub fn tau(&self) -> f64 {
+        self.kl_weight.value.exp()
+    }
+
+    /// The validated hyperparameters.
+    pub fn config(&self) -> &DacConfig {
+        &self.config
+    }
+
+    /// beta_ub <- beta_ub_0, tau <- tau_0, with fresh Adam states
+    /// (Adam lr 3e-5, beta1 0.5 by default).
+    pub fn reset_adjusters(&mut self) {
+        let hyper = AdamHyper {
+            lr: self.config.adjustment_learning_rate,
+            beta1: self.config.adjustment_beta1,
+            ..AdamHyper::NETWORK
+        };
+        self.optimism = ScalarAdam::new((self.config.init_optimism + 1.0).ln(), hyper);
+        self.kl_weight = ScalarAdam::new(self.config.init_kl_weight.ln(), hyper);
+    }
+
+    /// Algorithm 1, line 6: eta <- phi (hard copy), a fresh Adam state for
+    /// pi_o, and beta_ub, tau re-initialised.
+    pub fn copy_conservative_to_optimistic(&mut self) {
+        let b = &self.core.backend;
+        b.polyak(&self.core.actor.model.params, &mut self.optimistic.model.params, B::Scalar::one());
+        self.optimistic.model.reset_optimizer(b);
+        self.reset_adjusters();
+    }
+
+    /// The released code's variant of line 6: pi_o re-drawn at random.
+    pub fn reinitialise_optimistic(&mut self) {
+        let values = Actor::<B>::init_values(&self.optimistic.spec, &mut self.init_rng);
+        let b = &self.core.backend;
+        self.optimistic.model.load(b, &values);
+        self.optimistic.model.reset_optimizer(b);
+        self.reset_adjusters();
+    }
+
+    /// Eq. 7: pi_o's loss `-mean(Q_ub(s, a)) + min(tau, cap) mean(KL)`,
+    /// `a ~ TanhNormal(mu_o, f_sigma std_o)` from `self.core.noise`, with
+    /// (mu_c, std_c) from pi_c (no gradient into pi_c) and the KL of eq. 8 on
+    /// the unscaled std_o. Writes pi_o's gradient; returns `(loss, KL / |A|)`.
+    pub fn optimistic_loss_grad(&mut self, batch: &Batch) -> (f64, f64) {
+        let (core, c) = (&mut self.core, &self.config);
+        let b = &core.backend;
+        let k = core.critic.members();
+        let dim = self.optimistic.action_dim();
+        let weight = B::Scalar::of(self.kl_weight.value.exp().min(c.kl_weight_cap));
+        let beta_ub = B::Scalar::of(self.optimism.value.exp() - 1.0);
+        core.actor.forward(b, &batch.obs, &core.noise, B::Scalar::one());
+        self.optimistic.forward(b, &batch.obs, &core.noise, B::Scalar::of(c.std_multiplier));
+        // Q_ub = Q_mu + beta_ub Q_sigma through the fixed critic.
+        core.critic.forward(b, &batch.obs, &self.optimistic.sample.action);
+        let upper = losses::bound_mean(&core.critic.q, k, batch.size, beta_ub, -B::Scalar::one(), &mut core.critic.grad_q);
+        core.critic.backward_to_action(b);
+        let (o, cons) = (&self.optimistic.sample, &core.actor.sample);
+        let kl = losses::kl_penalty(
+            &o.mean,
+            &o.log_std,
+            &cons.mean,
+            &cons.log_std,
+            dim,
+            weight,
+            &mut self.kl_grad_mean,
+            &mut self.kl_grad_log_std,
+            &mut self.kl_per_dim,
+        );
+        self.optimistic.backward(
+            b,
+            HeadGrads {
+                action: Some(&core.critic.action_grad),
+                mean: Some(&self.kl_grad_mean),
+                log_std: Some(&self.kl_grad_log_std),
+                ..HeadGrads::default()
+            },
+        );
+        ((weight * kl - upper).f64(), kl.f64() / dim as f64)
+    }
+
+    /// Eqs. 9 and 10: one Adam step each on log(beta_ub + 1) and log(tau).
+    pub fn adjuster_step(&mut self, kl_per_dim: f64) {
+        let target = self.config.target_kl;
+        let (_, g_beta) = losses::optimism_loss(self.optimism.value, kl_per_dim, target);
+        let (_, g_tau) = losses::kl_weight_loss(self.kl_weight.value, kl_per_dim, target);
+        self.optimism.step(g_beta);
+        self.kl_weight.step(g_tau);
+    }
+}
+
+impl<B: Backend> Agent for Dac<B> {
+    fn name(&self) -> &'static str {
+        "dac"
+    }
+    fn obs_dim(&self) -> usize {
+        self.core.actor.spec.input
+    }
+    fn action_dim(&self) -> usize {
+        self.core.actor.action_dim()
+    }
+    fn batch_size(&self) -> usize {
+        self.config.common.batch_size
+    }
+
+    /// Algorithm 1, line 3: `a ~ f_sigma(pi_o(.|s))`.
+    fn explore(&mut self, obs: &[f32], action: &mut [f32]) {
+        fill_noise(&mut self.rng, &mut self.act_noise);
+        let f_sigma = B::Scalar::of(self.config.std_multiplier);
+        self.optimistic.act(&self.core.backend, obs, &self.act_noise, f_sigma, action);
+    }
+
+    /// Evaluation: pi_c's deterministic action tanh(mean).
+    fn act(&mut self, obs: &[f32], action: &mut [f32]) {
+        let c = &mut self.core;
+        c.actor.act(&c.backend, obs, &self.act_noise, B::Scalar::zero(), action);
+    }
+
+    /// Algorithm 1, lines 9-16, for one minibatch.
+    fn update(&mut self, batch: &Batch) -> &UpdateMetrics {
+        // Line 10 (eq. 1) and line 16: critic with a' ~ pi_c, then Polyak.
+        fill_noise(&mut self.rng, &mut self.core.noise);
+        let (critic_loss, q_mean, q_spread) = self.core.critic_loss_grad(batch);
+        self.core.critic.model.step(&self.core.backend);
+        self.core.critic.update_target(&self.core.backend, self.config.common.polyak);
+        // Line 11 (eq. 2): conservative actor.
+        fill_noise(&mut self.rng, &mut self.core.noise);
+        let (actor_loss, entropy) = self.core.actor_loss_grad(batch);
+        self.core.actor.model.step(&self.core.backend);
+        // Line 12 (eq. 7): optimistic actor.
+        fill_noise(&mut self.rng, &mut self.core.noise);
+        let (optimistic_loss, kl) = self.optimistic_loss_grad(batch);
+        self.optimistic.model.step(&self.core.backend);
+        // Lines 13-15 (eqs. 3, 9, 10): alpha, beta_ub, tau.
+        self.core.temperature_step(entropy);
+        self.adjuster_step(kl);
+        let mut metrics = std::mem::take(&mut self.metrics);
+        metrics.kl_per_dim.clear();
+        metrics.kl_per_dim.extend(self.kl_per_dim.iter().map(|x| x.f64()));
+        self.metrics = UpdateMetrics {
+            critic_loss,
+            actor_loss,
+            q_mean,
+            q_spread,
+            entropy,
+            alpha: self.core.alpha(),
+            optimistic_loss: Some(optimistic_loss),
+            beta_ub: Some(self.beta_ub()),
+            tau: Some(self.tau()),
+            kl: Some(kl),
+            kl_per_dim: metrics.kl_per_dim,
+        };
+        &self.metrics
+    }
+
+    /// Algorithm 1, lines 5-7: the copy schedule.
+    fn on_agent_step(&mut self, step: u64) {
+        match &self.config.copy_schedule {
+            CopySchedule::AtSteps { steps } if steps.contains(&step) => self.copy_conservative_to_optimistic(),
+            CopySchedule::Every { every } if step % every == 0 => self.copy_conservative_to_optimistic(),
+            CopySchedule::ReinitEvery { every } if step % every == 0 => self.reinitialise_optimistic(),
+            _ => {}
+        }
+    }
+}

@@ -1,0 +1,59 @@
+//! The agents: SAC (the paper's baseline) and DAC (the paper's Algorithm 1),
+//! and the [`Agent`] interface the trainer drives.
+
+pub mod dac;
+pub mod nets;
+pub mod sac;
+
+pub use dac::Dac;
+pub use sac::Sac;
+
+use crate::replay::Batch;
+
+/// What one gradient step measured (the quantities of the paper's Figure 3).
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct UpdateMetrics {
+    /// Critic TD loss (eq. 1), summed over members.
+    pub critic_loss: f64,
+    /// Conservative actor loss (eq. 2).
+    pub actor_loss: f64,
+    /// Batch mean of the ensemble mean Q_mu on replayed (s, a).
+    pub q_mean: f64,
+    /// Batch mean of the ensemble spread Q_sigma on replayed (s, a).
+    pub q_spread: f64,
+    /// Entropy estimate -mean(log pi_c) before the actor step.
+    pub entropy: f64,
+    /// Temperature alpha after the step.
+    pub alpha: f64,
+    /// Optimistic actor loss (eq. 7); DAC only.
+    pub optimistic_loss: Option<f64>,
+    /// Optimism beta_ub after the step; DAC only.
+    pub beta_ub: Option<f64>,
+    /// KL penalty weight tau after the step; DAC only.
+    pub tau: Option<f64>,
+    /// Empirical KL per action dimension, KL / |A| (eq. 9); DAC only.
+    pub kl: Option<f64>,
+    /// Batch-mean KL of each action dimension; DAC only (empty for SAC).
+    pub kl_per_dim: Vec<f64>,
+}
+
+/// An off-policy agent the [`crate::trainer::Trainer`] can drive.
+pub trait Agent {
+    /// Algorithm name, e.g. `dac`.
+    fn name(&self) -> &'static str;
+    /// Observation width.
+    fn obs_dim(&self) -> usize;
+    /// Action width.
+    fn action_dim(&self) -> usize;
+    /// Minibatch size one update expects.
+    fn batch_size(&self) -> usize;
+    /// An exploration action in `[-1, 1]` for one observation.
+    fn explore(&mut self, obs: &[f32], action: &mut [f32]);
+    /// The evaluation action (deterministic, conservative policy).
+    fn act(&mut self, obs: &[f32], action: &mut [f32]);
+    /// One gradient step on `batch`.
+    fn update(&mut self, batch: &Batch) -> &UpdateMetrics;
+    /// Called after every agent (environment) step with the number of agent
+    /// steps taken so far; runs per-step schedules such as DAC's copy.
+    fn on_agent_step(&mut self, _step: u64) {}
+}

@@ -1,0 +1,292 @@
+//! The networks the agents are made of: a model with its Adam state, the
+//! Tanh-Normal actor, and the critic ensemble with its target copy. Each owns
+//! its tapes and host buffers, sized on first use, so an update allocates
+//! nothing after warm-up.
+
+use crate::backend::{Backend, MlpSpec};
+use crate::init::{OutputInit, RELU_GAIN, init_mlp};
+use crate::optim::AdamHyper;
+use crate::real::{Real, Zero};
+use crate::tanh_normal::{HeadGrads, TanhNormalBatch};
+
+/// Parameters bundled with their gradient buffer and Adam state.
+pub struct Model<B: Backend> {
+    /// Current parameters.
+    pub params: B::Params,
+    /// Gradient written by the last VJP.
+    pub grads: B::Params,
+    m: B::Params,
+    v: B::Params,
+    steps: u64,
+    hyper: AdamHyper,
+}
+
+impl<B: Backend> Model<B> {
+    /// A model from canonical-layout values, with a fresh Adam state.
+    pub fn new(backend: &B, spec: &MlpSpec, values: &[B::Scalar], hyper: AdamHyper) -> Self {
+        let params = backend.params_from_host(spec, values);
+        Self {
+            grads: backend.zeros_like(&params),
+            m: backend.zeros_like(&params),
+            v: backend.zeros_like(&params),
+            params,
+            steps: 0,
+            hyper,
+        }
+    }
+
+    /// One Adam step along `self.grads`.
+    pub fn step(&mut self, backend: &B) {
+        self.steps += 1;
+        backend.adam_step(&mut self.params, &self.grads, &mut self.m, &mut self.v, &self.hyper, self.steps);
+    }
+
+    /// Forgets the Adam moments and step count.
+    pub fn reset_optimizer(&mut self, backend: &B) {
+        backend.fill_zero(&mut self.m);
+        backend.fill_zero(&mut self.v);
+        self.steps = 0;
+    }
+
+    /// Adam steps taken since the last reset.
+    pub fn optimizer_steps(&self) -> u64 {
+        self.steps
+    }
+
+    /// Replaces the parameters with canonical-layout `values`.
+    pub fn load(&mut self, backend: &B, values: &[B::Scalar]) {
+        let spec = backend.spec(&self.params).clone();
+        self.params = backend.params_from_host(&spec, values);
+    }
+
+    /// The parameters in canonical layout.
+    pub fn to_host(&self, backend: &B) -> Vec<B::Scalar> {
+        let mut out = vec![B::Scalar::zero(); backend.spec(&self.params).num_params()];
+        backend.params_to_host(&self.params, &mut out);
+        out
+    }
+
+    /// The gradient in canonical layout.
+    pub fn grads_to_host(&self, backend: &B) -> Vec<B::Scalar> {
+        let mut out = vec![B::Scalar::zero(); backend.spec(&self.grads).num_params()];
+        backend.params_to_host(&self.grads, &mut out);
+        out
+    }
+}
+
+fn to_scalar<T: Real>(src: &[f32], dst: &mut Vec<T>) {
+    dst.resize(src.len(), T::zero());
+    for (d, &s) in dst.iter_mut().zip(src) {
+        *d = T::of_f32(s);
+    }
+}
+
+/// A Tanh-Normal actor: MLP from observation to (mean, raw log-std).
+pub struct Actor<B: Backend> {
+    /// Parameters and optimiser.
+    pub model: Model<B>,
+    /// Shape of the MLP (output = 2 * action_dim).
+    pub spec: MlpSpec,
+    /// The last training-batch sample and what its VJP needs.
+    pub sample: TanhNormalBatch<B::Scalar>,
+    tape: B::Tape,
+    act_tape: B::Tape,
+    act_sample: TanhNormalBatch<B::Scalar>,
+    obs: Vec<B::Scalar>,
+    act_obs: Vec<B::Scalar>,
+    grad_head: Vec<B::Scalar>,
+}
+
+impl<B: Backend> Actor<B> {
+    /// The actor's MLP shape.
+    pub fn spec(obs_dim: usize, action_dim: usize, hidden: &[usize]) -> MlpSpec {
+        MlpSpec {
+            ensemble: 1,
+            input: obs_dim,
+            hidden: hidden.to_vec(),
+            output: 2 * action_dim,
+            layer_norm: false,
+        }
+    }
+
+    /// Initial parameters: orthogonal, gain sqrt(2) for hidden layers and
+    /// the mean head, 1.0 for the log-std head.
+    pub fn init_values<R: rand::Rng + ?Sized>(spec: &MlpSpec, rng: &mut R) -> Vec<B::Scalar> {
+        init_mlp(
+            spec,
+            OutputInit::TwoHeads {
+                mean_gain: RELU_GAIN,
+                log_std_gain: 1.0,
+            },
+            rng,
+        )
+    }
+
+    /// An actor with the given initial parameters.
+    pub fn new(backend: &B, spec: MlpSpec, values: &[B::Scalar], hyper: AdamHyper) -> Self {
+        Self {
+            model: Model::new(backend, &spec, values, hyper),
+            tape: backend.new_tape(&spec),
+            act_tape: backend.new_tape(&spec),
+            spec,
+            sample: TanhNormalBatch::default(),
+            act_sample: TanhNormalBatch::default(),
+            obs: Vec::new(),
+            act_obs: Vec::new(),
+            grad_head: Vec::new(),
+        }
+    }
+
+    /// Action dimension.
+    pub fn action_dim(&self) -> usize {
+        self.spec.output / 2
+    }
+
+    /// Samples `a = tanh(mean + temperature * std * noise)` for a batch of
+    /// observations into `self.sample`, recording the tape for [`Self::backward`].
+    pub fn forward(&mut self, backend: &B, obs: &[f32], noise: &[B::Scalar], temperature: B::Scalar) {
+        to_scalar(obs, &mut self.obs);
+        let batch = obs.len() / self.spec.input;
+        let head = backend.mlp_forward(&self.model.params, &self.obs, batch, &mut self.tape);
+        backend.tanh_normal_forward(head, noise, self.spec.output / 2, temperature, &mut self.sample);
+    }
+
+    /// VJP of the last [`Self::forward`] into `self.model.grads`.
+    pub fn backward(&mut self, backend: &B, grads: HeadGrads<'_, B::Scalar>) {
+        self.grad_head.resize(self.sample.batch * self.spec.output, B::Scalar::zero());
+        backend.tanh_normal_backward(&self.sample, grads, &mut self.grad_head);
+        backend.mlp_backward(&self.model.params, &mut self.tape, &self.grad_head, Some(&mut self.model.grads), None);
+    }
+
+    /// Acts on one observation (its own tape, so training state is untouched).
+    /// `temperature = 0` gives the deterministic `tanh(mean)`.
+    pub fn act(&mut self, backend: &B, obs: &[f32], noise: &[B::Scalar], temperature: B::Scalar, action: &mut [f32]) {
+        to_scalar(obs, &mut self.act_obs);
+        let head = backend.mlp_forward(&self.model.params, &self.act_obs, 1, &mut self.act_tape);
+        backend.tanh_normal_forward(head, noise, self.spec.output / 2, temperature, &mut self.act_sample);
+        for (a, &s) in action.iter_mut().zip(&self.act_sample.action) {
+            *a = s.f32().clamp(-1.0, 1.0);
+        }
+    }
+}
+
+/// The critic ensemble Q(s, a) of k members, computed as one batched call,
+/// with its Polyak-averaged target copy.
+pub struct Critic<B: Backend> {
+    /// Parameters and optimiser.
+    pub model: Model<B>,
+    /// The target critic's parameters.
+    pub target: B::Params,
+    /// Shape (input = obs_dim + action_dim, output 1).
+    pub spec: MlpSpec,
+    /// Last online output `[k, batch]`.
+    pub q: Vec<B::Scalar>,
+    /// Last target output `[k, batch]`.
+    pub q_target: Vec<B::Scalar>,
+    /// Incoming gradient for the next VJP `[k, batch]`.
+    pub grad_q: Vec<B::Scalar>,
+    /// Gradient with respect to the action, `[batch, action_dim]`.
+    pub action_grad: Vec<B::Scalar>,
+    tape: B::Tape,
+    target_tape: B::Tape,
+    input: Vec<B::Scalar>,
+    input_grad: Vec<B::Scalar>,
+    obs_dim: usize,
+}
+
+impl<B: Backend> Critic<B> {
+    /// The ensemble's MLP shape.
+    pub fn spec(obs_dim: usize, action_dim: usize, hidden: &[usize], k: usize, layer_norm: bool) -> MlpSpec {
+        MlpSpec {
+            ensemble: k,
+            input: obs_dim + action_dim,
+            hidden: hidden.to_vec(),
+            output: 1,
+            layer_norm,
+        }
+    }
+
+    /// Initial parameters: orthogonal with gain sqrt(2) everywhere, members
+    /// drawn independently.
+    pub fn init_values<R: rand::Rng + ?Sized>(spec: &MlpSpec, rng: &mut R) -> Vec<B::Scalar> {
+        init_mlp(spec, OutputInit::Gain(RELU_GAIN), rng)
+    }
+
+    /// A critic whose target starts equal to it.
+    pub fn new(backend: &B, spec: MlpSpec, obs_dim: usize, values: &[B::Scalar], hyper: AdamHyper) -> Self {
+        Self {
+            model: Model::new(backend, &spec, values, hyper),
+            target: backend.params_from_host(&spec, values),
+            tape: backend.new_tape(&spec),
+            target_tape: backend.new_tape(&spec),
+            spec,
+            q: Vec::new(),
+            q_target: Vec::new(),
+            grad_q: Vec::new(),
+            action_grad: Vec::new(),
+            input: Vec::new(),
+            input_grad: Vec::new(),
+            obs_dim,
+        }
+    }
+
+    /// Number of members k.
+    pub fn members(&self) -> usize {
+        self.spec.ensemble
+    }
+
+    fn fill_input(&mut self, obs: &[f32], action: &[B::Scalar]) -> usize {
+        let (o, w) = (self.obs_dim, self.spec.input);
+        let a = w - o;
+        let batch = obs.len() / o;
+        self.input.resize(batch * w, B::Scalar::zero());
+        for (j, row) in self.input.chunks_exact_mut(w).enumerate() {
+            for (d, &s) in row[..o].iter_mut().zip(&obs[j * o..(j + 1) * o]) {
+                *d = B::Scalar::of_f32(s);
+            }
+            row[o..].copy_from_slice(&action[j * a..(j + 1) * a]);
+        }
+        batch
+    }
+
+    /// Online Q(s, a) into `self.q`, recording the tape.
+    pub fn forward(&mut self, backend: &B, obs: &[f32], action: &[B::Scalar]) {
+        let batch = self.fill_input(obs, action);
+        let out = backend.mlp_forward(&self.model.params, &self.input, batch, &mut self.tape);
+        self.q.clear();
+        self.q.extend_from_slice(out);
+        self.grad_q.resize(out.len(), B::Scalar::zero());
+    }
+
+    /// Target Q_t(s, a) into `self.q_target`.
+    pub fn forward_target(&mut self, backend: &B, obs: &[f32], action: &[B::Scalar]) {
+        let batch = self.fill_input(obs, action);
+        let out = backend.mlp_forward(&self.target, &self.input, batch, &mut self.target_tape);
+        self.q_target.clear();
+        self.q_target.extend_from_slice(out);
+    }
+
+    /// VJP of the last [`Self::forward`] along `self.grad_q` into the
+    /// parameter gradient.
+    pub fn backward_to_params(&mut self, backend: &B) {
+        backend.mlp_backward(&self.model.params, &mut self.tape, &self.grad_q, Some(&mut self.model.grads), None);
+    }
+
+    /// VJP of the last [`Self::forward`] along `self.grad_q` into
+    /// `self.action_grad` only (the critic is fixed inside actor losses).
+    pub fn backward_to_action(&mut self, backend: &B) {
+        let (o, w) = (self.obs_dim, self.spec.input);
+        let batch = self.input.len() / w;
+        self.input_grad.resize(batch * w, B::Scalar::zero());
+        backend.mlp_backward(&self.model.params, &mut self.tape, &self.grad_q, None, Some(&mut self.input_grad));
+        self.action_grad.resize(batch * (w - o), B::Scalar::zero());
+        for (dst, row) in self.action_grad.chunks_exact_mut(w - o).zip(self.input_grad.chunks_exact(w)) {
+            dst.copy_from_slice(&row[o..]);
+        }
+    }
+
+    /// Polyak step of the target towards the online critic.
+    pub fn update_target(&mut self, backend: &B, rate: f64) {
+        backend.polyak(&self.model.params, &mut self.target, B::Scalar::of(rate));
+    }
+}

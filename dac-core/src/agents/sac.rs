@@ -1,0 +1,242 @@
+//! Soft Actor-Critic with a critic ensemble, the paper's baseline, and the
+//! soft core (critic, conservative actor, temperature) that DAC shares.
+//!
+//! One gradient step (paper eqs. 1-3, in the reference code's order):
+//! 1. critic: TD loss against `r + gamma mask (Q_lb,target(s', a') - alpha log pi(a'|s'))`;
+//! 2. target critic: Polyak;
+//! 3. actor: `alpha log pi(a|s) - Q_lb(s, a)` with the critic just updated;
+//! 4. temperature: `alpha (H - H*)`.
+
+use rand::{RngExt, SeedableRng};
+use rand_distr::StandardNormal;
+use rand_xoshiro::Xoshiro256PlusPlus;
+
+use super::nets::{Actor, Critic};
+use super::{Agent, UpdateMetrics};
+use crate::backend::Backend;
+use crate::config::{Checked, CommonConfig, SacConfig};
+use crate::losses;
+use crate::optim::{AdamHyper, ScalarAdam};
+use crate::real::{One, Real, Zero};
+use crate::replay::Batch;
+use crate::tanh_normal::HeadGrads;
+
+/// Fills `buf` with standard-normal draws (as f64, then rounded), so every
+/// backend and precision sees the same noise stream.
+pub(crate) fn fill_noise<T: Real>(rng: &mut Xoshiro256PlusPlus, buf: &mut [T]) {
+    for x in buf {
+        *x = T::of(rng.sample::<f64, _>(StandardNormal));
+    }
+}
+
+/// Critic ensemble, conservative actor and temperature: everything SAC is,
+/// and what DAC's conservative side is.
+pub struct SoftCore<B: Backend> {
+    /// The backend doing the arithmetic.
+    pub backend: B,
+    /// Shared hyperparameters.
+    pub config: CommonConfig,
+    /// The critic ensemble and its target.
+    pub critic: Critic<B>,
+    /// The conservative actor pi_c (SAC's only actor).
+    pub actor: Actor<B>,
+    /// log(alpha) with its Adam.
+    pub log_alpha: ScalarAdam,
+    /// Target entropy H*.
+    pub target_entropy: f64,
+    /// Noise for a batch `[batch, action_dim]`.
+    pub noise: Vec<B::Scalar>,
+    y: Vec<B::Scalar>,
+    batch_action: Vec<B::Scalar>,
+    grad_log_prob: Vec<B::Scalar>,
+}
+
+impl<B: Backend> SoftCore<B> {
+    /// Builds the networks from `rng` (critic first, then actor).
+    pub fn new(backend: B, config: CommonConfig, obs_dim: usize, action_dim: usize, rng: &mut Xoshiro256PlusPlus) -> Self {
+        let hyper = AdamHyper {
+            lr: config.learning_rate,
+            ..AdamHyper::NETWORK
+        };
+        let cspec = Critic::<B>::spec(obs_dim, action_dim, &config.critic_hidden, config.num_critics, config.critic_layer_norm);
+        let cvals = Critic::<B>::init_values(&cspec, rng);
+        let critic = Critic::new(&backend, cspec, obs_dim, &cvals, hyper);
+        let aspec = Actor::<B>::spec(obs_dim, action_dim, &config.actor_hidden);
+        let avals = Actor::<B>::init_values(&aspec, rng);
+        let actor = Actor::new(&backend, aspec, &avals, hyper);
+        let temp_hyper = AdamHyper {
+            lr: config.temperature_learning_rate,
+            ..AdamHyper::NETWORK
+        };
+        let b = config.batch_size;
+        Self {
+            log_alpha: ScalarAdam::new(config.init_temperature.ln(), temp_hyper),
+            target_entropy: -config.target_entropy_per_dim * action_dim as f64,
+            noise: vec![B::Scalar::zero(); b * action_dim],
+            y: vec![B::Scalar::zero(); b],
+            batch_action: vec![B::Scalar::zero(); b * action_dim],
+            grad_log_prob: vec![B::Scalar::zero(); b],
+            backend,
+            config,
+            critic,
+            actor,
+        }
+    }
+
+    /// The temperature alpha.
+    pub fn alpha(&self) -> f64 {
+        self.log_alpha.value.exp()
+    }
+
+    /// Eq. 1: the critic's TD loss on `batch`, with `a' ~ pi_c(.|s')` drawn
+    /// from `self.noise`; writes the gradient into the critic model and
+    /// returns `(loss, mean Q_mu, mean Q_sigma)` on the replayed (s, a).
+    pub fn critic_loss_grad(&mut self, batch: &Batch) -> (f64, f64, f64) {
+        let (b, c) = (&self.backend, &self.config);
+        let k = self.critic.members();
+        let one = B::Scalar::one();
+        // a' ~ pi_c(.|s'), y = r + gamma mask (Q_lb,t(s', a') - alpha log pi_c(a'|s'))
+        self.actor.forward(b, &batch.next_obs, &self.noise, one);
+        self.critic.forward_target(b, &batch.next_obs, &self.actor.sample.action);
+        losses::td_target(
+            &batch.reward,
+            &batch.mask,
+            &self.critic.q_target,
+            k,
+            &self.actor.sample.log_prob,
+            B::Scalar::of(self.log_alpha.value.exp()),
+            B::Scalar::of(c.discount),
+            B::Scalar::of(c.pessimism),
+            &mut self.y,
+        );
+        // sum_i mean_j (Q_i(s, a) - y)^2, the gradient through Q only.
+        for (d, &s) in self.batch_action.iter_mut().zip(&batch.action) {
+            *d = B::Scalar::of_f32(s);
+        }
+        self.critic.forward(b, &batch.obs, &self.batch_action);
+        let loss = losses::critic_loss(&self.critic.q, &self.y, k, &mut self.critic.grad_q);
+        self.critic.backward_to_params(b);
+        let (mut q_mean, mut q_spread) = (0.0, 0.0);
+        for j in 0..batch.size {
+            let (m, s) = losses::ensemble_stats(&self.critic.q, k, batch.size, j);
+            q_mean += m.f64();
+            q_spread += s.f64();
+        }
+        let n = batch.size as f64;
+        (loss.f64(), q_mean / n, q_spread / n)
+    }
+
+    /// Eq. 2: the conservative actor's loss `mean(alpha log pi_c(a|s)) -
+    /// mean(Q_lb(s, a))`, `a ~ pi_c(.|s)` from `self.noise`, through the
+    /// current critic; writes the actor's gradient and returns
+    /// `(loss, entropy estimate -mean(log pi_c))`.
+    pub fn actor_loss_grad(&mut self, batch: &Batch) -> (f64, f64) {
+        let b = &self.backend;
+        let k = self.critic.members();
+        let alpha = B::Scalar::of(self.log_alpha.value.exp());
+        self.actor.forward(b, &batch.obs, &self.noise, B::Scalar::one());
+        self.critic.forward(b, &batch.obs, &self.actor.sample.action);
+        let bound = losses::bound_mean(
+            &self.critic.q,
+            k,
+            batch.size,
+            B::Scalar::of(self.config.pessimism),
+            -B::Scalar::one(),
+            &mut self.critic.grad_q,
+        );
+        self.critic.backward_to_action(b);
+        let n = B::Scalar::of(batch.size as f64);
+        let mean_log_prob = self.actor.sample.log_prob.iter().copied().sum::<B::Scalar>() / n;
+        self.grad_log_prob.fill(alpha / n);
+        self.actor.backward(
+            b,
+            HeadGrads {
+                action: Some(&self.critic.action_grad),
+                log_prob: Some(&self.grad_log_prob),
+                ..HeadGrads::default()
+            },
+        );
+        ((alpha * mean_log_prob - bound).f64(), -mean_log_prob.f64())
+    }
+
+    /// Eq. 3: one Adam step on log(alpha) given the entropy estimate.
+    pub fn temperature_step(&mut self, entropy: f64) {
+        let (_, grad) = losses::temperature_loss(self.log_alpha.value, entropy, self.target_entropy);
+        self.log_alpha.step(grad);
+    }
+}
+
+/// Soft Actor-Critic (Haarnoja et al., 2018) with a min-of-ensemble critic.
+pub struct Sac<B: Backend> {
+    /// Critic, actor and temperature.
+    pub core: SoftCore<B>,
+    rng: Xoshiro256PlusPlus,
+    act_noise: Vec<B::Scalar>,
+    metrics: UpdateMetrics,
+}
+
+impl<B: Backend> Sac<B> {
+    /// SAC for the given sizes; `seed` fixes the initial parameters and the
+    /// agent's noise stream.
+    pub fn new(backend: B, config: Checked<SacConfig>, obs_dim: usize, action_dim: usize, seed: u64) -> Self {
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
+        let core = SoftCore::new(backend, config.into_inner().common, obs_dim, action_dim, &mut rng);
+        Self {
+            core,
+            rng,
+            act_noise: vec![B::Scalar::zero(); action_dim],
+            metrics: UpdateMetrics::default(),
+        }
+    }
+}
+
+impl<B: Backend> Agent for Sac<B> {
+    fn name(&self) -> &'static str {
+        "sac"
+    }
+    fn obs_dim(&self) -> usize {
+        self.core.actor.spec.input
+    }
+    fn action_dim(&self) -> usize {
+        self.core.actor.action_dim()
+    }
+    fn batch_size(&self) -> usize {
+        self.core.config.batch_size
+    }
+
+    fn explore(&mut self, obs: &[f32], action: &mut [f32]) {
+        fill_noise(&mut self.rng, &mut self.act_noise);
+        let c = &mut self.core;
+        c.actor.act(&c.backend, obs, &self.act_noise, B::Scalar::one(), action);
+    }
+
+    fn act(&mut self, obs: &[f32], action: &mut [f32]) {
+        let c = &mut self.core;
+        c.actor.act(&c.backend, obs, &self.act_noise, B::Scalar::zero(), action);
+    }
+
+    fn update(&mut self, batch: &Batch) -> &UpdateMetrics {
+        let c = &mut self.core;
+        // Eq. 1, then Polyak.
+        fill_noise(&mut self.rng, &mut c.noise);
+        let (critic_loss, q_mean, q_spread) = c.critic_loss_grad(batch);
+        c.critic.model.step(&c.backend);
+        c.critic.update_target(&c.backend, c.config.polyak);
+        // Eq. 2.
+        fill_noise(&mut self.rng, &mut c.noise);
+        let (actor_loss, entropy) = c.actor_loss_grad(batch);
+        c.actor.model.step(&c.backend);
+        // Eq. 3.
+        c.temperature_step(entropy);
+        self.metrics = UpdateMetrics {
+            critic_loss,
+            actor_loss,
+            q_mean,
+            q_spread,
+            entropy,
+            alpha: c.alpha(),
+            ..std::mem::take(&mut self.metrics)
+        };
+        &self.metrics
+    }
+}
