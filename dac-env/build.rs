@@ -28,7 +28,8 @@ fn main() {
             println!("cargo:rustc-link-lib=dylib=mujoco");
         }
         None => {
-            let searched: Vec<String> = candidates.iter().map(|d| d.display().to_string()).collect();
+            let searched: Vec<String> =
+                candidates.iter().map(|d| d.display().to_string()).collect();
             panic!(
                 "\n\ndac-env: libmujoco.so (MuJoCo 2.2.2) not found in {}.\n\
                  Install it with: apt-get install -y libmujoco-dev\n\
