@@ -63,7 +63,11 @@ fn hidden_sizes(field: &str, h: &[usize]) -> Result<(), ConfigError> {
     if !h.is_empty() && h.iter().all(|&w| w > 0) {
         Ok(())
     } else {
-        Err(err(field, format!("{h:?}"), "a non-empty list of positive widths"))
+        Err(err(
+            field,
+            format!("{h:?}"),
+            "a non-empty list of positive widths",
+        ))
     }
 }
 
@@ -132,13 +136,24 @@ impl CommonConfig {
         }
         unit_half_open(&f("discount"), self.discount)?;
         positive(&f("init_temperature"), self.init_temperature)?;
-        positive(&f("temperature_learning_rate"), self.temperature_learning_rate)?;
+        positive(
+            &f("temperature_learning_rate"),
+            self.temperature_learning_rate,
+        )?;
         if !self.target_entropy_per_dim.is_finite() {
-            return Err(err(&f("target_entropy_per_dim"), self.target_entropy_per_dim, "a finite number"));
+            return Err(err(
+                &f("target_entropy_per_dim"),
+                self.target_entropy_per_dim,
+                "a finite number",
+            ));
         }
         unit_half_open(&f("polyak"), self.polyak)?;
         if !self.pessimism.is_finite() {
-            return Err(err(&f("pessimism"), self.pessimism, "a finite number (-1.0 = min of two critics)"));
+            return Err(err(
+                &f("pessimism"),
+                self.pessimism,
+                "a finite number (-1.0 = min of two critics)",
+            ));
         }
         Ok(())
     }
@@ -269,7 +284,11 @@ impl DacConfig {
     pub fn check(self) -> Result<Checked<DacConfig>, ConfigError> {
         self.common.validate("")?;
         if !(self.init_optimism.is_finite() && self.init_optimism > -1.0) {
-            return Err(err("init_optimism", self.init_optimism, "a finite number > -1"));
+            return Err(err(
+                "init_optimism",
+                self.init_optimism,
+                "a finite number > -1",
+            ));
         }
         positive("init_kl_weight", self.init_kl_weight)?;
         positive("kl_weight_cap", self.kl_weight_cap)?;
@@ -277,7 +296,11 @@ impl DacConfig {
         positive("std_multiplier", self.std_multiplier)?;
         positive("adjustment_learning_rate", self.adjustment_learning_rate)?;
         if !(0.0..1.0).contains(&self.adjustment_beta1) {
-            return Err(err("adjustment_beta1", self.adjustment_beta1, "a number in [0, 1)"));
+            return Err(err(
+                "adjustment_beta1",
+                self.adjustment_beta1,
+                "a number in [0, 1)",
+            ));
         }
         match &self.copy_schedule {
             CopySchedule::Every { every } | CopySchedule::ReinitEvery { every } if *every == 0 => {
@@ -362,7 +385,13 @@ mod tests {
         assert_eq!(d.std_multiplier, 1.25);
         assert_eq!(d.adjustment_learning_rate, 3e-5);
         assert!(d.common.critic_layer_norm);
-        assert!(!SacConfig::default().check().unwrap().common.critic_layer_norm);
+        assert!(
+            !SacConfig::default()
+                .check()
+                .unwrap()
+                .common
+                .critic_layer_norm
+        );
         TrainerConfig::default().check().unwrap();
         DacConfig::released_code().check().unwrap();
     }

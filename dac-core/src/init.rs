@@ -45,8 +45,16 @@ pub fn init_mlp<T: Real, R: rand::Rng + ?Sized>(
             for member in dst.chunks_exact_mut(rows * cols) {
                 match (layer == last, output) {
                     (false, _) => orthogonal_into(member, rows, cols, 0, cols, RELU_GAIN, rng),
-                    (true, OutputInit::Gain(g)) => orthogonal_into(member, rows, cols, 0, cols, g, rng),
-                    (true, OutputInit::TwoHeads { mean_gain, log_std_gain }) => {
+                    (true, OutputInit::Gain(g)) => {
+                        orthogonal_into(member, rows, cols, 0, cols, g, rng)
+                    }
+                    (
+                        true,
+                        OutputInit::TwoHeads {
+                            mean_gain,
+                            log_std_gain,
+                        },
+                    ) => {
                         let half = cols / 2;
                         orthogonal_into(member, rows, cols, 0, half, mean_gain, rng);
                         orthogonal_into(member, rows, cols, half, cols - half, log_std_gain, rng);

@@ -14,9 +14,9 @@ pub mod replay;
 pub mod tanh_normal;
 pub mod trainer;
 
-pub use backend::{Backend, MlpSpec};
-pub use real::Real;
 pub use agents::{Agent, Dac, Sac, UpdateMetrics};
+pub use backend::{Backend, MlpSpec};
 pub use config::{Checked, ConfigError, DacConfig, SacConfig, TrainerConfig};
 pub use env::{ActionRepeat, ActionSpec, Env, EnvError, ObservationSpec, StepOutcome};
+pub use real::Real;
 pub use trainer::{EvalRecord, Observer, TrainError, Trainer};

@@ -28,7 +28,14 @@ pub fn ensemble_stats<T: Real>(q: &[T], k: usize, batch: usize, j: usize) -> (T,
 /// The generalised bound `Q_mu + beta * Q_sigma` (eq. 5; eq. 7's upper bound
 /// with `beta = beta_ub`), averaged over the batch. Writes
 /// `scale * d mean(bound) / d q` into `grad_q` `[k, batch]`.
-pub fn bound_mean<T: Real>(q: &[T], k: usize, batch: usize, beta: T, scale: T, grad_q: &mut [T]) -> T {
+pub fn bound_mean<T: Real>(
+    q: &[T],
+    k: usize,
+    batch: usize,
+    beta: T,
+    scale: T,
+    grad_q: &mut [T],
+) -> T {
     let kt = T::of(k as f64);
     let bt = T::of(batch as f64);
     let mut total = T::zero();
@@ -180,7 +187,17 @@ mod tests {
     fn td_target_bootstraps_unless_terminal() {
         let q_next = [2.0f64, 4.0, 2.0, 4.0];
         let mut y = [0.0; 2];
-        td_target(&[1.0, 1.0], &[1.0, 0.0], &q_next, 2, &[0.5, 0.5], 0.2, 0.9, -1.0, &mut y);
+        td_target(
+            &[1.0, 1.0],
+            &[1.0, 0.0],
+            &q_next,
+            2,
+            &[0.5, 0.5],
+            0.2,
+            0.9,
+            -1.0,
+            &mut y,
+        );
         assert!((y[0] - (1.0 + 0.9 * (2.0 - 0.1))).abs() < 1e-12);
         assert_eq!(y[1], 1.0);
     }
@@ -190,8 +207,170 @@ mod tests {
         let m = [0.3f64, -0.2];
         let l = [-0.5f64, 0.1];
         let (mut gm, mut gl, mut pd) = ([0.0; 2], [0.0; 2], [0.0; 2]);
-        assert_eq!(kl_penalty(&m, &l, &m, &l, 2, 1.0, &mut gm, &mut gl, &mut pd), 0.0);
+        assert_eq!(
+            kl_penalty(&m, &l, &m, &l, 2, 1.0, &mut gm, &mut gl, &mut pd),
+            0.0
+        );
         let m2 = [0.5f64, -0.2];
         assert!(kl_penalty(&m2, &l, &m, &l, 2, 1.0, &mut gm, &mut gl, &mut pd) > 0.0);
+    }
+}
+
+#[cfg(test)]
+mod checks {
+    use super::*;
+    use crate::optim::{AdamHyper, ScalarAdam};
+    use rand::{RngExt, SeedableRng};
+    use rand_distr::StandardNormal;
+    use rand_xoshiro::Xoshiro256PlusPlus;
+
+    #[test]
+    fn closed_form_kl_matches_monte_carlo() {
+        // KL(N_o || N_c) = E_{x ~ N_o}[log N_o(x) - log N_c(x)].
+        let (mo, lo, mc, lc) = (
+            [0.4f64, -1.0],
+            [-0.3f64, 0.2],
+            [-0.1f64, -0.5],
+            [0.1f64, -0.4],
+        );
+        let (mut gm, mut gl, mut pd) = ([0.0; 2], [0.0; 2], [0.0; 2]);
+        let closed = kl_penalty(&mo, &lo, &mc, &lc, 2, 1.0, &mut gm, &mut gl, &mut pd);
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(5);
+        let n = 400_000;
+        let mut mc_sum = 0.0;
+        for _ in 0..n {
+            for i in 0..2 {
+                let (so, sc) = (lo[i].exp(), lc[i].exp());
+                let x = mo[i] + so * rng.sample::<f64, _>(StandardNormal);
+                let log_n = |m: f64, s: f64| -0.5 * ((x - m) / s).powi(2) - s.ln();
+                mc_sum += log_n(mo[i], so) - log_n(mc[i], sc);
+            }
+        }
+        let estimate = mc_sum / n as f64;
+        assert!(
+            (closed - estimate).abs() < 0.01,
+            "closed {closed} vs MC {estimate}"
+        );
+    }
+
+    fn fd(f: impl Fn(f64) -> f64, x: f64) -> f64 {
+        let h = 1e-6;
+        (f(x + h) - f(x - h)) / (2.0 * h)
+    }
+
+    #[test]
+    fn scalar_loss_gradients_match_central_differences() {
+        for p in [-1.3, 0.0, 0.8] {
+            for (kl, ent) in [(0.2, -1.0), (0.9, 2.0)] {
+                let rel = |a: f64, b: f64| (a - b).abs() / a.abs().max(b.abs()).max(1e-12);
+                assert!(
+                    rel(
+                        temperature_loss(p, ent, -3.0).1,
+                        fd(|x| temperature_loss(x, ent, -3.0).0, p)
+                    ) < 1e-6
+                );
+                assert!(
+                    rel(
+                        optimism_loss(p, kl, 0.5).1,
+                        fd(|x| optimism_loss(x, kl, 0.5).0, p)
+                    ) < 1e-6
+                );
+                assert!(
+                    rel(
+                        kl_weight_loss(p, kl, 0.5).1,
+                        fd(|x| kl_weight_loss(x, kl, 0.5).0, p)
+                    ) < 1e-6
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn kl_gradient_matches_central_differences() {
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(9);
+        let mut r = |n| {
+            (0..n)
+                .map(|_| rng.sample::<f64, _>(StandardNormal))
+                .collect::<Vec<_>>()
+        };
+        let (mo, lo, mc, lc) = (r(6), r(6), r(6), r(6));
+        let (mut gm, mut gl, mut pd) = (vec![0.0; 6], vec![0.0; 6], vec![0.0; 3]);
+        kl_penalty(&mo, &lo, &mc, &lc, 3, 2.5, &mut gm, &mut gl, &mut pd);
+        let value = |mo: &[f64], lo: &[f64]| {
+            let (mut a, mut b, mut c) = (vec![0.0; 6], vec![0.0; 6], vec![0.0; 3]);
+            2.5 * kl_penalty(mo, lo, &mc, &lc, 3, 1.0, &mut a, &mut b, &mut c)
+        };
+        for i in 0..6 {
+            let h = 1e-6;
+            let (mut p, mut m) = (mo.clone(), mo.clone());
+            p[i] += h;
+            m[i] -= h;
+            let f = (value(&p, &lo) - value(&m, &lo)) / (2.0 * h);
+            assert!((f - gm[i]).abs() < 1e-6 * f.abs().max(1.0), "mean {i}");
+            let (mut p, mut m) = (lo.clone(), lo.clone());
+            p[i] += h;
+            m[i] -= h;
+            let f = (value(&mo, &p) - value(&mo, &m)) / (2.0 * h);
+            assert!((f - gl[i]).abs() < 1e-6 * f.abs().max(1.0), "log_std {i}");
+        }
+    }
+
+    #[test]
+    fn critic_and_bound_gradients_match_central_differences() {
+        let q = [0.3f64, -1.2, 2.0, 0.1, 0.5, 0.9, -0.4, 1.7, 0.0];
+        let (k, b) = (3, 3);
+        let y = [0.2, -0.5, 1.0];
+        let mut g = [0.0; 9];
+        critic_loss(&q, &y, k, &mut g);
+        let mut gb = [0.0; 9];
+        bound_mean(&q, k, b, 0.7, -2.0, &mut gb);
+        for i in 0..9 {
+            let f = |x: f64| {
+                let mut qq = q;
+                qq[i] = x;
+                let mut s = [0.0; 9];
+                critic_loss(&qq, &y, k, &mut s)
+            };
+            assert!((fd(f, q[i]) - g[i]).abs() < 1e-6);
+            let f = |x: f64| {
+                let mut qq = q;
+                qq[i] = x;
+                let mut s = [0.0; 9];
+                -2.0 * bound_mean(&qq, k, b, 0.7, 1.0, &mut s)
+            };
+            assert!((fd(f, q[i]) - gb[i]).abs() < 1e-6);
+        }
+    }
+
+    fn adjust(kl: f64, steps: usize, init_beta: f64) -> (f64, f64, f64) {
+        let hyper = AdamHyper {
+            lr: 3e-5,
+            beta1: 0.5,
+            ..AdamHyper::NETWORK
+        };
+        let mut beta = ScalarAdam::new((init_beta + 1.0f64).ln(), hyper);
+        let mut tau = ScalarAdam::new(0.0, hyper);
+        let mut lowest = f64::INFINITY;
+        for _ in 0..steps {
+            beta.step(optimism_loss(beta.value, kl, 0.5).1);
+            tau.step(kl_weight_loss(tau.value, kl, 0.5).1);
+            lowest = lowest.min(beta.value.exp() - 1.0);
+        }
+        (beta.value.exp() - 1.0, tau.value.exp(), lowest)
+    }
+
+    #[test]
+    fn adjusters_move_the_right_way() {
+        // KL under target: beta_ub rises, tau falls.
+        let (beta, tau, _) = adjust(0.1, 1000, 0.0);
+        assert!(beta > 0.0 && tau < 1.0, "beta {beta} tau {tau}");
+        // KL above target: beta_ub falls, tau rises.
+        let (beta, tau, _) = adjust(2.0, 1000, 0.0);
+        assert!(beta < 0.0 && tau > 1.0, "beta {beta} tau {tau}");
+        // Held above target for very long, beta_ub never reaches -1: it is
+        // held near the floor by the barrier.
+        let (beta, _, lowest) = adjust(5.0, 400_000, 0.0);
+        assert!(lowest > -1.0, "beta_ub fell to {lowest}");
+        assert!(beta > -1.0 && beta < -0.99, "beta {beta}");
     }
 }

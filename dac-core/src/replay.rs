@@ -86,7 +86,14 @@ impl ReplayBuffer {
     /// Stores one transition, overwriting the oldest when full. The mask is
     /// derived from `terminated` only: a time-limit truncation still
     /// bootstraps.
-    pub fn push(&mut self, obs: &[f32], action: &[f32], reward: f32, terminated: bool, next_obs: &[f32]) {
+    pub fn push(
+        &mut self,
+        obs: &[f32],
+        action: &[f32],
+        reward: f32,
+        terminated: bool,
+        next_obs: &[f32],
+    ) {
         let (o, a, i) = (self.obs_dim, self.action_dim, self.next);
         self.obs[i * o..(i + 1) * o].copy_from_slice(obs);
         self.action[i * a..(i + 1) * a].copy_from_slice(action);
@@ -100,7 +107,10 @@ impl ReplayBuffer {
     /// Fills `batch` with `batch.size` transitions drawn uniformly with
     /// replacement. Allocates nothing.
     pub fn sample<R: rand::Rng + ?Sized>(&self, rng: &mut R, batch: &mut Batch) {
-        assert!(!self.is_empty(), "cannot sample from an empty replay buffer");
+        assert!(
+            !self.is_empty(),
+            "cannot sample from an empty replay buffer"
+        );
         let (o, a) = (self.obs_dim, self.action_dim);
         for row in 0..batch.size {
             let i = rng.random_range(0..self.len);
@@ -108,7 +118,8 @@ impl ReplayBuffer {
             batch.action[row * a..(row + 1) * a].copy_from_slice(&self.action[i * a..(i + 1) * a]);
             batch.reward[row] = self.reward[i];
             batch.mask[row] = self.mask[i];
-            batch.next_obs[row * o..(row + 1) * o].copy_from_slice(&self.next_obs[i * o..(i + 1) * o]);
+            batch.next_obs[row * o..(row + 1) * o]
+                .copy_from_slice(&self.next_obs[i * o..(i + 1) * o]);
         }
     }
 }
@@ -139,7 +150,10 @@ mod tests {
             assert_eq!(batch.reward[r], batch.obs[r]);
             assert_eq!(batch.mask[r], if k == 4 { 0.0 } else { 1.0 });
         }
-        assert!(seen[2] && seen[3] && seen[4], "uniform sampling reaches every stored row");
+        assert!(
+            seen[2] && seen[3] && seen[4],
+            "uniform sampling reaches every stored row"
+        );
     }
 
     #[test]

@@ -149,13 +149,25 @@ pub fn forward<T: Real>(
 }
 
 /// Reference (host) VJP; see [`crate::backend::Backend::tanh_normal_backward`].
-pub fn backward<T: Real>(sample: &TanhNormalBatch<T>, grads: HeadGrads<'_, T>, grad_head: &mut [T]) {
+pub fn backward<T: Real>(
+    sample: &TanhNormalBatch<T>,
+    grads: HeadGrads<'_, T>,
+    grad_head: &mut [T],
+) {
     let (batch, dim) = (sample.batch, sample.dim);
-    assert_eq!(grad_head.len(), batch * 2 * dim, "grad_head must be [batch, 2*dim]");
+    assert_eq!(
+        grad_head.len(),
+        batch * 2 * dim,
+        "grad_head must be [batch, 2*dim]"
+    );
     let t = sample.temperature;
     let two = T::of(2.0);
     for r in 0..batch {
-        let g_lp = grads.log_prob.map_or(T::zero(), |g| g[r]);
+        // At temperature 0 the log-prob is reported as the constant 0.
+        let g_lp = match grads.log_prob {
+            Some(g) if t > T::zero() => g[r],
+            _ => T::zero(),
+        };
         for i in 0..dim {
             let k = r * dim + i;
             let a = sample.action[k];
@@ -168,5 +180,111 @@ pub fn backward<T: Real>(sample: &TanhNormalBatch<T>, grads: HeadGrads<'_, T>, g
             grad_head[r * 2 * dim + i] = g_mean;
             grad_head[r * 2 * dim + dim + i] = g_ls * sample.dlogstd_draw[k];
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{RngExt, SeedableRng};
+    use rand_distr::StandardNormal;
+    use rand_xoshiro::Xoshiro256PlusPlus;
+
+    fn randn(rng: &mut Xoshiro256PlusPlus, n: usize) -> Vec<f64> {
+        (0..n).map(|_| rng.sample(StandardNormal)).collect()
+    }
+
+    /// L = sum(ga . action) + sum(gl . log_prob) + sum(gm . mean) + sum(gs . log_std)
+    fn loss(head: &[f64], noise: &[f64], dim: usize, t: f64, g: &[Vec<f64>; 4]) -> f64 {
+        let mut s = TanhNormalBatch::default();
+        forward(head, noise, dim, t, &mut s);
+        let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
+        dot(&s.action, &g[0])
+            + dot(&s.log_prob, &g[1])
+            + dot(&s.mean, &g[2])
+            + dot(&s.log_std, &g[3])
+    }
+
+    #[test]
+    fn vjp_matches_central_differences() {
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(11);
+        let (batch, dim) = (4, 3);
+        for t in [1.0, 1.25, 0.0] {
+            let head: Vec<f64> = randn(&mut rng, batch * 2 * dim)
+                .iter()
+                .map(|x| 0.7 * x)
+                .collect();
+            let noise = randn(&mut rng, batch * dim);
+            let g = [
+                randn(&mut rng, batch * dim),
+                randn(&mut rng, batch),
+                randn(&mut rng, batch * dim),
+                randn(&mut rng, batch * dim),
+            ];
+            let mut s = TanhNormalBatch::default();
+            forward(&head, &noise, dim, t, &mut s);
+            let grads = HeadGrads {
+                action: Some(&g[0]),
+                log_prob: Some(&g[1]),
+                mean: Some(&g[2]),
+                log_std: Some(&g[3]),
+            };
+            let mut analytic = vec![0.0; head.len()];
+            backward(&s, grads, &mut analytic);
+            let h = 1e-6;
+            let mut worst: f64 = 0.0;
+            let scale = analytic.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+            for i in 0..head.len() {
+                let (mut hp, mut hm) = (head.clone(), head.clone());
+                hp[i] += h;
+                hm[i] -= h;
+                let fd =
+                    (loss(&hp, &noise, dim, t, &g) - loss(&hm, &noise, dim, t, &g)) / (2.0 * h);
+                worst = worst.max((fd - analytic[i]).abs() / scale);
+            }
+            assert!(worst < 1e-4, "temperature {t}: relative error {worst}");
+        }
+    }
+
+    #[test]
+    fn log_prob_equals_change_of_variables_density() {
+        // log p(a) = log N(atanh(a); m, t s) - log(1 - a^2), evaluated naively.
+        let (m, raw, t) = (0.3f64, -0.4f64, 1.25f64);
+        let s = squash_log_std(raw).exp() * t;
+        for eps in [-1.5f64, -0.2, 0.0, 0.9, 2.0] {
+            let mut out = TanhNormalBatch::default();
+            forward(&[m, raw], &[eps], 1, t, &mut out);
+            let a = out.action[0];
+            let u = a.atanh();
+            let normal =
+                -0.5 * ((u - m) / s).powi(2) - s.ln() - 0.5 * (2.0 * std::f64::consts::PI).ln();
+            let want = normal - (1.0 - a * a).ln();
+            assert!(
+                (out.log_prob[0] - want).abs() < 1e-8,
+                "eps {eps}: {} vs {want}",
+                out.log_prob[0]
+            );
+        }
+        // And the density integrates to one over (-1, 1).
+        let n = 200_000;
+        let mut total = 0.0;
+        for k in 0..n {
+            let a = -1.0 + (k as f64 + 0.5) * 2.0 / n as f64;
+            let u = a.atanh();
+            let lp = -0.5 * ((u - m) / s).powi(2)
+                - s.ln()
+                - 0.5 * (2.0 * std::f64::consts::PI).ln()
+                - (1.0 - a * a).ln();
+            total += lp.exp() * 2.0 / n as f64;
+        }
+        assert!((total - 1.0).abs() < 1e-3, "integral {total}");
+    }
+
+    #[test]
+    fn log_std_is_squashed_into_its_range() {
+        assert!((squash_log_std(0.0f64) - (-4.0)).abs() < 1e-12);
+        assert!(squash_log_std(50.0f64) <= LOG_STD_MAX && squash_log_std(-50.0f64) >= LOG_STD_MIN);
+        assert!((log_det_tanh(0.3f64) - (1.0 - 0.3f64.tanh().powi(2)).ln()).abs() < 1e-12);
+        assert!(log_det_tanh(40.0f64).is_finite());
     }
 }

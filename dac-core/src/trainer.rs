@@ -110,7 +110,12 @@ pub struct Trainer<A, E> {
 
 impl<A: Agent, E: Env> Trainer<A, E> {
     /// A trainer; `env` and `eval_env` must be separate instances of the same task.
-    pub fn new(config: Checked<TrainerConfig>, agent: A, env: E, eval_env: E) -> Result<Self, TrainError> {
+    pub fn new(
+        config: Checked<TrainerConfig>,
+        agent: A,
+        env: E,
+        eval_env: E,
+    ) -> Result<Self, TrainError> {
         let (o, a) = (env.observation_spec().dim, env.action_spec().dim());
         if o != agent.obs_dim() {
             return Err(TrainError::Mismatch {
@@ -126,7 +131,10 @@ impl<A: Agent, E: Env> Trainer<A, E> {
                 agent: agent.action_dim(),
             });
         }
-        let capacity = config.replay_capacity.min(config.total_steps as usize).max(1);
+        let capacity = config
+            .replay_capacity
+            .min(config.total_steps as usize)
+            .max(1);
         Ok(Self {
             buffer: ReplayBuffer::new(capacity, o, a),
             batch: Batch::new(agent.batch_size(), o, a),
@@ -178,7 +186,10 @@ impl<A: Agent, E: Env> Trainer<A, E> {
         self.first_reset = false;
         self.env
             .reset(seed, &mut self.obs)
-            .map_err(|source| TrainError::Env { step: self.step, source })?;
+            .map_err(|source| TrainError::Env {
+                step: self.step,
+                source,
+            })?;
         self.episode_return = 0.0;
         self.needs_reset = false;
         Ok(())
@@ -196,16 +207,27 @@ impl<A: Agent, E: Env> Trainer<A, E> {
         } else {
             self.agent.explore(&self.obs, &mut self.action);
         }
-        self.spec.rescale_from_unit(&self.action, &mut self.env_action);
+        self.spec
+            .rescale_from_unit(&self.action, &mut self.env_action);
         let outcome = match self.env.step(&self.env_action, &mut self.next_obs) {
             Ok(o) if o.reward.is_finite() && self.next_obs.iter().all(|x| x.is_finite()) => o,
             Ok(_) => return self.diverged(observer, "non-finite observation or reward".into()),
             Err(EnvError::Diverged { reason }) => return self.diverged(observer, reason),
-            Err(source) => return Err(TrainError::Env { step: self.step, source }),
+            Err(source) => {
+                return Err(TrainError::Env {
+                    step: self.step,
+                    source,
+                });
+            }
         };
         self.divergences = 0;
-        self.buffer
-            .push(&self.obs, &self.action, outcome.reward as f32, outcome.terminated, &self.next_obs);
+        self.buffer.push(
+            &self.obs,
+            &self.action,
+            outcome.reward as f32,
+            outcome.terminated,
+            &self.next_obs,
+        );
         self.episode_return += outcome.reward;
         std::mem::swap(&mut self.obs, &mut self.next_obs);
         self.step += 1;
@@ -218,7 +240,10 @@ impl<A: Agent, E: Env> Trainer<A, E> {
                 self.buffer.sample(&mut self.rng, &mut self.batch);
                 let m = self.agent.update(&self.batch);
                 if let Some(what) = non_finite(m) {
-                    return Err(TrainError::NonFinite { step: self.step, what });
+                    return Err(TrainError::NonFinite {
+                        step: self.step,
+                        what,
+                    });
                 }
                 observer.on_update(self.step, m);
             }
@@ -279,7 +304,11 @@ impl<A: Agent, E: Env> Trainer<A, E> {
             }
         }
         let mean = returns.iter().sum::<f64>() / returns.len() as f64;
-        Ok(EvalRecord { step, returns, mean })
+        Ok(EvalRecord {
+            step,
+            returns,
+            mean,
+        })
     }
 }
 
@@ -292,5 +321,8 @@ fn non_finite(m: &UpdateMetrics) -> Option<&'static str> {
         ("optimistic_loss", m.optimistic_loss.unwrap_or(0.0)),
         ("kl", m.kl.unwrap_or(0.0)),
     ];
-    checks.into_iter().find(|(_, v)| !v.is_finite()).map(|(n, _)| n)
+    checks
+        .into_iter()
+        .find(|(_, v)| !v.is_finite())
+        .map(|(n, _)| n)
 }

@@ -48,10 +48,22 @@ pub struct Dac<B: Backend> {
 impl<B: Backend> Dac<B> {
     /// DAC for the given sizes; `seed` fixes the initial parameters and the
     /// agent's noise stream.
-    pub fn new(backend: B, config: Checked<DacConfig>, obs_dim: usize, action_dim: usize, seed: u64) -> Self {
+    pub fn new(
+        backend: B,
+        config: Checked<DacConfig>,
+        obs_dim: usize,
+        action_dim: usize,
+        seed: u64,
+    ) -> Self {
         let config = config.into_inner();
         let mut init_rng = Xoshiro256PlusPlus::seed_from_u64(seed);
-        let core = SoftCore::new(backend, config.common.clone(), obs_dim, action_dim, &mut init_rng);
+        let core = SoftCore::new(
+            backend,
+            config.common.clone(),
+            obs_dim,
+            action_dim,
+            &mut init_rng,
+        );
         // phi_0 = eta_0 (paper), or an independent draw (released code).
         let values = match config.optimistic_init {
             OptimisticInit::Identical => core.actor.model.to_host(&core.backend),
@@ -112,7 +124,11 @@ impl<B: Backend> Dac<B> {
     /// pi_o, and beta_ub, tau re-initialised.
     pub fn copy_conservative_to_optimistic(&mut self) {
         let b = &self.core.backend;
-        b.polyak(&self.core.actor.model.params, &mut self.optimistic.model.params, B::Scalar::one());
+        b.polyak(
+            &self.core.actor.model.params,
+            &mut self.optimistic.model.params,
+            B::Scalar::one(),
+        );
         self.optimistic.model.reset_optimizer(b);
         self.reset_adjusters();
     }
@@ -137,11 +153,21 @@ impl<B: Backend> Dac<B> {
         let dim = self.optimistic.action_dim();
         let weight = B::Scalar::of(self.kl_weight.value.exp().min(c.kl_weight_cap));
         let beta_ub = B::Scalar::of(self.optimism.value.exp() - 1.0);
-        core.actor.forward(b, &batch.obs, &core.noise, B::Scalar::one());
-        self.optimistic.forward(b, &batch.obs, &core.noise, B::Scalar::of(c.std_multiplier));
+        core.actor
+            .forward(b, &batch.obs, &core.noise, B::Scalar::one());
+        self.optimistic
+            .forward(b, &batch.obs, &core.noise, B::Scalar::of(c.std_multiplier));
         // Q_ub = Q_mu + beta_ub Q_sigma through the fixed critic.
-        core.critic.forward(b, &batch.obs, &self.optimistic.sample.action);
-        let upper = losses::bound_mean(&core.critic.q, k, batch.size, beta_ub, -B::Scalar::one(), &mut core.critic.grad_q);
+        core.critic
+            .forward(b, &batch.obs, &self.optimistic.sample.action);
+        let upper = losses::bound_mean(
+            &core.critic.q,
+            k,
+            batch.size,
+            beta_ub,
+            -B::Scalar::one(),
+            &mut core.critic.grad_q,
+        );
         core.critic.backward_to_action(b);
         let (o, cons) = (&self.optimistic.sample, &core.actor.sample);
         let kl = losses::kl_penalty(
@@ -195,13 +221,15 @@ impl<B: Backend> Agent for Dac<B> {
     fn explore(&mut self, obs: &[f32], action: &mut [f32]) {
         fill_noise(&mut self.rng, &mut self.act_noise);
         let f_sigma = B::Scalar::of(self.config.std_multiplier);
-        self.optimistic.act(&self.core.backend, obs, &self.act_noise, f_sigma, action);
+        self.optimistic
+            .act(&self.core.backend, obs, &self.act_noise, f_sigma, action);
     }
 
     /// Evaluation: pi_c's deterministic action tanh(mean).
     fn act(&mut self, obs: &[f32], action: &mut [f32]) {
         let c = &mut self.core;
-        c.actor.act(&c.backend, obs, &self.act_noise, B::Scalar::zero(), action);
+        c.actor
+            .act(&c.backend, obs, &self.act_noise, B::Scalar::zero(), action);
     }
 
     /// Algorithm 1, lines 9-16, for one minibatch.
@@ -210,7 +238,9 @@ impl<B: Backend> Agent for Dac<B> {
         fill_noise(&mut self.rng, &mut self.core.noise);
         let (critic_loss, q_mean, q_spread) = self.core.critic_loss_grad(batch);
         self.core.critic.model.step(&self.core.backend);
-        self.core.critic.update_target(&self.core.backend, self.config.common.polyak);
+        self.core
+            .critic
+            .update_target(&self.core.backend, self.config.common.polyak);
         // Line 11 (eq. 2): conservative actor.
         fill_noise(&mut self.rng, &mut self.core.noise);
         let (actor_loss, entropy) = self.core.actor_loss_grad(batch);
@@ -224,7 +254,9 @@ impl<B: Backend> Agent for Dac<B> {
         self.adjuster_step(kl);
         let mut metrics = std::mem::take(&mut self.metrics);
         metrics.kl_per_dim.clear();
-        metrics.kl_per_dim.extend(self.kl_per_dim.iter().map(|x| x.f64()));
+        metrics
+            .kl_per_dim
+            .extend(self.kl_per_dim.iter().map(|x| x.f64()));
         self.metrics = UpdateMetrics {
             critic_loss,
             actor_loss,
@@ -244,9 +276,15 @@ impl<B: Backend> Agent for Dac<B> {
     /// Algorithm 1, lines 5-7: the copy schedule.
     fn on_agent_step(&mut self, step: u64) {
         match &self.config.copy_schedule {
-            CopySchedule::AtSteps { steps } if steps.contains(&step) => self.copy_conservative_to_optimistic(),
-            CopySchedule::Every { every } if step % every == 0 => self.copy_conservative_to_optimistic(),
-            CopySchedule::ReinitEvery { every } if step % every == 0 => self.reinitialise_optimistic(),
+            CopySchedule::AtSteps { steps } if steps.contains(&step) => {
+                self.copy_conservative_to_optimistic()
+            }
+            CopySchedule::Every { every } if step % every == 0 => {
+                self.copy_conservative_to_optimistic()
+            }
+            CopySchedule::ReinitEvery { every } if step % every == 0 => {
+                self.reinitialise_optimistic()
+            }
             _ => {}
         }
     }

@@ -38,7 +38,14 @@ impl<B: Backend> Model<B> {
     /// One Adam step along `self.grads`.
     pub fn step(&mut self, backend: &B) {
         self.steps += 1;
-        backend.adam_step(&mut self.params, &self.grads, &mut self.m, &mut self.v, &self.hyper, self.steps);
+        backend.adam_step(
+            &mut self.params,
+            &self.grads,
+            &mut self.m,
+            &mut self.v,
+            &self.hyper,
+            self.steps,
+        );
     }
 
     /// Forgets the Adam moments and step count.
@@ -144,26 +151,58 @@ impl<B: Backend> Actor<B> {
 
     /// Samples `a = tanh(mean + temperature * std * noise)` for a batch of
     /// observations into `self.sample`, recording the tape for [`Self::backward`].
-    pub fn forward(&mut self, backend: &B, obs: &[f32], noise: &[B::Scalar], temperature: B::Scalar) {
+    pub fn forward(
+        &mut self,
+        backend: &B,
+        obs: &[f32],
+        noise: &[B::Scalar],
+        temperature: B::Scalar,
+    ) {
         to_scalar(obs, &mut self.obs);
         let batch = obs.len() / self.spec.input;
         let head = backend.mlp_forward(&self.model.params, &self.obs, batch, &mut self.tape);
-        backend.tanh_normal_forward(head, noise, self.spec.output / 2, temperature, &mut self.sample);
+        backend.tanh_normal_forward(
+            head,
+            noise,
+            self.spec.output / 2,
+            temperature,
+            &mut self.sample,
+        );
     }
 
     /// VJP of the last [`Self::forward`] into `self.model.grads`.
     pub fn backward(&mut self, backend: &B, grads: HeadGrads<'_, B::Scalar>) {
-        self.grad_head.resize(self.sample.batch * self.spec.output, B::Scalar::zero());
+        self.grad_head
+            .resize(self.sample.batch * self.spec.output, B::Scalar::zero());
         backend.tanh_normal_backward(&self.sample, grads, &mut self.grad_head);
-        backend.mlp_backward(&self.model.params, &mut self.tape, &self.grad_head, Some(&mut self.model.grads), None);
+        backend.mlp_backward(
+            &self.model.params,
+            &mut self.tape,
+            &self.grad_head,
+            Some(&mut self.model.grads),
+            None,
+        );
     }
 
     /// Acts on one observation (its own tape, so training state is untouched).
     /// `temperature = 0` gives the deterministic `tanh(mean)`.
-    pub fn act(&mut self, backend: &B, obs: &[f32], noise: &[B::Scalar], temperature: B::Scalar, action: &mut [f32]) {
+    pub fn act(
+        &mut self,
+        backend: &B,
+        obs: &[f32],
+        noise: &[B::Scalar],
+        temperature: B::Scalar,
+        action: &mut [f32],
+    ) {
         to_scalar(obs, &mut self.act_obs);
         let head = backend.mlp_forward(&self.model.params, &self.act_obs, 1, &mut self.act_tape);
-        backend.tanh_normal_forward(head, noise, self.spec.output / 2, temperature, &mut self.act_sample);
+        backend.tanh_normal_forward(
+            head,
+            noise,
+            self.spec.output / 2,
+            temperature,
+            &mut self.act_sample,
+        );
         for (a, &s) in action.iter_mut().zip(&self.act_sample.action) {
             *a = s.f32().clamp(-1.0, 1.0);
         }
@@ -196,7 +235,13 @@ pub struct Critic<B: Backend> {
 
 impl<B: Backend> Critic<B> {
     /// The ensemble's MLP shape.
-    pub fn spec(obs_dim: usize, action_dim: usize, hidden: &[usize], k: usize, layer_norm: bool) -> MlpSpec {
+    pub fn spec(
+        obs_dim: usize,
+        action_dim: usize,
+        hidden: &[usize],
+        k: usize,
+        layer_norm: bool,
+    ) -> MlpSpec {
         MlpSpec {
             ensemble: k,
             input: obs_dim + action_dim,
@@ -213,7 +258,13 @@ impl<B: Backend> Critic<B> {
     }
 
     /// A critic whose target starts equal to it.
-    pub fn new(backend: &B, spec: MlpSpec, obs_dim: usize, values: &[B::Scalar], hyper: AdamHyper) -> Self {
+    pub fn new(
+        backend: &B,
+        spec: MlpSpec,
+        obs_dim: usize,
+        values: &[B::Scalar],
+        hyper: AdamHyper,
+    ) -> Self {
         Self {
             model: Model::new(backend, &spec, values, hyper),
             target: backend.params_from_host(&spec, values),
@@ -269,7 +320,13 @@ impl<B: Backend> Critic<B> {
     /// VJP of the last [`Self::forward`] along `self.grad_q` into the
     /// parameter gradient.
     pub fn backward_to_params(&mut self, backend: &B) {
-        backend.mlp_backward(&self.model.params, &mut self.tape, &self.grad_q, Some(&mut self.model.grads), None);
+        backend.mlp_backward(
+            &self.model.params,
+            &mut self.tape,
+            &self.grad_q,
+            Some(&mut self.model.grads),
+            None,
+        );
     }
 
     /// VJP of the last [`Self::forward`] along `self.grad_q` into
@@ -278,9 +335,19 @@ impl<B: Backend> Critic<B> {
         let (o, w) = (self.obs_dim, self.spec.input);
         let batch = self.input.len() / w;
         self.input_grad.resize(batch * w, B::Scalar::zero());
-        backend.mlp_backward(&self.model.params, &mut self.tape, &self.grad_q, None, Some(&mut self.input_grad));
+        backend.mlp_backward(
+            &self.model.params,
+            &mut self.tape,
+            &self.grad_q,
+            None,
+            Some(&mut self.input_grad),
+        );
         self.action_grad.resize(batch * (w - o), B::Scalar::zero());
-        for (dst, row) in self.action_grad.chunks_exact_mut(w - o).zip(self.input_grad.chunks_exact(w)) {
+        for (dst, row) in self
+            .action_grad
+            .chunks_exact_mut(w - o)
+            .zip(self.input_grad.chunks_exact(w))
+        {
             dst.copy_from_slice(&row[o..]);
         }
     }

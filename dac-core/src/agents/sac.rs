@@ -53,12 +53,24 @@ pub struct SoftCore<B: Backend> {
 
 impl<B: Backend> SoftCore<B> {
     /// Builds the networks from `rng` (critic first, then actor).
-    pub fn new(backend: B, config: CommonConfig, obs_dim: usize, action_dim: usize, rng: &mut Xoshiro256PlusPlus) -> Self {
+    pub fn new(
+        backend: B,
+        config: CommonConfig,
+        obs_dim: usize,
+        action_dim: usize,
+        rng: &mut Xoshiro256PlusPlus,
+    ) -> Self {
         let hyper = AdamHyper {
             lr: config.learning_rate,
             ..AdamHyper::NETWORK
         };
-        let cspec = Critic::<B>::spec(obs_dim, action_dim, &config.critic_hidden, config.num_critics, config.critic_layer_norm);
+        let cspec = Critic::<B>::spec(
+            obs_dim,
+            action_dim,
+            &config.critic_hidden,
+            config.num_critics,
+            config.critic_layer_norm,
+        );
         let cvals = Critic::<B>::init_values(&cspec, rng);
         let critic = Critic::new(&backend, cspec, obs_dim, &cvals, hyper);
         let aspec = Actor::<B>::spec(obs_dim, action_dim, &config.actor_hidden);
@@ -97,7 +109,8 @@ impl<B: Backend> SoftCore<B> {
         let one = B::Scalar::one();
         // a' ~ pi_c(.|s'), y = r + gamma mask (Q_lb,t(s', a') - alpha log pi_c(a'|s'))
         self.actor.forward(b, &batch.next_obs, &self.noise, one);
-        self.critic.forward_target(b, &batch.next_obs, &self.actor.sample.action);
+        self.critic
+            .forward_target(b, &batch.next_obs, &self.actor.sample.action);
         losses::td_target(
             &batch.reward,
             &batch.mask,
@@ -134,8 +147,10 @@ impl<B: Backend> SoftCore<B> {
         let b = &self.backend;
         let k = self.critic.members();
         let alpha = B::Scalar::of(self.log_alpha.value.exp());
-        self.actor.forward(b, &batch.obs, &self.noise, B::Scalar::one());
-        self.critic.forward(b, &batch.obs, &self.actor.sample.action);
+        self.actor
+            .forward(b, &batch.obs, &self.noise, B::Scalar::one());
+        self.critic
+            .forward(b, &batch.obs, &self.actor.sample.action);
         let bound = losses::bound_mean(
             &self.critic.q,
             k,
@@ -146,7 +161,14 @@ impl<B: Backend> SoftCore<B> {
         );
         self.critic.backward_to_action(b);
         let n = B::Scalar::of(batch.size as f64);
-        let mean_log_prob = self.actor.sample.log_prob.iter().copied().sum::<B::Scalar>() / n;
+        let mean_log_prob = self
+            .actor
+            .sample
+            .log_prob
+            .iter()
+            .copied()
+            .sum::<B::Scalar>()
+            / n;
         self.grad_log_prob.fill(alpha / n);
         self.actor.backward(
             b,
@@ -161,7 +183,8 @@ impl<B: Backend> SoftCore<B> {
 
     /// Eq. 3: one Adam step on log(alpha) given the entropy estimate.
     pub fn temperature_step(&mut self, entropy: f64) {
-        let (_, grad) = losses::temperature_loss(self.log_alpha.value, entropy, self.target_entropy);
+        let (_, grad) =
+            losses::temperature_loss(self.log_alpha.value, entropy, self.target_entropy);
         self.log_alpha.step(grad);
     }
 }
@@ -178,9 +201,21 @@ pub struct Sac<B: Backend> {
 impl<B: Backend> Sac<B> {
     /// SAC for the given sizes; `seed` fixes the initial parameters and the
     /// agent's noise stream.
-    pub fn new(backend: B, config: Checked<SacConfig>, obs_dim: usize, action_dim: usize, seed: u64) -> Self {
+    pub fn new(
+        backend: B,
+        config: Checked<SacConfig>,
+        obs_dim: usize,
+        action_dim: usize,
+        seed: u64,
+    ) -> Self {
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
-        let core = SoftCore::new(backend, config.into_inner().common, obs_dim, action_dim, &mut rng);
+        let core = SoftCore::new(
+            backend,
+            config.into_inner().common,
+            obs_dim,
+            action_dim,
+            &mut rng,
+        );
         Self {
             core,
             rng,
@@ -207,12 +242,14 @@ impl<B: Backend> Agent for Sac<B> {
     fn explore(&mut self, obs: &[f32], action: &mut [f32]) {
         fill_noise(&mut self.rng, &mut self.act_noise);
         let c = &mut self.core;
-        c.actor.act(&c.backend, obs, &self.act_noise, B::Scalar::one(), action);
+        c.actor
+            .act(&c.backend, obs, &self.act_noise, B::Scalar::one(), action);
     }
 
     fn act(&mut self, obs: &[f32], action: &mut [f32]) {
         let c = &mut self.core;
-        c.actor.act(&c.backend, obs, &self.act_noise, B::Scalar::zero(), action);
+        c.actor
+            .act(&c.backend, obs, &self.act_noise, B::Scalar::zero(), action);
     }
 
     fn update(&mut self, batch: &Batch) -> &UpdateMetrics {

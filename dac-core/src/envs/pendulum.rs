@@ -77,7 +77,9 @@ impl Env for Pendulum {
         if let Some(seed) = seed {
             self.rng = Xoshiro256PlusPlus::seed_from_u64(seed);
         }
-        self.theta = self.rng.random_range(-std::f64::consts::PI..std::f64::consts::PI);
+        self.theta = self
+            .rng
+            .random_range(-std::f64::consts::PI..std::f64::consts::PI);
         self.speed = self.rng.random_range(-1.0..1.0);
         self.t = 0;
         self.running = true;
@@ -133,6 +135,9 @@ mod tests {
             n += 1;
         }
         assert_eq!(n + 1, 200);
-        assert!(matches!(env.step(&[0.0], &mut obs), Err(EnvError::NeedsReset)));
+        assert!(matches!(
+            env.step(&[0.0], &mut obs),
+            Err(EnvError::NeedsReset)
+        ));
     }
 }
