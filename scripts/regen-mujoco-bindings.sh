@@ -45,4 +45,5 @@ TYPES='mjModel|mjModel_|mjData|mjData_|mjOption|mjOption_|mjContact|mjContact_|m
     -- -I"$(dirname "$(dirname "${HEADER}")")"
 } > "${OUT}.tmp"
 mv "${OUT}.tmp" "${OUT}"
+rustfmt --edition 2024 "${OUT}"
 echo "wrote ${OUT} ($(wc -l < "${OUT}") lines)"
