@@ -168,6 +168,19 @@ macro_rules! model_slices {
     };
 }
 
+macro_rules! model_slices_ro {
+    ($($(#[$doc:meta])* $get:ident, $field:ident, $ty:ty, $len:expr;)*) => {
+        $(
+            $(#[$doc])*
+            pub fn $get(&self) -> &[$ty] {
+                let m = self.model();
+                // SAFETY: MuJoCo allocated `len` entries for this field when compiling.
+                unsafe { slice_or_empty(m.$field, $len(m)) }
+            }
+        )*
+    };
+}
+
 unsafe fn slice_or_empty<'a, T>(p: *const T, len: usize) -> &'a [T] {
     if p.is_null() || len == 0 {
         &[]
@@ -457,23 +470,29 @@ impl Sim {
         sensordata, sensordata_mut, sensordata, |m: &mj::mjModel| n(m.nsensordata);
     }
 
-    model_slices! {
+    // Index and type arrays are read-only: a bad value there would make
+    // MuJoCo index out of bounds.
+    model_slices_ro! {
         /// Joint types, raw `mjtJoint` (njnt).
-        jnt_type, jnt_type_mut, jnt_type, c_int, |m: &mj::mjModel| n(m.njnt);
+        jnt_type, jnt_type, c_int, |m: &mj::mjModel| n(m.njnt);
         /// First qpos index of each joint (njnt).
-        jnt_qposadr, jnt_qposadr_mut, jnt_qposadr, c_int, |m: &mj::mjModel| n(m.njnt);
+        jnt_qposadr, jnt_qposadr, c_int, |m: &mj::mjModel| n(m.njnt);
         /// First dof index of each joint (njnt).
-        jnt_dofadr, jnt_dofadr_mut, jnt_dofadr, c_int, |m: &mj::mjModel| n(m.njnt);
+        jnt_dofadr, jnt_dofadr, c_int, |m: &mj::mjModel| n(m.njnt);
         /// Whether each joint is limited (njnt).
-        jnt_limited, jnt_limited_mut, jnt_limited, u8, |m: &mj::mjModel| n(m.njnt);
+        jnt_limited, jnt_limited, u8, |m: &mj::mjModel| n(m.njnt);
+        /// First sensordata index of each sensor (nsensor).
+        sensor_adr, sensor_adr, c_int, |m: &mj::mjModel| n(m.nsensor);
+        /// Number of values of each sensor (nsensor).
+        sensor_dim, sensor_dim, c_int, |m: &mj::mjModel| n(m.nsensor);
+    }
+
+    // Value arrays may be edited (dm_control's per-episode model edits).
+    model_slices! {
         /// Joint ranges in radians / metres (njnt × 2).
         jnt_range, jnt_range_mut, jnt_range, f64, |m: &mj::mjModel| 2 * n(m.njnt);
         /// Control ranges (nu × 2).
         actuator_ctrlrange, actuator_ctrlrange_mut, actuator_ctrlrange, f64, |m: &mj::mjModel| 2 * n(m.nu);
-        /// First sensordata index of each sensor (nsensor).
-        sensor_adr, sensor_adr_mut, sensor_adr, c_int, |m: &mj::mjModel| n(m.nsensor);
-        /// Number of values of each sensor (nsensor).
-        sensor_dim, sensor_dim_mut, sensor_dim, c_int, |m: &mj::mjModel| n(m.nsensor);
         /// Geom positions in the parent body frame (ngeom × 3).
         geom_pos, geom_pos_mut, geom_pos, f64, |m: &mj::mjModel| 3 * n(m.ngeom);
         /// Geom sizes (ngeom × 3).
