@@ -57,3 +57,30 @@ pub trait Agent {
     /// steps taken so far; runs per-step schedules such as DAC's copy.
     fn on_agent_step(&mut self, _step: u64) {}
 }
+
+impl<A: Agent + ?Sized> Agent for Box<A> {
+    fn name(&self) -> &'static str {
+        (**self).name()
+    }
+    fn obs_dim(&self) -> usize {
+        (**self).obs_dim()
+    }
+    fn action_dim(&self) -> usize {
+        (**self).action_dim()
+    }
+    fn batch_size(&self) -> usize {
+        (**self).batch_size()
+    }
+    fn explore(&mut self, obs: &[f32], action: &mut [f32]) {
+        (**self).explore(obs, action)
+    }
+    fn act(&mut self, obs: &[f32], action: &mut [f32]) {
+        (**self).act(obs, action)
+    }
+    fn update(&mut self, batch: &Batch) -> &UpdateMetrics {
+        (**self).update(batch)
+    }
+    fn on_agent_step(&mut self, step: u64) {
+        (**self).on_agent_step(step)
+    }
+}

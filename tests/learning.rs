@@ -1,0 +1,86 @@
+//! Learning, end to end: SAC and DAC solve the pure-Rust pendulum swing-up
+//! (gym `Pendulum-v1` dynamics and reward) on three seeds each.
+//!
+//! Budget: 10,000 agent steps (1,000 uniform-random), replay ratio 1, batch
+//! 256, hidden (64, 64), default hyperparameters otherwise. Criterion: some
+//! evaluation (every 1,000 steps, mean of 10 deterministic episodes) reaches
+//! the solved level of -200. A random policy scores about -1,200.
+//! Release mode only: in debug it would take minutes.
+
+use dac_core::config::{CommonConfig, DacConfig, SacConfig, TrainerConfig};
+use dac_core::envs::{Pendulum, pendulum::SOLVED_RETURN};
+use dac_core::{Agent, Dac, Sac, Trainer};
+use dac_nn::Faer;
+
+const BUDGET: u64 = 10_000;
+
+fn common() -> CommonConfig {
+    CommonConfig {
+        actor_hidden: vec![64, 64],
+        critic_hidden: vec![64, 64],
+        ..CommonConfig::default()
+    }
+}
+
+/// Trains `agent` and returns every evaluation's mean return.
+fn learn(agent: impl Agent, seed: u64) -> Vec<f64> {
+    let config = TrainerConfig {
+        total_steps: BUDGET,
+        initial_steps: 1_000,
+        replay_ratio: 1,
+        eval_every: 1_000,
+        eval_episodes: 10,
+        seed,
+        ..TrainerConfig::default()
+    }
+    .check()
+    .unwrap();
+    let mut t = Trainer::new(config, agent, Pendulum::new(), Pendulum::new()).unwrap();
+    t.run(&mut ()).unwrap();
+    t.eval_history().iter().map(|r| r.mean).collect()
+}
+
+fn assert_solves(name: &str, curve: &[f64], seed: u64) {
+    let best = curve.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    eprintln!("{name} seed {seed}: best {best:.1}, curve {curve:.0?}");
+    assert!(
+        curve[0] < -600.0,
+        "{name} seed {seed}: the first evaluation should still be poor"
+    );
+    assert!(
+        best >= SOLVED_RETURN,
+        "{name} seed {seed}: best eval {best:.1} < {SOLVED_RETURN} within {BUDGET} steps"
+    );
+}
+
+#[test]
+#[cfg_attr(debug_assertions, ignore = "trains agents: run with --release")]
+fn sac_solves_pendulum_on_three_seeds() {
+    for seed in 0..3 {
+        let config = SacConfig {
+            common: CommonConfig {
+                critic_layer_norm: false,
+                ..common()
+            },
+        }
+        .check()
+        .unwrap();
+        let curve = learn(Sac::new(Faer::<f32>::new(1), config, 3, 1, seed), seed);
+        assert_solves("SAC", &curve, seed);
+    }
+}
+
+#[test]
+#[cfg_attr(debug_assertions, ignore = "trains agents: run with --release")]
+fn dac_solves_pendulum_on_three_seeds() {
+    for seed in 0..3 {
+        let config = DacConfig {
+            common: common(),
+            ..DacConfig::default()
+        }
+        .check()
+        .unwrap();
+        let curve = learn(Dac::new(Faer::<f32>::new(1), config, 3, 1, seed), seed);
+        assert_solves("DAC", &curve, seed);
+    }
+}
