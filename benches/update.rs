@@ -1,1 +1,152 @@
-fn main() {}
+//! One DAC and one SAC gradient step (batch 256, hidden (256, 256)) at
+//! cheetah-run sizes (obs 17, action 6) and humanoid sizes (obs 67, action
+//! 21) on one and two threads, next to faer's own 256x256x256 GEMM, all
+//! reported as FLOP/s ("elem/s" in criterion's output is FLOP/s) so that
+//! each update reads as a fraction of the GEMM rate. See docs/performance.md.
+
+use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
+use dac_core::config::{CommonConfig, DacConfig, SacConfig};
+use dac_core::replay::Batch;
+use dac_core::{Agent, Dac, MlpSpec, Sac};
+use dac_nn::Faer;
+use faer::linalg::matmul::matmul;
+use faer::{Accum, Mat, Par};
+use rand::{RngExt, SeedableRng};
+use rand_xoshiro::Xoshiro256PlusPlus;
+
+const BATCH: usize = 256;
+const HIDDEN: [usize; 2] = [256, 256];
+const SIZES: [(&str, usize, usize); 2] = [("cheetah", 17, 6), ("humanoid", 67, 21)];
+
+/// FLOPs of one forward pass (2 per multiply-add) and of its first layer.
+fn pass(spec: &MlpSpec) -> (u64, u64) {
+    let total = 2 * spec.forward_macs(BATCH) as u64;
+    let first = 2 * (spec.ensemble * BATCH * spec.input * spec.widths()[1]) as u64;
+    (total, first)
+}
+
+/// Matmul FLOPs of one update, pass by pass. A VJP with weight gradients
+/// costs one pass for dW plus one for dX without the first layer's; a VJP
+/// to the input only costs one pass.
+fn update_flops(obs: usize, act: usize, dac: bool) -> u64 {
+    let critic = MlpSpec {
+        ensemble: 2,
+        input: obs + act,
+        hidden: HIDDEN.to_vec(),
+        output: 1,
+        layer_norm: dac,
+    };
+    let actor = MlpSpec {
+        ensemble: 1,
+        input: obs,
+        hidden: HIDDEN.to_vec(),
+        output: 2 * act,
+        layer_norm: false,
+    };
+    let ((c, c1), (a, a1)) = (pass(&critic), pass(&actor));
+    let with_weights = |f: u64, f1: u64| 2 * f - f1;
+    // Critic step: pi_c(s'), target Q(s', a'), Q(s, a) and its VJP.
+    let critic_step = a + c + c + with_weights(c, c1);
+    // Conservative actor: pi_c(s), Q(s, a), VJP to a, VJP into pi_c.
+    let actor_step = a + c + c + with_weights(a, a1);
+    // Optimistic actor: pi_c(s), pi_o(s), Q(s, a), VJP to a, VJP into pi_o.
+    let optimistic_step = a + a + c + c + with_weights(a, a1);
+    critic_step + actor_step + if dac { optimistic_step } else { 0 }
+}
+
+fn random_batch(obs: usize, act: usize) -> Batch {
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(0);
+    let mut b = Batch::new(BATCH, obs, act);
+    for x in b.obs.iter_mut().chain(b.next_obs.iter_mut()) {
+        *x = rng.random_range(-1.0..1.0);
+    }
+    for x in &mut b.action {
+        *x = rng.random_range(-1.0..1.0);
+    }
+    for (r, m) in b.reward.iter_mut().zip(&mut b.mask) {
+        *r = rng.random_range(0.0..1.0);
+        *m = 1.0;
+    }
+    b
+}
+
+fn common() -> CommonConfig {
+    CommonConfig {
+        actor_hidden: HIDDEN.to_vec(),
+        critic_hidden: HIDDEN.to_vec(),
+        batch_size: BATCH,
+        ..CommonConfig::default()
+    }
+}
+
+fn updates(c: &mut Criterion) {
+    for (name, obs, act) in SIZES {
+        for (algo, is_dac) in [("dac", true), ("sac", false)] {
+            let flops = update_flops(obs, act, is_dac);
+            println!(
+                "{algo} update at {name} sizes: {:.3} GFLOP",
+                flops as f64 * 1e-9
+            );
+            let mut group = c.benchmark_group(format!("{algo}_update_{name}"));
+            group.throughput(Throughput::Elements(flops));
+            for threads in [1, 2] {
+                let backend = Faer::<f32>::new(threads);
+                let mut agent: Box<dyn Agent> = if is_dac {
+                    let config = DacConfig {
+                        common: common(),
+                        ..DacConfig::default()
+                    }
+                    .check()
+                    .unwrap();
+                    Box::new(Dac::new(backend, config, obs, act, 0))
+                } else {
+                    let config = SacConfig {
+                        common: CommonConfig {
+                            critic_layer_norm: false,
+                            ..common()
+                        },
+                    }
+                    .check()
+                    .unwrap();
+                    Box::new(Sac::new(backend, config, obs, act, 0))
+                };
+                let batch = random_batch(obs, act);
+                group.bench_function(BenchmarkId::new("threads", threads), |b| {
+                    b.iter(|| {
+                        agent.update(&batch);
+                    })
+                });
+            }
+            group.finish();
+        }
+    }
+}
+
+fn gemm(c: &mut Criterion) {
+    let n = 256;
+    let a = Mat::<f32>::from_fn(n, n, |i, j| ((i * 7 + j * 3) % 11) as f32 * 0.1);
+    let b = Mat::<f32>::from_fn(n, n, |i, j| ((i * 5 + j) % 13) as f32 * 0.1);
+    let mut out = Mat::<f32>::zeros(n, n);
+    let mut group = c.benchmark_group("faer_gemm_256");
+    group.throughput(Throughput::Elements(2 * (n * n * n) as u64));
+    group.bench_function("threads/1", |bench| {
+        bench.iter(|| {
+            matmul(
+                out.as_mut(),
+                Accum::Replace,
+                a.as_ref(),
+                b.as_ref(),
+                1.0,
+                Par::Seq,
+            )
+        })
+    });
+    group.finish();
+}
+
+criterion_group! {
+    name = benches;
+    config = Criterion::default().sample_size(30);
+    targets = gemm, updates
+}
+criterion_main!(benches);
