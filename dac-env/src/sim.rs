@@ -206,6 +206,10 @@ fn n(x: c_int) -> usize {
 
 static TEMP_COUNTER: AtomicU64 = AtomicU64::new(0);
 
+/// Serialises `mj_loadXML`: MuJoCo 2.2.2's XML front end keeps process-wide
+/// state (the last loaded model, kept for `mj_saveLastXML`).
+static LOAD_LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 impl Sim {
     /// Compiles the MJCF file at `path` and allocates its data.
     pub fn load(path: &Path) -> Result<Sim, SimError> {
@@ -218,6 +222,7 @@ impl Sim {
             })?;
         let mut err = [0 as c_char; 1000];
         let errors_before = ffi::thread_error_count();
+        let guard = LOAD_LOCK.lock().unwrap_or_else(|p| p.into_inner());
         // SAFETY: valid NUL-terminated path, no VFS, error buffer of the given size.
         let m = unsafe {
             mj::mj_loadXML(
@@ -227,6 +232,7 @@ impl Sim {
                 err.len() as c_int,
             )
         };
+        drop(guard);
         let message = || {
             // SAFETY: MuJoCo NUL-terminates the buffer (it was zeroed, too).
             let s = unsafe { std::ffi::CStr::from_ptr(err.as_ptr()) };
