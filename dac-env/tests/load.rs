@@ -84,3 +84,30 @@ fn step_before_reset_and_bad_actions_are_errors() {
     ));
     assert!(env.reset(None, &mut [0.0; 3]).is_err());
 }
+
+#[test]
+fn edited_models_have_the_spec_sensors() {
+    let q = make_dmc("quadruped-run", 0).unwrap();
+    assert_eq!(q.sim().nsensor(), 12, "quadruped: rangefinders removed");
+    let kinds = dac_env::sim::ObjKind::Geom;
+    for gone in ["wall_px", "wall_py", "wall_nx", "wall_ny", "terrain"] {
+        assert!(q.sim().id(kinds, gone).is_err(), "{gone} removed");
+    }
+    let floor = q.sim().id(kinds, "floor").unwrap();
+    assert_eq!(
+        &q.sim().geom_size()[3 * floor..3 * floor + 3],
+        &[100.0, 100.0, 0.5]
+    );
+    let s = make_dmc("swimmer-swimmer6", 0).unwrap();
+    assert_eq!((s.sim().nsensor(), s.sim().nsensordata()), (16, 48));
+    assert_eq!(s.sim().nbody(), 1 + 6, "world + head + 5 segments");
+    assert!(s.sim().id(dac_env::sim::ObjKind::Joint, "joint_4").is_ok());
+    assert!(
+        s.sim()
+            .id(dac_env::sim::ObjKind::Actuator, "motor_0")
+            .is_ok()
+    );
+    let lim =
+        s.sim().jnt_range()[2 * s.sim().id(dac_env::sim::ObjKind::Joint, "joint_0").unwrap() + 1];
+    assert!((lim - 60f64.to_radians()).abs() < 1e-12);
+}
