@@ -1,13 +1,19 @@
 #!/usr/bin/env bash
-# Installs the system packages and fetches the DMC model files (idempotent).
+# Installs the system packages (MuJoCo 2.2.2, unzip, pip when absent) and
+# fetches the hash-pinned DMC model files. Idempotent and quick when done.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 SUDO=""
 if [ "$(id -u)" != "0" ]; then SUDO="sudo"; fi
-if ! dpkg -s libmujoco-dev >/dev/null 2>&1; then
+missing=()
+dpkg -s libmujoco-dev >/dev/null 2>&1 || missing+=(libmujoco-dev)
+command -v unzip >/dev/null 2>&1 || missing+=(unzip)
+if ! command -v pip >/dev/null 2>&1 && ! python3 -m pip --version >/dev/null 2>&1; then
+  missing+=(python3-pip)
+fi
+if [ "${#missing[@]}" -gt 0 ]; then
+  echo "installing ${missing[*]}"
   $SUDO apt-get update -qq
-  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq libmujoco-dev >/dev/null
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq "${missing[@]}" >/dev/null
 fi
-if [ -x scripts/fetch-dmc-models.sh ]; then
-  ./scripts/fetch-dmc-models.sh
-fi
+./scripts/fetch-dmc-models.sh
