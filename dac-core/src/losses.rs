@@ -118,7 +118,7 @@ pub fn kl_penalty<T: Real>(
     per_dim.iter_mut().for_each(|x| *x = T::zero());
     let mut total = T::zero();
     for j in 0..batch {
-        for i in 0..dim {
+        for (i, acc) in per_dim.iter_mut().enumerate().take(dim) {
             let n = j * dim + i;
             let (lo, lc) = (log_std_o[n], log_std_c[n]);
             let ratio = (T::of(2.0) * (lo - lc)).exp(); // s_o^2 / s_c^2
@@ -126,7 +126,7 @@ pub fn kl_penalty<T: Real>(
             let inv_var_c = (-T::of(2.0) * lc).exp();
             let term = (lc - lo) + half * ratio + half * dm * dm * inv_var_c - half;
             total += term;
-            per_dim[i] += term / bt;
+            *acc += term / bt;
             grad_mean[n] = weight * dm * inv_var_c / bt;
             grad_log_std[n] = weight * (ratio - T::one()) / bt;
         }

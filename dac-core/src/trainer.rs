@@ -250,7 +250,7 @@ impl<A: Agent, E: Env> Trainer<A, E> {
         }
         self.agent.on_agent_step(self.step);
         observer.on_step(self.step);
-        if self.step % self.config.eval_every == 0 {
+        if self.step.is_multiple_of(self.config.eval_every) {
             let record = self.evaluate()?;
             observer.on_eval(&record);
             self.history.push(record);

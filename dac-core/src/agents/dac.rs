@@ -279,10 +279,10 @@ impl<B: Backend> Agent for Dac<B> {
             CopySchedule::AtSteps { steps } if steps.contains(&step) => {
                 self.copy_conservative_to_optimistic()
             }
-            CopySchedule::Every { every } if step % every == 0 => {
+            CopySchedule::Every { every } if step.is_multiple_of(*every) => {
                 self.copy_conservative_to_optimistic()
             }
-            CopySchedule::ReinitEvery { every } if step % every == 0 => {
+            CopySchedule::ReinitEvery { every } if step.is_multiple_of(*every) => {
                 self.reinitialise_optimistic()
             }
             _ => {}
