@@ -25,27 +25,6 @@ pub(crate) fn sum<T: Real>(x: &[T]) -> T {
     reduce(acc) + tail
 }
 
-/// `sum(x * y)` with [`LANES`] independent accumulators.
-#[inline]
-pub(crate) fn dot<T: Real>(x: &[T], y: &[T]) -> T {
-    let n = x.len();
-    let y = &y[..n];
-    let mut acc = [T::zero(); LANES];
-    let cx = x.chunks_exact(LANES);
-    let cy = y.chunks_exact(LANES);
-    let (rx, ry) = (cx.remainder(), cy.remainder());
-    for (a, b) in cx.zip(cy) {
-        for ((s, &u), &v) in acc.iter_mut().zip(a).zip(b) {
-            *s += u * v;
-        }
-    }
-    let mut tail = T::zero();
-    for (&u, &v) in rx.iter().zip(ry) {
-        tail += u * v;
-    }
-    reduce(acc) + tail
-}
-
 #[inline(always)]
 fn reduce<T: Real>(acc: [T; LANES]) -> T {
     // Pairwise, fixed order.
@@ -110,19 +89,72 @@ pub(crate) fn bias_ln_relu<T: Real>(
             *d += b;
         }
         let mean = sum(zr) * inv_w;
-        for d in zr.iter_mut() {
-            *d -= mean;
-        }
-        let var = dot(zr, zr) * inv_w;
+        let var = centered_sq_sum(zr, mean) * inv_w;
         let r = T::one() / (var + eps).sqrt();
         *rs = r;
         for (((d, a), &g), &s) in zr.iter_mut().zip(ar.iter_mut()).zip(scale).zip(shift) {
-            let xh = *d * r;
+            let xh = (*d - mean) * r;
             *d = xh;
             let y = xh * g + s;
             *a = if y > zero { y } else { zero };
         }
     }
+}
+
+/// `sum((x - mean)^2)` with [`LANES`] independent accumulators.
+#[inline]
+fn centered_sq_sum<T: Real>(x: &[T], mean: T) -> T {
+    let mut acc = [T::zero(); LANES];
+    let chunks = x.chunks_exact(LANES);
+    let rest = chunks.remainder();
+    for c in chunks {
+        for (a, &v) in acc.iter_mut().zip(c) {
+            let d = v - mean;
+            *a += d * d;
+        }
+    }
+    let mut tail = T::zero();
+    for &v in rest {
+        let d = v - mean;
+        tail += d * d;
+    }
+    reduce(acc) + tail
+}
+
+/// In place `g <- relu'(act) * g * scale`, returning `(sum(g), sum(g * xhat))`
+/// of the result, with [`LANES`] independent accumulators each.
+#[inline]
+fn dxhat_sums<T: Real>(g: &mut [T], act: &[T], xhat: &[T], scale: &[T]) -> (T, T) {
+    let n = g.len();
+    let (act, xhat, scale) = (&act[..n], &xhat[..n], &scale[..n]);
+    let zero = T::zero();
+    let (mut s1, mut s2) = ([zero; LANES], [zero; LANES]);
+    let mut gc = g.chunks_exact_mut(LANES);
+    let mut ac = act.chunks_exact(LANES);
+    let mut xc = xhat.chunks_exact(LANES);
+    let mut sc = scale.chunks_exact(LANES);
+    for (((g, a), x), s) in (&mut gc).zip(&mut ac).zip(&mut xc).zip(&mut sc) {
+        for j in 0..LANES {
+            let d = if a[j] > zero { g[j] * s[j] } else { zero };
+            g[j] = d;
+            s1[j] += d;
+            s2[j] += d * x[j];
+        }
+    }
+    let (mut t1, mut t2) = (zero, zero);
+    for (((g, &a), &x), &s) in gc
+        .into_remainder()
+        .iter_mut()
+        .zip(ac.remainder())
+        .zip(xc.remainder())
+        .zip(sc.remainder())
+    {
+        let d = if a > zero { *g * s } else { zero };
+        *g = d;
+        t1 += d;
+        t2 += d * x;
+    }
+    (reduce(s1) + t1, reduce(s2) + t2)
 }
 
 /// ReLU backward in place: `g <- g * (act > 0)` (a select, no branch).
@@ -156,33 +188,23 @@ pub(crate) fn ln_relu_backward<T: Real>(
         .zip(xhat.chunks_exact(w))
         .zip(rstd)
     {
-        // dy = g * relu'(y); dxhat = dy * scale.
-        match dparams.as_mut() {
-            Some((dscale, dshift)) => {
-                let (dscale, dshift) = (&mut dscale[..w], &mut dshift[..w]);
-                for (((((d, &a), &xh), &s), ds), dt) in gr
-                    .iter_mut()
-                    .zip(ar)
-                    .zip(xr)
-                    .zip(scale)
-                    .zip(dscale.iter_mut())
-                    .zip(dshift.iter_mut())
-                {
-                    let dy = if a > zero { *d } else { zero };
-                    *ds += dy * xh;
-                    *dt += dy;
-                    *d = dy * s;
-                }
-            }
-            None => {
-                for ((d, &a), &s) in gr.iter_mut().zip(ar).zip(scale) {
-                    let dy = if a > zero { *d } else { zero };
-                    *d = dy * s;
-                }
+        // dy = g * relu'(y) (parameter gradients); dxhat = dy * scale.
+        if let Some((dscale, dshift)) = dparams.as_mut() {
+            let (dscale, dshift) = (&mut dscale[..w], &mut dshift[..w]);
+            for ((((&d, &a), &xh), ds), dt) in gr
+                .iter()
+                .zip(ar)
+                .zip(xr)
+                .zip(dscale.iter_mut())
+                .zip(dshift.iter_mut())
+            {
+                let dy = if a > zero { d } else { zero };
+                *ds += dy * xh;
+                *dt += dy;
             }
         }
-        let m1 = sum(gr) * inv_w;
-        let m2 = dot(gr, xr) * inv_w;
+        let (s1, s2) = dxhat_sums(gr, ar, xr, scale);
+        let (m1, m2) = (s1 * inv_w, s2 * inv_w);
         for (d, &xh) in gr.iter_mut().zip(xr) {
             *d = r * (*d - m1 - xh * m2);
         }
