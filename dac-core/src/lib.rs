@@ -11,6 +11,7 @@ pub mod losses;
 pub mod optim;
 pub mod real;
 pub mod replay;
+pub mod state;
 pub mod tanh_normal;
 pub mod trainer;
 
@@ -19,4 +20,5 @@ pub use backend::{Backend, MlpSpec};
 pub use config::{Checked, ConfigError, DacConfig, SacConfig, TrainerConfig};
 pub use env::{ActionRepeat, ActionSpec, Env, EnvError, ObservationSpec, StepOutcome};
 pub use real::Real;
-pub use trainer::{EvalRecord, Observer, TrainError, Trainer};
+pub use state::{AgentState, StateError};
+pub use trainer::{EvalRecord, Observer, TrainError, Trainer, TrainerState};

@@ -4,6 +4,8 @@
 use rand::RngExt;
 use serde::{Deserialize, Serialize};
 
+use crate::state::{StateError, Tensor, TensorData, TensorMap, get_f32};
+
 /// One sampled minibatch, row-major, reused across updates.
 #[derive(Clone, Debug, Default)]
 pub struct Batch {
@@ -102,6 +104,54 @@ impl ReplayBuffer {
         self.next_obs[i * o..(i + 1) * o].copy_from_slice(next_obs);
         self.next = (i + 1) % self.capacity;
         self.len = (self.len + 1).min(self.capacity);
+    }
+
+    /// Adds the stored rows as `replay.{obs,action,reward,mask,next_obs}`
+    /// tensors (only the filled part); returns `(len, next)` for the metadata.
+    pub fn export(&self, tensors: &mut TensorMap) -> (usize, usize) {
+        let n = self.len;
+        let (o, a) = (self.obs_dim, self.action_dim);
+        let mut put = |name: &str, data: &[f32], width: usize| {
+            tensors.insert(
+                format!("replay.{name}"),
+                Tensor {
+                    shape: vec![n, width],
+                    data: TensorData::F32(data[..n * width].to_vec()),
+                },
+            );
+        };
+        put("obs", &self.obs, o);
+        put("action", &self.action, a);
+        put("reward", &self.reward, 1);
+        put("mask", &self.mask, 1);
+        put("next_obs", &self.next_obs, o);
+        (self.len, self.next)
+    }
+
+    /// Restores what [`Self::export`] wrote into this (same-capacity) buffer.
+    pub fn import(
+        &mut self,
+        tensors: &TensorMap,
+        len: usize,
+        next: usize,
+    ) -> Result<(), StateError> {
+        if len > self.capacity
+            || next >= self.capacity.max(1)
+            || (len < self.capacity && next != len)
+        {
+            return Err(StateError::Meta(format!(
+                "replay buffer len {len} / next {next} do not fit capacity {}",
+                self.capacity
+            )));
+        }
+        let (o, a) = (self.obs_dim, self.action_dim);
+        self.obs[..len * o].copy_from_slice(get_f32(tensors, "replay.obs", &[len, o])?);
+        self.action[..len * a].copy_from_slice(get_f32(tensors, "replay.action", &[len, a])?);
+        self.reward[..len].copy_from_slice(get_f32(tensors, "replay.reward", &[len, 1])?);
+        self.mask[..len].copy_from_slice(get_f32(tensors, "replay.mask", &[len, 1])?);
+        self.next_obs[..len * o].copy_from_slice(get_f32(tensors, "replay.next_obs", &[len, o])?);
+        (self.len, self.next) = (len, next);
+        Ok(())
     }
 
     /// Fills `batch` with `batch.size` transitions drawn uniformly with

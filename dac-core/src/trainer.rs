@@ -12,6 +12,7 @@ use crate::agents::{Agent, UpdateMetrics};
 use crate::config::{Checked, TrainerConfig};
 use crate::env::{ActionSpec, Env, EnvError};
 use crate::replay::{Batch, ReplayBuffer};
+use crate::state::{AgentState, StateError, TensorMap};
 
 /// One evaluation: every episode's undiscounted return and their mean.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -84,6 +85,55 @@ pub enum TrainError {
 
 const MAX_CONSECUTIVE_DIVERGENCES: usize = 100;
 
+/// Seed of episode `index` of `stream` (training or evaluation): every
+/// reset is seeded, so an episode boundary is a complete checkpoint of the
+/// environments (SplitMix64 finaliser over the combined inputs).
+pub fn episode_seed(seed: u64, stream: u64, index: u64) -> u64 {
+    let mut z = seed
+        ^ stream.wrapping_mul(0xD6E8_FEB8_6659_FD93)
+        ^ index.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+const TRAIN_STREAM: u64 = 1;
+const EVAL_STREAM: u64 = 2;
+
+/// Serde metadata of a trainer snapshot.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TrainerMeta {
+    /// Agent steps taken.
+    pub step: u64,
+    /// Training episodes started.
+    pub episodes: u64,
+    /// Evaluation episodes started.
+    pub eval_episodes: u64,
+    /// Replay-sampling and warm-up RNG.
+    pub rng: Xoshiro256PlusPlus,
+    /// Every evaluation so far.
+    pub history: Vec<EvalRecord>,
+    /// Replay rows stored.
+    pub replay_len: usize,
+    /// Next replay row to write.
+    pub replay_next: usize,
+    /// Replay capacity the run was made with.
+    pub replay_capacity: usize,
+    /// Run seed.
+    pub seed: u64,
+}
+
+/// A complete trainer snapshot, taken between episodes.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TrainerState {
+    /// Counters, RNG, history.
+    pub meta: TrainerMeta,
+    /// The agent.
+    pub agent: AgentState,
+    /// The replay buffer's tensors (`replay.*`).
+    pub replay: TensorMap,
+}
+
 /// Drives an [`Agent`] on a training and an evaluation [`Env`].
 pub struct Trainer<A, E> {
     config: Checked<TrainerConfig>,
@@ -102,8 +152,8 @@ pub struct Trainer<A, E> {
     env_action: Vec<f32>,
     episode_return: f64,
     needs_reset: bool,
-    first_reset: bool,
-    eval_seeded: bool,
+    episodes: u64,
+    eval_episodes: u64,
     divergences: usize,
     history: Vec<EvalRecord>,
 }
@@ -147,8 +197,8 @@ impl<A: Agent, E: Env> Trainer<A, E> {
             env_action: vec![0.0; a],
             episode_return: 0.0,
             needs_reset: true,
-            first_reset: true,
-            eval_seeded: false,
+            episodes: 0,
+            eval_episodes: 0,
             divergences: 0,
             history: Vec::new(),
             config,
@@ -182,10 +232,10 @@ impl<A: Agent, E: Env> Trainer<A, E> {
     }
 
     fn reset_env(&mut self) -> Result<(), TrainError> {
-        let seed = self.first_reset.then_some(self.config.seed);
-        self.first_reset = false;
+        let seed = episode_seed(self.config.seed, TRAIN_STREAM, self.episodes);
+        self.episodes += 1;
         self.env
-            .reset(seed, &mut self.obs)
+            .reset(Some(seed), &mut self.obs)
             .map_err(|source| TrainError::Env {
                 step: self.step,
                 source,
@@ -272,6 +322,68 @@ impl<A: Agent, E: Env> Trainer<A, E> {
         Ok(())
     }
 
+    /// Whether the trainer sits between episodes, where [`Self::state`] works.
+    pub fn at_episode_boundary(&self) -> bool {
+        self.needs_reset
+    }
+
+    /// A snapshot from which [`Self::restore`] continues bit for bit. Only
+    /// between episodes: every reset is seeded from the episode counter, so
+    /// no environment state needs saving.
+    pub fn state(&self) -> Result<TrainerState, StateError> {
+        if !self.needs_reset {
+            return Err(StateError::NotAtBoundary);
+        }
+        let mut replay = TensorMap::new();
+        let (replay_len, replay_next) = self.buffer.export(&mut replay);
+        Ok(TrainerState {
+            meta: TrainerMeta {
+                step: self.step,
+                episodes: self.episodes,
+                eval_episodes: self.eval_episodes,
+                rng: self.rng.clone(),
+                history: self.history.clone(),
+                replay_len,
+                replay_next,
+                replay_capacity: self.buffer.capacity(),
+                seed: self.config.seed,
+            },
+            agent: self.agent.export_state(),
+            replay,
+        })
+    }
+
+    /// Continues from a [`Self::state`] snapshot of a run with the same
+    /// config; refuses a mismatched one, naming what differs.
+    pub fn restore(&mut self, state: &TrainerState) -> Result<(), StateError> {
+        let m = &state.meta;
+        if m.replay_capacity != self.buffer.capacity() {
+            return Err(StateError::Meta(format!(
+                "replay capacity {} differs from this run's {}",
+                m.replay_capacity,
+                self.buffer.capacity()
+            )));
+        }
+        if m.seed != self.config.seed {
+            return Err(StateError::Meta(format!(
+                "seed {} differs from this run's {}",
+                m.seed, self.config.seed
+            )));
+        }
+        self.agent.import_state(&state.agent)?;
+        self.buffer
+            .import(&state.replay, m.replay_len, m.replay_next)?;
+        self.step = m.step;
+        self.episodes = m.episodes;
+        self.eval_episodes = m.eval_episodes;
+        self.rng = m.rng.clone();
+        self.history = m.history.clone();
+        self.needs_reset = true;
+        self.divergences = 0;
+        self.episode_return = 0.0;
+        Ok(())
+    }
+
     /// Runs `eval_episodes` deterministic episodes of the agent's evaluation
     /// policy on the evaluation environment (seeded once from the run seed).
     pub fn evaluate(&mut self) -> Result<EvalRecord, TrainError> {
@@ -281,10 +393,19 @@ impl<A: Agent, E: Env> Trainer<A, E> {
         let mut env_action = vec![0.0; self.action.len()];
         let step = self.step;
         let env_err = |source| TrainError::Env { step, source };
+        let first_attempt = self.eval_episodes;
+        let attempts_limit = first_attempt + 10 * self.config.eval_episodes as u64;
         while returns.len() < self.config.eval_episodes {
-            let seed = (!self.eval_seeded).then(|| self.config.seed.wrapping_add(1_000_003));
-            self.eval_seeded = true;
-            self.eval_env.reset(seed, &mut obs).map_err(env_err)?;
+            if self.eval_episodes >= attempts_limit {
+                return Err(TrainError::Diverging {
+                    step,
+                    count: (self.eval_episodes - first_attempt) as usize,
+                    reason: "evaluation episodes keep diverging".into(),
+                });
+            }
+            let seed = episode_seed(self.config.seed, EVAL_STREAM, self.eval_episodes);
+            self.eval_episodes += 1;
+            self.eval_env.reset(Some(seed), &mut obs).map_err(env_err)?;
             let mut total = 0.0;
             loop {
                 self.agent.act(&obs, &mut action);

@@ -23,6 +23,7 @@ use crate::losses;
 use crate::optim::{AdamHyper, ScalarAdam};
 use crate::real::{One, Real, Zero};
 use crate::replay::Batch;
+use crate::state::{AgentState, StateError};
 use crate::tanh_normal::HeadGrads;
 
 /// Decoupled Actor-Critic.
@@ -215,6 +216,38 @@ impl<B: Backend> Agent for Dac<B> {
     }
     fn batch_size(&self) -> usize {
         self.config.common.batch_size
+    }
+
+    fn export_state(&self) -> AgentState {
+        let mut state = AgentState::default();
+        state.meta.algo = self.name().to_string();
+        self.core.export(&mut state);
+        let b = &self.core.backend;
+        self.optimistic
+            .model
+            .export(b, "optimistic", &mut state.tensors, &mut state.meta);
+        let m = &mut state.meta;
+        m.scalars
+            .insert("log_optimism_plus_one".into(), self.optimism);
+        m.scalars.insert("log_kl_weight".into(), self.kl_weight);
+        m.rngs.insert("noise".into(), self.rng.clone());
+        m.rngs.insert("init".into(), self.init_rng.clone());
+        state
+    }
+
+    fn import_state(&mut self, state: &AgentState) -> Result<(), StateError> {
+        let m = &state.meta;
+        m.expect_algo(self.name())?;
+        self.core.import(state)?;
+        let b = &self.core.backend;
+        self.optimistic
+            .model
+            .import(b, "optimistic", &state.tensors, m)?;
+        self.optimism = m.scalar("log_optimism_plus_one")?;
+        self.kl_weight = m.scalar("log_kl_weight")?;
+        self.rng = m.rng("noise")?;
+        self.init_rng = m.rng("init")?;
+        Ok(())
     }
 
     /// Algorithm 1, line 3: `a ~ f_sigma(pi_o(.|s))`.

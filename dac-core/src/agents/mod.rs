@@ -9,6 +9,7 @@ pub use dac::Dac;
 pub use sac::Sac;
 
 use crate::replay::Batch;
+use crate::state::{AgentState, StateError};
 
 /// What one gradient step measured (the quantities of the paper's Figure 3).
 #[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -56,6 +57,12 @@ pub trait Agent {
     /// Called after every agent (environment) step with the number of agent
     /// steps taken so far; runs per-step schedules such as DAC's copy.
     fn on_agent_step(&mut self, _step: u64) {}
+    /// Everything needed to continue training exactly: parameters, targets,
+    /// Adam states, scalars and RNG states.
+    fn export_state(&self) -> AgentState;
+    /// Restores an [`Self::export_state`] snapshot; refuses one of another
+    /// algorithm or network layout, naming what differs.
+    fn import_state(&mut self, state: &AgentState) -> Result<(), StateError>;
 }
 
 impl<A: Agent + ?Sized> Agent for Box<A> {
@@ -82,5 +89,11 @@ impl<A: Agent + ?Sized> Agent for Box<A> {
     }
     fn on_agent_step(&mut self, step: u64) {
         (**self).on_agent_step(step)
+    }
+    fn export_state(&self) -> AgentState {
+        (**self).export_state()
+    }
+    fn import_state(&mut self, state: &AgentState) -> Result<(), StateError> {
+        (**self).import_state(state)
     }
 }

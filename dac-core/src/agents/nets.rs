@@ -7,6 +7,7 @@ use crate::backend::{Backend, MlpSpec};
 use crate::init::{OutputInit, RELU_GAIN, init_mlp};
 use crate::optim::AdamHyper;
 use crate::real::{Real, Zero};
+use crate::state::{AgentMeta, StateError, Tensor, TensorData, TensorMap, get_f64};
 use crate::tanh_normal::{HeadGrads, TanhNormalBatch};
 
 /// Parameters bundled with their gradient buffer and Adam state.
@@ -73,12 +74,81 @@ impl<B: Backend> Model<B> {
         out
     }
 
+    /// Adds the parameters (`{name}.{tensor}`), Adam moments
+    /// (`{name}.adam_m.{tensor}`, `{name}.adam_v.{tensor}`) and step count to
+    /// a snapshot.
+    pub fn export(&self, backend: &B, name: &str, tensors: &mut TensorMap, meta: &mut AgentMeta) {
+        export_params(backend, &self.params, name, tensors);
+        export_params(backend, &self.m, &format!("{name}.adam_m"), tensors);
+        export_params(backend, &self.v, &format!("{name}.adam_v"), tensors);
+        meta.optimizer_steps.insert(name.to_string(), self.steps);
+    }
+
+    /// Restores what [`Self::export`] wrote, checking every name and shape.
+    pub fn import(
+        &mut self,
+        backend: &B,
+        name: &str,
+        tensors: &TensorMap,
+        meta: &AgentMeta,
+    ) -> Result<(), StateError> {
+        let spec = backend.spec(&self.params).clone();
+        let params = import_params(backend, &spec, name, tensors)?;
+        let m = import_params(backend, &spec, &format!("{name}.adam_m"), tensors)?;
+        let v = import_params(backend, &spec, &format!("{name}.adam_v"), tensors)?;
+        self.steps = meta.steps(name)?;
+        (self.params, self.m, self.v) = (params, m, v);
+        Ok(())
+    }
+
     /// The gradient in canonical layout.
     pub fn grads_to_host(&self, backend: &B) -> Vec<B::Scalar> {
         let mut out = vec![B::Scalar::zero(); backend.spec(&self.grads).num_params()];
         backend.params_to_host(&self.grads, &mut out);
         out
     }
+}
+
+/// Writes `params` as `{prefix}.{tensor}` entries in canonical layout (f64).
+pub fn export_params<B: Backend>(
+    backend: &B,
+    params: &B::Params,
+    prefix: &str,
+    tensors: &mut TensorMap,
+) {
+    let spec = backend.spec(params);
+    let mut flat = vec![B::Scalar::zero(); spec.num_params()];
+    backend.params_to_host(params, &mut flat);
+    for t in spec.tensors() {
+        let data = flat[t.offset..t.offset + t.len()]
+            .iter()
+            .map(|x| x.f64())
+            .collect();
+        tensors.insert(
+            format!("{prefix}.{}", t.name),
+            Tensor {
+                shape: t.shape.clone(),
+                data: TensorData::F64(data),
+            },
+        );
+    }
+}
+
+/// Reads `{prefix}.{tensor}` entries for `spec`, checking names and shapes.
+pub fn import_params<B: Backend>(
+    backend: &B,
+    spec: &MlpSpec,
+    prefix: &str,
+    tensors: &TensorMap,
+) -> Result<B::Params, StateError> {
+    let mut flat = vec![B::Scalar::zero(); spec.num_params()];
+    for t in spec.tensors() {
+        let src = get_f64(tensors, &format!("{prefix}.{}", t.name), &t.shape)?;
+        for (d, &x) in flat[t.offset..t.offset + t.len()].iter_mut().zip(src) {
+            *d = B::Scalar::of(x);
+        }
+    }
+    Ok(backend.params_from_host(spec, &flat))
 }
 
 fn to_scalar<T: Real>(src: &[f32], dst: &mut Vec<T>) {
@@ -350,6 +420,24 @@ impl<B: Backend> Critic<B> {
         {
             dst.copy_from_slice(&row[o..]);
         }
+    }
+
+    /// Adds the critic (`critic.*`) and its target (`critic_target.*`) to a snapshot.
+    pub fn export(&self, backend: &B, tensors: &mut TensorMap, meta: &mut AgentMeta) {
+        self.model.export(backend, "critic", tensors, meta);
+        export_params(backend, &self.target, "critic_target", tensors);
+    }
+
+    /// Restores what [`Self::export`] wrote.
+    pub fn import(
+        &mut self,
+        backend: &B,
+        tensors: &TensorMap,
+        meta: &AgentMeta,
+    ) -> Result<(), StateError> {
+        self.model.import(backend, "critic", tensors, meta)?;
+        self.target = import_params(backend, &self.spec, "critic_target", tensors)?;
+        Ok(())
     }
 
     /// Polyak step of the target towards the online critic.

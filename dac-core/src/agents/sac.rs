@@ -19,6 +19,7 @@ use crate::losses;
 use crate::optim::{AdamHyper, ScalarAdam};
 use crate::real::{One, Real, Zero};
 use crate::replay::Batch;
+use crate::state::{AgentState, StateError};
 use crate::tanh_normal::HeadGrads;
 
 /// Fills `buf` with standard-normal draws (as f64, then rounded), so every
@@ -181,6 +182,31 @@ impl<B: Backend> SoftCore<B> {
         ((alpha * mean_log_prob - bound).f64(), -mean_log_prob.f64())
     }
 
+    /// Adds the critic, the conservative actor (`actor.*`) and log(alpha)
+    /// to a snapshot.
+    pub fn export(&self, state: &mut AgentState) {
+        let b = &self.backend;
+        self.critic.export(b, &mut state.tensors, &mut state.meta);
+        self.actor
+            .model
+            .export(b, "actor", &mut state.tensors, &mut state.meta);
+        state
+            .meta
+            .scalars
+            .insert("log_alpha".into(), self.log_alpha);
+    }
+
+    /// Restores what [`Self::export`] wrote.
+    pub fn import(&mut self, state: &AgentState) -> Result<(), StateError> {
+        let b = &self.backend;
+        self.critic.import(b, &state.tensors, &state.meta)?;
+        self.actor
+            .model
+            .import(b, "actor", &state.tensors, &state.meta)?;
+        self.log_alpha = state.meta.scalar("log_alpha")?;
+        Ok(())
+    }
+
     /// Eq. 3: one Adam step on log(alpha) given the entropy estimate.
     pub fn temperature_step(&mut self, entropy: f64) {
         let (_, grad) =
@@ -250,6 +276,21 @@ impl<B: Backend> Agent for Sac<B> {
         let c = &mut self.core;
         c.actor
             .act(&c.backend, obs, &self.act_noise, B::Scalar::zero(), action);
+    }
+
+    fn export_state(&self) -> AgentState {
+        let mut state = AgentState::default();
+        state.meta.algo = self.name().to_string();
+        self.core.export(&mut state);
+        state.meta.rngs.insert("noise".into(), self.rng.clone());
+        state
+    }
+
+    fn import_state(&mut self, state: &AgentState) -> Result<(), StateError> {
+        state.meta.expect_algo(self.name())?;
+        self.core.import(state)?;
+        self.rng = state.meta.rng("noise")?;
+        Ok(())
     }
 
     fn update(&mut self, batch: &Batch) -> &UpdateMetrics {

@@ -1,0 +1,161 @@
+//! Snapshots: a run stopped at an episode boundary and restored into fresh
+//! objects continues bit for bit; mismatched snapshots are refused.
+
+use dac_core::config::{CommonConfig, DacConfig, SacConfig, TrainerConfig};
+use dac_core::envs::Pendulum;
+use dac_core::state::StateError;
+use dac_core::{Agent, Dac, Sac, Trainer};
+use dac_nn::Faer;
+
+const TOTAL: u64 = 1_200;
+
+fn common(hidden: usize) -> CommonConfig {
+    CommonConfig {
+        actor_hidden: vec![hidden, hidden],
+        critic_hidden: vec![hidden, hidden],
+        batch_size: 32,
+        ..CommonConfig::default()
+    }
+}
+
+fn dac(hidden: usize) -> Dac<Faer<f32>> {
+    let config = DacConfig {
+        common: common(hidden),
+        copy_schedule: dac_core::config::CopySchedule::Every { every: 500 },
+        ..DacConfig::default()
+    };
+    Dac::new(Faer::new(1), config.check().unwrap(), 3, 1, 11)
+}
+
+fn trainer<A: Agent>(agent: A) -> Trainer<A, Pendulum> {
+    let config = TrainerConfig {
+        total_steps: TOTAL,
+        initial_steps: 200,
+        replay_ratio: 1,
+        replay_capacity: 700, // smaller than the run: the ring wraps
+        eval_every: 300,
+        eval_episodes: 2,
+        seed: 3,
+    };
+    Trainer::new(
+        config.check().unwrap(),
+        agent,
+        Pendulum::new(),
+        Pendulum::new(),
+    )
+    .unwrap()
+}
+
+fn fingerprint<A: Agent>(t: &Trainer<A, Pendulum>) -> (Vec<u64>, Vec<f64>) {
+    let s = t.agent.export_state();
+    let mut bits = Vec::new();
+    for tensor in s.tensors.values() {
+        if let dac_core::state::TensorData::F64(v) = &tensor.data {
+            bits.extend(v.iter().map(|x| x.to_bits()));
+        }
+    }
+    (bits, t.eval_history().iter().map(|r| r.mean).collect())
+}
+
+#[test]
+fn dac_resumed_run_equals_uninterrupted_run() {
+    let mut straight = trainer(dac(16));
+    straight.run(&mut ()).unwrap();
+
+    let mut first = trainer(dac(16));
+    while first.step_count() < 500 || !first.at_episode_boundary() {
+        first.advance(&mut ()).unwrap();
+    }
+    let snapshot = first.state().unwrap();
+    drop(first);
+    let mut resumed = trainer(dac(16));
+    resumed.restore(&snapshot).unwrap();
+    assert_eq!(resumed.step_count(), 600);
+    resumed.run(&mut ()).unwrap();
+    assert_eq!(fingerprint(&straight), fingerprint(&resumed));
+    assert_eq!(straight.eval_history().len(), 4);
+}
+
+#[test]
+fn sac_resumed_run_equals_uninterrupted_run() {
+    let sac = || {
+        Sac::new(
+            Faer::<f32>::new(1),
+            SacConfig { common: common(16) }.check().unwrap(),
+            3,
+            1,
+            2,
+        )
+    };
+    let mut straight = trainer(sac());
+    straight.run(&mut ()).unwrap();
+    let mut first = trainer(sac());
+    while first.step_count() < 300 || !first.at_episode_boundary() {
+        first.advance(&mut ()).unwrap();
+    }
+    let snapshot = first.state().unwrap();
+    let mut resumed = trainer(sac());
+    resumed.restore(&snapshot).unwrap();
+    resumed.run(&mut ()).unwrap();
+    assert_eq!(fingerprint(&straight), fingerprint(&resumed));
+}
+
+#[test]
+fn snapshots_only_between_episodes() {
+    let mut t = trainer(dac(8));
+    t.advance(&mut ()).unwrap();
+    assert_eq!(t.state().unwrap_err(), StateError::NotAtBoundary);
+}
+
+#[test]
+fn mismatched_snapshots_are_refused_with_the_reason() {
+    let state = dac(16).export_state();
+    // Another algorithm.
+    let mut sac = Sac::new(
+        Faer::<f32>::new(1),
+        SacConfig { common: common(16) }.check().unwrap(),
+        3,
+        1,
+        2,
+    );
+    assert!(matches!(
+        sac.import_state(&state),
+        Err(StateError::Algorithm { .. })
+    ));
+    // Another network layout.
+    let err = dac(8).import_state(&state).unwrap_err();
+    assert!(matches!(err, StateError::Shape { .. }), "{err}");
+    assert!(err.to_string().contains("shape"), "{err}");
+    // Another task (observation size).
+    let config = DacConfig {
+        common: common(16),
+        ..DacConfig::default()
+    };
+    let mut other = Dac::new(Faer::<f32>::new(1), config.check().unwrap(), 5, 1, 11);
+    assert!(matches!(
+        other.import_state(&state),
+        Err(StateError::Shape { .. })
+    ));
+    // A truncated snapshot.
+    let mut cut = state.clone();
+    cut.tensors.remove("optimistic.adam_v.layer2.weight");
+    assert_eq!(
+        dac(16).import_state(&cut).unwrap_err(),
+        StateError::Missing("optimistic.adam_v.layer2.weight".into())
+    );
+}
+
+#[test]
+fn snapshot_loads_across_precisions() {
+    // f32 parameters widened to f64 in the snapshot load exactly into an
+    // f64 backend and back.
+    let a = dac(8);
+    let state = a.export_state();
+    let config = DacConfig {
+        common: common(8),
+        ..DacConfig::default()
+    };
+    let mut wide = Dac::new(Faer::<f64>::new(1), config.check().unwrap(), 3, 1, 0);
+    wide.import_state(&state).unwrap();
+    assert_eq!(wide.export_state().tensors, state.tensors);
+}
