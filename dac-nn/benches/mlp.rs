@@ -169,6 +169,34 @@ fn adam(c: &mut Criterion) {
     group.finish();
 }
 
+/// Small batches: where splitting members over threads stops paying
+/// (`parallel` forces the split, `auto` uses the backend's threshold).
+fn small_batches(c: &mut Criterion) {
+    let spec = critic();
+    let mut group = c.benchmark_group("critic_small_batch");
+    for batch in [4, 16, 64] {
+        for (name, be) in [
+            ("1t", Faer::<f32>::new(1)),
+            ("2t_parallel", Faer::<f32>::new(2).with_min_parallel_macs(0)),
+            ("2t_auto", Faer::<f32>::new(2)),
+        ] {
+            let p = be.params_from_host(&spec, &values(spec.num_params(), 1, 0.1));
+            let mut tape = be.new_tape(&spec);
+            let x = values(batch * spec.input, 2, 1.0);
+            let gy = values(spec.ensemble * batch * spec.output, 3, 1.0);
+            let mut gx = vec![0.0f32; x.len()];
+            group.throughput(Throughput::Elements(flops(&spec, batch, Pass::InputGrad)));
+            group.bench_function(BenchmarkId::new(name, batch), |b| {
+                b.iter(|| {
+                    black_box(be.mlp_forward(&p, &x, batch, &mut tape));
+                    be.mlp_backward(&p, &mut tape, &gy, None, Some(&mut gx));
+                })
+            });
+        }
+    }
+    group.finish();
+}
+
 fn benches(c: &mut Criterion) {
     gemm_256(c);
     bench_mlp(c, "critic_train", critic(), Pass::Train);
@@ -176,6 +204,7 @@ fn benches(c: &mut Criterion) {
     bench_mlp(c, "actor_train", actor(), Pass::Train);
     bench_mlp(c, "actor_input_grad", actor(), Pass::InputGrad);
     adam(c);
+    small_batches(c);
 }
 
 criterion_group!(mlp, benches);
