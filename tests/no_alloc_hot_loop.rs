@@ -1,0 +1,129 @@
+//! The training hot loop allocates nothing after warm-up: a DAC and a SAC
+//! gradient step, and whole trainer steps (act, env step, store, sample,
+//! update), counted by a global allocator.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use dac_core::config::{CommonConfig, DacConfig, SacConfig, TrainerConfig};
+use dac_core::envs::Pendulum;
+use dac_core::replay::Batch;
+use dac_core::{Agent, Dac, Sac, Trainer};
+use dac_nn::Faer;
+
+struct Counting;
+static ALLOCS: AtomicUsize = AtomicUsize::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+fn allocations(f: impl FnOnce()) -> usize {
+    let before = ALLOCS.load(Ordering::SeqCst);
+    f();
+    ALLOCS.load(Ordering::SeqCst) - before
+}
+
+fn common() -> CommonConfig {
+    CommonConfig {
+        actor_hidden: vec![32, 32],
+        critic_hidden: vec![32, 32],
+        batch_size: 64,
+        ..CommonConfig::default()
+    }
+}
+
+fn batch() -> Batch {
+    let mut b = Batch::new(64, 3, 1);
+    for (i, x) in b.obs.iter_mut().chain(b.next_obs.iter_mut()).enumerate() {
+        *x = ((i * 37) % 17) as f32 / 17.0 - 0.5;
+    }
+    b.mask.fill(1.0);
+    b
+}
+
+#[test]
+fn updates_allocate_nothing_after_warm_up() {
+    // Two threads, so the backend's parallel path is covered too.
+    let config = DacConfig {
+        common: common(),
+        ..DacConfig::default()
+    };
+    let mut dac = Dac::new(
+        Faer::<f32>::new(2).with_min_parallel_macs(0),
+        config.check().unwrap(),
+        3,
+        1,
+        0,
+    );
+    let mut sac = Sac::new(
+        Faer::<f32>::new(1),
+        SacConfig { common: common() }.check().unwrap(),
+        3,
+        1,
+        0,
+    );
+    let b = batch();
+    let mut action = [0.0f32];
+    for _ in 0..3 {
+        dac.update(&b);
+        sac.update(&b);
+        dac.explore(&b.obs[..3], &mut action);
+        dac.act(&b.obs[..3], &mut action);
+    }
+    let n = allocations(|| {
+        for _ in 0..10 {
+            dac.update(&b);
+            sac.update(&b);
+            dac.explore(&b.obs[..3], &mut action);
+            dac.act(&b.obs[..3], &mut action);
+        }
+    });
+    assert_eq!(n, 0, "{n} allocations in 10 updates");
+}
+
+#[test]
+fn trainer_steps_allocate_nothing_after_warm_up() {
+    let config = DacConfig {
+        common: common(),
+        ..DacConfig::default()
+    };
+    let agent = Dac::new(Faer::<f32>::new(1), config.check().unwrap(), 3, 1, 0);
+    let schedule = TrainerConfig {
+        total_steps: 10_000,
+        initial_steps: 100,
+        replay_ratio: 2,
+        eval_every: 10_000,
+        ..TrainerConfig::default()
+    };
+    let mut t = Trainer::new(
+        schedule.check().unwrap(),
+        agent,
+        Pendulum::new(),
+        Pendulum::new(),
+    )
+    .unwrap();
+    for _ in 0..150 {
+        t.advance(&mut ()).unwrap();
+    }
+    // Steps 150..550 cross two episode boundaries (resets) and no evaluation.
+    let n = allocations(|| {
+        for _ in 0..400 {
+            t.advance(&mut ()).unwrap();
+        }
+    });
+    assert_eq!(n, 0, "{n} allocations in 400 trainer steps");
+}
