@@ -1,4 +1,19 @@
 //! dac-core: Decoupled Actor-Critic, written once, generic over tensor backends.
+//!
+//! - [`agents`]: [`Dac`] (the paper's Algorithm 1) and [`Sac`] (its baseline),
+//!   generic over a [`Backend`]; the [`Agent`] trait the trainer drives.
+//! - [`backend`]: the [`Backend`] trait (MLP / ensemble / Tanh-Normal forward
+//!   passes and VJPs, Adam, Polyak) and the canonical parameter layout.
+//!   Implementations live in the `dac-nn` crate (`dac_nn::Faer`).
+//! - [`losses`]: the paper's equations 1-10 on host slices.
+//! - [`config`]: every Table 1 hyperparameter, validated once by `check()`.
+//! - [`env`]: the [`Env`] trait and [`ActionRepeat`]; [`envs`] a pure-Rust
+//!   pendulum.
+//! - [`replay`], [`trainer`], [`state`]: replay ring, training loop with
+//!   evaluation and divergence handling, checkpoint snapshots.
+//!
+//! A complete program that trains DAC on a user-defined environment is
+//! `examples/custom_env.rs` in the repository.
 #![warn(missing_docs)]
 
 pub mod agents;
@@ -12,6 +27,7 @@ pub mod optim;
 pub mod real;
 pub mod replay;
 pub mod state;
+pub mod stats;
 pub mod tanh_normal;
 pub mod trainer;
 
