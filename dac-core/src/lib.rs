@@ -7,7 +7,7 @@
 //!   Implementations live in the `dac-nn` crate (`dac_nn::Faer`).
 //! - [`losses`]: the paper's equations 1-10 on host slices.
 //! - [`config`]: every Table 1 hyperparameter, validated once by `check()`.
-//! - [`env`]: the [`Env`] trait and [`ActionRepeat`]; [`envs`] a pure-Rust
+//! - [`env`](mod@env): the [`Env`] trait and [`ActionRepeat`]; [`envs`] a pure-Rust
 //!   pendulum.
 //! - [`replay`], [`trainer`], [`state`]: replay ring, training loop with
 //!   evaluation and divergence handling, checkpoint snapshots.
