@@ -21,6 +21,12 @@
 mod kernels;
 mod pool;
 
+/// The candle backend ([`Candle`]); see the module docs.
+#[cfg(feature = "candle")]
+pub mod candle;
+#[cfg(feature = "candle")]
+pub use candle::{Candle, CandleParams, CandleScalar, CandleTape, Vjp};
+
 use std::marker::PhantomData;
 use std::sync::Arc;
 

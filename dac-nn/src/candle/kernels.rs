@@ -49,7 +49,13 @@ impl<T: CandleScalar> InplaceOp2 for Moment<T> {
     fn name(&self) -> &'static str {
         "dac-adam-moment"
     }
-    fn cpu_fwd(&self, s1: &mut CpuStorage, l1: &Layout, s2: &CpuStorage, l2: &Layout) -> Result<()> {
+    fn cpu_fwd(
+        &self,
+        s1: &mut CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+    ) -> Result<()> {
         let m = slice_mut::<T>(s1, l1, self.name())?;
         let g = slice::<T>(s2, l2, self.name())?;
         if m.len() != g.len() {
@@ -111,7 +117,13 @@ impl<T: CandleScalar> InplaceOp2 for Polyak<T> {
     fn name(&self) -> &'static str {
         "dac-polyak"
     }
-    fn cpu_fwd(&self, s1: &mut CpuStorage, l1: &Layout, s2: &CpuStorage, l2: &Layout) -> Result<()> {
+    fn cpu_fwd(
+        &self,
+        s1: &mut CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+    ) -> Result<()> {
         let t = slice_mut::<T>(s1, l1, self.name())?;
         let s = slice::<T>(s2, l2, self.name())?;
         if t.len() != s.len() {

@@ -1,0 +1,354 @@
+//! The conformance suite every backend passes, written once over
+//! [`dac_core::Backend`] and instantiated (by the `conformance!` macro) for
+//! `Faer`, `Candle` with its hand-written VJP and `Candle` with candle's
+//! autograd.
+//!
+//! * every VJP (MLP with and without LayerNorm, ensembles, no hidden layer,
+//!   batch 1) against a fourth-order central finite difference in f64, with
+//!   respect to every parameter and every input coordinate: element-wise
+//!   `|analytic - fd| / max(|analytic|, |fd|, 1e-6) < 1e-4`, plus a random
+//!   directional derivative;
+//! * skipping a gradient leaves the other unchanged, and gradients
+//!   overwrite their buffers;
+//! * the canonical layout round trips exactly, and parameters of one
+//!   backend load into another unchanged;
+//! * Adam is exactly `dac_core::optim::adam_update`, Polyak exactly
+//!   `polyak_update`, and zeroing zeroes.
+//!
+//! Cross-backend parity of forward passes, gradients and whole agents is in
+//! `parity.rs`.
+
+mod common;
+
+use common::{Rng, init_params, spec};
+use dac_core::optim::{AdamHyper, adam_update, polyak_update};
+use dac_core::{Backend, MlpSpec};
+
+const TOL: f64 = 1e-4;
+const FLOOR: f64 = 1e-6;
+const H: f64 = 1e-4;
+
+/// Fourth-order central difference of `f` at 0.
+fn fd(f: impl Fn(f64) -> f64) -> f64 {
+    (8.0 * (f(H) - f(-H)) - (f(2.0 * H) - f(-2.0 * H))) / (12.0 * H)
+}
+
+fn rel_err(a: f64, b: f64) -> f64 {
+    (a - b).abs() / a.abs().max(b.abs()).max(FLOOR)
+}
+
+/// `L = sum(output * r)` for fixed random parameters, input and `r`.
+pub struct Problem {
+    spec: MlpSpec,
+    batch: usize,
+    theta: Vec<f64>,
+    x: Vec<f64>,
+    r: Vec<f64>,
+}
+
+impl Problem {
+    pub fn new(spec: MlpSpec, batch: usize, seed: u64) -> Self {
+        let mut rng = Rng::new(seed);
+        let theta = init_params(&spec, &mut rng);
+        let x = rng.vec(batch * spec.input, 1.0);
+        let r = rng.vec(spec.ensemble * batch * spec.output, 1.0);
+        Self {
+            spec,
+            batch,
+            theta,
+            x,
+            r,
+        }
+    }
+
+    fn loss<B: Backend<Scalar = f64>>(&self, be: &B, theta: &[f64], x: &[f64]) -> f64 {
+        let p = be.params_from_host(&self.spec, theta);
+        let mut tape = be.new_tape(&self.spec);
+        let y = be.mlp_forward(&p, x, self.batch, &mut tape);
+        y.iter().zip(&self.r).map(|(a, b)| a * b).sum()
+    }
+
+    /// Analytic (parameter gradient in canonical layout, input gradient).
+    pub fn analytic<B: Backend<Scalar = f64>>(&self, be: &B) -> (Vec<f64>, Vec<f64>) {
+        let p = be.params_from_host(&self.spec, &self.theta);
+        let mut tape = be.new_tape(&self.spec);
+        be.mlp_forward(&p, &self.x, self.batch, &mut tape);
+        let mut g = be.zeros_like(&p);
+        let mut gx = vec![0.0; self.x.len()];
+        be.mlp_backward(&p, &mut tape, &self.r, Some(&mut g), Some(&mut gx));
+        let mut gh = vec![0.0; self.theta.len()];
+        be.params_to_host(&g, &mut gh);
+        (gh, gx)
+    }
+
+    fn fd_param<B: Backend<Scalar = f64>>(&self, be: &B, i: usize) -> f64 {
+        fd(|s| {
+            let mut t = self.theta.clone();
+            t[i] += s;
+            self.loss(be, &t, &self.x)
+        })
+    }
+
+    fn fd_input<B: Backend<Scalar = f64>>(&self, be: &B, i: usize) -> f64 {
+        fd(|s| {
+            let mut x = self.x.clone();
+            x[i] += s;
+            self.loss(be, &self.theta, &x)
+        })
+    }
+
+    /// Worst element-wise relative errors (params, input) and the
+    /// directional-derivative error.
+    pub fn check<B: Backend<Scalar = f64>>(&self, be: &B) -> (f64, f64, f64) {
+        let (gp, gx) = self.analytic(be);
+        let ep = (0..gp.len())
+            .map(|i| rel_err(gp[i], self.fd_param(be, i)))
+            .fold(0.0, f64::max);
+        let ex = (0..gx.len())
+            .map(|i| rel_err(gx[i], self.fd_input(be, i)))
+            .fold(0.0, f64::max);
+        let mut rng = Rng::new(99);
+        let vp: Vec<f64> = rng.vec(gp.len(), 1.0);
+        let vx: Vec<f64> = rng.vec(gx.len(), 1.0);
+        let analytic: f64 = gp
+            .iter()
+            .zip(&vp)
+            .chain(gx.iter().zip(&vx))
+            .map(|(a, b)| a * b)
+            .sum();
+        let shift = |s: f64| {
+            let t: Vec<f64> = self.theta.iter().zip(&vp).map(|(a, b)| a + s * b).collect();
+            let x: Vec<f64> = self.x.iter().zip(&vx).map(|(a, b)| a + s * b).collect();
+            self.loss(be, &t, &x)
+        };
+        (ep, ex, rel_err(analytic, fd(shift)))
+    }
+}
+
+pub fn assert_grads<B: Backend<Scalar = f64>>(be: &B, spec: MlpSpec, batch: usize, seed: u64) {
+    let pb = Problem::new(spec.clone(), batch, seed);
+    let (ep, ex, ed) = pb.check(be);
+    eprintln!(
+        "{}: {spec:?} batch {batch}: param {ep:.2e} input {ex:.2e} proj {ed:.2e}",
+        be.name()
+    );
+    assert!(
+        ep < TOL && ex < TOL && ed < TOL,
+        "{}: {spec:?} batch {batch}: param err {ep:.2e}, input err {ex:.2e}, projection err {ed:.2e}",
+        be.name()
+    );
+}
+
+/// The checker must reject a gradient off by 0.1%.
+pub fn checker_rejects_a_perturbed_gradient<B: Backend<Scalar = f64>>(be: &B) {
+    let pb = Problem::new(spec(2, 5, &[7, 9], 3, true), 4, 2);
+    let (gp, _) = pb.analytic(be);
+    for i in [0, gp.len() / 2, gp.len() - 1] {
+        let fd = pb.fd_param(be, i);
+        assert!(rel_err(gp[i], fd) < TOL);
+        assert!(rel_err(gp[i] * (1.0 + 1e-3), fd) > TOL);
+    }
+}
+
+/// Skipping weight gradients leaves the input gradient unchanged (and vice
+/// versa); gradients overwrite their buffers.
+pub fn skipping_and_overwrite<B: Backend<Scalar = f64>>(be: &B) {
+    let pb = Problem::new(spec(2, 5, &[7, 9], 3, true), 4, 11);
+    let p = be.params_from_host(&pb.spec, &pb.theta);
+    let mut tape = be.new_tape(&pb.spec);
+    be.mlp_forward(&p, &pb.x, pb.batch, &mut tape);
+    let mut gx_full = vec![0.0; pb.x.len()];
+    let mut g = be.params_from_host(&pb.spec, &vec![7.0; pb.theta.len()]);
+    be.mlp_backward(&p, &mut tape, &pb.r, Some(&mut g), Some(&mut gx_full));
+    let mut gx = vec![5.0; pb.x.len()];
+    be.mlp_backward(&p, &mut tape, &pb.r, None, Some(&mut gx));
+    assert_eq!(gx, gx_full);
+    let mut g2 = be.zeros_like(&p);
+    be.mlp_backward(&p, &mut tape, &pb.r, Some(&mut g2), None);
+    let (gp_ref, _) = pb.analytic(be);
+    let (mut gh, mut gh2) = (vec![0.0; pb.theta.len()], vec![0.0; pb.theta.len()]);
+    be.params_to_host(&g, &mut gh);
+    be.params_to_host(&g2, &mut gh2);
+    assert_eq!(gh, gp_ref);
+    assert_eq!(gh2, gp_ref);
+}
+
+/// The canonical layout round trips exactly, and tensor by tensor: the
+/// value at `offset + ((e * in) + i) * out + o` is `weight[e, i, o]`.
+pub fn layout_round_trip<B: Backend<Scalar = f64>>(be: &B) {
+    for s in [
+        spec(2, 3, &[4, 5], 2, true),
+        spec(1, 3, &[4], 6, false),
+        spec(3, 2, &[], 1, false),
+    ] {
+        let v: Vec<f64> = (0..s.num_params()).map(|i| i as f64 * 0.01 - 1.0).collect();
+        let p = be.params_from_host(&s, &v);
+        assert_eq!(be.spec(&p), &s);
+        let mut out = vec![0.0; v.len()];
+        be.params_to_host(&p, &mut out);
+        assert_eq!(v, out);
+        // Only the first layer's weight set: the output is then that
+        // layer's product, which pins the weight's orientation.
+        let mut probe = vec![0.0; s.num_params()];
+        let t0 = &s.tensors()[0];
+        for (j, x) in probe[t0.offset..t0.offset + t0.len()]
+            .iter_mut()
+            .enumerate()
+        {
+            *x = j as f64;
+        }
+        if s.hidden.is_empty() {
+            let p = be.params_from_host(&s, &probe);
+            let mut tape = be.new_tape(&s);
+            let x: Vec<f64> = (0..s.input).map(|i| (i + 1) as f64).collect();
+            let y = be.mlp_forward(&p, &x, 1, &mut tape).to_vec();
+            for e in 0..s.ensemble {
+                for o in 0..s.output {
+                    let want: f64 = (0..s.input)
+                        .map(|i| x[i] * ((e * s.input + i) * s.output + o) as f64)
+                        .sum();
+                    assert_eq!(y[e * s.output + o], want);
+                }
+            }
+        }
+        let z = be.zeros_like(&p);
+        be.params_to_host(&z, &mut out);
+        assert!(out.iter().all(|&x| x == 0.0));
+    }
+}
+
+/// Adam, Polyak and zeroing against dac-core's host formulas, bit for bit.
+pub fn updates_match_host_formulas<B: Backend<Scalar = f64>>(be: &B) {
+    let s = spec(2, 3, &[4], 2, true);
+    let n = s.num_params();
+    let mut rng = Rng::new(5);
+    let theta: Vec<f64> = rng.vec(n, 1.0);
+    let mut p = be.params_from_host(&s, &theta);
+    let (mut m, mut v) = (be.zeros_like(&p), be.zeros_like(&p));
+    let mut tgt = be.params_from_host(&s, &rng.vec::<f64>(n, 1.0));
+    let mut tgt_host = vec![0.0; n];
+    be.params_to_host(&tgt, &mut tgt_host);
+    let (mut ph, mut mh, mut vh) = (theta.clone(), vec![0.0; n], vec![0.0; n]);
+    let hyper = AdamHyper {
+        lr: 1e-2,
+        ..AdamHyper::NETWORK
+    };
+    for t in 1..=5 {
+        let g: Vec<f64> = rng.vec(n, 1.0);
+        let gp = be.params_from_host(&s, &g);
+        be.adam_step(&mut p, &gp, &mut m, &mut v, &hyper, t);
+        adam_update(&mut ph, &g, &mut mh, &mut vh, &hyper, t);
+        be.polyak(&p, &mut tgt, 0.3);
+        polyak_update(&ph, &mut tgt_host, 0.3);
+    }
+    let mut out = vec![0.0; n];
+    be.params_to_host(&p, &mut out);
+    assert_eq!(out, ph, "adam params");
+    be.params_to_host(&m, &mut out);
+    assert_eq!(out, mh, "adam first moment");
+    be.params_to_host(&v, &mut out);
+    assert_eq!(out, vh, "adam second moment");
+    be.params_to_host(&tgt, &mut out);
+    assert_eq!(out, tgt_host, "polyak");
+    // A hard copy, then the source moves on: the target keeps the copy.
+    be.polyak(&p, &mut tgt, 1.0);
+    let gp = be.params_from_host(&s, &vec![1.0; n]);
+    be.adam_step(&mut p, &gp, &mut m, &mut v, &hyper, 6);
+    be.params_to_host(&tgt, &mut out);
+    assert_eq!(out, ph, "hard copy is a copy, not an alias");
+    be.fill_zero(&mut m);
+    be.params_to_host(&m, &mut out);
+    assert!(out.iter().all(|&x| x == 0.0));
+}
+
+/// Loads each backend's parameters into the other through the canonical
+/// layout: identical forward outputs on the same input (f64, to round-off).
+pub fn forward_agrees<A, B>(a: &A, b: &B)
+where
+    A: Backend<Scalar = f64>,
+    B: Backend<Scalar = f64>,
+{
+    let pb = Problem::new(spec(2, 5, &[7, 9], 3, true), 4, 21);
+    let (pa, pbk) = (
+        a.params_from_host(&pb.spec, &pb.theta),
+        b.params_from_host(&pb.spec, &pb.theta),
+    );
+    let (mut ta, mut tb) = (a.new_tape(&pb.spec), b.new_tape(&pb.spec));
+    let ya = a.mlp_forward(&pa, &pb.x, pb.batch, &mut ta).to_vec();
+    let yb = b.mlp_forward(&pbk, &pb.x, pb.batch, &mut tb).to_vec();
+    for (x, y) in ya.iter().zip(&yb) {
+        assert!((x - y).abs() < 1e-12, "{x} vs {y}");
+    }
+}
+
+macro_rules! conformance {
+    ($name:ident, $backend:expr) => {
+        mod $name {
+            use super::*;
+
+            #[test]
+            fn mlp_without_layer_norm() {
+                assert_grads(&$backend, spec(1, 5, &[7, 9], 3, false), 4, 1);
+            }
+            #[test]
+            fn mlp_with_layer_norm() {
+                assert_grads(&$backend, spec(1, 5, &[7, 9], 3, true), 4, 2);
+            }
+            #[test]
+            fn ensemble_of_two_with_layer_norm() {
+                assert_grads(&$backend, spec(2, 5, &[7, 9], 3, true), 3, 3);
+            }
+            #[test]
+            fn ensemble_of_three_without_layer_norm() {
+                assert_grads(&$backend, spec(3, 5, &[7, 9], 3, false), 3, 4);
+            }
+            #[test]
+            fn critic_shaped_ensemble_batch_one() {
+                assert_grads(&$backend, spec(2, 4, &[6], 1, true), 1, 6);
+            }
+            #[test]
+            fn wider_layers_scalar_output() {
+                assert_grads(&$backend, spec(2, 5, &[33, 18], 1, true), 5, 7);
+            }
+            #[test]
+            fn no_hidden_layer() {
+                assert_grads(&$backend, spec(2, 5, &[], 3, false), 3, 8);
+            }
+            #[test]
+            fn checker_rejects_a_wrong_gradient() {
+                checker_rejects_a_perturbed_gradient(&$backend);
+            }
+            #[test]
+            fn skipping_gradients_and_overwriting() {
+                skipping_and_overwrite(&$backend);
+            }
+            #[test]
+            fn canonical_layout_round_trips() {
+                layout_round_trip(&$backend);
+            }
+            #[test]
+            fn adam_polyak_zero_match_host_formulas() {
+                updates_match_host_formulas(&$backend);
+            }
+            #[test]
+            fn forward_agrees_with_faer() {
+                forward_agrees(&dac_nn::Faer::<f64>::new(1), &$backend);
+            }
+        }
+    };
+}
+
+conformance!(faer, dac_nn::Faer::<f64>::new(1));
+conformance!(
+    faer_two_threads,
+    dac_nn::Faer::<f64>::new(2).with_min_parallel_macs(0)
+);
+conformance!(candle_manual, dac_nn::Candle::<f64>::cpu());
+conformance!(
+    candle_autograd,
+    dac_nn::Candle::<f64>::cpu().with_vjp(dac_nn::Vjp::Autograd)
+);
+conformance!(
+    candle_unfused_updates,
+    dac_nn::Candle::<f64>::cpu().with_fused_updates(false)
+);
