@@ -162,6 +162,23 @@ fn adam(c: &mut Criterion) {
             be.adam_step(&mut p, &g, &mut m, &mut v, &h, 10);
         })
     });
+    #[cfg(target_arch = "x86_64")]
+    group.bench_function("after_gemm_vzeroupper", |b| {
+        b.iter(|| {
+            matmul(
+                dst.as_mut(),
+                Accum::Replace,
+                a.as_ref(),
+                a.as_ref(),
+                1.0f32,
+                Par::Seq,
+            );
+            black_box(&dst);
+            // SAFETY: AVX is part of the x86-64-v3 baseline this crate builds for.
+            unsafe { std::arch::x86_64::_mm256_zeroupper() };
+            be.adam_step(&mut p, &g, &mut m, &mut v, &h, 10);
+        })
+    });
     group.bench_function("polyak", |b| {
         let src = be.zeros_like(&p);
         b.iter(|| be.polyak(&src, &mut p, 0.005))

@@ -284,6 +284,14 @@ impl<P> SyncPtr<P> {
 #[inline(always)]
 fn gemm<T: FaerScalar>(dst: MatMut<'_, T>, beta: Accum, lhs: MatRef<'_, T>, rhs: MatRef<'_, T>) {
     matmul(dst, beta, lhs, rhs, T::one(), Par::Seq);
+    // faer's x86 kernels run AVX-512 and may return with the upper vector
+    // state dirty; clear it so the element-wise AVX2 code that follows pays
+    // no transition penalty (one instruction).
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
+    // SAFETY: the `avx` target feature is statically enabled.
+    unsafe {
+        std::arch::x86_64::_mm256_zeroupper()
+    };
 }
 
 #[inline(always)]
