@@ -28,6 +28,10 @@
 
 mod kernels;
 
+/// The candle-core this backend is built on, for callers that build
+/// devices or tensors of their own (e.g. independent autograd checks).
+pub use candle_core;
+
 use std::marker::PhantomData;
 use std::sync::Arc;
 
