@@ -1,14 +1,17 @@
-//! `dac`: train and inspect Decoupled Actor-Critic agents from the shell.
+//! `dac`: train, evaluate, resume, sweep, aggregate and plot Decoupled
+//! Actor-Critic experiments from the shell. See `docs/cli.md`.
 
-use std::time::Instant;
+use std::path::PathBuf;
 
-use anyhow::{Context, Result, bail};
-use clap::{Parser, Subcommand, ValueEnum};
-use dac_core::config::{CommonConfig, DacConfig, SacConfig, TrainerConfig};
-use dac_core::envs::Pendulum;
-use dac_core::{ActionRepeat, Agent, Dac, Env, EvalRecord, Observer, Sac, Trainer, UpdateMetrics};
-use dac_nn::Faer;
-use indicatif::{ProgressBar, ProgressStyle};
+use anyhow::{Result, bail};
+use clap::{Args, Parser, Subcommand};
+use dac_cli::aggregate::{self, Point};
+use dac_cli::config::{Algo, BackendKind, RunConfig, parse_override};
+use dac_cli::plot;
+use dac_cli::run::{self, Console};
+use dac_cli::sweep::{self, Outcome, Sweep};
+use dac_core::stats::Bootstrap;
+use toml::Value;
 
 #[derive(Parser)]
 #[command(
@@ -23,212 +26,426 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Train an agent on a task, with a progress bar.
+    /// Train one run into a run directory, with a progress bar.
     Train(TrainArgs),
+    /// Evaluate a run's saved agent for some episodes.
+    Eval(EvalArgs),
+    /// Continue an interrupted run from its checkpoint.
+    Resume(ResumeArgs),
+    /// Run a grid of algorithms x tasks x seeds on a local worker pool.
+    Sweep(SweepArgs),
+    /// RLiable statistics (IQM, mean, median, optimality gap, 95% CIs) over runs.
+    Aggregate(AggregateArgs),
+    /// PNG learning curves and the aggregate chart from `dac aggregate`'s output.
+    Plot(PlotArgs),
     /// List the tasks with their observation and action sizes.
     Tasks,
 }
 
-#[derive(Clone, Copy, ValueEnum)]
-enum Algo {
-    Dac,
-    Sac,
+/// Hyperparameter flags shared by `train` and `sweep`; each overrides the
+/// config file. Any other key: `--set path.to.key=value`.
+#[derive(Args, Default)]
+struct HyperArgs {
+    /// TOML config file (every key optional; see docs/cli.md).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Agent steps to train for (trainer.total_steps).
+    #[arg(long)]
+    steps: Option<u64>,
+    /// Uniform-random steps before learning (trainer.initial_steps).
+    #[arg(long)]
+    initial_steps: Option<u64>,
+    /// Gradient steps per agent step (trainer.replay_ratio).
+    #[arg(long)]
+    replay_ratio: Option<u64>,
+    /// Evaluate every this many agent steps (trainer.eval_every).
+    #[arg(long)]
+    eval_every: Option<u64>,
+    /// Episodes per evaluation (trainer.eval_episodes).
+    #[arg(long)]
+    eval_episodes: Option<u64>,
+    /// Action repeat (default 2 on DMC tasks, 1 on pendulum).
+    #[arg(long)]
+    action_repeat: Option<u64>,
+    /// Hidden widths of actors and critics, comma-separated.
+    #[arg(long, value_delimiter = ',')]
+    hidden: Option<Vec<u64>>,
+    /// Minibatch size.
+    #[arg(long)]
+    batch_size: Option<u64>,
+    /// Threads of the backend.
+    #[arg(long)]
+    threads: Option<u64>,
+    /// Tensor backend.
+    #[arg(long, value_enum)]
+    backend: Option<BackendKind>,
+    /// Agent steps between checkpoints (0: never).
+    #[arg(long)]
+    checkpoint_every: Option<u64>,
+    /// Gradient steps between metrics.jsonl lines.
+    #[arg(long)]
+    metrics_every: Option<u64>,
+    /// Any config key, e.g. `--set dac.common.learning_rate=1e-4` (`agent.`
+    /// stands for the algorithm's table). Repeatable; applied last.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
 }
 
-#[derive(Parser)]
+fn int(x: u64) -> Value {
+    Value::Integer(x as i64)
+}
+
+impl HyperArgs {
+    fn overrides(&self) -> Result<Vec<(String, Value)>> {
+        let mut o: Vec<(String, Value)> = Vec::new();
+        let mut put = |k: &str, v: Option<Value>| {
+            if let Some(v) = v {
+                o.push((k.to_string(), v));
+            }
+        };
+        put("trainer.total_steps", self.steps.map(int));
+        put("trainer.initial_steps", self.initial_steps.map(int));
+        put("trainer.replay_ratio", self.replay_ratio.map(int));
+        put("trainer.eval_every", self.eval_every.map(int));
+        put("trainer.eval_episodes", self.eval_episodes.map(int));
+        put("action_repeat", self.action_repeat.map(int));
+        put("threads", self.threads.map(int));
+        put("checkpoint_every", self.checkpoint_every.map(int));
+        put("metrics_every", self.metrics_every.map(int));
+        put(
+            "backend",
+            self.backend.map(|b| Value::String(b.name().into())),
+        );
+        let hidden = self
+            .hidden
+            .as_ref()
+            .map(|h| Value::Array(h.iter().map(|&w| int(w)).collect()));
+        put("agent.common.actor_hidden", hidden.clone());
+        put("agent.common.critic_hidden", hidden);
+        put("agent.common.batch_size", self.batch_size.map(int));
+        for s in &self.set {
+            o.push(parse_override(s)?);
+        }
+        Ok(o)
+    }
+
+    fn base(&self) -> Result<Option<String>> {
+        self.config
+            .as_ref()
+            .map(|p| {
+                std::fs::read_to_string(p)
+                    .map_err(|e| anyhow::anyhow!("reading {}: {e}", p.display()))
+            })
+            .transpose()
+    }
+}
+
+#[derive(Args)]
 struct TrainArgs {
-    /// Task: `pendulum` (pure Rust, gym swing-up) or a DMC name such as `cheetah-run`.
-    #[arg(long, default_value = "cheetah-run")]
-    task: String,
-    /// Algorithm.
-    #[arg(long, value_enum, default_value = "dac")]
-    algo: Algo,
-    /// Agent steps to train for.
-    #[arg(long, default_value_t = 1_000_000)]
-    steps: u64,
-    /// Uniform-random steps before learning (paper: 10,000).
-    #[arg(long, default_value_t = 10_000)]
-    initial_steps: u64,
-    /// Gradient steps per agent step.
-    #[arg(long, default_value_t = 3)]
-    replay_ratio: usize,
-    /// Evaluate every this many agent steps.
-    #[arg(long, default_value_t = 10_000)]
-    eval_every: u64,
-    /// Episodes per evaluation.
-    #[arg(long, default_value_t = 5)]
-    eval_episodes: usize,
-    /// Action repeat (default: 2 on DMC tasks, 1 on pendulum).
+    /// Task: `pendulum` (pure Rust, gym swing-up) or a DMC name such as
+    /// `cheetah-run` (default: the config's, else cheetah-run).
     #[arg(long)]
-    action_repeat: Option<usize>,
-    /// Hidden widths of actors and critics, comma-separated.
-    #[arg(long, value_delimiter = ',', default_value = "256,256")]
-    hidden: Vec<usize>,
-    /// Minibatch size.
-    #[arg(long, default_value_t = 256)]
-    batch_size: usize,
-    /// Seed of the run.
+    task: Option<String>,
+    /// Algorithm (default: the config's, else dac).
+    #[arg(long, value_enum)]
+    algo: Option<Algo>,
+    /// Seed of the run (trainer.seed).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Run directory (default: runs/<algo>-<task>-seed<seed>).
+    #[arg(long)]
+    run_dir: Option<PathBuf>,
+    /// Print plain lines even on a terminal (no progress bar).
+    #[arg(long)]
+    plain: bool,
+    #[command(flatten)]
+    hyper: HyperArgs,
+}
+
+#[derive(Args)]
+struct EvalArgs {
+    /// Run directory holding agent.safetensors (or a checkpoint).
+    run_dir: PathBuf,
+    /// Episodes to run.
+    #[arg(long, default_value_t = 10)]
+    episodes: usize,
+    /// Seed of the evaluation environment.
+    #[arg(long, default_value_t = 12345)]
+    seed: u64,
+    /// Evaluate on another task of the same sizes.
+    #[arg(long)]
+    task: Option<String>,
+    /// Evaluate on another backend (checkpoints are backend-independent).
+    #[arg(long, value_enum)]
+    backend: Option<BackendKind>,
+}
+
+#[derive(Args)]
+struct ResumeArgs {
+    /// Run directory of the interrupted run.
+    run_dir: PathBuf,
+    /// Resume from this checkpoint file instead of the run's own.
+    #[arg(long)]
+    checkpoint: Option<PathBuf>,
+    /// Print plain lines even on a terminal (no progress bar).
+    #[arg(long)]
+    plain: bool,
+}
+
+#[derive(Args)]
+struct SweepArgs {
+    /// Root directory; runs go to <out>/<algo>/<task>/seed<seed>.
+    #[arg(long)]
+    out: PathBuf,
+    /// Algorithms, comma-separated.
+    #[arg(long, value_enum, value_delimiter = ',', default_value = "dac,sac")]
+    algos: Vec<Algo>,
+    /// Tasks, comma-separated (`all-dmc`: the ten Table 2 tasks).
+    #[arg(long, value_delimiter = ',', required = true)]
+    tasks: Vec<String>,
+    /// Seeds: a count `N` (0..N), a range `A..B`, or a comma list.
+    #[arg(long, default_value = "3")]
+    seeds: String,
+    /// Runs trained at once (one thread each).
+    #[arg(long, default_value_t = 2)]
+    workers: usize,
+    #[command(flatten)]
+    hyper: HyperArgs,
+}
+
+#[derive(Args)]
+struct AggregateArgs {
+    /// Root directory of the runs (searched recursively).
+    root: PathBuf,
+    /// Output folder (default: <root>/aggregate).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Returns are divided by this to give normalised scores (DMC: 1000).
+    #[arg(long, default_value_t = 1000.0)]
+    normalizer: f64,
+    /// Bootstrap resamples of the scores (RLiable's default 50000).
+    #[arg(long, default_value_t = 50_000)]
+    resamples: usize,
+    /// Bootstrap resamples at each point of the curves.
+    #[arg(long, default_value_t = 2000)]
+    curve_resamples: usize,
+    /// Seed of the bootstrap.
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Threads of the faer backend.
-    #[arg(long, default_value_t = 1)]
-    threads: usize,
+    /// Where each run's score is read.
+    #[arg(long, value_enum, default_value = "final")]
+    point: Point,
+    /// Include runs that have not finished.
+    #[arg(long)]
+    include_incomplete: bool,
+    /// Also draw the plots into the output folder.
+    #[arg(long)]
+    plot: bool,
 }
 
-fn make_env(task: &str, seed: u64, repeat: usize) -> Result<ActionRepeat<Box<dyn Env + Send>>> {
-    let env: Box<dyn Env + Send> = if task == "pendulum" {
-        Box::new(Pendulum::new())
+#[derive(Args)]
+struct PlotArgs {
+    /// Folder written by `dac aggregate` (or a sweep root holding `aggregate/`).
+    dir: PathBuf,
+    /// Output folder of the PNGs (default: the aggregate folder).
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+fn console(plain: bool) -> Console {
+    if plain {
+        Console::Plain
     } else {
-        dac_env::make(task, seed).map_err(|e| anyhow::anyhow!("{e}"))?
-    };
-    ActionRepeat::new(env, repeat).map_err(|e| anyhow::anyhow!("{e}"))
-}
-
-/// Drives the progress bar from the trainer's reports.
-struct Progress {
-    bar: ProgressBar,
-    last_eval: Option<f64>,
-    last_metrics: Option<UpdateMetrics>,
-    divergences: usize,
-}
-
-impl Progress {
-    /// Prints above the bar, or plainly when the bar is hidden (not a TTY).
-    fn println(&self, line: String) {
-        if self.bar.is_hidden() {
-            println!("{line}");
-        } else {
-            self.bar.println(line);
-        }
-    }
-
-    fn message(&self) -> String {
-        let eval = self
-            .last_eval
-            .map_or("-".to_string(), |r| format!("{r:.1}"));
-        let mut msg = format!("eval {eval}");
-        if let Some(m) = &self.last_metrics {
-            msg += &format!(" | Q {:.1} alpha {:.3}", m.q_mean, m.alpha);
-            if let (Some(b), Some(kl)) = (m.beta_ub, m.kl) {
-                msg += &format!(" beta_ub {b:.2} KL {kl:.2}");
-            }
-        }
-        if self.divergences > 0 {
-            msg += &format!(" | diverged {}", self.divergences);
-        }
-        msg
+        Console::Interactive
     }
 }
 
-impl Observer for Progress {
-    fn on_update(&mut self, step: u64, metrics: &UpdateMetrics) {
-        if step % 1000 == 0 {
-            self.last_metrics = Some(metrics.clone());
-        }
+fn train(a: TrainArgs) -> Result<()> {
+    let mut o = Vec::new();
+    if let Some(t) = &a.task {
+        o.push(("task".to_string(), Value::String(t.clone())));
     }
-    fn on_step(&mut self, step: u64) {
-        self.bar.set_position(step);
-        if step % 1000 == 0 {
-            self.bar.set_message(self.message());
-        }
+    if let Some(al) = a.algo {
+        o.push(("algo".to_string(), Value::String(al.name().into())));
     }
-    fn on_eval(&mut self, record: &EvalRecord) {
-        self.last_eval = Some(record.mean);
-        self.println(format!(
-            "step {:>8}  eval return {:>8.2}",
-            record.step, record.mean
-        ));
-        self.bar.set_message(self.message());
+    if let Some(s) = a.seed {
+        o.push(("trainer.seed".to_string(), int(s)));
     }
-    fn on_divergence(&mut self, step: u64, reason: &str) {
-        self.divergences += 1;
-        self.println(format!(
-            "step {step}: environment diverged ({reason}); reset"
-        ));
-    }
+    o.extend(a.hyper.overrides()?);
+    let config = RunConfig::resolve(a.hyper.base()?.as_deref(), &o)?;
+    let dir = a.run_dir.unwrap_or_else(|| {
+        PathBuf::from("runs").join(format!(
+            "{}-{}-seed{}",
+            config.algo.name(),
+            config.task,
+            config.trainer.seed
+        ))
+    });
+    run::train(&dir, config, console(a.plain))?;
+    Ok(())
 }
 
-fn train(args: TrainArgs) -> Result<()> {
-    if args.threads == 0 {
-        bail!("invalid --threads 0; allowed: an integer >= 1");
+fn eval(a: EvalArgs) -> Result<()> {
+    let r = run::evaluate(&a.run_dir, a.episodes, a.seed, a.task.as_deref(), a.backend)?;
+    for (i, ret) in r.returns.iter().enumerate() {
+        println!("episode {i:>3}  return {ret:>9.2}");
     }
-    let repeat = args
-        .action_repeat
-        .unwrap_or(if args.task == "pendulum" { 1 } else { 2 });
-    let env = make_env(&args.task, args.seed, repeat)?;
-    let eval_env = make_env(&args.task, args.seed.wrapping_add(1), repeat)?;
-    let (obs_dim, action_dim) = (env.observation_spec().dim, env.action_spec().dim());
-    let common = CommonConfig {
-        actor_hidden: args.hidden.clone(),
-        critic_hidden: args.hidden.clone(),
-        batch_size: args.batch_size,
-        ..CommonConfig::default()
-    };
-    let backend = Faer::<f32>::new(args.threads);
-    let agent: Box<dyn Agent> = match args.algo {
-        Algo::Dac => {
-            let config = DacConfig {
-                common,
-                ..DacConfig::default()
-            }
-            .check()?;
-            Box::new(Dac::new(backend, config, obs_dim, action_dim, args.seed))
-        }
-        Algo::Sac => {
-            let config = SacConfig {
-                common: CommonConfig {
-                    critic_layer_norm: false,
-                    ..common
-                },
-            }
-            .check()?;
-            Box::new(Sac::new(backend, config, obs_dim, action_dim, args.seed))
-        }
-    };
-    let config = TrainerConfig {
-        total_steps: args.steps,
-        initial_steps: args.initial_steps,
-        replay_ratio: args.replay_ratio,
-        eval_every: args.eval_every,
-        eval_episodes: args.eval_episodes,
-        seed: args.seed,
-        ..TrainerConfig::default()
-    }
-    .check()?;
-    let name = agent.name();
-    let mut trainer =
-        Trainer::new(config, agent, env, eval_env).context("setting up the trainer")?;
-    let bar = ProgressBar::new(args.steps);
-    bar.set_style(
-        ProgressStyle::with_template(
-            "{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} steps ({per_sec}, ETA {eta}) {msg}",
-        )
-        .expect("valid template"),
-    );
-    bar.println(format!(
-        "training {name} on {} (obs {obs_dim}, action {action_dim}) for {} steps, seed {}",
-        args.task, args.steps, args.seed
-    ));
-    let mut progress = Progress {
-        bar,
-        last_eval: None,
-        last_metrics: None,
-        divergences: 0,
-    };
-    let start = Instant::now();
-    trainer.run(&mut progress)?;
-    progress.bar.finish_with_message(progress.message());
-    let best = trainer
-        .eval_history()
-        .iter()
-        .map(|r| r.mean)
-        .fold(f64::NEG_INFINITY, f64::max);
+    let sd = (r.returns.iter().map(|x| (x - r.mean).powi(2)).sum::<f64>() / r.returns.len() as f64)
+        .sqrt();
     println!(
-        "done in {:.1}s; final eval {:.2}, best eval {:.2}",
-        start.elapsed().as_secs_f64(),
-        progress.last_eval.unwrap_or(f64::NAN),
-        best
+        "mean return {:.2} (std {sd:.2}) over {} episodes",
+        r.mean,
+        r.returns.len()
     );
+    Ok(())
+}
+
+/// Parses `N` (0..N), `A..B` or `a,b,c`.
+fn parse_seeds(s: &str) -> Result<Vec<u64>> {
+    let bad = || anyhow::anyhow!("invalid --seeds {s:?}; allowed: N, A..B or a,b,c");
+    if let Some((a, b)) = s.split_once("..") {
+        let (a, b): (u64, u64) = (a.parse().map_err(|_| bad())?, b.parse().map_err(|_| bad())?);
+        if a >= b {
+            return Err(bad());
+        }
+        return Ok((a..b).collect());
+    }
+    if s.contains(',') {
+        return s
+            .split(',')
+            .map(|x| x.trim().parse().map_err(|_| bad()))
+            .collect();
+    }
+    let n: u64 = s.parse().map_err(|_| bad())?;
+    if n == 0 {
+        return Err(bad());
+    }
+    Ok((0..n).collect())
+}
+
+/// The ten tasks of the paper's Table 2.
+const TABLE2: [&str; 10] = [
+    "cartpole-swingup_sparse",
+    "cheetah-run",
+    "fish-swim",
+    "hopper-hop",
+    "humanoid-run",
+    "humanoid-stand",
+    "humanoid-walk",
+    "pendulum-swingup",
+    "quadruped-run",
+    "swimmer-swimmer6",
+];
+
+fn sweep_cmd(a: SweepArgs) -> Result<()> {
+    let tasks: Vec<String> = a
+        .tasks
+        .iter()
+        .flat_map(|t| {
+            if t == "all-dmc" {
+                TABLE2.iter().map(|s| s.to_string()).collect()
+            } else {
+                vec![t.clone()]
+            }
+        })
+        .collect();
+    let s = Sweep {
+        algos: a.algos,
+        tasks,
+        seeds: parse_seeds(&a.seeds)?,
+        base: a.hyper.base()?,
+        overrides: a.hyper.overrides()?,
+        out: a.out,
+    };
+    let cells = s.cells()?;
+    println!(
+        "sweep: {} runs ({} algorithms x {} tasks x {} seeds) on {} workers into {}",
+        cells.len(),
+        s.algos.len(),
+        s.tasks.len(),
+        s.seeds.len(),
+        a.workers,
+        s.out.display()
+    );
+    let outcomes = sweep::run(&cells, a.workers, false)?;
+    let failed = outcomes
+        .iter()
+        .filter(|o| matches!(o, Outcome::Failed(_)))
+        .count();
+    let skipped = outcomes
+        .iter()
+        .filter(|o| matches!(o, Outcome::Skipped))
+        .count();
+    println!(
+        "sweep finished: {} trained, {skipped} skipped (complete), {failed} failed",
+        outcomes.len() - skipped - failed
+    );
+    if failed > 0 {
+        bail!("{failed} runs failed");
+    }
+    Ok(())
+}
+
+fn aggregate_cmd(a: AggregateArgs) -> Result<()> {
+    let runs = aggregate::find_runs(&a.root)?;
+    let options = aggregate::Options {
+        normalizer: a.normalizer,
+        bootstrap: Bootstrap {
+            resamples: a.resamples,
+            confidence: 0.95,
+            seed: a.seed,
+        },
+        curve_resamples: a.curve_resamples,
+        point: a.point,
+        include_incomplete: a.include_incomplete,
+    };
+    let report = aggregate::aggregate(&runs, &options)?;
+    let out = a.out.unwrap_or_else(|| a.root.join("aggregate"));
+    aggregate::write(&report, &out)?;
+    println!(
+        "{:<6} {:<16} {:>9} {:>20}",
+        "algo", "metric", "value", "95% CI"
+    );
+    for r in &report.aggregate {
+        println!(
+            "{:<6} {:<16} {:>9.4} {:>20}",
+            r.algo,
+            r.metric,
+            r.value,
+            format!("[{:.4}, {:.4}]", r.ci_low, r.ci_high)
+        );
+    }
+    for (algo, s) in &report.algos {
+        if let Some(m) = &s.max_average {
+            println!(
+                "{algo}: max average performance {:.4} at step {} ({} runs, {} tasks; scores read at step {})",
+                m.score,
+                m.step,
+                s.runs,
+                s.tasks.len(),
+                s.score_step
+            );
+        }
+    }
+    println!("wrote {}", out.display());
+    if a.plot {
+        for p in plot::all(&out, &out)? {
+            println!("wrote {}", p.display());
+        }
+    }
+    Ok(())
+}
+
+fn plot_cmd(a: PlotArgs) -> Result<()> {
+    let dir = if a.dir.join("curves.csv").exists() {
+        a.dir.clone()
+    } else {
+        a.dir.join("aggregate")
+    };
+    let out = a.out.unwrap_or_else(|| dir.clone());
+    for p in plot::all(&dir, &out)? {
+        println!("wrote {}", p.display());
+    }
     Ok(())
 }
 
@@ -242,7 +459,15 @@ fn tasks() {
 
 fn main() -> Result<()> {
     match Cli::parse().command {
-        Command::Train(args) => train(args),
+        Command::Train(a) => train(a),
+        Command::Eval(a) => eval(a),
+        Command::Resume(a) => {
+            run::resume(&a.run_dir, a.checkpoint.as_deref(), console(a.plain))?;
+            Ok(())
+        }
+        Command::Sweep(a) => sweep_cmd(a),
+        Command::Aggregate(a) => aggregate_cmd(a),
+        Command::Plot(a) => plot_cmd(a),
         Command::Tasks => {
             tasks();
             Ok(())

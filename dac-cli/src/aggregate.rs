@@ -1,0 +1,429 @@
+//! RLiable statistics over the run directories under a root: learning
+//! curves with 95% bootstrap bands, per-task and aggregate scores with 95%
+//! stratified bootstrap intervals, and the paper's max average performance.
+//!
+//! Scores are evaluation mean returns divided by `normalizer` (1000 for DMC).
+//! The score of a run is taken at its last evaluation common to every run of
+//! the algorithm ("final"), or at the algorithm's max-average step.
+//!
+//! Files written to the output folder:
+//! - `curves.csv`: `algo,task,metric,step,value,ci_low,ci_high,seeds`; per task
+//!   `metric = mean` of raw returns over seeds with a bootstrap band over seeds;
+//!   `task = all`, `metric = mean` and `iqm` of normalised scores over tasks x
+//!   seeds with stratified bootstrap bands;
+//! - `scores.csv`: `algo,task,seed,step,score` (normalised, at the chosen point);
+//! - `per_task.csv`: `algo,task,metric,value,ci_low,ci_high`;
+//! - `aggregate.csv`: `algo,metric,value,ci_low,ci_high` (median, IQM, mean,
+//!   optimality gap);
+//! - `summary.json`: the settings and, per algorithm, the max average
+//!   performance and the aggregates.
+
+use std::collections::BTreeMap;
+use std::fs;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use dac_core::stats::{self, Aggregate, Bootstrap, Interval};
+use serde::{Deserialize, Serialize};
+
+use crate::run::RunDir;
+
+/// One run's evaluation curve.
+#[derive(Clone, Debug)]
+pub struct RunCurve {
+    /// Algorithm.
+    pub algo: String,
+    /// Task.
+    pub task: String,
+    /// Seed.
+    pub seed: u64,
+    /// Whether the run finished.
+    pub complete: bool,
+    /// Evaluation steps.
+    pub steps: Vec<u64>,
+    /// Mean evaluation return at each step.
+    pub returns: Vec<f64>,
+}
+
+/// Reads `eval.csv` (`step,return_0..,mean`): steps and means.
+pub fn read_eval(path: &Path) -> Result<(Vec<u64>, Vec<f64>)> {
+    let mut r =
+        csv::Reader::from_path(path).with_context(|| format!("reading {}", path.display()))?;
+    let headers = r.headers()?.clone();
+    let mean_col = headers
+        .iter()
+        .position(|h| h == "mean")
+        .with_context(|| format!("{} has no `mean` column", path.display()))?;
+    let (mut steps, mut means) = (Vec::new(), Vec::new());
+    for rec in r.records() {
+        let rec = rec?;
+        steps.push(rec[0].parse()?);
+        means.push(rec[mean_col].parse()?);
+    }
+    Ok((steps, means))
+}
+
+/// Every run directory under `root` (any depth) with an `eval.csv`.
+pub fn find_runs(root: &Path) -> Result<Vec<RunCurve>> {
+    let mut out = Vec::new();
+    let mut stack = vec![root.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        let rd = RunDir::new(&d);
+        if rd.config().exists() && rd.eval().exists() {
+            let c = rd.read_config()?;
+            let (steps, returns) = read_eval(&rd.eval())?;
+            out.push(RunCurve {
+                algo: c.algo.name().to_string(),
+                task: c.task.clone(),
+                seed: c.trainer.seed,
+                complete: rd.is_complete(),
+                steps,
+                returns,
+            });
+            continue;
+        }
+        let mut entries: Vec<PathBuf> = fs::read_dir(&d)
+            .with_context(|| format!("reading {}", d.display()))?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.is_dir())
+            .collect();
+        entries.sort();
+        stack.extend(entries.into_iter().rev());
+    }
+    out.sort_by(|a, b| (&a.algo, &a.task, a.seed).cmp(&(&b.algo, &b.task, b.seed)));
+    Ok(out)
+}
+
+/// Where each run's score is read.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum Point {
+    /// The last evaluation common to every run of the algorithm.
+    Final,
+    /// The evaluation with the best mean over seeds and tasks (paper's protocol).
+    MaxAverage,
+}
+
+/// Settings of [`aggregate`].
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Options {
+    /// Returns are divided by this (1000 for DMC).
+    pub normalizer: f64,
+    /// Bootstrap of the scores (resamples, confidence, seed).
+    pub bootstrap: Bootstrap,
+    /// Resamples at each point of the curves.
+    pub curve_resamples: usize,
+    /// Where the scores are read.
+    pub point: Point,
+    /// Include runs that have not finished.
+    pub include_incomplete: bool,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Self {
+            normalizer: stats::DMC_MAX_RETURN,
+            bootstrap: Bootstrap::default(),
+            curve_resamples: 2000,
+            point: Point::Final,
+            include_incomplete: false,
+        }
+    }
+}
+
+/// One row of `curves.csv`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CurveRow {
+    /// Algorithm.
+    pub algo: String,
+    /// Task, or `all`.
+    pub task: String,
+    /// `mean` or `iqm`.
+    pub metric: String,
+    /// Agent step.
+    pub step: u64,
+    /// Statistic.
+    pub value: f64,
+    /// Lower end of the 95% band.
+    pub ci_low: f64,
+    /// Upper end.
+    pub ci_high: f64,
+    /// Seeds (runs) behind the point.
+    pub seeds: usize,
+}
+
+/// One row of `aggregate.csv` (and, with a task, of `per_task.csv`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StatRow {
+    /// Algorithm.
+    pub algo: String,
+    /// Task (`per_task.csv` only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub task: Option<String>,
+    /// `median`, `iqm`, `mean` or `optimality_gap`.
+    pub metric: String,
+    /// Statistic.
+    pub value: f64,
+    /// Lower end of the interval.
+    pub ci_low: f64,
+    /// Upper end.
+    pub ci_high: f64,
+}
+
+/// Max average performance of one algorithm.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MaxAverage {
+    /// Evaluation step of the best average.
+    pub step: u64,
+    /// Average normalised score there (over seeds, then tasks).
+    pub score: f64,
+}
+
+/// Per-algorithm results in `summary.json`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct AlgoSummary {
+    /// Tasks.
+    pub tasks: Vec<String>,
+    /// Runs.
+    pub runs: usize,
+    /// Step at which the scores were read (for [`Point::Final`]: the last common one).
+    pub score_step: u64,
+    /// Max average performance.
+    pub max_average: Option<MaxAverage>,
+    /// Aggregates of the scores (name -> interval).
+    pub aggregates: BTreeMap<String, Interval>,
+}
+
+/// Everything [`aggregate`] computed.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Report {
+    /// Settings used.
+    pub options: Options,
+    /// Per algorithm.
+    pub algos: BTreeMap<String, AlgoSummary>,
+    /// `curves.csv` rows.
+    #[serde(skip)]
+    pub curves: Vec<CurveRow>,
+    /// `per_task.csv` rows.
+    #[serde(skip)]
+    pub per_task: Vec<StatRow>,
+    /// `aggregate.csv` rows.
+    #[serde(skip)]
+    pub aggregate: Vec<StatRow>,
+    /// `scores.csv` rows: algo, task, seed, step, score.
+    #[serde(skip)]
+    pub scores: Vec<(String, String, u64, u64, f64)>,
+}
+
+fn row(algo: &str, task: Option<&str>, a: Aggregate, i: Interval) -> StatRow {
+    StatRow {
+        algo: algo.to_string(),
+        task: task.map(str::to_string),
+        metric: a.name().to_string(),
+        value: i.point,
+        ci_low: i.low,
+        ci_high: i.high,
+    }
+}
+
+/// Computes every statistic over `runs`.
+pub fn aggregate(runs: &[RunCurve], options: &Options) -> Result<Report> {
+    let runs: Vec<&RunCurve> = runs
+        .iter()
+        .filter(|r| (r.complete || options.include_incomplete) && !r.steps.is_empty())
+        .collect();
+    if runs.is_empty() {
+        bail!("no runs with evaluations (finished runs only, unless --include-incomplete)");
+    }
+    let mut by_algo: BTreeMap<&str, BTreeMap<&str, Vec<&RunCurve>>> = BTreeMap::new();
+    for r in &runs {
+        by_algo
+            .entry(&r.algo)
+            .or_default()
+            .entry(&r.task)
+            .or_default()
+            .push(r);
+    }
+    let mut report = Report {
+        options: options.clone(),
+        algos: BTreeMap::new(),
+        curves: Vec::new(),
+        per_task: Vec::new(),
+        aggregate: Vec::new(),
+        scores: Vec::new(),
+    };
+    let curve_boot = Bootstrap {
+        resamples: options.curve_resamples,
+        ..options.bootstrap
+    };
+    for (algo, tasks) in &by_algo {
+        let len = tasks
+            .values()
+            .flatten()
+            .map(|r| r.steps.len())
+            .min()
+            .unwrap_or(0);
+        let steps = &tasks.values().flatten().next().expect("a run").steps[..len];
+        for r in tasks.values().flatten() {
+            if r.steps[..len] != *steps {
+                bail!(
+                    "{algo} runs evaluate at different steps (seed {} of {}); \
+                     aggregate runs of one protocol only",
+                    r.seed,
+                    r.task
+                );
+            }
+        }
+        // curves[task][seed][point], normalised.
+        let curves: Vec<Vec<Vec<f64>>> = tasks
+            .values()
+            .map(|rs| {
+                rs.iter()
+                    .map(|r| {
+                        r.returns[..len]
+                            .iter()
+                            .map(|x| x / options.normalizer)
+                            .collect()
+                    })
+                    .collect()
+            })
+            .collect();
+        for (task, rs) in tasks {
+            let raw: Vec<Vec<Vec<f64>>> =
+                vec![rs.iter().map(|r| r.returns[..len].to_vec()).collect()];
+            for (p, i) in curve_boot
+                .curve(&raw, Aggregate::Mean)
+                .into_iter()
+                .enumerate()
+            {
+                report.curves.push(CurveRow {
+                    algo: algo.to_string(),
+                    task: task.to_string(),
+                    metric: "mean".into(),
+                    step: steps[p],
+                    value: i.point,
+                    ci_low: i.low,
+                    ci_high: i.high,
+                    seeds: rs.len(),
+                });
+            }
+        }
+        for a in [Aggregate::Mean, Aggregate::Iqm] {
+            for (p, i) in curve_boot.curve(&curves, a).into_iter().enumerate() {
+                report.curves.push(CurveRow {
+                    algo: algo.to_string(),
+                    task: "all".into(),
+                    metric: a.name().into(),
+                    step: steps[p],
+                    value: i.point,
+                    ci_low: i.low,
+                    ci_high: i.high,
+                    seeds: runs.iter().filter(|r| r.algo == *algo).count(),
+                });
+            }
+        }
+        let max_avg = stats::max_average(&curves);
+        let at = match options.point {
+            Point::Final => len - 1,
+            Point::MaxAverage => max_avg.map_or(len - 1, |(p, _)| p),
+        };
+        let scores: Vec<Vec<f64>> = curves
+            .iter()
+            .map(|t| t.iter().map(|s| s[at]).collect())
+            .collect();
+        for ((task, rs), s) in tasks.iter().zip(&scores) {
+            for (r, &v) in rs.iter().zip(s) {
+                report
+                    .scores
+                    .push((algo.to_string(), task.to_string(), r.seed, steps[at], v));
+            }
+            let cis = options.bootstrap.per_task(s, &Aggregate::ALL);
+            for (a, i) in Aggregate::ALL.into_iter().zip(cis) {
+                report.per_task.push(row(algo, Some(task), a, i));
+            }
+        }
+        let cis = options.bootstrap.aggregate(&scores, &Aggregate::ALL);
+        let mut aggregates = BTreeMap::new();
+        for (a, i) in Aggregate::ALL.into_iter().zip(cis) {
+            report.aggregate.push(row(algo, None, a, i));
+            aggregates.insert(a.name().to_string(), i);
+        }
+        report.algos.insert(
+            algo.to_string(),
+            AlgoSummary {
+                tasks: tasks.keys().map(|t| t.to_string()).collect(),
+                runs: tasks.values().map(Vec::len).sum(),
+                score_step: steps[at],
+                max_average: max_avg.map(|(p, v)| MaxAverage {
+                    step: steps[p],
+                    score: v,
+                }),
+                aggregates,
+            },
+        );
+    }
+    Ok(report)
+}
+
+fn write_csv<T: Serialize>(path: &Path, rows: &[T]) -> Result<()> {
+    let mut w =
+        csv::Writer::from_path(path).with_context(|| format!("writing {}", path.display()))?;
+    for r in rows {
+        w.serialize(r)?;
+    }
+    w.flush()?;
+    Ok(())
+}
+
+/// Writes the report's files into `out` (created).
+pub fn write(report: &Report, out: &Path) -> Result<()> {
+    fs::create_dir_all(out)?;
+    write_csv(&out.join("curves.csv"), &report.curves)?;
+    write_csv(&out.join("aggregate.csv"), &report.aggregate)?;
+    let mut w = csv::Writer::from_path(out.join("per_task.csv"))?;
+    w.write_record(["algo", "task", "metric", "value", "ci_low", "ci_high"])?;
+    for r in &report.per_task {
+        w.write_record([
+            r.algo.clone(),
+            r.task.clone().unwrap_or_default(),
+            r.metric.clone(),
+            r.value.to_string(),
+            r.ci_low.to_string(),
+            r.ci_high.to_string(),
+        ])?;
+    }
+    w.flush()?;
+    let mut w = csv::Writer::from_path(out.join("scores.csv"))?;
+    w.write_record(["algo", "task", "seed", "step", "score"])?;
+    for (a, t, s, st, v) in &report.scores {
+        w.write_record([
+            a.clone(),
+            t.clone(),
+            s.to_string(),
+            st.to_string(),
+            v.to_string(),
+        ])?;
+    }
+    w.flush()?;
+    fs::write(
+        out.join("summary.json"),
+        serde_json::to_string_pretty(report)? + "\n",
+    )?;
+    Ok(())
+}
+
+/// Reads `curves.csv` and `aggregate.csv` back from an output folder.
+pub fn read(out: &Path) -> Result<(Vec<CurveRow>, Vec<StatRow>)> {
+    let read_rows = |name: &str| -> Result<csv::Reader<fs::File>> {
+        let p = out.join(name);
+        csv::Reader::from_path(&p)
+            .with_context(|| format!("reading {} (run `dac aggregate` first)", p.display()))
+    };
+    let curves = read_rows("curves.csv")?
+        .deserialize()
+        .collect::<Result<Vec<CurveRow>, _>>()?;
+    let agg = read_rows("aggregate.csv")?
+        .deserialize()
+        .collect::<Result<Vec<StatRow>, _>>()?;
+    Ok((curves, agg))
+}

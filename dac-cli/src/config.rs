@@ -1,0 +1,443 @@
+//! Run configs: one TOML file with every hyperparameter, defaults from
+//! dac-core (the paper's Table 1), command-line overrides on top.
+//!
+//! ```toml
+//! task = "cheetah-run"
+//! algo = "dac"            # or "sac"
+//! backend = "faer"        # or "candle"
+//! threads = 1
+//! action_repeat = 2       # default: 2 on DMC tasks, 1 on pendulum
+//! metrics_every = 1000    # gradient steps between metrics.jsonl lines
+//! checkpoint_every = 50000 # agent steps between checkpoints (0: never)
+//! keep_checkpoint = false # keep checkpoint.safetensors after the run completes
+//!
+//! [trainer]               # dac_core::TrainerConfig
+//! total_steps = 1000000
+//! replay_ratio = 3
+//!
+//! [dac]                   # dac_core::DacConfig (a `[sac]` table for SAC)
+//! init_optimism = 0.0
+//! copy_schedule = { kind = "at_steps", steps = [60000, 500000] }
+//!
+//! [dac.common]            # dac_core::config::CommonConfig
+//! actor_hidden = [256, 256]
+//! learning_rate = 3e-4
+//! ```
+//!
+//! Resolution: the chosen algorithm's defaults, then the file, then the
+//! overrides (`path.to.key=value`, the value in TOML syntax; `agent.` is an
+//! alias of the algorithm's table). Unknown keys and ill-typed values are
+//! refused with the key's name; [`RunConfig::check`] refuses invalid values
+//! with the field and the allowed range.
+
+use std::path::Path;
+
+use anyhow::{Context, Result, anyhow, bail};
+use dac_core::config::{CommonConfig, DacConfig, SacConfig, TrainerConfig};
+use dac_core::{Checked, ConfigError};
+use serde::{Deserialize, Serialize};
+use toml::{Table, Value};
+
+/// The algorithm of a run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum Algo {
+    /// Decoupled Actor-Critic.
+    Dac,
+    /// Soft Actor-Critic.
+    Sac,
+}
+
+impl Algo {
+    /// `dac` or `sac`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Algo::Dac => "dac",
+            Algo::Sac => "sac",
+        }
+    }
+
+    /// Parses `dac` or `sac`.
+    pub fn parse(s: &str) -> Result<Self> {
+        match s {
+            "dac" => Ok(Algo::Dac),
+            "sac" => Ok(Algo::Sac),
+            _ => bail!("invalid config: `algo` = {s:?}; allowed: \"dac\", \"sac\""),
+        }
+    }
+}
+
+/// The tensor backend of a run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum BackendKind {
+    /// `dac_nn::Faer<f32>`: hand-derived gradients on the CPU.
+    Faer,
+    /// `dac_nn::Candle`: candle's autograd.
+    Candle,
+}
+
+impl BackendKind {
+    /// `faer` or `candle`.
+    pub fn name(self) -> &'static str {
+        match self {
+            BackendKind::Faer => "faer",
+            BackendKind::Candle => "candle",
+        }
+    }
+}
+
+/// Every setting of one run.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunConfig {
+    /// Task: `pendulum` (pure Rust gym swing-up) or a DMC name.
+    pub task: String,
+    /// Algorithm.
+    pub algo: Algo,
+    /// Tensor backend.
+    pub backend: BackendKind,
+    /// Threads of the backend.
+    pub threads: usize,
+    /// Action repeat of the environments.
+    pub action_repeat: usize,
+    /// Gradient steps between lines of `metrics.jsonl`.
+    pub metrics_every: u64,
+    /// Agent steps between checkpoints (taken at the next episode end); 0: never.
+    pub checkpoint_every: u64,
+    /// Keep `checkpoint.safetensors` once the run is complete (it holds the
+    /// replay buffer, so it can be large).
+    pub keep_checkpoint: bool,
+    /// The training loop's schedule.
+    pub trainer: TrainerConfig,
+    /// DAC's hyperparameters (present when `algo = "dac"`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dac: Option<DacConfig>,
+    /// SAC's hyperparameters (present when `algo = "sac"`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sac: Option<SacConfig>,
+}
+
+/// The same fields with every one optional: parses a user's file directly,
+/// so that unknown keys and wrong types are reported with their line.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+#[allow(dead_code)]
+struct PartialRunConfig {
+    task: Option<String>,
+    algo: Option<Algo>,
+    backend: Option<BackendKind>,
+    threads: Option<usize>,
+    action_repeat: Option<usize>,
+    metrics_every: Option<u64>,
+    checkpoint_every: Option<u64>,
+    keep_checkpoint: Option<bool>,
+    trainer: Option<TrainerConfig>,
+    dac: Option<DacConfig>,
+    sac: Option<SacConfig>,
+}
+
+impl RunConfig {
+    /// Defaults for a task and algorithm: Table 1, action repeat 2 on DMC
+    /// tasks and 1 on pendulum.
+    pub fn defaults(task: &str, algo: Algo) -> Self {
+        Self {
+            task: task.to_string(),
+            algo,
+            backend: BackendKind::Faer,
+            threads: 1,
+            action_repeat: if task == "pendulum" { 1 } else { 2 },
+            metrics_every: 1000,
+            checkpoint_every: 50_000,
+            keep_checkpoint: false,
+            trainer: TrainerConfig::default(),
+            dac: (algo == Algo::Dac).then(DacConfig::default),
+            sac: (algo == Algo::Sac).then(SacConfig::default),
+        }
+    }
+
+    /// Resolves defaults, the TOML text `file` (if any) and `overrides`
+    /// (`key.path=value`) into a config, then checks it.
+    pub fn resolve(file: Option<&str>, overrides: &[(String, Value)]) -> Result<Self> {
+        let mut user = match file {
+            Some(text) => {
+                toml::from_str::<PartialRunConfig>(text).map_err(|e| anyhow!("{e}"))?;
+                toml::from_str::<Table>(text).map_err(|e| anyhow!("{e}"))?
+            }
+            None => Table::new(),
+        };
+        for (key, value) in overrides {
+            if key == "algo" || key == "task" {
+                set_path(&mut user, key, value.clone())?;
+            }
+        }
+        let algo = match user.get("algo") {
+            None => Algo::Dac,
+            Some(Value::String(s)) => Algo::parse(s)?,
+            Some(v) => bail!("invalid config: `algo` = {v}; allowed: \"dac\", \"sac\""),
+        };
+        for (key, value) in overrides {
+            let key = match key.strip_prefix("agent.") {
+                Some(rest) => format!("{}.{rest}", algo.name()),
+                None => key.clone(),
+            };
+            set_path(&mut user, &key, value.clone())?;
+        }
+        let task = match user.get("task") {
+            None => "cheetah-run".to_string(),
+            Some(Value::String(s)) => s.clone(),
+            Some(v) => {
+                bail!("invalid config: `task` = {v}; allowed: a task name (see `dac tasks`)")
+            }
+        };
+        let other = match algo {
+            Algo::Dac => "sac",
+            Algo::Sac => "dac",
+        };
+        if user.contains_key(other) {
+            bail!(
+                "invalid config: a `[{other}]` table is given but `algo` = \"{}\"; \
+                 allowed: the `[{}]` table only",
+                algo.name(),
+                algo.name()
+            );
+        }
+        let mut merged = Table::try_from(Self::defaults(&task, algo))?;
+        merge(&mut merged, user);
+        let config: RunConfig = Value::Table(merged)
+            .try_into()
+            .map_err(|e: toml::de::Error| anyhow!("invalid config: {}", e.message()))?;
+        config.check()?;
+        Ok(config)
+    }
+
+    /// Reads and resolves a TOML file.
+    pub fn from_file(path: &Path, overrides: &[(String, Value)]) -> Result<Self> {
+        let text =
+            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        Self::resolve(Some(&text), overrides).with_context(|| format!("in {}", path.display()))
+    }
+
+    /// The resolved config as TOML (what `config.toml` in a run directory holds).
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("a RunConfig serialises")
+    }
+
+    /// Validates every value; the error names the field and what is allowed.
+    pub fn check(&self) -> Result<(), ConfigError> {
+        let err = |field: &str, value: String, allowed: &str| ConfigError {
+            field: field.to_string(),
+            value,
+            allowed: allowed.to_string(),
+        };
+        if self.task != "pendulum" && dac_env::task_info(&self.task).is_err() {
+            let mut names = vec!["pendulum"];
+            names.extend(dac_env::task_names());
+            return Err(err("task", format!("{:?}", self.task), &names.join(", ")));
+        }
+        if self.threads == 0 {
+            return Err(err("threads", "0".into(), "an integer >= 1"));
+        }
+        if self.action_repeat == 0 {
+            return Err(err("action_repeat", "0".into(), "an integer >= 1"));
+        }
+        if self.metrics_every == 0 {
+            return Err(err("metrics_every", "0".into(), "an integer >= 1"));
+        }
+        self.trainer
+            .clone()
+            .check()
+            .map_err(|e| prefixed(e, "trainer."))?;
+        self.agent_check().map(|_| ())
+    }
+
+    fn agent_check(&self) -> Result<AgentConfig, ConfigError> {
+        let common_keys = common_keys();
+        let fix = |e: ConfigError, algo: &str| {
+            if common_keys.contains(&e.field) {
+                prefixed(e, &format!("{algo}.common."))
+            } else {
+                prefixed(e, &format!("{algo}."))
+            }
+        };
+        match self.algo {
+            Algo::Dac => self
+                .dac
+                .clone()
+                .unwrap_or_default()
+                .check()
+                .map(AgentConfig::Dac)
+                .map_err(|e| fix(e, "dac")),
+            Algo::Sac => self
+                .sac
+                .clone()
+                .unwrap_or_default()
+                .check()
+                .map(AgentConfig::Sac)
+                .map_err(|e| fix(e, "sac")),
+        }
+    }
+
+    /// The checked agent config.
+    pub fn agent(&self) -> Result<AgentConfig, ConfigError> {
+        self.agent_check()
+    }
+
+    /// The checked trainer config.
+    pub fn trainer_checked(&self) -> Result<Checked<TrainerConfig>, ConfigError> {
+        self.trainer
+            .clone()
+            .check()
+            .map_err(|e| prefixed(e, "trainer."))
+    }
+
+    /// The common hyperparameters of the chosen agent.
+    pub fn common(&self) -> CommonConfig {
+        match self.algo {
+            Algo::Dac => self.dac.clone().unwrap_or_default().common,
+            Algo::Sac => self.sac.clone().unwrap_or_default().common,
+        }
+    }
+}
+
+/// A checked agent config of either algorithm.
+#[derive(Clone, Debug)]
+pub enum AgentConfig {
+    /// DAC.
+    Dac(Checked<DacConfig>),
+    /// SAC.
+    Sac(Checked<SacConfig>),
+}
+
+fn common_keys() -> Vec<String> {
+    match Value::try_from(CommonConfig::default()) {
+        Ok(Value::Table(t)) => t.keys().cloned().collect(),
+        _ => Vec::new(),
+    }
+}
+
+fn prefixed(mut e: ConfigError, prefix: &str) -> ConfigError {
+    e.field = format!("{prefix}{}", e.field);
+    e
+}
+
+/// Deep-merges `over` into `base` (tables merge key by key, other values
+/// replace; a table with a `kind` key, an enum variant such as
+/// `copy_schedule`, replaces as a whole).
+pub fn merge(base: &mut Table, over: Table) {
+    for (k, v) in over {
+        match (base.get_mut(&k), v) {
+            (Some(Value::Table(b)), Value::Table(o)) if !o.contains_key("kind") => merge(b, o),
+            (_, v) => {
+                base.insert(k, v);
+            }
+        }
+    }
+}
+
+/// Sets `a.b.c` in `table`, creating intermediate tables.
+pub fn set_path(table: &mut Table, path: &str, value: Value) -> Result<()> {
+    let mut parts: Vec<&str> = path.split('.').collect();
+    let last = parts.pop().filter(|s| !s.is_empty());
+    let Some(last) = last else {
+        bail!("invalid override key {path:?}");
+    };
+    let mut t = table;
+    for p in parts {
+        let entry = t
+            .entry(p.to_string())
+            .or_insert_with(|| Value::Table(Table::new()));
+        t = match entry {
+            Value::Table(inner) => inner,
+            _ => bail!("invalid override {path:?}: `{p}` is not a table"),
+        };
+    }
+    t.insert(last.to_string(), value);
+    Ok(())
+}
+
+/// Parses `key=value`; the value is TOML (`3e-4`, `[256, 256]`, `true`,
+/// `"text"`), and a bare word is taken as a string.
+pub fn parse_override(s: &str) -> Result<(String, Value)> {
+    let (key, value) = s
+        .split_once('=')
+        .ok_or_else(|| anyhow!("invalid override {s:?}: expected key=value"))?;
+    let key = key.trim().to_string();
+    let value = value.trim();
+    let parsed = toml::from_str::<Table>(&format!("v = {value}"))
+        .ok()
+        .and_then(|mut t| t.remove("v"))
+        .unwrap_or_else(|| Value::String(value.to_string()));
+    Ok((key, parsed))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ov(s: &str) -> (String, Value) {
+        parse_override(s).unwrap()
+    }
+
+    #[test]
+    fn defaults_follow_dac_core() {
+        let c = RunConfig::resolve(None, &[]).unwrap();
+        assert_eq!(c.task, "cheetah-run");
+        assert_eq!(c.algo, Algo::Dac);
+        assert_eq!(c.action_repeat, 2);
+        assert_eq!(c.dac, Some(DacConfig::default()));
+        assert_eq!(c.trainer, TrainerConfig::default());
+        assert!(c.sac.is_none());
+    }
+
+    #[test]
+    fn sac_partial_common_keeps_sac_defaults() {
+        let text = "algo = \"sac\"\ntask = \"pendulum\"\n[sac.common]\nbatch_size = 64\n";
+        let c = RunConfig::resolve(Some(text), &[]).unwrap();
+        let common = c.common();
+        assert_eq!(common.batch_size, 64);
+        assert!(!common.critic_layer_norm, "SAC's default has no LayerNorm");
+        assert_eq!(c.action_repeat, 1);
+    }
+
+    #[test]
+    fn overrides_apply_on_top_and_round_trip() {
+        let text = "task = \"pendulum\"\n[trainer]\nreplay_ratio = 15\n";
+        let c = RunConfig::resolve(
+            Some(text),
+            &[
+                ov("trainer.replay_ratio=2"),
+                ov("agent.common.learning_rate=1e-4"),
+                ov("dac.copy_schedule={ kind = \"every\", every = 20000 }"),
+            ],
+        )
+        .unwrap();
+        assert_eq!(c.trainer.replay_ratio, 2);
+        assert_eq!(c.common().learning_rate, 1e-4);
+        let again = RunConfig::resolve(Some(&c.to_toml()), &[]).unwrap();
+        assert_eq!(again, c);
+    }
+
+    #[test]
+    fn unknown_keys_and_bad_values_are_named() {
+        let e = RunConfig::resolve(Some("[trainer]\nreplay_rato = 3\n"), &[]).unwrap_err();
+        assert!(format!("{e:#}").contains("replay_rato"), "{e:#}");
+        let e = RunConfig::resolve(None, &[ov("dac.common.learnin_rate=1")]).unwrap_err();
+        assert!(format!("{e:#}").contains("learnin_rate"), "{e:#}");
+        let e = RunConfig::resolve(None, &[ov("dac.common.discount=1.5")]).unwrap_err();
+        let msg = format!("{e:#}");
+        assert!(
+            msg.contains("dac.common.discount") && msg.contains("(0, 1]"),
+            "{msg}"
+        );
+        let e = RunConfig::resolve(None, &[ov("trainer.eval_every=0")]).unwrap_err();
+        assert!(format!("{e:#}").contains("trainer.eval_every"), "{e:#}");
+        let e = RunConfig::resolve(None, &[ov("task=cheetah-walk")]).unwrap_err();
+        assert!(format!("{e:#}").contains("cheetah-run"), "{e:#}");
+        let e =
+            RunConfig::resolve(Some("algo = \"sac\"\n[dac]\ntarget_kl = 1.0\n"), &[]).unwrap_err();
+        assert!(format!("{e:#}").contains("[dac]"), "{e:#}");
+        let e = RunConfig::resolve(None, &[ov("backend=tpu")]).unwrap_err();
+        assert!(format!("{e:#}").contains("tpu"), "{e:#}");
+    }
+}
