@@ -31,6 +31,9 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
+/// The counter is process-wide, so the tests take turns.
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 fn allocations(f: impl FnOnce()) -> usize {
     let before = ALLOCS.load(Ordering::SeqCst);
     f();
@@ -57,6 +60,7 @@ fn batch() -> Batch {
 
 #[test]
 fn updates_allocate_nothing_after_warm_up() {
+    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     // Two threads, so the backend's parallel path is covered too.
     let config = DacConfig {
         common: common(),
@@ -97,6 +101,7 @@ fn updates_allocate_nothing_after_warm_up() {
 
 #[test]
 fn trainer_steps_allocate_nothing_after_warm_up() {
+    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let config = DacConfig {
         common: common(),
         ..DacConfig::default()
