@@ -141,12 +141,12 @@ impl AgentMeta {
     }
 }
 
-/// Looks up `name` as an f64 tensor of exactly `shape`.
-pub fn get_f64<'a>(
+/// Looks up `name` with exactly `shape`, or an error naming what differs.
+fn lookup<'a>(
     tensors: &'a TensorMap,
     name: &str,
     shape: &[usize],
-) -> Result<&'a [f64], StateError> {
+) -> Result<&'a TensorData, StateError> {
     let t = tensors
         .get(name)
         .ok_or_else(|| StateError::Missing(name.to_string()))?;
@@ -157,9 +157,24 @@ pub fn get_f64<'a>(
             found: t.shape.clone(),
         });
     }
-    match &t.data {
-        TensorData::F64(v) if v.len() == shape.iter().product::<usize>() => Ok(v),
-        _ => Err(StateError::Dtype(name.to_string())),
+    if t.data.len() != shape.iter().product::<usize>() {
+        return Err(StateError::Meta(format!(
+            "tensor `{name}` holds {} values for shape {shape:?}",
+            t.data.len()
+        )));
+    }
+    Ok(&t.data)
+}
+
+/// Looks up `name` as an f64 tensor of exactly `shape`.
+pub fn get_f64<'a>(
+    tensors: &'a TensorMap,
+    name: &str,
+    shape: &[usize],
+) -> Result<&'a [f64], StateError> {
+    match lookup(tensors, name, shape)? {
+        TensorData::F64(v) => Ok(v),
+        TensorData::F32(_) => Err(StateError::Dtype(name.to_string())),
     }
 }
 
@@ -169,18 +184,8 @@ pub fn get_f32<'a>(
     name: &str,
     shape: &[usize],
 ) -> Result<&'a [f32], StateError> {
-    let t = tensors
-        .get(name)
-        .ok_or_else(|| StateError::Missing(name.to_string()))?;
-    if t.shape != shape {
-        return Err(StateError::Shape {
-            name: name.to_string(),
-            expected: shape.to_vec(),
-            found: t.shape.clone(),
-        });
-    }
-    match &t.data {
-        TensorData::F32(v) if v.len() == shape.iter().product::<usize>() => Ok(v),
-        _ => Err(StateError::Dtype(name.to_string())),
+    match lookup(tensors, name, shape)? {
+        TensorData::F32(v) => Ok(v),
+        TensorData::F64(_) => Err(StateError::Dtype(name.to_string())),
     }
 }
