@@ -3,7 +3,8 @@
 //! replay buffer in f32), with the serde metadata as JSON strings in the
 //! safetensors header, written atomically.
 //!
-//! Header metadata keys:
+//! The safetensors header metadata holds one entry, `dac-rs`, whose value is
+//! a JSON object (keys sorted, so equal snapshots are equal bytes) of:
 //! - `format`: [`FORMAT`];
 //! - `run`: [`RunInfo`] as JSON (task, algorithm, backend, sizes, log offsets);
 //! - `trainer`: `dac_core::trainer::TrainerMeta` as JSON (counters, RNG,
@@ -26,6 +27,10 @@ use dac_core::state::{AgentMeta, AgentState, Tensor, TensorData, TensorMap};
 use dac_core::trainer::{TrainerMeta, TrainerState};
 use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 use serde::{Deserialize, Serialize};
+
+/// The one safetensors header metadata key; its value is a JSON object of
+/// the keys below.
+pub const HEADER_KEY: &str = "dac-rs";
 
 /// Value of the `format` metadata key.
 pub const FORMAT: &str = "dac-rs-checkpoint-v1";
@@ -138,7 +143,12 @@ fn encode(tensors: &[(String, &Tensor)], mut meta: HashMap<String, String>) -> R
         .iter()
         .map(|(n, s, d, b)| Ok((n.clone(), TensorView::new(*d, s.clone(), b)?)))
         .collect::<Result<Vec<_>, safetensors::SafeTensorError>>()?;
-    Ok(safetensors::serialize(views, Some(meta))?)
+    // One header entry holding a sorted JSON map: a HashMap of several
+    // entries would be written in a random order, and equal checkpoints
+    // would not be equal bytes.
+    let sorted: std::collections::BTreeMap<String, String> = meta.into_iter().collect();
+    let header = HashMap::from([(HEADER_KEY.to_string(), json(&sorted))]);
+    Ok(safetensors::serialize(views, Some(header))?)
 }
 
 /// A decoded checkpoint or agent file.
@@ -159,7 +169,15 @@ pub fn decode(bytes: &[u8], what: &Path) -> Result<Decoded> {
     };
     let (_, header) = SafeTensors::read_metadata(bytes).map_err(|e| corrupt(e.to_string()))?;
     let st = SafeTensors::deserialize(bytes).map_err(|e| corrupt(e.to_string()))?;
-    let meta = header.metadata().clone().unwrap_or_default();
+    let meta: HashMap<String, String> =
+        match header.metadata().as_ref().and_then(|m| m.get(HEADER_KEY)) {
+            Some(text) => serde_json::from_str(text)
+                .map_err(|e| corrupt(format!("metadata `{HEADER_KEY}`: {e}")))?,
+            None => bail!(
+                "{} is not a dac-rs checkpoint (no `{HEADER_KEY}` metadata)",
+                what.display()
+            ),
+        };
     match meta.get("format") {
         Some(f) if f == FORMAT => {}
         Some(f) => bail!(

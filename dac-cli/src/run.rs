@@ -453,8 +453,8 @@ impl Session {
             }
         }
         let seconds = elapsed(&self);
-        let mut info = self.info()?;
-        info.train_seconds = seconds;
+        // No wall-clock time in the agent file: equal runs give equal bytes.
+        let info = self.info()?;
         checkpoint::save_agent(&self.dir.agent(), &self.trainer.agent.export_state(), &info)?;
         if self.config.keep_checkpoint && self.trainer.at_episode_boundary() {
             self.checkpoint(seconds)?;
@@ -481,10 +481,27 @@ impl Session {
 fn session(
     dir: RunDir,
     config: RunConfig,
+    trainer: RunTrainer,
     console: Console,
     lens: Option<&RunInfo>,
 ) -> Result<Session> {
-    let trainer = make_trainer(&config)?;
+    if let Some(i) = lens {
+        // Check every log before cutting any.
+        for (p, len) in [
+            (dir.metrics(), i.metrics_bytes),
+            (dir.eval(), i.eval_bytes),
+            (dir.episodes(), i.episodes_bytes),
+        ] {
+            let have = fs::metadata(&p).map_or(0, |m| m.len());
+            if have < len {
+                bail!(
+                    "{} has {have} bytes, less than the {len} the checkpoint recorded; \
+                     the run directory was altered or the checkpoint is another run's",
+                    p.display()
+                );
+            }
+        }
+    }
     let (obs_dim, action_dim) = (trainer.agent.obs_dim(), trainer.agent.action_dim());
     let logger = Logger {
         bar: bar(console, config.trainer.total_steps, 0),
@@ -535,7 +552,8 @@ pub fn train(dir: &Path, config: RunConfig, console: Console) -> Result<Summary>
 }
 
 fn start_fresh(rd: RunDir, config: RunConfig, console: Console) -> Result<Summary> {
-    let s = session(rd, config, console, None)?;
+    let trainer = make_trainer(&config)?;
+    let s = session(rd, config, trainer, console, None)?;
     s.logger.println(format!(
         "training {} on {} (obs {}, action {}) for {} steps, seed {}, backend {}; logs in {}",
         s.trainer.agent.name(),
@@ -588,17 +606,20 @@ pub fn resume(dir: &Path, checkpoint: Option<&Path>, console: Console) -> Result
         return Err(refuse("algorithm", &info.algo, &config.algo.name()));
     }
     let prior = rd.read_summary();
-    let mut s = session(rd, config, console, Some(&info))?;
-    if (info.obs_dim, info.action_dim) != (s.obs_dim, s.action_dim) {
+    // Validate the checkpoint against this run before touching its logs.
+    let mut trainer = make_trainer(&config)?;
+    let (o, a) = (trainer.agent.obs_dim(), trainer.agent.action_dim());
+    if (info.obs_dim, info.action_dim) != (o, a) {
         return Err(refuse(
             "sizes",
             &format!("obs {} action {}", info.obs_dim, info.action_dim),
-            &format!("obs {} action {}", s.obs_dim, s.action_dim),
+            &format!("obs {o} action {a}"),
         ));
     }
-    s.trainer
+    trainer
         .restore(&state)
         .map_err(|e| anyhow!("checkpoint {} does not fit this run: {e}", path.display()))?;
+    let mut s = session(rd, config, trainer, console, Some(&info))?;
     s.seconds_before = info.train_seconds;
     s.resumes = prior.map_or(0, |p| p.resumes) + 1;
     s.logger.last_eval = s.trainer.eval_history().last().map(|r| r.mean);

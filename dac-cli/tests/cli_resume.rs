@@ -1,0 +1,302 @@
+//! The `dac` binary end to end: a training process killed with SIGKILL and
+//! resumed ends with the same parameters and logs, bit for bit, as an
+//! uninterrupted run; corrupt, truncated and mismatched checkpoints are
+//! refused with an error saying which.
+
+use std::fs;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::time::{Duration, Instant};
+
+fn dac() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_dac"))
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("dac-cli-{name}-{}", std::process::id()));
+    let _ = fs::remove_dir_all(&d);
+    fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Small pendulum DAC run: ~2-4 s, a checkpoint every 1000 steps
+/// (pendulum episodes are 200 steps).
+fn train_args(dir: &Path, extra: &[&str]) -> Vec<String> {
+    let mut a: Vec<String> = [
+        "train",
+        "--task",
+        "pendulum",
+        "--algo",
+        "dac",
+        "--steps",
+        "8000",
+        "--initial-steps",
+        "400",
+        "--replay-ratio",
+        "2",
+        "--eval-every",
+        "800",
+        "--eval-episodes",
+        "2",
+        "--hidden",
+        "48,48",
+        "--batch-size",
+        "32",
+        "--checkpoint-every",
+        "1000",
+        "--metrics-every",
+        "50",
+        "--plain",
+        "--set",
+        "trainer.replay_capacity=5000",
+        "--run-dir",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    a.push(dir.display().to_string());
+    if !extra.contains(&"algo=sac") {
+        // Exercise DAC's copy of the conservative actor inside the run.
+        a.push("--set".into());
+        a.push("dac.copy_schedule={ kind = \"every\", every = 3000 }".into());
+    }
+    a.extend(extra.iter().map(|s| s.to_string()));
+    a
+}
+
+fn ok(out: Output) -> String {
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(out.status.success(), "dac failed:\n{text}");
+    text
+}
+
+fn fails(out: Output) -> String {
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(!out.status.success(), "dac should have failed:\n{text}");
+    text
+}
+
+const FILES: [&str; 4] = [
+    "agent.safetensors",
+    "eval.csv",
+    "metrics.jsonl",
+    "episodes.csv",
+];
+
+#[test]
+fn sigkill_then_resume_equals_an_uninterrupted_run() {
+    let root = scratch("resume");
+    let whole = root.join("whole");
+    ok(dac().args(train_args(&whole, &[])).output().unwrap());
+
+    let cut = root.join("cut");
+    let mut child = dac()
+        .args(train_args(&cut, &[]))
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    // Wait for the second checkpoint (it replaces the first atomically),
+    // then kill the process mid-run.
+    let ckpt = cut.join("checkpoint.safetensors");
+    let start = Instant::now();
+    let mut seen = 0;
+    let mut last_len = None;
+    while seen < 2 {
+        if let Ok(m) = fs::metadata(&ckpt) {
+            let stamp = m.modified().ok();
+            if last_len != Some(stamp) {
+                seen += 1;
+                last_len = Some(stamp);
+            }
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(120),
+            "no checkpoint appeared"
+        );
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "the run ended before it could be killed; make it longer"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    std::thread::sleep(Duration::from_millis(150));
+    child.kill().unwrap(); // SIGKILL on Unix
+    let status = child.wait().unwrap();
+    assert!(!status.success());
+    assert!(
+        !cut.join("summary.json").exists()
+            || !fs::read_to_string(cut.join("summary.json"))
+                .unwrap()
+                .contains("\"complete\": true"),
+        "the run finished before the kill"
+    );
+    assert!(
+        !cut.join("agent.safetensors").exists(),
+        "the run finished before the kill"
+    );
+
+    let text = ok(dac()
+        .args(["resume", cut.to_str().unwrap(), "--plain"])
+        .output()
+        .unwrap());
+    assert!(text.contains("resuming dac on pendulum at step"), "{text}");
+    for f in FILES {
+        let a = fs::read(whole.join(f)).unwrap();
+        let b = fs::read(cut.join(f)).unwrap();
+        assert!(
+            a == b,
+            "{f} differs between the uninterrupted and the resumed run"
+        );
+    }
+    let summary = fs::read_to_string(cut.join("summary.json")).unwrap();
+    assert!(summary.contains("\"complete\": true") && summary.contains("\"resumes\": 1"));
+    // A complete run is not resumed again; the checkpoint was removed.
+    assert!(!cut.join("checkpoint.safetensors").exists());
+    let e = fails(
+        dac()
+            .args(["resume", cut.to_str().unwrap()])
+            .output()
+            .unwrap(),
+    );
+    assert!(e.contains("already complete"), "{e}");
+
+    // The saved agent evaluates.
+    let text = ok(dac()
+        .args(["eval", whole.to_str().unwrap(), "--episodes", "2"])
+        .output()
+        .unwrap());
+    assert!(text.contains("mean return"), "{text}");
+    fs::remove_dir_all(&root).unwrap();
+}
+
+/// A run that keeps its final checkpoint, for the refusal tests.
+fn kept(root: &Path, name: &str, extra: &[&str]) -> PathBuf {
+    let dir = root.join(name);
+    let mut args = train_args(&dir, extra);
+    for (i, a) in args.clone().iter().enumerate() {
+        if a == "--steps" {
+            args[i + 1] = "1200".into();
+        }
+    }
+    args.extend(["--set".into(), "keep_checkpoint=true".into()]);
+    ok(dac().args(args).output().unwrap());
+    assert!(dir.join("checkpoint.safetensors").exists());
+    dir
+}
+
+fn resume_with(dir: &Path, ckpt: &Path) -> String {
+    fails(
+        dac()
+            .args([
+                "resume",
+                dir.to_str().unwrap(),
+                "--checkpoint",
+                ckpt.to_str().unwrap(),
+            ])
+            .output()
+            .unwrap(),
+    )
+}
+
+#[test]
+fn bad_checkpoints_are_refused_naming_why() {
+    let root = scratch("refuse");
+    let dac_run = kept(&root, "dac", &[]);
+    let ckpt = dac_run.join("checkpoint.safetensors");
+    let bytes = fs::read(&ckpt).unwrap();
+
+    // Truncated.
+    let t = root.join("truncated.safetensors");
+    fs::write(&t, &bytes[..bytes.len() / 2]).unwrap();
+    let e = resume_with(&dac_run, &t);
+    assert!(e.contains("corrupt or truncated"), "{e}");
+    // Corrupt: one flipped bit in the tensor data still parses.
+    let c = root.join("corrupt.safetensors");
+    let mut flipped = bytes.clone();
+    let n = flipped.len();
+    flipped[n - 100] ^= 0x10;
+    fs::write(&c, &flipped).unwrap();
+    let e = resume_with(&dac_run, &c);
+    assert!(e.contains("checksum"), "{e}");
+    // Not a checkpoint at all.
+    let g = root.join("garbage.safetensors");
+    fs::write(&g, b"hello").unwrap();
+    let e = resume_with(&dac_run, &g);
+    assert!(e.contains("corrupt or truncated"), "{e}");
+
+    // Other algorithm.
+    let sac_run = kept(&root, "sac", &["--set", "algo=sac"]);
+    let e = resume_with(&sac_run, &ckpt);
+    assert!(e.contains("algorithm dac") && e.contains("sac"), "{e}");
+    // Other network layout (hidden widths).
+    let narrow = kept(&root, "narrow", &["--hidden", "16,16"]);
+    let e = resume_with(&narrow, &ckpt);
+    assert!(e.contains("shape"), "{e}");
+    // Other task: DMC pendulum-swingup has the gym pendulum's sizes (3, 1),
+    // so only the task name tells them apart. Needs the DMC models.
+    if dac_env::make("pendulum-swingup", 0).is_ok() {
+        let dmc = kept(
+            &root,
+            "dmc",
+            &["--set", "task=pendulum-swingup", "--set", "action_repeat=1"],
+        );
+        let e = resume_with(&dmc, &ckpt);
+        assert!(
+            e.contains("task pendulum") && e.contains("pendulum-swingup"),
+            "{e}"
+        );
+    }
+    // The run directory's own checkpoint still resumes after all that.
+    let e = fails(
+        dac()
+            .args(["resume", dac_run.to_str().unwrap()])
+            .output()
+            .unwrap(),
+    );
+    assert!(e.contains("already complete"), "{e}");
+    fs::remove_dir_all(&root).unwrap();
+}
+
+#[test]
+fn config_errors_name_the_key() {
+    let root = scratch("config");
+    let cfg = root.join("bad.toml");
+    fs::write(&cfg, "task = \"pendulum\"\n[trainer]\nreplay_rato = 3\n").unwrap();
+    let e = fails(
+        dac()
+            .args(["train", "--config", cfg.to_str().unwrap(), "--run-dir"])
+            .arg(root.join("x"))
+            .output()
+            .unwrap(),
+    );
+    assert!(e.contains("replay_rato"), "{e}");
+    let e = fails(
+        dac()
+            .args([
+                "train",
+                "--task",
+                "pendulum",
+                "--set",
+                "agent.common.discount=2",
+                "--run-dir",
+            ])
+            .arg(root.join("y"))
+            .output()
+            .unwrap(),
+    );
+    assert!(
+        e.contains("dac.common.discount") && e.contains("(0, 1]"),
+        "{e}"
+    );
+    let out = ok(dac().arg("tasks").output().unwrap());
+    assert!(out.contains("cheetah-run") && out.contains("17"), "{out}");
+    fs::remove_dir_all(&root).unwrap();
+}
