@@ -3,12 +3,14 @@
 //! 21) on one and two threads, next to faer's own 256x256x256 GEMM, all
 //! reported as FLOP/s ("elem/s" in criterion's output is FLOP/s) so that
 //! each update reads as a fraction of the GEMM rate. See docs/performance.md.
+//! The `*_candle` groups run the same updates on the candle CPU backend
+//! (see docs/backends.md).
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use dac_core::config::{CommonConfig, DacConfig, SacConfig};
 use dac_core::replay::Batch;
 use dac_core::{Agent, Dac, MlpSpec, Sac};
-use dac_nn::Faer;
+use dac_nn::{Candle, Faer, Vjp};
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, Par};
 use rand::{RngExt, SeedableRng};
@@ -122,6 +124,57 @@ fn updates(c: &mut Criterion) {
     }
 }
 
+/// The same updates on the candle CPU backend: its default (hand-written
+/// VJP, fused in-place Adam/Polyak), candle's autograd VJP, and the
+/// parameter updates as plain candle ops. candle's matmuls use
+/// `RAYON_NUM_THREADS` threads (default: all cores); its element-wise ops
+/// run on the calling thread.
+fn candle_updates(c: &mut Criterion) {
+    for (name, obs, act) in SIZES {
+        for (algo, is_dac) in [("dac", true), ("sac", false)] {
+            let flops = update_flops(obs, act, is_dac);
+            let mut group = c.benchmark_group(format!("{algo}_update_{name}_candle"));
+            group.throughput(Throughput::Elements(flops));
+            let variants = [
+                ("manual_vjp", Candle::<f32>::cpu()),
+                ("autograd_vjp", Candle::<f32>::cpu().with_vjp(Vjp::Autograd)),
+                (
+                    "unfused_updates",
+                    Candle::<f32>::cpu().with_fused_updates(false),
+                ),
+            ];
+            for (variant, backend) in variants {
+                let mut agent: Box<dyn Agent> = if is_dac {
+                    let config = DacConfig {
+                        common: common(),
+                        ..DacConfig::default()
+                    }
+                    .check()
+                    .unwrap();
+                    Box::new(Dac::new(backend, config, obs, act, 0))
+                } else {
+                    let config = SacConfig {
+                        common: CommonConfig {
+                            critic_layer_norm: false,
+                            ..common()
+                        },
+                    }
+                    .check()
+                    .unwrap();
+                    Box::new(Sac::new(backend, config, obs, act, 0))
+                };
+                let batch = random_batch(obs, act);
+                group.bench_function(variant, |b| {
+                    b.iter(|| {
+                        agent.update(&batch);
+                    })
+                });
+            }
+            group.finish();
+        }
+    }
+}
+
 fn gemm(c: &mut Criterion) {
     let n = 256;
     let a = Mat::<f32>::from_fn(n, n, |i, j| ((i * 7 + j * 3) % 11) as f32 * 0.1);
@@ -147,6 +200,6 @@ fn gemm(c: &mut Criterion) {
 criterion_group! {
     name = benches;
     config = Criterion::default().sample_size(30);
-    targets = gemm, updates
+    targets = gemm, updates, candle_updates
 }
 criterion_main!(benches);
