@@ -1,6 +1,6 @@
 //! The candle backend: [`Candle`] implements [`dac_core::Backend`] on
 //! candle-core tensors, on the CPU by default and on a CUDA device with the
-//! `cuda` feature ([`Candle::cuda`]).
+//! `cuda` feature (`Candle::cuda`).
 //!
 //! * Parameters are one candle tensor per canonical tensor
 //!   ([`MlpSpec::tensors`]), in the canonical shapes (`weight`
