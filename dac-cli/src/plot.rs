@@ -81,7 +81,7 @@ fn curve_png(
             if x_max >= 1e5 {
                 format!("{:.1}M", x / 1e6)
             } else if x_max >= 1e3 {
-                format!("{:.0}k", x / 1e3)
+                format!("{:.1}k", x / 1e3)
             } else {
                 format!("{x:.0}")
             }

@@ -69,10 +69,8 @@ pub fn make_agent(config: &RunConfig, obs_dim: usize, action_dim: usize) -> Resu
             obs_dim,
             action_dim,
         ),
-        BackendKind::Candle => bail!(
-            "invalid config: `backend` = \"candle\"; allowed: \"faer\" \
-             (the candle backend is not in this build of dac-nn yet)"
-        ),
+        // candle chooses its own CPU threads; `threads` applies to faer.
+        BackendKind::Candle => agent_on(dac_nn::Candle::<f32>::cpu(), config, obs_dim, action_dim),
     }
 }
 

@@ -300,3 +300,46 @@ fn config_errors_name_the_key() {
     assert!(out.contains("cheetah-run") && out.contains("17"), "{out}");
     fs::remove_dir_all(&root).unwrap();
 }
+
+fn mean_return(text: &str) -> f64 {
+    let line = text
+        .lines()
+        .find(|l| l.starts_with("mean return"))
+        .unwrap_or_else(|| panic!("no mean in {text}"));
+    line.split_whitespace().nth(2).unwrap().parse().unwrap()
+}
+
+#[test]
+fn checkpoints_load_across_backends() {
+    let root = scratch("backends");
+    let faer = kept(&root, "faer", &[]);
+    let candle = kept(&root, "candle", &["--backend", "candle"]);
+    // A faer agent evaluated by candle and the other way round: the same
+    // canonical tensors, so the same policy up to f32 rounding.
+    for dir in [&faer, &candle] {
+        let on = |b: &str| {
+            mean_return(&ok(dac()
+                .args(["eval", dir.to_str().unwrap(), "--episodes", "2"])
+                .args(["--backend", b])
+                .output()
+                .unwrap()))
+        };
+        let (f, c) = (on("faer"), on("candle"));
+        assert!(
+            (f - c).abs() <= 1e-3 * f.abs().max(1.0),
+            "faer {f} vs candle {c}"
+        );
+    }
+    // A candle run continues from a faer checkpoint (with the faer run's
+    // logs, which the checkpoint's log offsets refer to).
+    for f in ["eval.csv", "metrics.jsonl", "episodes.csv"] {
+        fs::copy(faer.join(f), candle.join(f)).unwrap();
+    }
+    let text = ok(dac()
+        .args(["resume", candle.to_str().unwrap(), "--checkpoint"])
+        .arg(faer.join("checkpoint.safetensors"))
+        .output()
+        .unwrap());
+    assert!(text.contains("written by the faer backend"), "{text}");
+    fs::remove_dir_all(&root).unwrap();
+}
