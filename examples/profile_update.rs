@@ -8,10 +8,28 @@ use dac_nn::Faer;
 
 fn main() {
     let (obs, act) = (17, 6);
-    let n: usize = std::env::args().nth(1).and_then(|s| s.parse().ok()).unwrap_or(500);
-    let mut agent = Dac::new(Faer::<f32>::new(1), DacConfig::default().check().unwrap(), obs, act, 0);
+    let n: usize = std::env::args()
+        .nth(1)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(500);
+    let threads: usize = std::env::args()
+        .nth(2)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(1);
+    let mut agent = Dac::new(
+        Faer::<f32>::new(threads),
+        DacConfig::default().check().unwrap(),
+        obs,
+        act,
+        0,
+    );
     let mut batch = Batch::new(256, obs, act);
-    for (i, x) in batch.obs.iter_mut().chain(batch.next_obs.iter_mut()).enumerate() {
+    for (i, x) in batch
+        .obs
+        .iter_mut()
+        .chain(batch.next_obs.iter_mut())
+        .enumerate()
+    {
         *x = ((i * 37) % 101) as f32 / 50.0 - 1.0;
     }
     for (i, x) in batch.action.iter_mut().enumerate() {
