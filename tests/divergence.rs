@@ -30,8 +30,8 @@ impl Env for Unstable {
     fn step(&mut self, action: &[f32], obs: &mut [f32]) -> Result<StepOutcome, EnvError> {
         self.steps += 1;
         let out = self.inner.step(action, obs)?;
-        if self.steps % 37 == 0 {
-            if self.steps % 74 == 0 {
+        if self.steps.is_multiple_of(37) {
+            if self.steps.is_multiple_of(74) {
                 return Err(EnvError::Diverged {
                     reason: "MuJoCo warning BADQACC".into(),
                 });
