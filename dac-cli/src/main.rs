@@ -152,7 +152,7 @@ struct TrainArgs {
     /// Seed of the run (trainer.seed).
     #[arg(long)]
     seed: Option<u64>,
-    /// Run directory (default: runs/<algo>-<task>-seed<seed>).
+    /// Run directory (default: runs/{algo}-{task}-seed{seed}).
     #[arg(long)]
     run_dir: Option<PathBuf>,
     /// Print plain lines even on a terminal (no progress bar).
@@ -194,7 +194,7 @@ struct ResumeArgs {
 
 #[derive(Args)]
 struct SweepArgs {
-    /// Root directory; runs go to <out>/<algo>/<task>/seed<seed>.
+    /// Root directory; runs go to {out}/{algo}/{task}/seed{seed}.
     #[arg(long)]
     out: PathBuf,
     /// Algorithms, comma-separated.
@@ -217,7 +217,7 @@ struct SweepArgs {
 struct AggregateArgs {
     /// Root directory of the runs (searched recursively).
     root: PathBuf,
-    /// Output folder (default: <root>/aggregate).
+    /// Output folder (default: {root}/aggregate).
     #[arg(long)]
     out: Option<PathBuf>,
     /// Returns are divided by this to give normalised scores (DMC: 1000).

@@ -116,8 +116,8 @@ fn curve_png(
     Ok(())
 }
 
-/// Writes `curves_<task>.png` for every task and `curves_all.png` (mean
-/// normalised score over tasks) into `out`; returns the paths.
+/// Writes `curves_<task>.png` for every task and `curves_all_mean.png`,
+/// `curves_all_iqm.png` (normalised score over tasks x seeds) into `out`; returns the paths.
 pub fn learning_curves(rows: &[CurveRow], out: &Path) -> Result<Vec<PathBuf>> {
     let mut by_task: BTreeMap<(&str, &str), BTreeMap<&str, Vec<&CurveRow>>> = BTreeMap::new();
     for r in rows {
@@ -139,8 +139,8 @@ pub fn learning_curves(rows: &[CurveRow], out: &Path) -> Result<Vec<PathBuf>> {
             (
                 format!("curves_all_{metric}.png"),
                 format!(
-                    "{} over tasks ({seeds} runs), 95% CI",
-                    metric.to_uppercase()
+                    "{} normalised return, tasks x seeds ({seeds} runs), 95% CI",
+                    if metric == "iqm" { "IQM" } else { "Mean" }
                 ),
                 "normalised return".to_string(),
             )

@@ -11,7 +11,6 @@
 //! - `checkpoint.safetensors`: the latest checkpoint (see [`crate::checkpoint`]);
 //! - `agent.safetensors`: the final agent (parameters, optimiser states);
 //! - `summary.json`: [`Summary`], with `complete = true` once finished;
-//! - `log.txt`: the console output, when run by `dac sweep`.
 
 use std::fs::{self, File, OpenOptions};
 use std::io::{BufWriter, Write};
