@@ -152,7 +152,8 @@ struct TrainArgs {
     /// Seed of the run (trainer.seed).
     #[arg(long)]
     seed: Option<u64>,
-    /// Run directory (default: runs/{algo}-{task}-seed{seed}).
+    /// Run directory (default: runs/{algo}-{task}-seed{seed}, with -2, -3, ...
+    /// appended when it exists).
     #[arg(long)]
     run_dir: Option<PathBuf>,
     /// Print plain lines even on a terminal (no progress bar).
@@ -273,14 +274,25 @@ fn train(a: TrainArgs) -> Result<()> {
     }
     o.extend(a.hyper.overrides()?);
     let config = RunConfig::resolve(a.hyper.base()?.as_deref(), &o)?;
-    let dir = a.run_dir.unwrap_or_else(|| {
-        PathBuf::from("runs").join(format!(
-            "{}-{}-seed{}",
-            config.algo.name(),
-            config.task,
-            config.trainer.seed
-        ))
-    });
+    let dir = match a.run_dir {
+        Some(d) => d,
+        None => {
+            // A fresh default directory: repeating a command never collides.
+            let base = format!(
+                "{}-{}-seed{}",
+                config.algo.name(),
+                config.task,
+                config.trainer.seed
+            );
+            let mut dir = PathBuf::from("runs").join(&base);
+            let mut n = 2;
+            while dir.exists() {
+                dir = PathBuf::from("runs").join(format!("{base}-{n}"));
+                n += 1;
+            }
+            dir
+        }
+    };
     run::train(&dir, config, console(a.plain))?;
     Ok(())
 }

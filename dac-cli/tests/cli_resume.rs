@@ -343,3 +343,79 @@ fn checkpoints_load_across_backends() {
     assert!(text.contains("written by the faer backend"), "{text}");
     fs::remove_dir_all(&root).unwrap();
 }
+
+#[test]
+fn sweep_skips_complete_runs_then_aggregates_and_plots() {
+    let root = scratch("sweep");
+    let out = root.join("grid");
+    let args = [
+        "sweep",
+        "--algos",
+        "dac,sac",
+        "--tasks",
+        "pendulum",
+        "--seeds",
+        "2",
+        "--workers",
+        "2",
+        "--steps",
+        "1200",
+        "--initial-steps",
+        "300",
+        "--eval-every",
+        "300",
+        "--eval-episodes",
+        "1",
+        "--hidden",
+        "16,16",
+        "--batch-size",
+        "16",
+        "--replay-ratio",
+        "1",
+        "--out",
+    ];
+    let text = ok(dac().args(args).arg(&out).output().unwrap());
+    assert!(text.contains("4 trained, 0 skipped"), "{text}");
+    for algo in ["dac", "sac"] {
+        for seed in 0..2 {
+            let s =
+                fs::read_to_string(out.join(format!("{algo}/pendulum/seed{seed}/summary.json")))
+                    .unwrap();
+            assert!(s.contains("\"complete\": true"), "{s}");
+        }
+    }
+    let text = ok(dac().args(args).arg(&out).output().unwrap());
+    assert!(text.contains("0 trained, 4 skipped"), "{text}");
+    // A changed config for the same cells is refused.
+    let mut changed = args.to_vec();
+    changed[12] = "1500";
+    let e = fails(dac().args(&changed).arg(&out).output().unwrap());
+    assert!(e.contains("another config"), "{e}");
+
+    let text = ok(dac()
+        .arg("aggregate")
+        .arg(&out)
+        .args(["--normalizer", "1", "--resamples", "500", "--plot"])
+        .output()
+        .unwrap());
+    assert!(text.contains("max average performance"), "{text}");
+    for f in [
+        "curves.csv",
+        "aggregate.csv",
+        "per_task.csv",
+        "scores.csv",
+        "summary.json",
+        "curves_pendulum.png",
+        "curves_all_mean.png",
+        "aggregate.png",
+    ] {
+        let p = out.join("aggregate").join(f);
+        assert!(
+            fs::metadata(&p).map(|m| m.len() > 100).unwrap_or(false),
+            "{f}"
+        );
+    }
+    let png = fs::read(out.join("aggregate/aggregate.png")).unwrap();
+    assert_eq!(&png[1..4], b"PNG");
+    fs::remove_dir_all(&root).unwrap();
+}
