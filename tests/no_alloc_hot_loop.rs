@@ -1,6 +1,8 @@
 //! The training hot loop allocates nothing after warm-up: a DAC and a SAC
 //! gradient step, and whole trainer steps (act, env step, store, sample,
-//! update), counted by a global allocator.
+//! update), counted by a global allocator. A `harness = false` test: the
+//! counter is process-wide, and libtest's own threads allocate while they
+//! report, so the checks run one after the other in `main`.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -31,9 +33,6 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
-/// The counter is process-wide, so the tests take turns.
-static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
-
 fn allocations(f: impl FnOnce()) -> usize {
     let before = ALLOCS.load(Ordering::SeqCst);
     f();
@@ -58,9 +57,7 @@ fn batch() -> Batch {
     b
 }
 
-#[test]
 fn updates_allocate_nothing_after_warm_up() {
-    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     // Two threads, so the backend's parallel path is covered too.
     let config = DacConfig {
         common: common(),
@@ -99,9 +96,7 @@ fn updates_allocate_nothing_after_warm_up() {
     assert_eq!(n, 0, "{n} allocations in 10 updates");
 }
 
-#[test]
 fn trainer_steps_allocate_nothing_after_warm_up() {
-    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let config = DacConfig {
         common: common(),
         ..DacConfig::default()
@@ -131,4 +126,11 @@ fn trainer_steps_allocate_nothing_after_warm_up() {
         }
     });
     assert_eq!(n, 0, "{n} allocations in 400 trainer steps");
+}
+
+fn main() {
+    updates_allocate_nothing_after_warm_up();
+    println!("updates_allocate_nothing_after_warm_up ... ok");
+    trainer_steps_allocate_nothing_after_warm_up();
+    println!("trainer_steps_allocate_nothing_after_warm_up ... ok");
 }
