@@ -199,7 +199,7 @@ fn gemm(c: &mut Criterion) {
 
 criterion_group! {
     name = benches;
-    config = Criterion::default().sample_size(30);
+    config = Criterion::default().without_plots().sample_size(30);
     targets = gemm, updates, candle_updates
 }
 criterion_main!(benches);

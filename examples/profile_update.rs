@@ -7,7 +7,10 @@ use dac_core::{Agent, Dac};
 use dac_nn::Faer;
 
 fn main() {
-    let (obs, act) = (17, 6);
+    let (obs, act) = match std::env::var("DAC_PROFILE_SIZES").as_deref() {
+        Ok("humanoid") => (67, 21),
+        _ => (17, 6),
+    };
     let n: usize = std::env::args()
         .nth(1)
         .and_then(|s| s.parse().ok())
