@@ -469,7 +469,38 @@ fn tasks() {
     }
 }
 
+/// Keeps glibc from handing every large tensor fresh pages from the OS.
+/// candle allocates a new buffer per op; with glibc's defaults each
+/// 256 KiB+ tensor is an mmap and page faults dominate its element-wise ops
+/// (docs/backends.md). faer's hot loop allocates nothing, so this only
+/// matters for `--backend candle`, and costs the faer path nothing.
+fn tune_allocator() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only adjusts glibc's malloc parameters; it is called
+    // before any other thread exists.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 64 << 20);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, 256 << 20);
+        libc::mallopt(libc::M_TOP_PAD, 64 << 20);
+    }
+}
+
+/// candle's CPU ops run on rayon's global pool. On two shared cores its
+/// threads contend with each other and with other processes (3.6x slower
+/// under load, measured on pendulum); one thread unless `RAYON_NUM_THREADS`
+/// says otherwise. faer uses its own threads (`--threads`).
+fn limit_candle_threads() {
+    if std::env::var_os("RAYON_NUM_THREADS").is_none() {
+        // Fails only if a global pool already exists, which is then kept.
+        let _ = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build_global();
+    }
+}
+
 fn main() -> Result<()> {
+    tune_allocator();
+    limit_candle_threads();
     match Cli::parse().command {
         Command::Train(a) => train(a),
         Command::Eval(a) => eval(a),
