@@ -21,6 +21,7 @@ pub mod backend;
 pub mod config;
 pub mod env;
 pub mod envs;
+mod fast_f32;
 pub mod init;
 pub mod losses;
 pub mod optim;

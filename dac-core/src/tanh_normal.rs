@@ -7,6 +7,9 @@
 //! is `sum_i [log N(u_i; mean_i, t std_i) - log(1 - tanh(u_i)^2)]`, the log-det
 //! computed stably as `2 (log 2 - u - softplus(-2u))`.
 
+use std::any::{Any, TypeId};
+
+use crate::fast_f32;
 use crate::real::Real;
 
 /// Lower end of the log-std range.
@@ -41,6 +44,8 @@ pub struct TanhNormalBatch<T> {
     /// Log-density of each row's action at the sampled std (`0` when
     /// `temperature == 0`, where the density is a point mass).
     pub log_prob: Vec<T>,
+    /// Per-element log-density terms before the row sum (scratch).
+    pub log_prob_terms: Vec<T>,
 }
 
 impl<T: Real> TanhNormalBatch<T> {
@@ -57,6 +62,7 @@ impl<T: Real> TanhNormalBatch<T> {
             &mut self.action,
             &mut self.dlogstd_draw,
             &mut self.noise,
+            &mut self.log_prob_terms,
         ] {
             v.resize(n, T::zero());
         }
@@ -101,6 +107,8 @@ pub fn squash_log_std<T: Real>(raw: T) -> T {
 }
 
 /// Reference (host) forward pass; see [`crate::backend::Backend::tanh_normal_forward`].
+/// In f32 the element-wise work runs through vectorised kernels (a few ulps
+/// from libm); in f64 through libm.
 pub fn forward<T: Real>(
     head: &[T],
     noise: &[T],
@@ -111,18 +119,101 @@ pub fn forward<T: Real>(
     let batch = noise.len() / dim;
     assert_eq!(noise.len(), batch * dim, "noise must be [batch, dim]");
     assert_eq!(head.len(), batch * 2 * dim, "head must be [batch, 2*dim]");
-    out.resize(batch, dim);
-    out.temperature = temperature;
-    let half_ln_2pi = T::of(0.5 * (2.0 * std::f64::consts::PI).ln());
-    let half_range = T::of(0.5 * (LOG_STD_MAX - LOG_STD_MIN));
+    if let (Some(head), Some(noise)) = (as_f32(head), as_f32(noise)) {
+        let out = (out as &mut dyn Any)
+            .downcast_mut::<TanhNormalBatch<f32>>()
+            .expect("T is f32");
+        return forward_f32(head, noise, dim, temperature.f32(), out);
+    }
+    forward_libm(head, noise, dim, temperature, out);
+}
+
+/// `s` as `&[f32]` when `T` is `f32`.
+fn as_f32<T: 'static>(s: &[T]) -> Option<&[f32]> {
+    if TypeId::of::<T>() == TypeId::of::<f32>() {
+        // SAFETY: T is f32 (checked above), so the layout is identical.
+        Some(unsafe { std::slice::from_raw_parts(s.as_ptr().cast::<f32>(), s.len()) })
+    } else {
+        None
+    }
+}
+
+/// Element-wise constants of the log-density: `-ln t - ln(2 pi) / 2`.
+fn log_density_offset<T: Real>(temperature: T) -> T {
     let ln_t = if temperature > T::zero() {
         temperature.ln()
     } else {
         T::zero()
     };
+    -ln_t - T::of(0.5 * (2.0 * std::f64::consts::PI).ln())
+}
+
+/// The f32 forward: gathers means and raw log-stds into contiguous rows,
+/// then one branch-free loop the compiler vectorises.
+fn forward_f32(head: &[f32], noise: &[f32], dim: usize, t: f32, out: &mut TanhNormalBatch<f32>) {
+    let batch = noise.len() / dim;
+    out.resize(batch, dim);
+    out.temperature = t;
+    let n = batch * dim;
+    for (r, h) in head.chunks_exact(2 * dim).enumerate() {
+        out.mean[r * dim..(r + 1) * dim].copy_from_slice(&h[..dim]);
+        out.log_std[r * dim..(r + 1) * dim].copy_from_slice(&h[dim..]);
+    }
+    out.noise.copy_from_slice(noise);
+    let (lo, half_range) = (
+        LOG_STD_MIN as f32,
+        (0.5 * (LOG_STD_MAX - LOG_STD_MIN)) as f32,
+    );
+    let mean = &out.mean[..n];
+    let eps = &out.noise[..n];
+    let log_std = &mut out.log_std[..n];
+    let std = &mut out.std[..n];
+    let draw = &mut out.dlogstd_draw[..n];
+    let pre = &mut out.pre_tanh[..n];
+    let action = &mut out.action[..n];
+    let terms = &mut out.log_prob_terms[..n];
+    for k in 0..n {
+        let (th, sech2) = fast_f32::tanh_and_sech2(log_std[k]);
+        let ls = lo + half_range * (1.0 + th);
+        let sd = fast_f32::exp(ls);
+        let u = mean[k] + t * sd * eps[k];
+        let (a, log_det) = fast_f32::tanh_and_log_det(u);
+        log_std[k] = ls;
+        std[k] = sd;
+        draw[k] = half_range * sech2;
+        pre[k] = u;
+        action[k] = a;
+        terms[k] = -0.5 * eps[k] * eps[k] - ls - log_det;
+    }
+    let offset = dim as f32 * log_density_offset(t);
+    for (lp, row) in out
+        .log_prob
+        .iter_mut()
+        .zip(out.log_prob_terms.chunks_exact(dim))
+    {
+        *lp = if t > 0.0 {
+            row.iter().sum::<f32>() + offset
+        } else {
+            0.0
+        };
+    }
+}
+
+/// The libm forward, for f64 (gradient checks, cross-backend parity).
+fn forward_libm<T: Real>(
+    head: &[T],
+    noise: &[T],
+    dim: usize,
+    temperature: T,
+    out: &mut TanhNormalBatch<T>,
+) {
+    let batch = noise.len() / dim;
+    out.resize(batch, dim);
+    out.temperature = temperature;
+    let half_range = T::of(0.5 * (LOG_STD_MAX - LOG_STD_MIN));
+    let offset = T::of(dim as f64) * log_density_offset(temperature);
     for r in 0..batch {
         let h = &head[r * 2 * dim..(r + 1) * 2 * dim];
-        let mut lp = T::zero();
         for i in 0..dim {
             let k = r * dim + i;
             let mean = h[i];
@@ -138,10 +229,11 @@ pub fn forward<T: Real>(
             out.noise[k] = eps;
             out.pre_tanh[k] = u;
             out.action[k] = u.tanh();
-            lp += -T::of(0.5) * eps * eps - ls - ln_t - half_ln_2pi - log_det_tanh(u);
+            out.log_prob_terms[k] = -T::of(0.5) * eps * eps - ls - log_det_tanh(u);
         }
+        let row = &out.log_prob_terms[r * dim..(r + 1) * dim];
         out.log_prob[r] = if temperature > T::zero() {
-            lp
+            row.iter().copied().sum::<T>() + offset
         } else {
             T::zero()
         };
@@ -281,10 +373,97 @@ mod tests {
     }
 
     #[test]
+    fn f32_forward_is_as_accurate_as_libm() {
+        // The vectorised f32 path against f64, next to the libm f32 path
+        // against f64: its worst error may be at most twice libm's (plus
+        // one f32 eps), field by field.
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(21);
+        let (batch, dim) = (64, 7);
+        for t in [1.0, 1.25, 0.0] {
+            // Heads spanning saturated and small values of both outputs.
+            let head: Vec<f32> = randn(&mut rng, batch * 2 * dim)
+                .iter()
+                .map(|x| 3.0 * *x as f32)
+                .collect();
+            let noise: Vec<f32> = randn(&mut rng, batch * dim)
+                .iter()
+                .map(|x| *x as f32)
+                .collect();
+            let wide = |v: &[f32]| v.iter().map(|&x| x as f64).collect::<Vec<_>>();
+            let mut exact = TanhNormalBatch::default();
+            forward(&wide(&head), &wide(&noise), dim, t, &mut exact);
+            let (mut fast, mut libm) = (
+                TanhNormalBatch::<f32>::default(),
+                TanhNormalBatch::<f32>::default(),
+            );
+            forward(&head, &noise, dim, t as f32, &mut fast);
+            forward_libm(&head, &noise, dim, t as f32, &mut libm);
+            let worst = |a: &[f32], b: &[f64]| {
+                a.iter()
+                    .zip(b)
+                    .map(|(x, y)| (*x as f64 - y).abs() / y.abs().max(1.0))
+                    .fold(0.0, f64::max)
+            };
+            let fields: [(
+                &str,
+                fn(&TanhNormalBatch<f32>) -> &Vec<f32>,
+                fn(&TanhNormalBatch<f64>) -> &Vec<f64>,
+            ); 5] = [
+                ("action", |s| &s.action, |s| &s.action),
+                ("std", |s| &s.std, |s| &s.std),
+                ("log_std", |s| &s.log_std, |s| &s.log_std),
+                ("dlogstd_draw", |s| &s.dlogstd_draw, |s| &s.dlogstd_draw),
+                ("log_prob", |s| &s.log_prob, |s| &s.log_prob),
+            ];
+            for (name, f32_field, f64_field) in fields {
+                let (e_fast, e_libm) = (
+                    worst(f32_field(&fast), f64_field(&exact)),
+                    worst(f32_field(&libm), f64_field(&exact)),
+                );
+                assert!(
+                    e_fast <= 2.0 * e_libm + f32::EPSILON as f64,
+                    "{name} at t={t}: fast error {e_fast:e}, libm error {e_libm:e}"
+                );
+            }
+        }
+    }
+
+    #[test]
     fn log_std_is_squashed_into_its_range() {
         assert!((squash_log_std(0.0f64) - (-4.0)).abs() < 1e-12);
         assert!(squash_log_std(50.0f64) <= LOG_STD_MAX && squash_log_std(-50.0f64) >= LOG_STD_MIN);
         assert!((log_det_tanh(0.3f64) - (1.0 - 0.3f64.tanh().powi(2)).ln()).abs() < 1e-12);
         assert!(log_det_tanh(40.0f64).is_finite());
+    }
+}
+#[cfg(test)]
+mod history_tests {
+    use super::*;
+
+    /// Outputs depend on the inputs only, not on what the buffers held
+    /// before (a resumed run starts from fresh buffers).
+    #[test]
+    fn output_is_independent_of_buffer_history() {
+        let head: Vec<f32> = (0..2 * 6 * 256)
+            .map(|i| ((i * 37 % 101) as f32) / 30.0 - 1.5)
+            .collect();
+        let noise: Vec<f32> = (0..6 * 256)
+            .map(|i| ((i * 13 % 41) as f32) / 10.0 - 2.0)
+            .collect();
+        let mut a = TanhNormalBatch::<f32>::default();
+        forward(&head, &noise, 6, 1.0, &mut a);
+        let mut b = TanhNormalBatch::<f32>::default();
+        let h2: Vec<f32> = head.iter().map(|x| x * 2.0).collect();
+        forward(&h2, &noise, 6, 1.25, &mut b);
+        forward(&head, &noise, 6, 1.0, &mut b);
+        assert_eq!(a.action, b.action);
+        assert_eq!(a.log_prob, b.log_prob);
+        assert_eq!(a.dlogstd_draw, b.dlogstd_draw);
+        // batch 1 then batch 256
+        let mut c = TanhNormalBatch::<f32>::default();
+        forward(&head[..12], &noise[..6], 6, 1.0, &mut c);
+        forward(&head, &noise, 6, 1.0, &mut c);
+        assert_eq!(a.action, c.action);
+        assert_eq!(a.log_prob, c.log_prob);
     }
 }
