@@ -89,11 +89,6 @@ pub fn tanh_and_sech2(x: f32) -> (f32, f32) {
     (with_sign_of(-e / d, x), 4.0 * w / (d * d))
 }
 
-/// `tanh(x)`.
-#[inline(always)]
-pub fn tanh(x: f32) -> f32 {
-    tanh_and_sech2(x).0
-}
 
 #[cfg(test)]
 mod tests {
@@ -112,7 +107,7 @@ mod tests {
         let (mut worst, mut worst_sech2) = (0.0f64, 0.0f64);
         for x in grid(-20.0, 20.0, 400_001).chain(grid(-1e-3, 1e-3, 20_001)) {
             let want = (x as f64).tanh();
-            let got = tanh(x);
+            let got = tanh_and_sech2(x).0;
             let err = if want.abs() < 1e-30 {
                 got.abs() as f64
             } else {
