@@ -89,7 +89,6 @@ pub fn tanh_and_sech2(x: f32) -> (f32, f32) {
     (with_sign_of(-e / d, x), 4.0 * w / (d * d))
 }
 
-
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -404,21 +404,22 @@ mod tests {
                     .map(|(x, y)| (*x as f64 - y).abs() / y.abs().max(1.0))
                     .fold(0.0, f64::max)
             };
-            let fields: [(
-                &str,
-                fn(&TanhNormalBatch<f32>) -> &Vec<f32>,
-                fn(&TanhNormalBatch<f64>) -> &Vec<f64>,
-            ); 5] = [
-                ("action", |s| &s.action, |s| &s.action),
-                ("std", |s| &s.std, |s| &s.std),
-                ("log_std", |s| &s.log_std, |s| &s.log_std),
-                ("dlogstd_draw", |s| &s.dlogstd_draw, |s| &s.dlogstd_draw),
-                ("log_prob", |s| &s.log_prob, |s| &s.log_prob),
+            let fields = [
+                ("action", &fast.action, &libm.action, &exact.action),
+                ("std", &fast.std, &libm.std, &exact.std),
+                ("log_std", &fast.log_std, &libm.log_std, &exact.log_std),
+                (
+                    "dlogstd_draw",
+                    &fast.dlogstd_draw,
+                    &libm.dlogstd_draw,
+                    &exact.dlogstd_draw,
+                ),
+                ("log_prob", &fast.log_prob, &libm.log_prob, &exact.log_prob),
             ];
-            for (name, f32_field, f64_field) in fields {
+            for (name, fast_field, libm_field, exact_field) in fields {
                 let (e_fast, e_libm) = (
-                    worst(f32_field(&fast), f64_field(&exact)),
-                    worst(f32_field(&libm), f64_field(&exact)),
+                    worst(fast_field, exact_field),
+                    worst(libm_field, exact_field),
                 );
                 assert!(
                     e_fast <= 2.0 * e_libm + f32::EPSILON as f64,
