@@ -30,21 +30,8 @@ use std::time::Instant;
 use dac_cli::aggregate::{self, Options};
 use dac_cli::config::Algo;
 use dac_cli::plot;
-use dac_cli::sweep::{self, Outcome, Sweep};
+use dac_cli::sweep::{self, Outcome, Sweep, TABLE2};
 use toml::Value;
-
-const TABLE2: [&str; 10] = [
-    "cartpole-swingup_sparse",
-    "cheetah-run",
-    "fish-swim",
-    "hopper-hop",
-    "humanoid-run",
-    "humanoid-stand",
-    "humanoid-walk",
-    "pendulum-swingup",
-    "quadruped-run",
-    "swimmer-swimmer6",
-];
 
 struct Preset {
     tasks: Vec<&'static str>,

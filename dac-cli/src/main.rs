@@ -335,27 +335,16 @@ fn parse_seeds(s: &str) -> Result<Vec<u64>> {
     Ok((0..n).collect())
 }
 
-/// The ten tasks of the paper's Table 2.
-const TABLE2: [&str; 10] = [
-    "cartpole-swingup_sparse",
-    "cheetah-run",
-    "fish-swim",
-    "hopper-hop",
-    "humanoid-run",
-    "humanoid-stand",
-    "humanoid-walk",
-    "pendulum-swingup",
-    "quadruped-run",
-    "swimmer-swimmer6",
-];
-
 fn sweep_cmd(a: SweepArgs) -> Result<()> {
     let tasks: Vec<String> = a
         .tasks
         .iter()
         .flat_map(|t| {
             if t == "all-dmc" {
-                TABLE2.iter().map(|s| s.to_string()).collect()
+                dac_cli::sweep::TABLE2
+                    .iter()
+                    .map(|s| s.to_string())
+                    .collect()
             } else {
                 vec![t.clone()]
             }

@@ -15,6 +15,20 @@ use toml::Value;
 use crate::config::{Algo, RunConfig};
 use crate::run::{self, Console, RunDir, Summary};
 
+/// The ten tasks of the paper's Table 2.
+pub const TABLE2: [&str; 10] = [
+    "cartpole-swingup_sparse",
+    "cheetah-run",
+    "fish-swim",
+    "hopper-hop",
+    "humanoid-run",
+    "humanoid-stand",
+    "humanoid-walk",
+    "pendulum-swingup",
+    "quadruped-run",
+    "swimmer-swimmer6",
+];
+
 /// One cell of the grid.
 #[derive(Clone, Debug)]
 pub struct Cell {
