@@ -9,7 +9,7 @@
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use dac_core::config::{CommonConfig, DacConfig, SacConfig};
 use dac_core::replay::Batch;
-use dac_core::{Agent, Dac, MlpSpec, Sac};
+use dac_core::{Agent, Backend, Dac, MlpSpec, Sac};
 use dac_nn::{Candle, Faer, Vjp};
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, Par};
@@ -81,6 +81,29 @@ fn common() -> CommonConfig {
     }
 }
 
+/// DAC (LayerNorm critic) or SAC (plain critic) with default hyperparameters.
+fn agent<B: Backend>(backend: B, obs: usize, act: usize, is_dac: bool) -> Box<dyn Agent> {
+    if is_dac {
+        let config = DacConfig {
+            common: common(),
+            ..DacConfig::default()
+        };
+        Box::new(Dac::new(backend, config.check().unwrap(), obs, act, 0))
+    } else {
+        let common = CommonConfig {
+            critic_layer_norm: false,
+            ..common()
+        };
+        Box::new(Sac::new(
+            backend,
+            SacConfig { common }.check().unwrap(),
+            obs,
+            act,
+            0,
+        ))
+    }
+}
+
 fn updates(c: &mut Criterion) {
     for (name, obs, act) in SIZES {
         for (algo, is_dac) in [("dac", true), ("sac", false)] {
@@ -93,25 +116,7 @@ fn updates(c: &mut Criterion) {
             group.throughput(Throughput::Elements(flops));
             for threads in [1, 2] {
                 let backend = Faer::<f32>::new(threads);
-                let mut agent: Box<dyn Agent> = if is_dac {
-                    let config = DacConfig {
-                        common: common(),
-                        ..DacConfig::default()
-                    }
-                    .check()
-                    .unwrap();
-                    Box::new(Dac::new(backend, config, obs, act, 0))
-                } else {
-                    let config = SacConfig {
-                        common: CommonConfig {
-                            critic_layer_norm: false,
-                            ..common()
-                        },
-                    }
-                    .check()
-                    .unwrap();
-                    Box::new(Sac::new(backend, config, obs, act, 0))
-                };
+                let mut agent = agent(backend, obs, act, is_dac);
                 let batch = random_batch(obs, act);
                 group.bench_function(BenchmarkId::new("threads", threads), |b| {
                     b.iter(|| {
@@ -144,25 +149,7 @@ fn candle_updates(c: &mut Criterion) {
                 ),
             ];
             for (variant, backend) in variants {
-                let mut agent: Box<dyn Agent> = if is_dac {
-                    let config = DacConfig {
-                        common: common(),
-                        ..DacConfig::default()
-                    }
-                    .check()
-                    .unwrap();
-                    Box::new(Dac::new(backend, config, obs, act, 0))
-                } else {
-                    let config = SacConfig {
-                        common: CommonConfig {
-                            critic_layer_norm: false,
-                            ..common()
-                        },
-                    }
-                    .check()
-                    .unwrap();
-                    Box::new(Sac::new(backend, config, obs, act, 0))
-                };
+                let mut agent = agent(backend, obs, act, is_dac);
                 let batch = random_batch(obs, act);
                 group.bench_function(variant, |b| {
                     b.iter(|| {

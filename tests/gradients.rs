@@ -26,20 +26,10 @@ fn small(layer_norm: bool) -> CommonConfig {
     }
 }
 
+mod common;
+
 fn random_batch(seed: u64) -> Batch {
-    let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
-    let mut b = Batch::new(BATCH, OBS, ACT);
-    for x in b.obs.iter_mut().chain(b.next_obs.iter_mut()) {
-        *x = rng.sample::<f32, _>(StandardNormal);
-    }
-    for x in &mut b.action {
-        *x = rng.random_range(-0.9f32..0.9);
-    }
-    for (i, (r, m)) in b.reward.iter_mut().zip(&mut b.mask).enumerate() {
-        *r = rng.random_range(0.0f32..1.0);
-        *m = if i == 2 { 0.0 } else { 1.0 };
-    }
-    b
+    common::random_batch(seed, BATCH, OBS, ACT)
 }
 
 fn fill_noise(seed: u64, buf: &mut [f64]) {
