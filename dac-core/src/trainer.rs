@@ -1,7 +1,8 @@
 //! The training loop: uniform-random warm-up, then per agent step one
 //! exploration action, one stored transition and `replay_ratio` gradient
 //! steps; deterministic evaluation on a separate environment every
-//! `eval_every` steps; the agent's own schedules (DAC's copy) after each step.
+//! `eval_every` steps; the agent's own schedules (DAC's copy) after each
+//! environment step, before that step's gradient steps (Algorithm 1's order).
 
 use rand::{RngExt, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
@@ -285,6 +286,9 @@ impl<A: Agent, E: Env> Trainer<A, E> {
             observer.on_episode(self.step, self.episode_return);
             self.needs_reset = true;
         }
+        // Algorithm 1, lines 5-7: the agent's schedules (DAC's copy) run
+        // after BUFFER.ADD and before this step's gradient steps.
+        self.agent.on_agent_step(self.step);
         if self.step > self.config.initial_steps {
             for _ in 0..self.config.replay_ratio {
                 self.buffer.sample(&mut self.rng, &mut self.batch);
@@ -298,7 +302,6 @@ impl<A: Agent, E: Env> Trainer<A, E> {
                 observer.on_update(self.step, m);
             }
         }
-        self.agent.on_agent_step(self.step);
         observer.on_step(self.step);
         if self.step.is_multiple_of(self.config.eval_every) {
             let record = self.evaluate()?;

@@ -54,8 +54,10 @@ pub trait Agent {
     fn act(&mut self, obs: &[f32], action: &mut [f32]);
     /// One gradient step on `batch`.
     fn update(&mut self, batch: &Batch) -> &UpdateMetrics;
-    /// Called after every agent (environment) step with the number of agent
-    /// steps taken so far; runs per-step schedules such as DAC's copy.
+    /// Called after every agent (environment) step, once its transition is
+    /// stored and before that step's gradient steps (Algorithm 1, lines 4-8),
+    /// with the number of agent steps taken so far; runs per-step schedules
+    /// such as DAC's copy.
     fn on_agent_step(&mut self, _step: u64) {}
     /// Everything needed to continue training exactly: parameters, targets,
     /// Adam states, scalars and RNG states.
