@@ -29,8 +29,10 @@ fn trainer_config(seed: u64) -> dac_core::Checked<TrainerConfig> {
 }
 
 /// 1,000 updates (500 learning steps at replay ratio 2) of DAC; returns
-/// every network's parameters and the eval log.
-fn dac_run(seed: u64, threads: usize) -> (Vec<f32>, Vec<f64>) {
+/// every network's parameters, the eval log and how many passes ran on
+/// worker threads. With `threads > 1` every ensemble pass is forced onto
+/// the workers (minimum work 0), whatever its size.
+fn dac_run(seed: u64, threads: usize) -> (Vec<f32>, Vec<f64>, u64) {
     let config = DacConfig {
         common: common(),
         copy_schedule: dac_core::config::CopySchedule::Every { every: 250 },
@@ -38,7 +40,8 @@ fn dac_run(seed: u64, threads: usize) -> (Vec<f32>, Vec<f64>) {
     }
     .check()
     .unwrap();
-    let agent = Dac::new(Faer::<f32>::new(threads), config, 3, 1, seed);
+    let backend = Faer::<f32>::new(threads).with_min_parallel_macs(0);
+    let agent = Dac::new(backend, config, 3, 1, seed);
     let mut t = Trainer::new(
         trainer_config(seed),
         agent,
@@ -56,27 +59,40 @@ fn dac_run(seed: u64, threads: usize) -> (Vec<f32>, Vec<f64>) {
     params.push(a.tau() as f32);
     params.push(a.core.alpha() as f32);
     let evals = t.eval_history().iter().map(|r| r.mean).collect();
-    (params, evals)
+    (params, evals, b.parallel_passes())
+}
+
+fn bits(p: &[f32]) -> Vec<u32> {
+    p.iter().map(|x| x.to_bits()).collect()
 }
 
 #[test]
 fn dac_same_seed_is_bitwise_identical_after_1000_updates() {
-    let (p1, e1) = dac_run(42, 1);
-    let (p2, e2) = dac_run(42, 1);
-    assert_eq!(
-        p1.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
-        p2.iter().map(|x| x.to_bits()).collect::<Vec<_>>()
-    );
+    let (p1, e1, _) = dac_run(42, 1);
+    let (p2, e2, _) = dac_run(42, 1);
+    assert_eq!(bits(&p1), bits(&p2));
     assert_eq!(e1, e2);
-    let (p3, _) = dac_run(43, 1);
+    let (p3, _, _) = dac_run(43, 1);
     assert_ne!(p1, p3, "a different seed must give a different run");
 }
 
+/// The faer backend parallelises over ensemble members, each member's
+/// passes sequential on one thread, so the arithmetic of every member is
+/// the same on one or two threads and the runs agree bit for bit.
 #[test]
-fn dac_two_threads_is_deterministic_too() {
-    let (p1, _) = dac_run(7, 2);
-    let (p2, _) = dac_run(7, 2);
-    assert_eq!(p1, p2);
+fn dac_two_threads_equal_one_thread_bit_for_bit() {
+    let (p1, e1, passes1) = dac_run(7, 1);
+    let (p2, e2, passes2) = dac_run(7, 2);
+    assert_eq!(passes1, 0, "one thread never dispatches to workers");
+    // Every update has several critic passes (target, online, actor, pi_o).
+    assert!(
+        passes2 >= 1000,
+        "the parallel path ran only {passes2} times in 1,000 updates"
+    );
+    assert_eq!(bits(&p1), bits(&p2), "two threads differ from one");
+    assert_eq!(e1, e2);
+    let (p3, _, _) = dac_run(7, 2);
+    assert_eq!(bits(&p2), bits(&p3), "two threads are not deterministic");
 }
 
 #[test]

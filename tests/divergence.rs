@@ -165,3 +165,33 @@ fn size_mismatch_is_an_error() {
         .unwrap();
     assert!(err.to_string().contains("observation size"), "{err}");
 }
+
+/// A NaN in the actor's raw log-std (a diverged network) must surface as a
+/// training error, not be squashed into a valid log-std by the head's
+/// kernels (an `x.min(40)` clamp turns NaN into 40, so tanh = 1).
+#[test]
+fn nan_log_std_stops_training_with_non_finite_error() {
+    let mut agent = sac();
+    let b = &agent.core.backend;
+    let spec = agent.core.actor.spec.clone();
+    let mut values = agent.core.actor.model.to_host(b);
+    let last = spec.layers() - 1;
+    let bias = spec
+        .tensors()
+        .into_iter()
+        .find(|t| t.name == format!("layer{last}.bias"))
+        .unwrap();
+    // Output bias = [mean | raw log-std]: poison the log-std half only.
+    let dim = spec.output / 2;
+    values[bias.offset + dim] = f32::NAN;
+    agent.core.actor.model.load(b, &values);
+    let mut t = Trainer::new(config(300), agent, Pendulum::new(), Pendulum::new()).unwrap();
+    match t.run(&mut ()) {
+        Err(TrainError::NonFinite { step, what }) => {
+            // Step 100 is the first policy action (100 warm-up steps).
+            assert_eq!((step, what), (100, "exploration action"));
+            eprintln!("stopped at step {step} on non-finite {what}");
+        }
+        other => panic!("expected a non-finite error, got {other:?}"),
+    }
+}

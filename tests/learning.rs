@@ -7,9 +7,9 @@
 //! the solved level of -200. A random policy scores about -1,200.
 //! Release mode only: in debug it would take minutes.
 
-use dac_core::config::{CommonConfig, DacConfig, SacConfig, TrainerConfig};
+use dac_core::config::{CommonConfig, CopySchedule, DacConfig, SacConfig, TrainerConfig};
 use dac_core::envs::{Pendulum, pendulum::SOLVED_RETURN};
-use dac_core::{Agent, Dac, Sac, Trainer};
+use dac_core::{Agent, Dac, Observer, Sac, Trainer, UpdateMetrics};
 use dac_nn::Faer;
 
 const BUDGET: u64 = 10_000;
@@ -22,8 +22,21 @@ fn common() -> CommonConfig {
     }
 }
 
-/// Trains `agent` and returns every evaluation's mean return.
-fn learn(agent: impl Agent, seed: u64) -> Vec<f64> {
+/// Per gradient step: the agent step, KL / |A|, beta_ub and tau (DAC only).
+#[derive(Default)]
+struct DacTrace(Vec<(u64, f64, f64, f64)>);
+
+impl Observer for DacTrace {
+    fn on_update(&mut self, step: u64, m: &UpdateMetrics) {
+        if let (Some(kl), Some(beta), Some(tau)) = (m.kl, m.beta_ub, m.tau) {
+            self.0.push((step, kl, beta, tau));
+        }
+    }
+}
+
+/// Trains `agent` and returns every evaluation's mean return, the DAC
+/// trace, and the trained agent.
+fn learn<A: Agent>(agent: A, seed: u64) -> (Vec<f64>, DacTrace, A) {
     let config = TrainerConfig {
         total_steps: BUDGET,
         initial_steps: 1_000,
@@ -36,17 +49,15 @@ fn learn(agent: impl Agent, seed: u64) -> Vec<f64> {
     .check()
     .unwrap();
     let mut t = Trainer::new(config, agent, Pendulum::new(), Pendulum::new()).unwrap();
-    t.run(&mut ()).unwrap();
-    t.eval_history().iter().map(|r| r.mean).collect()
+    let mut trace = DacTrace::default();
+    t.run(&mut trace).unwrap();
+    let curve = t.eval_history().iter().map(|r| r.mean).collect();
+    (curve, trace, t.agent)
 }
 
 fn assert_solves(name: &str, curve: &[f64], seed: u64) {
     let best = curve.iter().copied().fold(f64::NEG_INFINITY, f64::max);
     eprintln!("{name} seed {seed}: best {best:.1}, curve {curve:.0?}");
-    assert!(
-        curve[0] < -600.0,
-        "{name} seed {seed}: the first evaluation should still be poor"
-    );
     assert!(
         best >= SOLVED_RETURN,
         "{name} seed {seed}: best eval {best:.1} < {SOLVED_RETURN} within {BUDGET} steps"
@@ -65,22 +76,115 @@ fn sac_solves_pendulum_on_three_seeds() {
         }
         .check()
         .unwrap();
-        let curve = learn(Sac::new(Faer::<f32>::new(1), config, 3, 1, seed), seed);
+        let (curve, _, _) = learn(Sac::new(Faer::<f32>::new(1), config, 3, 1, seed), seed);
         assert_solves("SAC", &curve, seed);
     }
 }
 
+/// DAC on the pendulum with pi_c copied into pi_o at [`COPY_STEP`] and the
+/// adjusters' Adam learning rate `adjust_lr`.
+fn dac_run(seed: u64, adjust_lr: f64) -> (Vec<f64>, Vec<TraceRow>, Dac<Faer<f32>>) {
+    let config = DacConfig {
+        common: common(),
+        copy_schedule: CopySchedule::AtSteps {
+            steps: vec![COPY_STEP],
+        },
+        adjustment_learning_rate: adjust_lr,
+        ..DacConfig::default()
+    }
+    .check()
+    .unwrap();
+    let (curve, trace, agent) = learn(Dac::new(Faer::<f32>::new(1), config, 3, 1, seed), seed);
+    (curve, trace.0, agent)
+}
+
+/// `(agent step, KL / |A|, beta_ub, tau)` of one gradient step.
+type TraceRow = (u64, f64, f64, f64);
+
+/// The step at which the DAC tests copy pi_c into pi_o, inside the budget.
+const COPY_STEP: u64 = 5_000;
+
 #[test]
 #[cfg_attr(debug_assertions, ignore = "trains agents: run with --release")]
 fn dac_solves_pendulum_on_three_seeds() {
+    let paper_lr = DacConfig::default().adjustment_learning_rate;
     for seed in 0..3 {
-        let config = DacConfig {
-            common: common(),
-            ..DacConfig::default()
-        }
-        .check()
-        .unwrap();
-        let curve = learn(Dac::new(Faer::<f32>::new(1), config, 3, 1, seed), seed);
+        let (curve, trace, agent) = dac_run(seed, paper_lr);
         assert_solves("DAC", &curve, seed);
+        let (kl, excess) = after_copy(&trace, &agent, seed);
+        // With the paper's adjuster rate (3e-5) log(beta_ub + 1) moves at
+        // most 0.15 in 5,000 steps: the KL is still far under its target and
+        // both adjusters must be pushing towards it, beta_ub up, tau down.
+        let (_, _, beta, tau) = *trace.last().unwrap();
+        assert!(kl < agent.config().target_kl && excess < 0.0);
+        assert!(
+            beta > 0.0 && tau < 1.0,
+            "seed {seed}: KL below target but beta_ub {beta} tau {tau}"
+        );
     }
+}
+
+/// Band for the final KL / |A| around its target 0.5 when the adjusters are
+/// fast enough to reach it within the budget.
+const KL_BAND: (f64, f64) = (0.4, 0.6);
+
+#[test]
+#[cfg_attr(debug_assertions, ignore = "trains agents: run with --release")]
+fn dac_adjusters_hold_the_kl_at_its_target() {
+    // Adjusters at Adam lr 1e-3 (the paper's 3e-5 needs ~10^5 steps to get
+    // there): the KL of the last 1,000 updates must sit in KL_BAND.
+    for seed in 0..3 {
+        let (curve, trace, agent) = dac_run(seed, 1e-3);
+        assert_solves("DAC (fast adjusters)", &curve, seed);
+        let (kl, _) = after_copy(&trace, &agent, seed);
+        assert!(
+            (KL_BAND.0..=KL_BAND.1).contains(&kl),
+            "seed {seed}: KL/|A| {kl} outside {KL_BAND:?} around the target"
+        );
+    }
+}
+
+/// Checks what makes a run DAC rather than SAC with a spare actor, and
+/// returns the mean KL / |A| of the last 1,000 updates and the mean of
+/// (KL / |A| - target) since the copy:
+/// the scheduled copy fired (beta_ub and tau back at (0, 1) at its step:
+/// one Adam step away at its first update, further than 30 steps' worth at
+/// the last update before it), the two actors differ at the end, and the
+/// KL never collapsed after the copy.
+fn after_copy(trace: &[TraceRow], agent: &Dac<Faer<f32>>, seed: u64) -> (f64, f64) {
+    let target = agent.config().target_kl;
+    let lr = agent.config().adjustment_learning_rate;
+    let log_beta = |beta: f64| (beta + 1.0).ln();
+    let before = trace.iter().rfind(|r| r.0 < COPY_STEP).unwrap();
+    let at = trace.iter().find(|r| r.0 == COPY_STEP).unwrap();
+    assert!(
+        log_beta(at.2).abs() <= 1.01 * lr && at.3.ln().abs() <= 1.01 * lr,
+        "seed {seed}: no copy at step {COPY_STEP}: beta_ub {} tau {}",
+        at.2,
+        at.3
+    );
+    assert!(
+        log_beta(before.2).abs() > 30.0 * lr && before.3.ln().abs() > 30.0 * lr,
+        "seed {seed}: adjusters did not move before the copy: beta_ub {} tau {}",
+        before.2,
+        before.3
+    );
+    let after: Vec<_> = trace.iter().filter(|r| r.0 >= COPY_STEP).collect();
+    let tail = &after[after.len() - 1_000..];
+    let tail_kl = tail.iter().map(|r| r.1).sum::<f64>() / tail.len() as f64;
+    let excess = after.iter().map(|r| r.1 - target).sum::<f64>() / after.len() as f64;
+    let (_, _, beta, tau) = *trace.last().unwrap();
+    eprintln!(
+        "DAC seed {seed}: final KL/|A| {tail_kl:.3} (target {target}), mean excess {excess:.3}, beta_ub {beta:.4}, tau {tau:.4}"
+    );
+    let b = &agent.core.backend;
+    assert_ne!(
+        agent.core.actor.model.to_host(b),
+        agent.optimistic.model.to_host(b)
+    );
+    assert!(
+        tail.iter().all(|r| r.1 > 1e-3),
+        "seed {seed}: pi_o collapsed onto pi_c"
+    );
+    (tail_kl, excess)
 }

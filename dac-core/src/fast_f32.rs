@@ -61,6 +61,15 @@ pub fn log1p_unit(w: f32) -> f32 {
                     + z * (1.0 / 7.0 + z * (1.0 / 9.0 + z * (1.0 / 11.0 + z * (1.0 / 13.0)))))))
 }
 
+/// `|x|` capped at 40 (where `tanh` is 1 in f32), NaN kept NaN: `f32::min`
+/// would turn a NaN into 40 and hide a diverged network behind a valid
+/// number, so the cap is a comparison that is false for NaN.
+#[inline(always)]
+fn abs_capped(x: f32) -> f32 {
+    let ax = x.abs();
+    if ax > 40.0 { 40.0 } else { ax }
+}
+
 /// `copysign(magnitude, sign)`.
 #[inline(always)]
 fn with_sign_of(magnitude: f32, sign: f32) -> f32 {
@@ -72,7 +81,7 @@ fn with_sign_of(magnitude: f32, sign: f32) -> f32 {
 /// `log(1 - tanh^2) = 2 (ln 2 - |x| - log1p(w))`.
 #[inline(always)]
 pub fn tanh_and_log_det(x: f32) -> (f32, f32) {
-    let ax = x.abs().min(40.0);
+    let ax = abs_capped(x);
     let (e, w) = expm1_and_exp(-2.0 * ax);
     let t = -e / (2.0 + e);
     let log_det = 2.0 * (std::f32::consts::LN_2 - x.abs() - log1p_unit(w));
@@ -83,7 +92,7 @@ pub fn tanh_and_log_det(x: f32) -> (f32, f32) {
 /// `w = exp(-2|x|)`, free of the cancellation of `1 - tanh^2` near +-1.
 #[inline(always)]
 pub fn tanh_and_sech2(x: f32) -> (f32, f32) {
-    let ax = x.abs().min(40.0);
+    let ax = abs_capped(x);
     let (e, w) = expm1_and_exp(-2.0 * ax);
     let d = 2.0 + e;
     (with_sign_of(-e / d, x), 4.0 * w / (d * d))
@@ -143,6 +152,29 @@ mod tests {
         }
         eprintln!("log-det max error {worst:e}");
         assert!(worst < 4.0 * f32::EPSILON as f64, "log-det error {worst:e}");
+    }
+
+    #[test]
+    fn nan_stays_nan() {
+        let nan = f32::NAN;
+        let (t, log_det) = tanh_and_log_det(nan);
+        assert!(
+            t.is_nan() && log_det.is_nan(),
+            "tanh_and_log_det(NaN) = ({t}, {log_det})"
+        );
+        let (t, sech2) = tanh_and_sech2(nan);
+        assert!(
+            t.is_nan() && sech2.is_nan(),
+            "tanh_and_sech2(NaN) = ({t}, {sech2})"
+        );
+        assert!(exp(nan).is_nan());
+        let (em1, e) = expm1_and_exp(nan);
+        assert!(em1.is_nan() && e.is_nan());
+        assert!(log1p_unit(nan).is_nan());
+        // Large but finite inputs still saturate instead of overflowing.
+        let (t, sech2) = tanh_and_sech2(1e30);
+        assert!(t == 1.0 && (0.0..1e-30).contains(&sech2));
+        assert_eq!(tanh_and_sech2(-f32::INFINITY).0, -1.0);
     }
 
     #[test]

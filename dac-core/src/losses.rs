@@ -342,6 +342,10 @@ mod checks {
         }
     }
 
+    /// `steps` Adam steps of both adjusters (lr 3e-5, beta1 0.5, as in
+    /// the paper) at a fixed KL per dimension against target 0.5, from
+    /// `beta_ub = init_beta`, `tau = 1`. Returns the final beta_ub, the final
+    /// tau and the lowest beta_ub reached after the first half of the steps.
     fn adjust(kl: f64, steps: usize, init_beta: f64) -> (f64, f64, f64) {
         let hyper = AdamHyper {
             lr: 3e-5,
@@ -351,10 +355,12 @@ mod checks {
         let mut beta = ScalarAdam::new((init_beta + 1.0f64).ln(), hyper);
         let mut tau = ScalarAdam::new(0.0, hyper);
         let mut lowest = f64::INFINITY;
-        for _ in 0..steps {
+        for i in 0..steps {
             beta.step(optimism_loss(beta.value, kl, 0.5).1);
             tau.step(kl_weight_loss(tau.value, kl, 0.5).1);
-            lowest = lowest.min(beta.value.exp() - 1.0);
+            if i >= steps / 2 {
+                lowest = lowest.min(beta.value.exp() - 1.0);
+            }
         }
         (beta.value.exp() - 1.0, tau.value.exp(), lowest)
     }
@@ -367,10 +373,74 @@ mod checks {
         // KL above target: beta_ub falls, tau rises.
         let (beta, tau, _) = adjust(2.0, 1000, 0.0);
         assert!(beta < 0.0 && tau > 1.0, "beta {beta} tau {tau}");
-        // Held above target for very long, beta_ub never reaches -1: it is
-        // held near the floor by the barrier.
-        let (beta, _, lowest) = adjust(5.0, 400_000, 0.0);
-        assert!(lowest > -1.0, "beta_ub fell to {lowest}");
-        assert!(beta > -1.0 && beta < -0.99, "beta {beta}");
+    }
+
+    #[test]
+    fn barrier_holds_beta_ub_at_the_floor() {
+        // KL just above target (1.2 vs 0.5) for 200,000 steps from near the
+        // floor: eq. 9 alone drives log(beta_ub + 1) down by ~lr per step, to
+        // beta_ub ~ -1 + 1e-5 and below; the barrier -(beta_ub + 1) below
+        // -0.999 outweighs the pull (0.7 < 1) and holds beta_ub at the
+        // released code's clip, -0.999, to within one Adam step.
+        let (beta, _, lowest) = adjust(1.2, 200_000, -0.998);
+        assert!(
+            lowest >= -0.9991,
+            "beta_ub sank to {lowest} below the barrier at {OPTIMISM_FLOOR}"
+        );
+        assert!(beta < -0.998, "beta_ub {beta} should sit at the floor");
+    }
+
+    #[test]
+    fn barrier_gradient_matches_central_differences_below_the_floor() {
+        // exp(p) - 1 < -0.999 for p < ln(1e-3) = -6.9, where the barrier is on.
+        for p in [-9.0f64, -8.0, -7.2] {
+            assert!(p.exp() - 1.0 < OPTIMISM_FLOOR);
+            for kl in [0.2, 1.2, 3.0] {
+                let analytic = optimism_loss(p, kl, 0.5).1;
+                let numeric = fd(|x| optimism_loss(x, kl, 0.5).0, p);
+                assert!(
+                    (analytic - numeric).abs() <= 1e-6 * analytic.abs().max(1e-12),
+                    "p {p} kl {kl}: analytic {analytic} numeric {numeric}"
+                );
+                // The barrier's own part: -(beta_ub + 1) added to eq. 9.
+                let plain = p.exp() * (kl - 0.5);
+                assert!((analytic - (plain - p.exp())).abs() < 1e-15);
+            }
+        }
+    }
+
+    #[test]
+    fn td_target_interpolates_min_mean_and_bound_of_distinct_members() {
+        // Two members that differ: Q1 = 1, Q2 = 5 (mean 3, std 2) in row 0,
+        // Q1 = 4, Q2 = -2 (mean 1, std 3) in row 1.
+        let q_next = [1.0f64, 4.0, 5.0, -2.0];
+        let (r, mask, logp) = ([0.5f32, -1.0], [1.0f32, 1.0], [0.2f64, -0.4]);
+        let (alpha, gamma) = (0.1, 0.9);
+        let target = |pessimism: f64| {
+            let mut y = [0.0; 2];
+            td_target(
+                &r, &mask, &q_next, 2, &logp, alpha, gamma, pessimism, &mut y,
+            );
+            y
+        };
+        let expect = |q: [f64; 2]| {
+            [
+                0.5 + gamma * (q[0] - alpha * 0.2),
+                -1.0 + gamma * (q[1] - alpha * -0.4),
+            ]
+        };
+        let close =
+            |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).abs() < 1e-12 && (a[1] - b[1]).abs() < 1e-12;
+        // beta_lb = -1: the minimum of the two members.
+        assert!(close(target(-1.0), expect([1.0, -2.0])));
+        // 0: their mean.
+        assert!(close(target(0.0), expect([3.0, 1.0])));
+        // -0.5: eq. 5, Q_mu + beta Q_sigma = (3 - 1, 1 - 1.5).
+        assert!(close(target(-0.5), expect([2.0, -0.5])));
+        // Three members, eq. 5 with the population std: mean 2, std sqrt(8/3).
+        let q3 = [0.0f64, 2.0, 4.0];
+        let mut y = [0.0; 1];
+        td_target(&[0.0], &[1.0], &q3, 3, &[0.0], 0.0, 1.0, -0.5, &mut y);
+        assert!((y[0] - (2.0 - 0.5 * (8.0f64 / 3.0).sqrt())).abs() < 1e-12);
     }
 }

@@ -467,4 +467,33 @@ mod history_tests {
         assert_eq!(a.action, c.action);
         assert_eq!(a.log_prob, c.log_prob);
     }
+
+    /// A NaN raw log-std (a diverged network) must reach the log-prob and
+    /// the action, in f32 (vectorised kernels) and f64 (libm), so that the
+    /// trainer's non-finite check sees it; the other rows stay finite.
+    #[test]
+    fn nan_log_std_propagates() {
+        fn check<T: Real>() {
+            let dim = 2;
+            // Row 0 finite, row 1 with a NaN raw log-std in dimension 1.
+            let mut head: Vec<T> = [0.1, -0.2, 0.3, -0.4, 0.5, 0.6, 0.7, 0.8]
+                .iter()
+                .map(|&x| T::of(x))
+                .collect();
+            head[2 * dim + dim + 1] = T::of(f64::NAN);
+            let noise: Vec<T> = [0.3, -1.0, 0.5, 0.2].iter().map(|&x| T::of(x)).collect();
+            let mut s = TanhNormalBatch::<T>::default();
+            forward(&head, &noise, dim, T::of(1.0), &mut s);
+            assert!(s.log_std[dim + 1].f64().is_nan(), "log_std");
+            assert!(s.std[dim + 1].f64().is_nan(), "std");
+            assert!(s.action[dim + 1].f64().is_nan(), "action");
+            assert!(s.log_prob[1].f64().is_nan(), "log_prob");
+            assert!(
+                s.log_prob[0].f64().is_finite()
+                    && s.action[..dim].iter().all(|a| a.f64().is_finite())
+            );
+        }
+        check::<f32>();
+        check::<f64>();
+    }
 }

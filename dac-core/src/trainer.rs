@@ -54,8 +54,9 @@ pub enum TrainError {
         #[source]
         source: EnvError,
     },
-    /// A gradient step produced a non-finite loss or statistic.
-    #[error("non-finite {what} after update at step {step}: the networks diverged")]
+    /// A gradient step produced a non-finite loss or statistic, or the
+    /// policy a non-finite action.
+    #[error("non-finite {what} at step {step}: the networks diverged")]
     NonFinite {
         /// Agent step.
         step: u64,
@@ -257,6 +258,13 @@ impl<A: Agent, E: Env> Trainer<A, E> {
             }
         } else {
             self.agent.explore(&self.obs, &mut self.action);
+            // A diverged policy is a network failure, not a bad env input.
+            if !self.action.iter().all(|a| a.is_finite()) {
+                return Err(TrainError::NonFinite {
+                    step: self.step,
+                    what: "exploration action",
+                });
+            }
         }
         self.spec
             .rescale_from_unit(&self.action, &mut self.env_action);

@@ -77,6 +77,12 @@ impl<T: FaerScalar> Faer<T> {
     pub fn threads(&self) -> usize {
         self.pool.threads()
     }
+
+    /// How many passes ran on the worker threads so far: a test's proof
+    /// that the parallel path was taken (one per parallel member loop).
+    pub fn parallel_passes(&self) -> u64 {
+        self.pool.parallel_jobs()
+    }
 }
 
 impl<T: FaerScalar> Default for Faer<T> {

@@ -87,6 +87,12 @@ impl Pool {
         self.shared.threads
     }
 
+    /// Jobs handed to the worker threads so far (each bumps the generation
+    /// once); sequential runs do not count.
+    pub(crate) fn parallel_jobs(&self) -> u64 {
+        self.shared.generation.load(Ordering::Relaxed)
+    }
+
     /// Runs `f(i)` for `i in 0..tasks`, task `i` on thread `i % threads`.
     /// Sequential (on the caller) when `tasks <= 1` or the pool has one thread.
     pub(crate) fn run(&self, tasks: usize, f: &(dyn Fn(usize) + Sync)) {
