@@ -6,8 +6,6 @@
 //! f64 backend throughout, so the hand-built references can be compared
 //! tightly with what the agent computed.
 
-mod common;
-
 use dac_core::agents::nets::Actor;
 use dac_core::config::{CommonConfig, CopySchedule, DacConfig, OptimisticInit, TrainerConfig};
 use dac_core::envs::Pendulum;
@@ -16,12 +14,31 @@ use dac_core::replay::Batch;
 use dac_core::state::TensorData;
 use dac_core::{Agent, Dac, MlpSpec, Observer, Trainer, UpdateMetrics};
 use dac_nn::Faer;
+use rand::{RngExt, SeedableRng};
 use rand_distr::StandardNormal;
 use rand_xoshiro::Xoshiro256PlusPlus;
 
 const OBS: usize = 3;
 const ACT: usize = 2;
 const BATCH: usize = 64;
+
+/// A seeded replay batch: Gaussian observations, actions inside (-0.9, 0.9),
+/// rewards in [0, 1), row 2 terminal (mask 0) so both TD branches run.
+fn random_batch(seed: u64) -> Batch {
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
+    let mut b = Batch::new(BATCH, OBS, ACT);
+    for x in b.obs.iter_mut().chain(b.next_obs.iter_mut()) {
+        *x = rng.sample::<f32, _>(StandardNormal);
+    }
+    for x in &mut b.action {
+        *x = rng.random_range(-0.9f32..0.9);
+    }
+    for (i, (r, m)) in b.reward.iter_mut().zip(&mut b.mask).enumerate() {
+        *r = rng.random_range(0.0f32..1.0);
+        *m = if i == 2 { 0.0 } else { 1.0 };
+    }
+    b
+}
 
 type Agent64 = Dac<Faer<f64>>;
 
@@ -53,7 +70,7 @@ fn agent(init: OptimisticInit, schedule: CopySchedule, seed: u64) -> Agent64 {
 /// Adam moments and the adjusters have all moved away from their start.
 fn train(dac: &mut Agent64, n: u64) {
     for i in 0..n {
-        dac.update(&common::random_batch(100 + i, BATCH, OBS, ACT));
+        dac.update(&random_batch(100 + i));
     }
 }
 
@@ -360,20 +377,20 @@ fn td_loss(
 }
 
 #[test]
-fn one_step_uses_pi_c_before_for_td_and_after_for_the_kl() {
+fn one_step_follows_eqs_1_2_7_in_algorithm_1s_order() {
     let mut dac = agent(OptimisticInit::Independent, CopySchedule::Never, 6);
     train(&mut dac, 10);
     let snapshot = dac.export_state();
     let mut before = agent(OptimisticInit::Independent, CopySchedule::Never, 99);
     before.import_state(&snapshot).unwrap();
-    let batch = common::random_batch(7, BATCH, OBS, ACT);
+    let batch = random_batch(7);
     let m: UpdateMetrics = dac.update(&batch).clone();
 
     // The TD target's a' comes from pi_c before this step's actor update,
     // with the first noise draw of the step.
     let mut rng: Xoshiro256PlusPlus = snapshot.meta.rngs["noise"].clone();
     let noise: Vec<f64> = (0..BATCH * ACT)
-        .map(|_| rand::RngExt::sample::<f64, _>(&mut rng, StandardNormal))
+        .map(|_| rng.sample::<f64, _>(StandardNormal))
         .collect();
     let mut pi_c_before = snapshot_actor(&before, false);
     let want = td_loss(&mut before, &mut pi_c_before, &batch, &noise);
@@ -402,6 +419,79 @@ fn one_step_uses_pi_c_before_for_td_and_after_for_the_kl() {
         (stale - want_kl).abs() > 1e-9 * want_kl,
         "KL against pi_c before: {stale}"
     );
+
+    // Eq. 2 and eq. 7 from scratch, with the step's second and third noise
+    // draws, the critic after its update of this step, and alpha, beta_ub
+    // and tau as they were before the step (they are updated last).
+    let noise2: Vec<f64> = (0..BATCH * ACT)
+        .map(|_| rng.sample::<f64, _>(StandardNormal))
+        .collect();
+    let noise3: Vec<f64> = (0..BATCH * ACT)
+        .map(|_| rng.sample::<f64, _>(StandardNormal))
+        .collect();
+    let b = Faer::<f64>::new(1);
+    let c = dac.config().clone();
+    let k = c.common.num_critics;
+    let mut g = vec![0.0; k * BATCH];
+    // Eq. 2: mean(alpha log pi_c(a|s)) - mean(Q_lb(s, a)), a ~ pi_c before.
+    pi_c_before.forward(&b, &batch.obs, &noise2, 1.0);
+    dac.core
+        .critic
+        .forward(&b, &batch.obs, &pi_c_before.sample.action);
+    let q_lb = losses::bound_mean(
+        &dac.core.critic.q,
+        k,
+        BATCH,
+        c.common.pessimism,
+        1.0,
+        &mut g,
+    );
+    let mean_log_pi = pi_c_before.sample.log_prob.iter().sum::<f64>() / BATCH as f64;
+    let want_actor = before.core.alpha() * mean_log_pi - q_lb;
+    assert!(
+        (m.actor_loss - want_actor).abs() < 1e-12 * want_actor.abs(),
+        "actor loss {} vs eq. 2 {want_actor}",
+        m.actor_loss
+    );
+    // Eq. 7: -mean(Q_ub(s, a)) + min(tau, 20) KL, a ~ TanhNormal(mu_o, f_sigma std_o).
+    pi_o_before.forward(&b, &batch.obs, &noise3, c.std_multiplier);
+    dac.core
+        .critic
+        .forward(&b, &batch.obs, &pi_o_before.sample.action);
+    let q_ub = losses::bound_mean(&dac.core.critic.q, k, BATCH, before.beta_ub(), 1.0, &mut g);
+    let want_o = -q_ub + before.tau().min(c.kl_weight_cap) * want_kl * ACT as f64;
+    let got_o = m.optimistic_loss.unwrap();
+    assert!(
+        (got_o - want_o).abs() < 1e-12 * want_o.abs(),
+        "optimistic loss {got_o} vs eq. 7 {want_o}"
+    );
+}
+
+#[test]
+fn target_critic_follows_polyak_after_every_step() {
+    let mut dac = agent(OptimisticInit::Identical, CopySchedule::Never, 9);
+    train(&mut dac, 3);
+    let b = Faer::<f64>::new(1);
+    let spec = dac.core.critic.spec.clone();
+    let host = |p: &<Faer<f64> as dac_core::Backend>::Params| {
+        let mut out = vec![0.0; spec.num_params()];
+        dac_core::Backend::params_to_host(&b, p, &mut out);
+        out
+    };
+    let target_before = host(&dac.core.critic.target);
+    dac.update(&random_batch(1));
+    let online = host(&dac.core.critic.model.params);
+    let target = host(&dac.core.critic.target);
+    let rho = dac.config().common.polyak;
+    assert_eq!(rho, 0.005);
+    assert_ne!(target, target_before);
+    for ((t, t0), th) in target.iter().zip(&target_before).zip(&online) {
+        let want = rho * th + (1.0 - rho) * t0;
+        assert!(
+            (t - want).abs() <= 1e-15 * want.abs().max(1.0),
+            "{t} vs {want}"
+        );
+    }
 }
 
 /// A standalone copy of pi_c (or pi_o) of `dac`.

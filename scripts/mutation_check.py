@@ -1,0 +1,186 @@
+#!/usr/bin/env python3
+"""Mutation proof for DAC's tests (docs/validation.md, "Mutation check").
+
+Applies each mutation below to dac-core's sources, one at a time, runs the
+fast test subset (dac-core's unit tests and dac-core/tests/dac_behaviour.rs,
+release mode), and requires at least one test to fail. The sources are
+restored after each mutation, also on Ctrl-C or an error. Prints which tests
+caught each mutation and exits non-zero if any mutation survived, if a
+mutation no longer applies (its text is not in the source exactly once), or
+if the unmutated baseline is red.
+
+Usage: scripts/mutation-check.sh [NAME_SUBSTRING ...]  (default: all)
+"""
+
+import os
+import re
+import subprocess
+import sys
+import time
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+TEST_CMD = [
+    "cargo", "test", "--release", "--no-fail-fast", "-p", "dac-core",
+    "--lib", "--test", "dac_behaviour",
+]
+
+DAC = "dac-core/src/agents/dac.rs"
+LOSSES = "dac-core/src/losses.rs"
+TRAINER = "dac-core/src/trainer.rs"
+FAST = "dac-core/src/fast_f32.rs"
+
+# (name, file, [(original text, mutated text), ...])
+MUTATIONS = [
+    ("flip the KL direction (KL(N_c || N_o))", LOSSES, [(
+        "let term = (lc - lo) + half * ratio + half * dm * dm * inv_var_c - half;",
+        "let term = (lo - lc) + half / ratio + half * dm * dm * (-T::of(2.0) * lo).exp() - half;",
+    )]),
+    ("drop the beta_ub barrier", LOSSES, [(
+        "if shifted - 1.0 < OPTIMISM_FLOOR {",
+        "if shifted - 1.0 < OPTIMISM_FLOOR && false {",
+    )]),
+    ("mean instead of min in the TD target", LOSSES, [(
+        "let q_lb = mean + pessimism * std;",
+        "let q_lb = mean;",
+    )]),
+    ("wrong sign in the tau adjuster", LOSSES, [(
+        "let l = -log_tau.exp() * (kl_per_dim - target_kl);",
+        "let l = log_tau.exp() * (kl_per_dim - target_kl);",
+    )]),
+    ("swap pi_c for pi_o in the TD target", DAC, [(
+        "let (critic_loss, q_mean, q_spread) = self.core.critic_loss_grad(batch);",
+        "std::mem::swap(&mut self.core.actor, &mut self.optimistic);\n"
+        "        let (critic_loss, q_mean, q_spread) = self.core.critic_loss_grad(batch);\n"
+        "        std::mem::swap(&mut self.core.actor, &mut self.optimistic);",
+    )]),
+    ("skip the Polyak step", DAC, [(
+        ".update_target(&self.core.backend, self.config.common.polyak);",
+        ".members();",
+    )]),
+    ("copy pi_o into pi_c", DAC, [(
+        "            &self.core.actor.model.params,\n"
+        "            &mut self.optimistic.model.params,",
+        "            &self.optimistic.model.params,\n"
+        "            &mut self.core.actor.model.params,",
+    )]),
+    ("skip the Adam reset on copy", DAC, [(
+        "        self.optimistic.model.reset_optimizer(b);\n"
+        "        self.reset_adjusters();\n"
+        "    }\n\n    /// The released code's variant",
+        "        self.reset_adjusters();\n"
+        "    }\n\n    /// The released code's variant",
+    )]),
+    ("keep beta_ub and tau on copy", DAC, [(
+        "        self.optimistic.model.reset_optimizer(b);\n"
+        "        self.reset_adjusters();\n"
+        "    }\n\n    /// The released code's variant",
+        "        self.optimistic.model.reset_optimizer(b);\n"
+        "    }\n\n    /// The released code's variant",
+    )]),
+    ("f_sigma on the wrong actor in eq. 7", DAC, [(
+        "        core.actor\n"
+        "            .forward(b, &batch.obs, &core.noise, B::Scalar::one());\n"
+        "        self.optimistic\n"
+        "            .forward(b, &batch.obs, &core.noise, B::Scalar::of(c.std_multiplier));",
+        "        core.actor\n"
+        "            .forward(b, &batch.obs, &core.noise, B::Scalar::of(c.std_multiplier));\n"
+        "        self.optimistic\n"
+        "            .forward(b, &batch.obs, &core.noise, B::Scalar::one());",
+    )]),
+    ("explore without f_sigma", DAC, [(
+        "let f_sigma = B::Scalar::of(self.config.std_multiplier);",
+        "let f_sigma = B::Scalar::one();",
+    )]),
+    ("explore with pi_c", DAC, [(
+        "        self.optimistic\n"
+        "            .act(&self.core.backend, obs, &self.act_noise, f_sigma, action);",
+        "        self.core\n"
+        "            .actor\n"
+        "            .act(&self.core.backend, obs, &self.act_noise, f_sigma, action);",
+    )]),
+    ("evaluate with pi_o", DAC, [(
+        "        c.actor\n"
+        "            .act(&c.backend, obs, &self.act_noise, B::Scalar::zero(), action);",
+        "        self.optimistic\n"
+        "            .act(&c.backend, obs, &self.act_noise, B::Scalar::zero(), action);",
+    )]),
+    ("KL against pi_c before its update", DAC, [
+        ("        self.core.actor.model.step(&self.core.backend);\n", ""),
+        ("        self.optimistic.model.step(&self.core.backend);\n",
+         "        self.optimistic.model.step(&self.core.backend);\n"
+         "        self.core.actor.model.step(&self.core.backend);\n"),
+    ]),
+    ("copy after the step's updates", TRAINER, [
+        ("        self.agent.on_agent_step(self.step);\n        if self.step > self.config.initial_steps {",
+         "        if self.step > self.config.initial_steps {"),
+        ("        observer.on_step(self.step);",
+         "        self.agent.on_agent_step(self.step);\n        observer.on_step(self.step);"),
+    ]),
+    ("NaN clamped to 40 in the head kernels", FAST, [(
+        "if ax > 40.0 { 40.0 } else { ax }",
+        "ax.min(40.0)",
+    )]),
+]
+
+
+def run_tests():
+    """Runs the subset; returns (returncode, failed test names)."""
+    proc = subprocess.run(TEST_CMD, cwd=ROOT, capture_output=True, text=True)
+    out = proc.stdout + proc.stderr
+    failed = sorted(set(re.findall(r"^test (\S+) \.\.\. FAILED", out, re.M)))
+    if proc.returncode != 0 and not failed:
+        # A compile error: show it, it means the mutation text is broken.
+        tail = "\n".join(out.splitlines()[-30:])
+        failed = ["<did not compile>\n" + tail]
+    return proc.returncode, failed
+
+
+def apply(path, edits):
+    full = os.path.join(ROOT, path)
+    with open(full) as f:
+        original = f.read()
+    text = original
+    for old, new in edits:
+        count = text.count(old)
+        if count != 1:
+            raise SystemExit(
+                f"mutation no longer applies: {count} matches in {path} for:\n{old}")
+        text = text.replace(old, new)
+    with open(full, "w") as f:
+        f.write(text)
+    return full, original
+
+
+def main():
+    wanted = sys.argv[1:]
+    todo = [m for m in MUTATIONS if not wanted or any(w in m[0] for w in wanted)]
+    print(f"baseline: {' '.join(TEST_CMD)}", flush=True)
+    code, failed = run_tests()
+    if code != 0:
+        raise SystemExit(f"baseline is red, fix it first: {failed}")
+    survivors, start = [], time.time()
+    for name, path, edits in todo:
+        t0 = time.time()
+        full, original = apply(path, edits)
+        try:
+            code, failed = run_tests()
+        finally:
+            with open(full, "w") as f:
+                f.write(original)
+        caught = code != 0
+        status = "caught" if caught else "SURVIVED"
+        print(f"[{status}] {name} ({time.time() - t0:.0f} s)", flush=True)
+        for t in failed:
+            print(f"    {t}")
+        if not caught:
+            survivors.append(name)
+    # Leave the tree built from the real sources.
+    subprocess.run(TEST_CMD + ["--no-run"], cwd=ROOT, capture_output=True)
+    print(f"{len(todo) - len(survivors)}/{len(todo)} mutations caught "
+          f"in {time.time() - start:.0f} s")
+    if survivors:
+        raise SystemExit("survived: " + "; ".join(survivors))
+
+
+if __name__ == "__main__":
+    main()
