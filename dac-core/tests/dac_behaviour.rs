@@ -134,12 +134,16 @@ fn assert_actor_init(spec: &MlpSpec, values: &[f64]) {
             vec![(0, cols, 2.0)]
         };
         for (c0, width, gain2) in heads {
-            let w = |r: usize, c: usize| v[r * cols + c0 + c];
             // Gram over the shorter side: columns if rows >= width, else rows.
-            let (n, m, get): (usize, usize, Box<dyn Fn(usize, usize) -> f64>) = if rows >= width {
-                (width, rows, Box::new(|i, k| w(k, i)))
+            let by_columns = rows >= width;
+            let (n, m) = if by_columns {
+                (width, rows)
             } else {
-                (rows, width, Box::new(|i, k| w(i, k)))
+                (rows, width)
+            };
+            let get = |i: usize, k: usize| {
+                let (r, c) = if by_columns { (k, i) } else { (i, k) };
+                v[r * cols + c0 + c]
             };
             for i in 0..n {
                 for j in 0..n {
