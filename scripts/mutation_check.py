@@ -9,7 +9,10 @@ caught each mutation and exits non-zero if any mutation survived, if a
 mutation no longer applies (its text is not in the source exactly once), or
 if the unmutated baseline is red.
 
-Usage: scripts/mutation-check.sh [NAME_SUBSTRING ...]  (default: all)
+Usage: scripts/mutation-check.sh [--check] [NAME_SUBSTRING ...]  (default: all)
+  --check  only verify that every selected mutation still applies (its text
+           is in the source exactly once) and that the mutated file differs;
+           no build, no tests (what tests/mutation_list.rs runs).
 """
 
 import os
@@ -136,8 +139,18 @@ def run_tests():
 
 
 def apply(path, edits):
+    """Writes the mutated source; returns (path, original text)."""
+    original, text = mutated_text(path, edits)
     full = os.path.join(ROOT, path)
-    with open(full) as f:
+    with open(full, "w") as f:
+        f.write(text)
+    return full, original
+
+
+def mutated_text(path, edits):
+    """The source of `path` with `edits` applied, in memory; exits if an
+    edit's text is not in the source exactly once."""
+    with open(os.path.join(ROOT, path)) as f:
         original = f.read()
     text = original
     for old, new in edits:
@@ -146,14 +159,28 @@ def apply(path, edits):
             raise SystemExit(
                 f"mutation no longer applies: {count} matches in {path} for:\n{old}")
         text = text.replace(old, new)
-    with open(full, "w") as f:
-        f.write(text)
-    return full, original
+    return original, text
+
+
+def check_only(todo):
+    """Verifies each mutation in memory: no file is written."""
+    for name, path, edits in todo:
+        original, mutated = mutated_text(path, edits)
+        if mutated == original:
+            raise SystemExit(f"mutation changes nothing: {name}")
+        print(f"[applies] {name}")
+    print(f"{len(todo)} mutations apply")
 
 
 def main():
-    wanted = sys.argv[1:]
+    args = sys.argv[1:]
+    check = "--check" in args
+    wanted = [a for a in args if a != "--check"]
     todo = [m for m in MUTATIONS if not wanted or any(w in m[0] for w in wanted)]
+    if not todo:
+        raise SystemExit(f"no mutation matches {wanted}")
+    if check:
+        return check_only(todo)
     print(f"baseline: {' '.join(TEST_CMD)}", flush=True)
     code, failed = run_tests()
     if code != 0:
