@@ -7,6 +7,7 @@ use rand::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 
 use crate::sim::{N_WARNINGS, Sim, SimError};
+use crate::state::{ModelEdit, ModelValues, PhysicsState};
 
 /// The random generator every task draws its initial states from.
 pub type TaskRng = Xoshiro256PlusPlus;
@@ -14,19 +15,94 @@ pub type TaskRng = Xoshiro256PlusPlus;
 /// Control steps per episode (every task here: time limit / control timestep).
 pub const EPISODE_STEPS: usize = 1000;
 
+/// A benchmark set of the paper that a task belongs to.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PaperSet {
+    /// Table 2: the ten tasks of the main results (Figure 1a).
+    Table2,
+    /// Table 3: DreamerV3's proprioceptive DMC tasks (low replay ratio).
+    Table3,
+    /// The dog tasks of the TD-MPC comparison (Figures 7 and 12).
+    Dog,
+}
+
+impl PaperSet {
+    /// A short label (`"Table 2"`, `"Table 3"`, `"dog"`).
+    pub fn label(self) -> &'static str {
+        match self {
+            PaperSet::Table2 => "Table 2",
+            PaperSet::Table3 => "Table 3",
+            PaperSet::Dog => "dog",
+        }
+    }
+}
+
+/// One key of a task's observation dict and its length (scalars count 1),
+/// as listed in [`TaskInfo::obs_keys`].
+pub type ObsKeyLen = (&'static str, usize);
+
+/// The total length of an observation made of `keys` (for `const` task tables).
+pub const fn obs_len(keys: &[ObsKeyLen]) -> usize {
+    let mut i = 0;
+    let mut n = 0;
+    while i < keys.len() {
+        n += keys[i].1;
+        i += 1;
+    }
+    n
+}
+
+/// One element of the flattened observation: a key of dm_control's
+/// observation dict and where its values sit.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct ObsKey {
+    /// dm_control's key (`"position"`, `"velocity"`, `"to_target"`, ...).
+    pub name: &'static str,
+    /// The indices of its values in the flat observation.
+    pub range: std::ops::Range<usize>,
+}
+
 /// Static facts about one task.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct TaskInfo {
     /// DMC name, `domain-task` (e.g. `"cheetah-run"`).
     pub name: &'static str,
-    /// Length of the flattened observation.
+    /// Length of the flattened observation (the sum of `obs_keys`' lengths).
     pub obs_dim: usize,
+    /// The observation dict's keys with their lengths, in dm_control's order.
+    pub obs_keys: &'static [ObsKeyLen],
+    /// The paper's benchmark sets this task is in (empty for none).
+    pub sets: &'static [PaperSet],
     /// Number of action dimensions (actuators).
     pub action_dim: usize,
     /// Physics steps per control step.
     pub n_sub_steps: usize,
     /// Expected compiled sizes `(nq, nv, nu, na)`.
     pub sizes: (usize, usize, usize, usize),
+}
+
+impl TaskInfo {
+    /// The observation's keys with their index ranges, in dm_control's order.
+    pub fn observation_keys(&self) -> Vec<ObsKey> {
+        let mut start = 0;
+        self.obs_keys
+            .iter()
+            .map(|&(name, len)| {
+                let range = start..start + len;
+                start += len;
+                ObsKey { name, range }
+            })
+            .collect()
+    }
+
+    /// The paper's sets as one label (`"Table 2, Table 3"`, or `"-"`).
+    pub fn sets_label(&self) -> String {
+        if self.sets.is_empty() {
+            return "-".into();
+        }
+        let labels: Vec<&str> = self.sets.iter().map(|s| s.label()).collect();
+        labels.join(", ")
+    }
 }
 
 /// What a task adds to the shared loop: its initial state, observation and reward.
@@ -38,6 +114,11 @@ pub(crate) trait Task: Send {
     fn observe(&self, sim: &Sim, out: &mut [f64]);
     /// The reward of the current state.
     fn reward(&self, sim: &Sim) -> f64;
+    /// The model values this task edits at each reset (part of the physics
+    /// state, see [`DmcEnv::physics_state`]).
+    fn model_edits(&self) -> &[ModelEdit] {
+        &[]
+    }
 }
 
 pub(crate) fn sim_err(e: SimError) -> EnvError {
@@ -129,10 +210,137 @@ impl DmcEnv {
         self.step_count
     }
 
-    /// The task's observation of the current simulation state, in f64.
-    pub fn observe(&self, out: &mut [f64]) -> Result<(), EnvError> {
+    /// The task's observation of the current simulation state, exactly as
+    /// computed (f64; [`Env::step`] hands out the same values rounded to f32).
+    pub fn observe_f64(&self, out: &mut [f64]) -> Result<(), EnvError> {
         self.check_obs_len(out.len())?;
         self.task.observe(&self.sim, out);
+        Ok(())
+    }
+
+    /// The observation's elements (dm_control's dict keys) with their index
+    /// ranges in the flat observation, in dm_control's order.
+    pub fn observation_keys(&self) -> Vec<crate::dmc::ObsKey> {
+        self.info.observation_keys()
+    }
+
+    /// The model values this task edits at each reset, in the order
+    /// [`PhysicsState::model`] lists them.
+    pub fn model_edits(&self) -> &[ModelEdit] {
+        self.task.model_edits()
+    }
+
+    /// The current physics state: time, qpos, qvel, act, ctrl, the solver's
+    /// warm start and the per-episode model edits.
+    pub fn physics_state(&self) -> PhysicsState {
+        let s = &self.sim;
+        PhysicsState {
+            time: s.time(),
+            qpos: s.qpos().to_vec(),
+            qvel: s.qvel().to_vec(),
+            act: s.act().to_vec(),
+            ctrl: s.ctrl().to_vec(),
+            qacc_warmstart: s.qacc_warmstart().to_vec(),
+            model: self
+                .task
+                .model_edits()
+                .iter()
+                .map(|&edit| ModelValues {
+                    edit,
+                    values: edit.field.read(s, edit.id),
+                })
+                .collect(),
+        }
+    }
+
+    /// Puts the task into `state`: writes the model edits and the data
+    /// fields, runs `mj_forward` (so positions, velocities, sensors, the
+    /// observation and the reward are those of the state), then writes the
+    /// warm start back (the forward pass's solve replaces it), so the next
+    /// [`Env::step`] starts from exactly `state`.
+    ///
+    /// Afterwards an episode is running (the step count is kept; reset first
+    /// to start counting from 0). Lengths must match the model (`qpos` nq,
+    /// `qvel` and `qacc_warmstart` nv, `act` na, `ctrl` nu) and `model` must
+    /// list this task's [`Self::model_edits`] in order; values must be
+    /// finite. Errors name the field and leave the state unchanged.
+    ///
+    /// Acceleration-stage sensors (touch, force, accelerometer) come from
+    /// this `mj_forward`, as after dm_control's `set_state` + `forward`;
+    /// after a step they hold the values of the last sub-step instead
+    /// (dmc-tasks.md §1).
+    pub fn set_physics_state(&mut self, state: &PhysicsState) -> Result<(), EnvError> {
+        self.check_state(state)?;
+        for m in &state.model {
+            m.edit.field.write(&mut self.sim, m.edit.id, &m.values);
+        }
+        let s = &mut self.sim;
+        s.set_time(state.time);
+        s.qpos_mut().copy_from_slice(&state.qpos);
+        s.qvel_mut().copy_from_slice(&state.qvel);
+        s.act_mut().copy_from_slice(&state.act);
+        s.ctrl_mut().copy_from_slice(&state.ctrl);
+        let before = s.warning_counts();
+        s.forward().map_err(sim_err)?;
+        s.qacc_warmstart_mut().copy_from_slice(&state.qacc_warmstart);
+        if let Some(w) = self.sim.new_warning(&before) {
+            return Err(self.diverged(format!("in set_physics_state: {w}")));
+        }
+        self.running = self.step_count < EPISODE_STEPS;
+        Ok(())
+    }
+
+    fn check_state(&self, state: &PhysicsState) -> Result<(), EnvError> {
+        let name = self.info.name;
+        let bad = |what: String| EnvError::Other(format!("{name}: set_physics_state: {what}"));
+        let s = &self.sim;
+        let fields: [(&str, &[f64], usize); 5] = [
+            ("qpos", &state.qpos, s.nq()),
+            ("qvel", &state.qvel, s.nv()),
+            ("act", &state.act, s.na()),
+            ("ctrl", &state.ctrl, s.nu()),
+            ("qacc_warmstart", &state.qacc_warmstart, s.nv()),
+        ];
+        for (field, values, len) in fields {
+            if values.len() != len {
+                return Err(bad(format!(
+                    "{field} has length {}, expected {len}",
+                    values.len()
+                )));
+            }
+            if let Some(i) = values.iter().position(|x| !x.is_finite()) {
+                return Err(bad(format!("{field}[{i}] is {} (must be finite)", values[i])));
+            }
+        }
+        if !state.time.is_finite() {
+            return Err(bad(format!("time is {} (must be finite)", state.time)));
+        }
+        let edits = self.task.model_edits();
+        let describe = |e: &ModelEdit| format!("{}[{}]", e.field.name(), e.name);
+        let expected: Vec<String> = edits.iter().map(describe).collect();
+        let got: Vec<String> = state.model.iter().map(|m| describe(&m.edit)).collect();
+        if state.model.len() != edits.len()
+            || state.model.iter().zip(edits).any(|(m, e)| m.edit != *e)
+        {
+            return Err(bad(format!(
+                "model edits are [{}], expected [{}]",
+                got.join(", "),
+                expected.join(", ")
+            )));
+        }
+        for m in &state.model {
+            let w = m.edit.field.width();
+            if m.values.len() != w {
+                return Err(bad(format!(
+                    "model {} has {} values, expected {w}",
+                    describe(&m.edit),
+                    m.values.len()
+                )));
+            }
+            if m.values.iter().any(|x| !x.is_finite()) {
+                return Err(bad(format!("model {} is not finite", describe(&m.edit))));
+            }
+        }
         Ok(())
     }
 

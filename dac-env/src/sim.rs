@@ -458,6 +458,8 @@ impl Sim {
         qacc, qacc_mut, qacc, |m: &mj::mjModel| n(m.nv);
         /// Actuator activations (na).
         act, act_mut, act, |m: &mj::mjModel| n(m.na);
+        /// The constraint solver's warm start, the previous step's qacc (nv).
+        qacc_warmstart, qacc_warmstart_mut, qacc_warmstart, |m: &mj::mjModel| n(m.nv);
         /// Controls (nu).
         ctrl, ctrl_mut, ctrl, |m: &mj::mjModel| n(m.nu);
         /// Body frame positions (nbody × 3).
@@ -505,6 +507,12 @@ impl Sim {
         geom_size, geom_size_mut, geom_size, f64, |m: &mj::mjModel| 3 * n(m.ngeom);
         /// Site sizes (nsite × 3).
         site_size, site_size_mut, site_size, f64, |m: &mj::mjModel| 3 * n(m.nsite);
+        /// Site positions in the parent body frame (nsite × 3).
+        site_pos, site_pos_mut, site_pos, f64, |m: &mj::mjModel| 3 * n(m.nsite);
+        /// Site colours, RGBA (nsite × 4; visual only).
+        site_rgba, site_rgba_mut, site_rgba, f32, |m: &mj::mjModel| 4 * n(m.nsite);
+        /// Damping of each degree of freedom (nv).
+        dof_damping, dof_damping_mut, dof_damping, f64, |m: &mj::mjModel| n(m.nv);
         /// Light positions (nlight × 3).
         light_pos, light_pos_mut, light_pos, f64, |m: &mj::mjModel| 3 * n(m.nlight);
         /// Mass of each body's subtree (nbody).

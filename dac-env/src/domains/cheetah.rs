@@ -2,15 +2,20 @@
 
 use dac_core::env::EnvError;
 
-use crate::dmc::{Task, TaskInfo, TaskRng, sim_err};
+use crate::dmc::{ObsKeyLen, PaperSet, Task, TaskInfo, TaskRng, obs_len, sim_err};
 use crate::randomizers::uniform;
 use crate::sim::{SensorSlot, Sim};
 use crate::tolerance::{Sigmoid, tolerance};
 
+/// dm_control's observation keys and their lengths.
+const KEYS: &[ObsKeyLen] = &[("position", 8), ("velocity", 9)];
+
 /// Static facts.
 pub(crate) const RUN: TaskInfo = TaskInfo {
     name: "cheetah-run",
-    obs_dim: 17,
+    obs_dim: obs_len(KEYS),
+    obs_keys: KEYS,
+    sets: &[PaperSet::Table2],
     action_dim: 6,
     n_sub_steps: 1,
     sizes: (9, 9, 6, 0),

@@ -2,15 +2,21 @@
 
 use dac_core::env::EnvError;
 
-use crate::dmc::{Task, TaskInfo, TaskRng, sim_err};
+use crate::dmc::{ObsKeyLen, PaperSet, Task, TaskInfo, TaskRng, obs_len, sim_err};
 use crate::randomizers::{normal, normalised_quat, uniform};
+use crate::state::{ModelEdit, ModelField};
 use crate::sim::{ObjKind, Sim, mat, to_local, vec3};
 use crate::tolerance::gaussian;
+
+/// dm_control's observation keys and their lengths.
+const KEYS: &[ObsKeyLen] = &[("joint_angles", 7), ("upright", 1), ("target", 3), ("velocity", 13)];
 
 /// Static facts.
 pub(crate) const SWIM: TaskInfo = TaskInfo {
     name: "fish-swim",
-    obs_dim: 24,
+    obs_dim: obs_len(KEYS),
+    obs_keys: KEYS,
+    sets: &[PaperSet::Table2],
     action_dim: 5,
     n_sub_steps: 10,
     sizes: (14, 13, 5, 0),
@@ -32,6 +38,7 @@ pub(crate) struct Fish {
     torso: usize,
     mouth: usize,
     target: usize,
+    edits: [ModelEdit; 1],
 }
 
 impl Fish {
@@ -41,12 +48,18 @@ impl Fish {
         for (j, name) in joints.iter_mut().zip(JOINTS) {
             *j = sim.joint_qpos_adr(name).map_err(sim_err)?;
         }
+        let target = sim.id(ObjKind::Geom, "target").map_err(sim_err)?;
         let task = Fish {
             root: sim.joint_qpos_adr("root").map_err(sim_err)?,
             joints,
             torso: sim.id(ObjKind::Body, "torso").map_err(sim_err)?,
             mouth: sim.id(ObjKind::Geom, "mouth").map_err(sim_err)?,
-            target: sim.id(ObjKind::Geom, "target").map_err(sim_err)?,
+            target,
+            edits: [ModelEdit {
+                field: ModelField::GeomPos,
+                id: target,
+                name: "target",
+            }],
         };
         Ok((sim, task))
     }
@@ -94,5 +107,9 @@ impl Task for Fish {
         let in_target = gaussian(dist, 0.0, radii, 2.0 * radii);
         let is_upright = 0.5 * (mat(sim.xmat(), self.torso, 2, 2) + 1.0);
         (7.0 * in_target + is_upright) / 8.0
+    }
+
+    fn model_edits(&self) -> &[ModelEdit] {
+        &self.edits
     }
 }

@@ -1,25 +1,46 @@
-//! hopper-hop (`hopper.xml`, not edited).
+//! hopper-stand, hopper-hop (`hopper.xml`, not edited).
 
 use dac_core::env::EnvError;
 
-use crate::dmc::{Task, TaskInfo, TaskRng, sim_err};
+use crate::dmc::{ObsKeyLen, PaperSet, Task, TaskInfo, TaskRng, obs_len, sim_err};
 use crate::randomizers::randomize_limited_and_rotational_joints;
 use crate::sim::{ObjKind, SensorSlot, Sim};
 use crate::tolerance::{Sigmoid, tolerance};
 
+/// dm_control's observation keys and their lengths.
+const KEYS: &[ObsKeyLen] = &[("position", 6), ("velocity", 7), ("touch", 2)];
+
+const fn info(name: &'static str, sets: &'static [PaperSet]) -> TaskInfo {
+    TaskInfo {
+        name,
+        obs_dim: obs_len(KEYS),
+        obs_keys: KEYS,
+        sets,
+        action_dim: 4,
+        n_sub_steps: 4,
+        sizes: (7, 7, 4, 0),
+    }
+}
+
 /// Static facts.
-pub(crate) const HOP: TaskInfo = TaskInfo {
-    name: "hopper-hop",
-    obs_dim: 15,
-    action_dim: 4,
-    n_sub_steps: 4,
-    sizes: (7, 7, 4, 0),
-};
+pub(crate) const STAND: TaskInfo = info("hopper-stand", &[PaperSet::Table3]);
+/// Static facts.
+pub(crate) const HOP: TaskInfo = info("hopper-hop", &[PaperSet::Table2, PaperSet::Table3]);
 
 const STAND_HEIGHT: f64 = 0.6;
 const HOP_SPEED: f64 = 2.0;
 
+/// Which hopper task.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Goal {
+    /// Stand still with small controls.
+    Stand,
+    /// Hop forward at 2 m/s or more.
+    Hop,
+}
+
 pub(crate) struct Hopper {
+    goal: Goal,
     torso: usize,
     foot: usize,
     speed: SensorSlot,
@@ -28,9 +49,10 @@ pub(crate) struct Hopper {
 }
 
 impl Hopper {
-    pub(crate) fn load() -> Result<(Sim, Self), EnvError> {
+    pub(crate) fn load(goal: Goal) -> Result<(Sim, Self), EnvError> {
         let sim = super::load_suite("hopper.xml")?;
         let task = Hopper {
+            goal,
             torso: sim.id(ObjKind::Body, "torso").map_err(sim_err)?,
             foot: sim.id(ObjKind::Body, "foot").map_err(sim_err)?,
             speed: sim.sensor_slot("torso_subtreelinvel").map_err(sim_err)?,
@@ -58,6 +80,9 @@ impl Task for Hopper {
         let xipos = sim.xipos();
         let height = xipos[3 * self.torso + 2] - xipos[3 * self.foot + 2];
         let standing = tolerance(height, STAND_HEIGHT, 2.0, 0.0, Sigmoid::Gaussian, 0.1);
+        if self.goal == Goal::Stand {
+            return standing * super::small_control(sim.ctrl());
+        }
         let speed = sim.sensor(self.speed)[0];
         let hopping = tolerance(
             speed,

@@ -2,15 +2,27 @@
 
 use dac_core::env::EnvError;
 
-use crate::dmc::{Task, TaskInfo, TaskRng, sim_err};
+use crate::dmc::{ObsKeyLen, PaperSet, Task, TaskInfo, TaskRng, obs_len, sim_err};
 use crate::randomizers::randomize_limited_and_rotational_joints;
 use crate::sim::{ObjKind, SensorSlot, Sim, mat, to_local, vec3};
 use crate::tolerance::{Sigmoid, gaussian, tolerance};
 
+/// dm_control's observation keys and their lengths.
+const KEYS: &[ObsKeyLen] = &[
+    ("joint_angles", 21),
+    ("head_height", 1),
+    ("extremities", 12),
+    ("torso_vertical", 3),
+    ("com_velocity", 3),
+    ("velocity", 27),
+];
+
 const fn info(name: &'static str) -> TaskInfo {
     TaskInfo {
         name,
-        obs_dim: 67,
+        obs_dim: obs_len(KEYS),
+        obs_keys: KEYS,
+        sets: &[PaperSet::Table2],
         action_dim: 21,
         n_sub_steps: 5,
         sizes: (28, 27, 21, 0),

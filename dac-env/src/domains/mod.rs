@@ -1,14 +1,20 @@
 //! One module per DMC domain: each resolves its names once at construction
 //! and implements the task's initial state, observation and reward.
 
+pub(crate) mod acrobot;
+pub(crate) mod ball_in_cup;
 pub(crate) mod cartpole;
 pub(crate) mod cheetah;
+pub(crate) mod dog;
+pub(crate) mod finger;
 pub(crate) mod fish;
 pub(crate) mod hopper;
 pub(crate) mod humanoid;
 pub(crate) mod pendulum;
 pub(crate) mod quadruped;
+pub(crate) mod reacher;
 pub(crate) mod swimmer;
+pub(crate) mod walker;
 
 use dac_core::env::EnvError;
 

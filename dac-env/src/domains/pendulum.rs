@@ -2,15 +2,20 @@
 
 use dac_core::env::EnvError;
 
-use crate::dmc::{Task, TaskInfo, TaskRng, sim_err};
+use crate::dmc::{ObsKeyLen, PaperSet, Task, TaskInfo, TaskRng, obs_len, sim_err};
 use crate::randomizers::uniform;
 use crate::sim::{ObjKind, Sim, mat};
 use crate::tolerance::{Sigmoid, tolerance};
 
+/// dm_control's observation keys and their lengths.
+const KEYS: &[ObsKeyLen] = &[("orientation", 2), ("velocity", 1)];
+
 /// Static facts.
 pub(crate) const SWINGUP: TaskInfo = TaskInfo {
     name: "pendulum-swingup",
-    obs_dim: 3,
+    obs_dim: obs_len(KEYS),
+    obs_keys: KEYS,
+    sets: &[PaperSet::Table2, PaperSet::Table3],
     action_dim: 1,
     n_sub_steps: 1,
     sizes: (1, 1, 1, 0),

@@ -1,25 +1,66 @@
-//! quadruped-run (`quadruped.xml`, edited: floor 100 m, no walls, ball,
-//! target, terrain or rangefinders).
+//! quadruped-run, quadruped-walk (`quadruped.xml`, edited: floor 100 m
+//! (run) or 10 m (walk), no walls, ball, target, terrain or rangefinders).
 
 use dac_core::env::EnvError;
 
-use crate::dmc::{Task, TaskInfo, TaskRng, sim_err};
+use crate::dmc::{ObsKeyLen, PaperSet, Task, TaskInfo, TaskRng, obs_len, sim_err};
 use crate::randomizers::{normal, normalised_quat};
 use crate::sim::{JointType, ObjKind, SensorSlot, Sim, mat};
 use crate::tolerance::{Sigmoid, tolerance};
 use crate::xml_edit;
 
-/// Static facts.
-pub(crate) const RUN: TaskInfo = TaskInfo {
-    name: "quadruped-run",
-    obs_dim: 78,
-    action_dim: 12,
-    n_sub_steps: 4,
-    sizes: (23, 22, 12, 12),
-};
+/// dm_control's observation keys and their lengths.
+const KEYS: &[ObsKeyLen] = &[
+    ("egocentric_state", 44),
+    ("torso_velocity", 3),
+    ("torso_upright", 1),
+    ("imu", 6),
+    ("force_torque", 24),
+];
 
-const RUN_SPEED: f64 = 5.0;
-const FLOOR_SIZE: &str = "100 100 .5";
+const fn info(name: &'static str, sets: &'static [PaperSet]) -> TaskInfo {
+    TaskInfo {
+        name,
+        obs_dim: obs_len(KEYS),
+        obs_keys: KEYS,
+        sets,
+        action_dim: 12,
+        n_sub_steps: 4,
+        sizes: (23, 22, 12, 12),
+    }
+}
+
+/// Static facts.
+pub(crate) const RUN: TaskInfo = info("quadruped-run", &[PaperSet::Table2]);
+/// Static facts (in none of the paper's sets; the sibling of quadruped-run).
+pub(crate) const WALK: TaskInfo = info("quadruped-walk", &[]);
+
+/// Which quadruped task.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Goal {
+    /// Desired speed 0.5 m/s, floor 10 m.
+    Walk,
+    /// Desired speed 5 m/s, floor 100 m.
+    Run,
+}
+
+impl Goal {
+    fn speed(self) -> f64 {
+        match self {
+            Goal::Walk => 0.5,
+            Goal::Run => 5.0,
+        }
+    }
+
+    /// The floor size attribute as dm_control writes it: `str(20 * speed)`
+    /// (an int for run, a float for walk).
+    fn floor_size(self) -> &'static str {
+        match self {
+            Goal::Walk => "10.0 10.0 .5",
+            Goal::Run => "100 100 .5",
+        }
+    }
+}
 const WALLS: [&str; 4] = ["wall_px", "wall_py", "wall_nx", "wall_ny"];
 const MAX_INIT_ATTEMPTS: usize = 10_000;
 const FORCE_TORQUE: [&str; 8] = [
@@ -33,10 +74,10 @@ const FORCE_TORQUE: [&str; 8] = [
     "torque_toe_back_left",
 ];
 
-/// dm_control's `quadruped.make_model(floor_size=100)`.
-pub(crate) fn edited_xml(original: &str) -> Result<String, EnvError> {
+/// dm_control's `quadruped.make_model(floor_size=20 * speed)`.
+pub(crate) fn edited_xml(original: &str, goal: Goal) -> Result<String, EnvError> {
     let mut root = xml_edit::parse(original)?;
-    xml_edit::set_attr(&mut root, "geom", "floor", "size", FLOOR_SIZE)?;
+    xml_edit::set_attr(&mut root, "geom", "floor", "size", goal.floor_size())?;
     for wall in WALLS {
         xml_edit::remove(&mut root, "geom", wall)?;
     }
@@ -48,6 +89,7 @@ pub(crate) fn edited_xml(original: &str) -> Result<String, EnvError> {
 }
 
 pub(crate) struct Quadruped {
+    goal: Goal,
     root: usize,
     torso: usize,
     hinge_qpos: Vec<usize>,
@@ -58,8 +100,8 @@ pub(crate) struct Quadruped {
 }
 
 impl Quadruped {
-    pub(crate) fn load() -> Result<(Sim, Self), EnvError> {
-        let xml = edited_xml(&super::read_suite("quadruped.xml")?)?;
+    pub(crate) fn load(goal: Goal) -> Result<(Sim, Self), EnvError> {
+        let xml = edited_xml(&super::read_suite("quadruped.xml")?, goal)?;
         let sim = super::load_edited("quadruped.xml", &xml)?;
         let (mut hinge_qpos, mut hinge_dof) = (Vec::new(), Vec::new());
         for j in 0..sim.njnt() {
@@ -74,6 +116,7 @@ impl Quadruped {
             *s = slot(name)?;
         }
         let task = Quadruped {
+            goal,
             root: sim.joint_qpos_adr("root").map_err(sim_err)?,
             torso: sim.id(ObjKind::Body, "torso").map_err(sim_err)?,
             hinge_qpos,
@@ -136,14 +179,8 @@ impl Task for Quadruped {
         let zz = mat(sim.xmat(), self.torso, 2, 2);
         let upright = tolerance(zz, 1.0, f64::INFINITY, 2.0, Sigmoid::Linear, 0.0);
         let vx = sim.sensor(self.velocimeter)[0];
-        let move_ = tolerance(
-            vx,
-            RUN_SPEED,
-            f64::INFINITY,
-            RUN_SPEED,
-            Sigmoid::Linear,
-            0.5,
-        );
+        let s = self.goal.speed();
+        let move_ = tolerance(vx, s, f64::INFINITY, s, Sigmoid::Linear, 0.5);
         upright * move_
     }
 }

@@ -3,17 +3,23 @@
 
 use dac_core::env::EnvError;
 
-use crate::dmc::{Task, TaskInfo, TaskRng, sim_err};
+use crate::dmc::{ObsKeyLen, PaperSet, Task, TaskInfo, TaskRng, obs_len, sim_err};
 use crate::randomizers::{randomize_limited_and_rotational_joints, uniform};
+use crate::state::{ModelEdit, ModelField};
 use crate::sim::{ObjKind, Sim, to_local, vec3};
 use crate::tolerance::{Sigmoid, tolerance};
 use crate::xml_edit::{self, element};
 use xmltree::XMLNode;
 
+/// dm_control's observation keys and their lengths.
+const KEYS: &[ObsKeyLen] = &[("joints", 5), ("to_target", 2), ("body_velocities", 18)];
+
 /// Static facts.
 pub(crate) const SWIMMER6: TaskInfo = TaskInfo {
     name: "swimmer-swimmer6",
-    obs_dim: 25,
+    obs_dim: obs_len(KEYS),
+    obs_keys: KEYS,
+    sets: &[PaperSet::Table2],
     action_dim: 5,
     n_sub_steps: 15,
     sizes: (8, 8, 5, 0),
@@ -88,6 +94,7 @@ pub(crate) struct Swimmer {
     nose: usize,
     target: usize,
     target_light: usize,
+    edits: [ModelEdit; 2],
 }
 
 impl Swimmer {
@@ -100,11 +107,25 @@ impl Swimmer {
                 sim.nsensordata()
             )));
         }
+        let target = sim.id(ObjKind::Geom, "target").map_err(sim_err)?;
+        let target_light = sim.id(ObjKind::Light, "target_light").map_err(sim_err)?;
         let task = Swimmer {
             head: sim.id(ObjKind::Body, "head").map_err(sim_err)?,
             nose: sim.id(ObjKind::Geom, "nose").map_err(sim_err)?,
-            target: sim.id(ObjKind::Geom, "target").map_err(sim_err)?,
-            target_light: sim.id(ObjKind::Light, "target_light").map_err(sim_err)?,
+            target,
+            target_light,
+            edits: [
+                ModelEdit {
+                    field: ModelField::GeomPos,
+                    id: target,
+                    name: "target",
+                },
+                ModelEdit {
+                    field: ModelField::LightPos,
+                    id: target_light,
+                    name: "target_light",
+                },
+            ],
         };
         Ok((sim, task))
     }
@@ -153,5 +174,9 @@ impl Task for Swimmer {
         let d = self.nose_to_target(sim);
         let dist = (d[0] * d[0] + d[1] * d[1]).sqrt();
         tolerance(dist, 0.0, size, 5.0 * size, Sigmoid::LongTail, 0.1)
+    }
+
+    fn model_edits(&self) -> &[ModelEdit] {
+        &self.edits
     }
 }
