@@ -210,6 +210,20 @@ impl DmcEnv {
         self.step_count
     }
 
+    /// Sets the control steps taken in the current episode (restoring a
+    /// mid-episode state together with [`Self::set_physics_state`]); must be
+    /// below [`EPISODE_STEPS`].
+    pub fn set_step_count(&mut self, steps: usize) -> Result<(), EnvError> {
+        if steps >= EPISODE_STEPS {
+            return Err(EnvError::Other(format!(
+                "{}: step count {steps} must be below {EPISODE_STEPS}",
+                self.info.name
+            )));
+        }
+        self.step_count = steps;
+        Ok(())
+    }
+
     /// The task's observation of the current simulation state, exactly as
     /// computed (f64; [`Env::step`] hands out the same values rounded to f32).
     pub fn observe_f64(&self, out: &mut [f64]) -> Result<(), EnvError> {
@@ -255,8 +269,9 @@ impl DmcEnv {
 
     /// Puts the task into `state`: writes the model edits and the data
     /// fields, runs `mj_forward` (so positions, velocities, sensors, the
-    /// observation and the reward are those of the state), then writes the
-    /// warm start back (the forward pass's solve replaces it), so the next
+    /// observation and the reward are those of the state; its constraint
+    /// solve starts from the state's warm start), then writes the warm start
+    /// back (the forward pass may replace it), so the next
     /// [`Env::step`] starts from exactly `state`.
     ///
     /// Afterwards an episode is running (the step count is kept; reset first
@@ -280,9 +295,13 @@ impl DmcEnv {
         s.qvel_mut().copy_from_slice(&state.qvel);
         s.act_mut().copy_from_slice(&state.act);
         s.ctrl_mut().copy_from_slice(&state.ctrl);
+        // The forward pass's constraint solve starts from the warm start too.
+        s.qacc_warmstart_mut()
+            .copy_from_slice(&state.qacc_warmstart);
         let before = s.warning_counts();
         s.forward().map_err(sim_err)?;
-        s.qacc_warmstart_mut().copy_from_slice(&state.qacc_warmstart);
+        s.qacc_warmstart_mut()
+            .copy_from_slice(&state.qacc_warmstart);
         if let Some(w) = self.sim.new_warning(&before) {
             return Err(self.diverged(format!("in set_physics_state: {w}")));
         }
@@ -309,7 +328,10 @@ impl DmcEnv {
                 )));
             }
             if let Some(i) = values.iter().position(|x| !x.is_finite()) {
-                return Err(bad(format!("{field}[{i}] is {} (must be finite)", values[i])));
+                return Err(bad(format!(
+                    "{field}[{i}] is {} (must be finite)",
+                    values[i]
+                )));
             }
         }
         if !state.time.is_finite() {

@@ -95,17 +95,18 @@ pub(crate) fn parse(
             return Err(bad(name, format!("variant key {key:?} given twice")));
         }
         seen.push(key);
-        let v: f64 = value.trim().parse().map_err(|_| {
-            bad(
-                name,
-                format!("{key} = {value:?} is not a number"),
-            )
-        })?;
+        let v: f64 = value
+            .trim()
+            .parse()
+            .map_err(|_| bad(name, format!("{key} = {value:?} is not a number")))?;
         match key {
             "reward_scale" if v.is_finite() => variant.reward_scale = v,
             "reward_noise" if v.is_finite() && v >= 0.0 => variant.reward_noise = v,
             "reward_scale" => {
-                return Err(bad(name, format!("reward_scale = {v}; allowed: a finite number")));
+                return Err(bad(
+                    name,
+                    format!("reward_scale = {v}; allowed: a finite number"),
+                ));
             }
             _ => {
                 return Err(bad(

@@ -127,7 +127,11 @@ fn the_paper_sets_are_the_specs() {
         sorted(tasks_in(PaperSet::Dog)),
         ["dog-run", "dog-stand", "dog-trot", "dog-walk"]
     );
-    let none: Vec<_> = TASKS.iter().filter(|t| t.sets.is_empty()).map(|t| t.name).collect();
+    let none: Vec<_> = TASKS
+        .iter()
+        .filter(|t| t.sets.is_empty())
+        .map(|t| t.name)
+        .collect();
     assert_eq!(none, ["quadruped-walk"]);
     assert_eq!(TASKS.len(), 29);
 }
@@ -219,7 +223,11 @@ fn edited_models_have_the_spec_sensors() {
         let d = make_dmc(name, 0).unwrap();
         let s = d.sim();
         let floor = s.id(kinds, "floor").unwrap();
-        assert_eq!(&s.geom_size()[3 * floor..3 * floor + 3], &[f, f, 0.1], "{name}");
+        assert_eq!(
+            &s.geom_size()[3 * floor..3 * floor + 3],
+            &[f, f, 0.1],
+            "{name}"
+        );
         for gone in ["target", "wall_px", "wall_nx", "wall_py", "wall_ny"] {
             assert!(s.id(kinds, gone).is_err(), "{name}: {gone} removed");
         }

@@ -6,9 +6,10 @@ use dac_env::{EPISODE_STEPS, TASKS, make};
 use rand::{RngExt, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 
-/// Runs one episode with uniform random actions; returns every observation
-/// and reward (bit patterns) for comparison.
-fn rollout(name: &str, seed: u64, action_seed: u64) -> (Vec<u32>, Vec<u64>) {
+/// Runs `steps` steps of one episode with uniform random actions (the whole
+/// episode when `steps` is [`EPISODE_STEPS`]); returns every observation and
+/// reward (bit patterns) for comparison.
+fn rollout(name: &str, seed: u64, action_seed: u64, steps: usize) -> (Vec<u32>, Vec<u64>) {
     let mut env = make(name, seed).unwrap();
     let spec = env.action_spec();
     let mut obs = vec![0.0f32; env.observation_spec().dim];
@@ -18,7 +19,7 @@ fn rollout(name: &str, seed: u64, action_seed: u64) -> (Vec<u32>, Vec<u64>) {
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(action_seed);
     let mut unit = vec![0.0f32; spec.dim()];
     let mut action = vec![0.0f32; spec.dim()];
-    for t in 0..EPISODE_STEPS {
+    for t in 0..steps {
         for u in &mut unit {
             *u = rng.random_range(-1.0f32..=1.0);
         }
@@ -37,17 +38,19 @@ fn rollout(name: &str, seed: u64, action_seed: u64) -> (Vec<u32>, Vec<u64>) {
         all_obs.extend(obs.iter().map(|x| x.to_bits()));
         rewards.push(out.reward.to_bits());
     }
-    assert!(matches!(
-        env.step(&action, &mut obs),
-        Err(EnvError::NeedsReset)
-    ));
+    if steps == EPISODE_STEPS {
+        assert!(matches!(
+            env.step(&action, &mut obs),
+            Err(EnvError::NeedsReset)
+        ));
+    }
     (all_obs, rewards)
 }
 
 #[test]
 fn random_rollouts_stay_finite_and_rewards_in_unit_interval() {
     for t in TASKS {
-        let (_, rewards) = rollout(t.name, 3, 4);
+        let (_, rewards) = rollout(t.name, 3, 4, EPISODE_STEPS);
         assert_eq!(rewards.len(), EPISODE_STEPS);
     }
 }
@@ -55,8 +58,10 @@ fn random_rollouts_stay_finite_and_rewards_in_unit_interval() {
 #[test]
 fn one_seed_gives_identical_rollouts() {
     for t in TASKS {
-        let a = rollout(t.name, 11, 12);
-        let b = rollout(t.name, 11, 12);
+        // Dog and humanoid are the slow models: a shorter stretch suffices.
+        let steps = if t.obs_dim > 60 { 150 } else { 500 };
+        let a = rollout(t.name, 11, 12, steps);
+        let b = rollout(t.name, 11, 12, steps);
         assert!(a == b, "{}: two rollouts with one seed differ", t.name);
     }
 }

@@ -4,12 +4,17 @@ use dac_core::env::EnvError;
 
 use crate::dmc::{ObsKeyLen, PaperSet, Task, TaskInfo, TaskRng, obs_len, sim_err};
 use crate::randomizers::{normal, normalised_quat, uniform};
-use crate::state::{ModelEdit, ModelField};
 use crate::sim::{ObjKind, Sim, mat, to_local, vec3};
+use crate::state::{ModelEdit, ModelField};
 use crate::tolerance::gaussian;
 
 /// dm_control's observation keys and their lengths.
-const KEYS: &[ObsKeyLen] = &[("joint_angles", 7), ("upright", 1), ("target", 3), ("velocity", 13)];
+const KEYS: &[ObsKeyLen] = &[
+    ("joint_angles", 7),
+    ("upright", 1),
+    ("target", 3),
+    ("velocity", 13),
+];
 
 /// Static facts.
 pub(crate) const SWIM: TaskInfo = TaskInfo {

@@ -5,8 +5,8 @@ use dac_core::env::EnvError;
 
 use crate::dmc::{ObsKeyLen, PaperSet, Task, TaskInfo, TaskRng, obs_len, sim_err};
 use crate::randomizers::{randomize_limited_and_rotational_joints, uniform};
-use crate::state::{ModelEdit, ModelField};
 use crate::sim::{ObjKind, Sim, to_local, vec3};
+use crate::state::{ModelEdit, ModelField};
 use crate::tolerance::{Sigmoid, tolerance};
 use crate::xml_edit::{self, element};
 use xmltree::XMLNode;
