@@ -1,6 +1,9 @@
-//! The paper's Figure 1a protocol: SAC and DAC at replay ratio 3 on the ten
-//! DMC tasks of Table 2, 10 seeds, 10^6 environment steps, evaluation every
-//! 10^4 steps (5 episodes), the paper's hyperparameters (Table 1) otherwise.
+//! The paper's DMC protocols on one command: Figure 1a (SAC and DAC at
+//! replay ratio 3 on the ten tasks of Table 2), Figure 1d (low-replay DAC on
+//! the DreamerV3 tasks of Table 3, against the published DreamerV3, MPO and
+//! D4PG curves) and the dog comparison (Figures 7 and 12). 10 seeds, 10^6
+//! environment steps (dog: 3·10^6), evaluation every 10^4 steps (5
+//! episodes), the paper's hyperparameters (Table 1) otherwise.
 //! Runs a sweep (one run directory per algorithm x task x seed, resumable:
 //! rerun the same command after an interruption), then aggregates with
 //! RLiable statistics and draws the figure.
@@ -8,21 +11,34 @@
 //! ```text
 //! cargo run --release --example figure1a -- --preset two-hour --out runs/figure1a-2h
 //! cargo run --release --example figure1a -- --preset full --out runs/figure1a --workers 2
-//! cargo run --release --example figure1a -- --preset tiny --out runs/figure1a-tiny
+//! cargo run --release --example figure1a -- --set table3 --preset full --out runs/figure1d
+//! cargo run --release --example figure1a -- --set dog --preset full --out runs/dog
+//! cargo run --release --example figure1a -- --set table3 --preset tiny --list
 //! ```
 //!
+//! Task sets (`--set`, default `table2`):
+//! - `table2`: the ten Table 2 tasks, DAC and SAC (Figure 1a);
+//! - `table3`: the 17 Table 3 tasks (DreamerV3's proprioceptive set without
+//!   cheetah-run, which is in Table 2), DAC only and without the critic's
+//!   layer norm, as in the paper's Figure 13 (Figure 1d);
+//! - `dog`: dog-stand, -walk, -trot and -run, DAC and SAC. The paper's dog
+//!   runs use SR-DAC (high replay with resets) and SR-DAC+; dac-core has no
+//!   resets, so this set runs the low-replay protocol on the dog tasks.
+//!
 //! Presets (see docs/reproduction.md):
-//! - `full`: the paper's protocol, 200 runs of 10^6 steps (weeks on 2 cores);
-//! - `two-hour`: 3 tasks (cheetah-run, pendulum-swingup,
-//!   cartpole-swingup_sparse), 2 seeds, 60,000 steps with 10,000 random
-//!   warm-up steps, evaluation every 5,000: under two hours on 2 cores;
+//! - `full`: the paper's protocol for the set (table2: 200 runs of 10^6
+//!   steps, weeks on 2 cores);
+//! - `two-hour`: a few tasks and seeds with fewer steps, sized by agent
+//!   steps (table2 and table3: 720,000 in all; dog: 360,000) to fit two
+//!   hours on 2 cores; only the table2 one has been timed;
 //! - `tiny`: 2 tasks, 2 seeds, 4,000 steps (1,000 warm-up), evaluation every
 //!   1,000 with 2 episodes: a few minutes, to check the pipeline end to end.
 //!
-//! Writes `<out>/<algo>/<task>/seed<seed>/` run directories,
-//! `<out>/aggregate/` (curves.csv, aggregate.csv, per_task.csv, scores.csv,
-//! summary.json and the PNGs) and `<out>/figure1a.png` (normalised mean
-//! return over tasks x seeds with 95% stratified bootstrap bands).
+//! `--list` prints the runs and exits. Writes `<out>/<algo>/<task>/seed<seed>/`
+//! run directories, `<out>/aggregate/` (curves.csv, aggregate.csv,
+//! per_task.csv, scores.csv, summary.json and the PNGs) and
+//! `<out>/<figure>.png` (figure1a, figure1d or dog: normalised mean return
+//! over tasks x seeds with 95% stratified bootstrap bands).
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -30,43 +46,100 @@ use std::time::Instant;
 use dac_cli::aggregate::{self, Options};
 use dac_cli::config::Algo;
 use dac_cli::plot;
-use dac_cli::sweep::{self, Outcome, Sweep, TABLE2};
+use dac_cli::sweep::{self, DOG, Outcome, Sweep, TABLE2, TABLE3};
 use toml::Value;
 
 struct Preset {
+    algos: Vec<Algo>,
     tasks: Vec<&'static str>,
     seeds: u64,
     steps: u64,
     initial: u64,
     eval_every: u64,
     eval_episodes: u64,
+    /// Extra config overrides of the set (e.g. no critic layer norm).
+    extra: Vec<(&'static str, Value)>,
 }
 
-fn preset(name: &str) -> Option<Preset> {
+/// The figure a set reproduces (names the output picture).
+fn figure(set: &str) -> &'static str {
+    match set {
+        "table3" => "figure1d",
+        "dog" => "dog",
+        _ => "figure1a",
+    }
+}
+
+fn preset(set: &str, name: &str) -> Option<Preset> {
+    let both = vec![Algo::Dac, Algo::Sac];
+    let (algos, full_tasks, full_steps, two_hour, extra): (_, Vec<&'static str>, _, _, _) =
+        match set {
+            "table2" => (
+                both,
+                TABLE2.to_vec(),
+                1_000_000,
+                (
+                    vec!["cheetah-run", "pendulum-swingup", "cartpole-swingup_sparse"],
+                    2,
+                    60_000,
+                ),
+                vec![],
+            ),
+            "table3" => (
+                vec![Algo::Dac],
+                TABLE3.to_vec(),
+                1_000_000,
+                (
+                    vec![
+                        "cartpole-balance",
+                        "finger-spin",
+                        "reacher-easy",
+                        "walker-walk",
+                    ],
+                    2,
+                    90_000,
+                ),
+                vec![("dac.common.critic_layer_norm", Value::Boolean(false))],
+            ),
+            "dog" => (
+                both,
+                DOG.to_vec(),
+                3_000_000,
+                (vec!["dog-stand", "dog-walk"], 2, 45_000),
+                vec![],
+            ),
+            _ => return None,
+        };
     Some(match name {
         "full" => Preset {
-            tasks: TABLE2.to_vec(),
+            algos,
+            tasks: full_tasks,
             seeds: 10,
-            steps: 1_000_000,
+            steps: full_steps,
             initial: 10_000,
             eval_every: 10_000,
             eval_episodes: 5,
+            extra,
         },
         "two-hour" => Preset {
-            tasks: vec!["cheetah-run", "pendulum-swingup", "cartpole-swingup_sparse"],
-            seeds: 2,
-            steps: 60_000,
+            algos,
+            tasks: two_hour.0,
+            seeds: two_hour.1,
+            steps: two_hour.2,
             initial: 10_000,
             eval_every: 5_000,
             eval_episodes: 5,
+            extra,
         },
         "tiny" => Preset {
-            tasks: vec!["cheetah-run", "pendulum-swingup"],
+            algos,
+            tasks: full_tasks[..2].to_vec(),
             seeds: 2,
             steps: 4_000,
             initial: 1_000,
             eval_every: 1_000,
             eval_episodes: 2,
+            extra,
         },
         _ => return None,
     })
@@ -74,7 +147,8 @@ fn preset(name: &str) -> Option<Preset> {
 
 fn usage() -> ! {
     eprintln!(
-        "usage: figure1a [--preset full|two-hour|tiny] [--out DIR] [--workers N] [--resamples N]"
+        "usage: figure1a [--set table2|table3|dog] [--preset full|two-hour|tiny] [--out DIR] \
+         [--workers N] [--resamples N] [--list]"
     );
     std::process::exit(2)
 }
@@ -82,22 +156,26 @@ fn usage() -> ! {
 fn main() -> anyhow::Result<()> {
     let (mut name, mut out, mut workers, mut resamples) =
         ("two-hour".to_string(), None, 2usize, 50_000usize);
+    let (mut set, mut list) = ("table2".to_string(), false);
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
         let mut val = || args.next().unwrap_or_else(|| usage());
         match a.as_str() {
             "--preset" => name = val(),
+            "--set" => set = val(),
+            "--list" => list = true,
             "--out" => out = Some(PathBuf::from(val())),
             "--workers" => workers = val().parse().unwrap_or_else(|_| usage()),
             "--resamples" => resamples = val().parse().unwrap_or_else(|_| usage()),
             _ => usage(),
         }
     }
-    let p = preset(&name).unwrap_or_else(|| usage());
-    let out = out.unwrap_or_else(|| PathBuf::from(format!("runs/figure1a-{name}")));
+    let p = preset(&set, &name).unwrap_or_else(|| usage());
+    let fig = figure(&set);
+    let out = out.unwrap_or_else(|| PathBuf::from(format!("runs/{fig}-{name}")));
     let int = |x: u64| Value::Integer(x as i64);
     let sweep = Sweep {
-        algos: vec![Algo::Dac, Algo::Sac],
+        algos: p.algos.clone(),
         tasks: p.tasks.iter().map(|t| t.to_string()).collect(),
         seeds: (0..p.seeds).collect(),
         base: None,
@@ -109,18 +187,32 @@ fn main() -> anyhow::Result<()> {
             ("trainer.eval_episodes".into(), int(p.eval_episodes)),
             ("checkpoint_every".into(), int(50_000)),
             ("threads".into(), int(1)),
-        ],
+        ]
+        .into_iter()
+        .chain(p.extra.iter().map(|(k, v)| (k.to_string(), v.clone())))
+        .collect(),
         out: out.clone(),
     };
     let cells = sweep.cells()?;
+    let algos: Vec<String> = p.algos.iter().map(|a| format!("{a:?}")).collect();
     println!(
-        "figure1a preset {name}: {} runs ({} tasks x {} seeds x SAC, DAC), {} steps each, {workers} workers -> {}",
+        "{fig} (set {set}) preset {name}: {} runs ({} tasks x {} seeds x {}), {} steps each, {workers} workers -> {}",
         cells.len(),
         p.tasks.len(),
         p.seeds,
+        algos.join(", "),
         p.steps,
         out.display()
     );
+    if list {
+        for t in &p.tasks {
+            println!("  {t}");
+        }
+        for (k, v) in &sweep.overrides {
+            println!("  {k} = {v}");
+        }
+        return Ok(());
+    }
     let start = Instant::now();
     let outcomes = sweep::run(&cells, workers, false)?;
     let failed: Vec<_> = outcomes
@@ -142,7 +234,8 @@ fn main() -> anyhow::Result<()> {
     let agg = out.join("aggregate");
     aggregate::write(&report, &agg)?;
     plot::all(&agg, &agg)?;
-    std::fs::copy(agg.join("curves_all_mean.png"), out.join("figure1a.png"))?;
+    let picture = out.join(format!("{fig}.png"));
+    std::fs::copy(agg.join("curves_all_mean.png"), &picture)?;
     for r in &report.aggregate {
         println!(
             "{:<4} {:<15} {:>7.4}  95% CI [{:.4}, {:.4}]",
@@ -157,10 +250,6 @@ fn main() -> anyhow::Result<()> {
             );
         }
     }
-    println!(
-        "wrote {} and {}",
-        agg.display(),
-        out.join("figure1a.png").display()
-    );
+    println!("wrote {} and {}", agg.display(), picture.display());
     Ok(())
 }

@@ -230,10 +230,23 @@ impl RunConfig {
             value,
             allowed: allowed.to_string(),
         };
-        if self.task != "pendulum" && dac_env::task_info(&self.task).is_err() {
-            let mut names = vec!["pendulum"];
-            names.extend(dac_env::task_names());
-            return Err(err("task", format!("{:?}", self.task), &names.join(", ")));
+        if self.task != "pendulum"
+            && let Err(e) = dac_env::task_info(&self.task)
+        {
+            let allowed = if self.task.contains('@') {
+                // The variant's own message names the bad key or value.
+                e.to_string()
+            } else {
+                let mut names = vec!["pendulum"];
+                names.extend(dac_env::task_names());
+                names.extend(dac_env::ALIASES.iter().map(|a| a.0));
+                format!(
+                    "{}, optionally with a variant TASK@key=value (keys {})",
+                    names.join(", "),
+                    dac_env::variants::VARIANT_KEYS.join(", ")
+                )
+            };
+            return Err(err("task", format!("{:?}", self.task), &allowed));
         }
         if self.threads == 0 {
             return Err(err("threads", "0".into(), "an integer >= 1"));

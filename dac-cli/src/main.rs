@@ -201,7 +201,8 @@ struct SweepArgs {
     /// Algorithms, comma-separated.
     #[arg(long, value_enum, value_delimiter = ',', default_value = "dac,sac")]
     algos: Vec<Algo>,
-    /// Tasks, comma-separated (`all-dmc`: the ten Table 2 tasks).
+    /// Tasks, comma-separated (`all-dmc`: the ten Table 2 tasks; `table3`:
+    /// the 17 of Table 3; `dog`: the four dog tasks).
     #[arg(long, value_delimiter = ',', required = true)]
     tasks: Vec<String>,
     /// Seeds: a count `N` (0..N), a range `A..B`, or a comma list.
@@ -340,14 +341,9 @@ fn sweep_cmd(a: SweepArgs) -> Result<()> {
         .tasks
         .iter()
         .flat_map(|t| {
-            if t == "all-dmc" {
-                dac_cli::sweep::TABLE2
-                    .iter()
-                    .map(|s| s.to_string())
-                    .collect()
-            } else {
-                vec![t.clone()]
-            }
+            dac_cli::sweep::task_set(t)
+                .map(|set| set.iter().map(|s| s.to_string()).collect())
+                .unwrap_or_else(|| vec![t.clone()])
         })
         .collect();
     let s = Sweep {
@@ -451,11 +447,27 @@ fn plot_cmd(a: PlotArgs) -> Result<()> {
 }
 
 fn tasks() {
-    println!("{:<26} {:>5} {:>7}", "task", "obs", "action");
-    println!("{:<26} {:>5} {:>7}", "pendulum (pure Rust)", 3, 1);
+    println!("{:<26} {:>5} {:>7}  paper set", "task", "obs", "action");
+    println!("{:<26} {:>5} {:>7}  -", "pendulum (pure Rust)", 3, 1);
     for t in dac_env::TASKS {
-        println!("{:<26} {:>5} {:>7}", t.name, t.obs_dim, t.action_dim);
+        println!(
+            "{:<26} {:>5} {:>7}  {}",
+            t.name,
+            t.obs_dim,
+            t.action_dim,
+            t.sets_label()
+        );
     }
+    println!();
+    for (alias, name) in dac_env::ALIASES {
+        println!("alias: {alias} = {name}");
+    }
+    println!(
+        "variants: TASK@key=value[,key=value], keys {} (e.g. cheetah-run@reward_scale=10, \
+         cheetah-run@reward_noise=0.5)",
+        dac_env::variants::VARIANT_KEYS.join(", ")
+    );
+    println!("task sets for --tasks: all-dmc (Table 2), table3, dog");
 }
 
 /// Keeps glibc from handing every large tensor fresh pages from the OS.

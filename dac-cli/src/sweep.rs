@@ -29,6 +29,41 @@ pub const TABLE2: [&str; 10] = [
     "swimmer-swimmer6",
 ];
 
+/// The paper's Table 3 tasks (DreamerV3's proprioceptive DMC set without
+/// cheetah-run, which is in Table 2).
+pub const TABLE3: [&str; 17] = [
+    "acrobot-swingup",
+    "ball_in_cup-catch",
+    "cartpole-balance",
+    "cartpole-balance_sparse",
+    "cartpole-swingup",
+    "cartpole-swingup_sparse",
+    "finger-spin",
+    "finger-turn_easy",
+    "finger-turn_hard",
+    "hopper-hop",
+    "hopper-stand",
+    "pendulum-swingup",
+    "reacher-easy",
+    "reacher-hard",
+    "walker-run",
+    "walker-stand",
+    "walker-walk",
+];
+
+/// The dog tasks of the TD-MPC comparison (Figures 7 and 12).
+pub const DOG: [&str; 4] = ["dog-stand", "dog-walk", "dog-trot", "dog-run"];
+
+/// A named task set of `--tasks`: `all-dmc` (Table 2), `table3`, `dog`.
+pub fn task_set(name: &str) -> Option<&'static [&'static str]> {
+    match name {
+        "all-dmc" => Some(&TABLE2),
+        "table3" => Some(&TABLE3),
+        "dog" => Some(&DOG),
+        _ => None,
+    }
+}
+
 /// One cell of the grid.
 #[derive(Clone, Debug)]
 pub struct Cell {

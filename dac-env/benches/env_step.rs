@@ -4,7 +4,8 @@
 //! (legacy stepping, warning/finiteness checks, observation, reward) shows.
 //!
 //! `cargo bench -p dac-env --bench env_step` (set `DAC_BENCH_SECS` to change
-//! the measuring time per task, default 2 s, split over interleaved rounds).
+//! the measuring time per task, default 2 s, split over interleaved rounds;
+//! `DAC_BENCH_TASKS=a,b` to measure only those tasks, default all of them).
 
 use std::time::{Duration, Instant};
 
@@ -115,7 +116,13 @@ fn main() {
         "vs mj_step",
         "vs legacy"
     );
-    for t in TASKS {
+    let only: Option<Vec<String>> = std::env::var("DAC_BENCH_TASKS")
+        .ok()
+        .map(|s| s.split(',').map(|t| t.trim().to_string()).collect());
+    let chosen = TASKS
+        .iter()
+        .filter(|t| only.as_ref().is_none_or(|o| o.iter().any(|n| n == t.name)));
+    for t in chosen {
         let mut wrapped = ActionRepeat::new(make_dmc(t.name, 0).expect("make"), REPEAT).unwrap();
         let mut raw = make_dmc(t.name, 0).expect("make");
         let mut legacy = make_dmc(t.name, 0).expect("make");

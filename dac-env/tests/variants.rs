@@ -16,7 +16,9 @@ fn run(name: &str, seed: u64, steps: usize, reseed: Option<u64>) -> (Vec<f64>, V
     let mut rewards = Vec::new();
     let mut all = Vec::new();
     for t in 0..steps {
-        let a: Vec<f32> = (0..nu).map(|i| (((t * 7 + i * 3) % 11) as f32 / 5.5) - 1.0).collect();
+        let a: Vec<f32> = (0..nu)
+            .map(|i| (((t * 7 + i * 3) % 11) as f32 / 5.5) - 1.0)
+            .collect();
         let out = env.step(&a, &mut obs).unwrap();
         rewards.push(out.reward);
         all.extend(obs.iter().map(|x| x.to_bits()));
@@ -28,7 +30,10 @@ fn run(name: &str, seed: u64, steps: usize, reseed: Option<u64>) -> (Vec<f64>, V
 fn names_parse_into_base_and_variant() {
     let s = parse_task("cheetah-run@reward_scale=10").unwrap();
     assert_eq!(s.base, "cheetah-run");
-    assert_eq!((s.variant.reward_scale, s.variant.reward_noise), (10.0, 0.0));
+    assert_eq!(
+        (s.variant.reward_scale, s.variant.reward_noise),
+        (10.0, 0.0)
+    );
     let s = parse_task("cup-catch@reward_noise=0.5,reward_scale=2").unwrap();
     assert_eq!(s.base, "ball_in_cup-catch");
     assert_eq!((s.variant.reward_scale, s.variant.reward_noise), (2.0, 0.5));
@@ -42,11 +47,20 @@ fn names_parse_into_base_and_variant() {
 fn bad_variants_name_the_key_and_the_allowed_keys() {
     let err = |name: &str| make(name, 0).err().expect(name).to_string();
     let e = err("cheetah-run@reward_scal=10");
-    assert!(e.contains("\"reward_scal\"") && e.contains("reward_scale, reward_noise"), "{e}");
+    assert!(
+        e.contains("\"reward_scal\"") && e.contains("reward_scale, reward_noise"),
+        "{e}"
+    );
     let e = err("cheetah-run@reward_scale");
-    assert!(e.contains("not key=value") && e.contains("reward_noise"), "{e}");
+    assert!(
+        e.contains("not key=value") && e.contains("reward_noise"),
+        "{e}"
+    );
     let e = err("cheetah-run@reward_scale=ten");
-    assert!(e.contains("reward_scale") && e.contains("not a number"), "{e}");
+    assert!(
+        e.contains("reward_scale") && e.contains("not a number"),
+        "{e}"
+    );
     let e = err("cheetah-run@reward_noise=-1");
     assert!(e.contains("reward_noise = -1") && e.contains(">= 0"), "{e}");
     let e = err("cheetah-run@reward_scale=inf");
@@ -57,7 +71,9 @@ fn bad_variants_name_the_key_and_the_allowed_keys() {
     assert!(e.contains("given twice"), "{e}");
     let e = err("cheetah-walk@reward_scale=2");
     assert!(e.contains("unknown DMC task \"cheetah-walk\""), "{e}");
-    let e = make_dmc("cheetah-run@reward_scale=2", 0).unwrap_err().to_string();
+    let e = make_dmc("cheetah-run@reward_scale=2", 0)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("use dac_env::make"), "{e}");
 }
 
@@ -93,7 +109,12 @@ fn reward_noise_is_gaussian_on_its_own_seeded_stream() {
     let (diff, _) = run("cheetah-run@reward_noise=0.5", 5, 50, None);
     assert_ne!(noisy[..50], diff[..], "another seed, other noise");
     // Scale first, then noise.
-    let (both, _) = run("cheetah-run@reward_scale=10,reward_noise=0.5", 3, 1000, None);
+    let (both, _) = run(
+        "cheetah-run@reward_scale=10,reward_noise=0.5",
+        3,
+        1000,
+        None,
+    );
     for ((b, s), z) in both.iter().zip(&base).zip(&noise) {
         assert!((b - (10.0 * s + z)).abs() < 1e-12);
     }
