@@ -146,7 +146,11 @@ fn cup_catch_is_an_alias_of_ball_in_cup_catch() {
 
 #[test]
 fn action_bounds_come_from_the_model() {
-    for &(name, ..) in SPEC {
+    // One dog task stands for the four (one model; loading it takes a second).
+    for &(name, ..) in SPEC
+        .iter()
+        .filter(|s| !s.0.starts_with("dog-") || s.0 == "dog-run")
+    {
         let env = make(name, 0).unwrap();
         let spec = env.action_spec();
         if name.starts_with("quadruped") {
