@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# Fetches the DeepMind Control Suite model files (MJCF XML + dog meshes,
-# Apache-2.0) from the hash-pinned dm_control 1.0.9 wheel on PyPI, into
+# Fetches the DeepMind Control Suite model files (MJCF XML + dog meshes and
+# textures in dog_assets/, Apache-2.0) from the hash-pinned dm_control 1.0.9
+# wheel on PyPI, into
 # "${DAC_DMC_MODELS:-$HOME/.cache/dac-rs/dmc-1.0.9}".
 #
 # Idempotent: when the extracted files are already there (a stamp file records
@@ -15,7 +16,8 @@ CACHE="${DAC_DMC_MODELS:-${HOME}/.cache/dac-rs/dmc-${VERSION}}"
 SUITE="${CACHE}/dm_control/suite"
 STAMP="${CACHE}/.complete-${SHA256}"
 
-if [ -f "${STAMP}" ] && [ -f "${SUITE}/cheetah.xml" ] && [ -f "${SUITE}/common/materials.xml" ]; then
+if [ -f "${STAMP}" ] && [ -f "${SUITE}/cheetah.xml" ] && [ -f "${SUITE}/common/materials.xml" ] \
+   && [ -f "${SUITE}/dog.xml" ] && [ -d "${SUITE}/dog_assets" ]; then
   echo "DMC models already present in ${SUITE}"
   exit 0
 fi

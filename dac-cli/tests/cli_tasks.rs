@@ -117,3 +117,26 @@ fn a_variant_trains_and_is_recorded_in_the_config() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn sweep_task_sets_are_the_paper_sets() {
+    use dac_cli::sweep::task_set;
+    use dac_env::{PaperSet, tasks_in};
+    let sorted = |s: &[&'static str]| {
+        let mut v = s.to_vec();
+        v.sort();
+        v
+    };
+    for (name, set) in [
+        ("all-dmc", PaperSet::Table2),
+        ("table3", PaperSet::Table3),
+        ("dog", PaperSet::Dog),
+    ] {
+        assert_eq!(
+            sorted(task_set(name).unwrap()),
+            sorted(&tasks_in(set)),
+            "{name}"
+        );
+    }
+    assert!(task_set("cheetah-run").is_none());
+}

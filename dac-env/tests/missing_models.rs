@@ -13,10 +13,12 @@ fn missing_model_files_name_the_fetch_command() {
         .to_string();
     assert!(err.contains("scripts/fetch-dmc-models.sh"), "{err}");
     assert!(err.contains("DAC_DMC_MODELS"), "{err}");
-    let err = dac_env::make("quadruped-run", 0)
-        .err()
-        .expect("must fail")
-        .to_string();
-    assert!(err.contains("scripts/fetch-dmc-models.sh"), "{err}");
+    for edited in ["quadruped-run", "dog-trot"] {
+        let err = dac_env::make(edited, 0)
+            .err()
+            .expect("must fail")
+            .to_string();
+        assert!(err.contains("scripts/fetch-dmc-models.sh"), "{err}");
+    }
     let _ = std::fs::remove_dir_all(&empty);
 }
