@@ -246,6 +246,26 @@ impl DmcEnv {
 
     /// The current physics state: time, qpos, qvel, act, ctrl, the solver's
     /// warm start and the per-episode model edits.
+    ///
+    /// ```
+    /// use dac_core::env::Env;
+    /// let mut env = dac_env::make_dmc("reacher-hard", 0)?;
+    /// let mut obs = vec![0.0f32; env.info().obs_dim];
+    /// env.reset(Some(3), &mut obs)?;
+    /// let mut state = env.physics_state();
+    /// // E.g. a state recorded in dm_control: arm straight, target 0.02 m
+    /// // from the finger (model edit 1 is geom_pos[target]).
+    /// state.qpos = vec![0.0, 0.0];
+    /// state.model[1].values = vec![0.26, 0.0, 0.01];
+    /// env.set_physics_state(&state)?;
+    /// let mut exact = vec![0.0f64; env.info().obs_dim];
+    /// env.observe_f64(&mut exact)?;
+    /// let to_target = env.observation_keys()[1].clone();
+    /// assert_eq!(to_target.name, "to_target");
+    /// assert!((exact[to_target.range][0] - 0.02).abs() < 1e-12);
+    /// assert_eq!(env.reward(), 1.0); // within 0.015 + 0.01
+    /// # Ok::<(), dac_core::env::EnvError>(())
+    /// ```
     pub fn physics_state(&self) -> PhysicsState {
         let s = &self.sim;
         PhysicsState {
