@@ -20,7 +20,8 @@
 use std::collections::HashMap;
 use std::fs::{self, File};
 use std::io::Write;
-use std::path::Path;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
 
 use anyhow::{Context, Result, anyhow, bail};
 use dac_core::state::{AgentMeta, AgentState, Tensor, TensorData, TensorMap};
@@ -58,28 +59,59 @@ pub struct RunInfo {
     pub updates: u64,
     /// Training seconds so far (wall clock, summed over sessions).
     pub train_seconds: f64,
+    /// The resolved config (TOML) the file was written with; a resume
+    /// refuses a run directory whose `config.toml` has changed since.
+    /// Absent in files written before it was recorded.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub config: Option<String>,
+}
+
+/// A temporary name next to `path`, unique to this process and call
+/// (`.<name>.<pid>-<n>.tmp`): two writers never share one, and the run
+/// directory lock removes leftovers of a failed write on the next start.
+fn temporary(path: &Path) -> Result<PathBuf> {
+    static COUNTER: AtomicU64 = AtomicU64::new(0);
+    let name = path
+        .file_name()
+        .ok_or_else(|| anyhow!("{} has no file name", path.display()))?;
+    let n = COUNTER.fetch_add(1, Ordering::Relaxed);
+    Ok(path.with_file_name(format!(
+        ".{}.{}-{n}.tmp",
+        name.to_string_lossy(),
+        std::process::id()
+    )))
 }
 
 /// Writes `bytes` to `path` atomically: a temporary file in the same folder,
 /// fsync, rename over `path`, fsync of the folder. A crash leaves either the
 /// old file or the new one.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    write_atomic_with(path, |f| f.write_all(bytes))
+}
+
+/// [`write_atomic`] with the content written by `write` into the temporary
+/// file (so that large content can be streamed rather than built in memory).
+pub fn write_atomic_with(
+    path: &Path,
+    write: impl FnOnce(&mut File) -> std::io::Result<()>,
+) -> Result<()> {
     let dir = path
         .parent()
         .filter(|p| !p.as_os_str().is_empty())
         .unwrap_or(Path::new("."));
-    let name = path
-        .file_name()
-        .ok_or_else(|| anyhow!("{} has no file name", path.display()))?;
-    let tmp = dir.join(format!(".{}.tmp", name.to_string_lossy()));
-    {
+    let tmp = temporary(path)?;
+    let written = (|| -> Result<()> {
         let mut f = File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
-        f.write_all(bytes)
-            .with_context(|| format!("writing {}", tmp.display()))?;
+        write(&mut f).with_context(|| format!("writing {}", tmp.display()))?;
         f.sync_all()
             .with_context(|| format!("syncing {}", tmp.display()))?;
+        fs::rename(&tmp, path).with_context(|| format!("renaming onto {}", path.display()))
+    })();
+    if written.is_err() {
+        // A full disk or a bad path: leave no partial file behind.
+        let _ = fs::remove_file(&tmp);
     }
-    fs::rename(&tmp, path).with_context(|| format!("renaming onto {}", path.display()))?;
+    written?;
     File::open(dir)
         .and_then(|d| d.sync_all())
         .with_context(|| format!("syncing folder {}", dir.display()))?;
@@ -359,6 +391,7 @@ mod tests {
             episodes_bytes: 0,
             updates: 0,
             train_seconds: 0.0,
+            config: Some("task = \"pendulum\"\n".into()),
         };
         (state, info)
     }

@@ -1,6 +1,6 @@
 //! The library behind the `dac` command: run configs ([`config`]), run
 //! directories with logs, checkpoints and resumption ([`run`],
-//! [`checkpoint`]), sweeps over algorithms x tasks x seeds ([`sweep`]),
+//! [`checkpoint`]) and their one-writer lock ([`lock`]), sweeps over algorithms x tasks x seeds ([`sweep`]),
 //! RLiable statistics over run directories ([`aggregate`]) and PNG plots
 //! ([`plot`]). `docs/cli.md` describes the commands.
 #![warn(missing_docs)]
@@ -8,6 +8,7 @@
 pub mod aggregate;
 pub mod checkpoint;
 pub mod config;
+pub mod lock;
 pub mod plot;
 pub mod run;
 pub mod sweep;

@@ -11,6 +11,7 @@
 //! - `checkpoint.safetensors`: the latest checkpoint (see [`crate::checkpoint`]);
 //! - `agent.safetensors`: the final agent (parameters, optimiser states);
 //! - `summary.json`: [`Summary`], with `complete = true` once finished;
+//! - `.lock`: the writer's lock ([`crate::lock`]), holding its PID.
 
 use std::fs::{self, File, OpenOptions};
 use std::io::{BufWriter, Write};
@@ -28,6 +29,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::checkpoint::{self, RunInfo};
 use crate::config::{AgentConfig, BackendKind, RunConfig};
+use crate::lock::RunLock;
 
 /// An environment as the runs use it.
 pub type RunEnv = ActionRepeat<Box<dyn Env + Send>>;
@@ -343,6 +345,8 @@ fn open_log(path: &Path, len: Option<u64>) -> Result<BufWriter<File>> {
 }
 
 struct Session {
+    /// Held while the session writes the directory.
+    _lock: RunLock,
     dir: RunDir,
     config: RunConfig,
     trainer: RunTrainer,
@@ -384,6 +388,7 @@ impl Session {
             episodes_bytes: p,
             updates: self.logger.updates,
             train_seconds: 0.0,
+            config: Some(self.config.to_toml()),
         })
     }
 
@@ -476,6 +481,7 @@ impl Session {
 }
 
 fn session(
+    lock: RunLock,
     dir: RunDir,
     config: RunConfig,
     trainer: RunTrainer,
@@ -516,6 +522,7 @@ fn session(
         error: None,
     };
     Ok(Session {
+        _lock: lock,
         dir,
         config,
         trainer,
@@ -528,29 +535,41 @@ fn session(
 }
 
 /// Trains a fresh run in `dir` (created; it must not hold a run already).
+/// Everything that can fail on bad input (environment, models, agent) is
+/// built before the directory is touched, so a failed start leaves nothing.
 pub fn train(dir: &Path, config: RunConfig, console: Console) -> Result<Summary> {
     let rd = RunDir::new(dir);
-    if rd.config().exists() {
-        if rd.is_complete() {
-            bail!(
-                "{} already holds a complete run; choose another --run-dir",
-                dir.display()
-            );
-        }
-        bail!(
-            "{} already holds a run; continue it with `dac resume {}` or choose another --run-dir",
-            dir.display(),
-            dir.display()
-        );
-    }
+    refuse_existing_run(&rd)?;
+    let trainer = make_trainer(&config)?;
     fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let lock = RunLock::acquire(dir)?;
+    // Again under the lock: another `dac train` may have won the race.
+    refuse_existing_run(&rd)?;
     checkpoint::write_atomic(&rd.config(), config.to_toml().as_bytes())?;
-    start_fresh(rd, config, console)
+    start_fresh(lock, rd, config, trainer, console)
 }
 
-fn start_fresh(rd: RunDir, config: RunConfig, console: Console) -> Result<Summary> {
-    let trainer = make_trainer(&config)?;
-    let s = session(rd, config, trainer, console, None)?;
+fn refuse_existing_run(rd: &RunDir) -> Result<()> {
+    let dir = rd.root.display();
+    if rd.config().exists() {
+        if rd.is_complete() {
+            bail!("{dir} already holds a complete run; choose another --run-dir");
+        }
+        bail!(
+            "{dir} already holds a run; continue it with `dac resume {dir}` or choose another --run-dir"
+        );
+    }
+    Ok(())
+}
+
+fn start_fresh(
+    lock: RunLock,
+    rd: RunDir,
+    config: RunConfig,
+    trainer: RunTrainer,
+    console: Console,
+) -> Result<Summary> {
+    let s = session(lock, rd, config, trainer, console, None)?;
     s.logger.println(format!(
         "training {} on {} (obs {}, action {}) for {} steps, seed {}, backend {}; logs in {}",
         s.trainer.agent.name(),
@@ -570,6 +589,10 @@ fn start_fresh(rd: RunDir, config: RunConfig, console: Console) -> Result<Summar
 /// task, algorithm or network layout, and a corrupt or truncated one.
 pub fn resume(dir: &Path, checkpoint: Option<&Path>, console: Console) -> Result<Summary> {
     let rd = RunDir::new(dir);
+    if !rd.config().exists() {
+        bail!("{} is not a run directory (no config.toml)", dir.display());
+    }
+    let lock = RunLock::acquire(dir)?;
     let config = rd
         .read_config()
         .with_context(|| format!("{} is not a run directory", dir.display()))?;
@@ -587,7 +610,8 @@ pub fn resume(dir: &Path, checkpoint: Option<&Path>, console: Console) -> Result
                 dir.display()
             );
         }
-        return start_fresh(rd, config, console);
+        let trainer = make_trainer(&config)?;
+        return start_fresh(lock, rd, config, trainer, console);
     }
     let (state, info) = checkpoint::load_trainer(&path)?;
     let refuse = |what: &str, found: &dyn std::fmt::Display, here: &dyn std::fmt::Display| {
@@ -616,7 +640,7 @@ pub fn resume(dir: &Path, checkpoint: Option<&Path>, console: Console) -> Result
     trainer
         .restore(&state)
         .map_err(|e| anyhow!("checkpoint {} does not fit this run: {e}", path.display()))?;
-    let mut s = session(rd, config, trainer, console, Some(&info))?;
+    let mut s = session(lock, rd, config, trainer, console, Some(&info))?;
     s.seconds_before = info.train_seconds;
     s.resumes = prior.map_or(0, |p| p.resumes) + 1;
     s.logger.last_eval = s.trainer.eval_history().last().map(|r| r.mean);
@@ -673,6 +697,7 @@ pub fn evaluate(
     config.trainer.seed = seed;
     config.trainer.eval_episodes = episodes;
     config.trainer.total_steps = 1;
+    config.trainer.initial_steps = 0;
     config.check()?;
     let mut trainer = make_trainer(&config)?;
     trainer
