@@ -248,6 +248,21 @@ impl RunConfig {
             .clone()
             .check()
             .map_err(|e| prefixed(e, "trainer."))?;
+        let t = &self.trainer;
+        if t.initial_steps >= t.total_steps {
+            // The warm-up would fill the whole run: no gradient step, an
+            // untrained agent, and a run that looks like it worked.
+            return Err(err(
+                "trainer.initial_steps",
+                t.initial_steps.to_string(),
+                &format!(
+                    "an integer below trainer.total_steps = {} (with {} uniform-random \
+                     warm-up steps out of {} no gradient step would run; lower \
+                     --initial-steps or raise --steps)",
+                    t.total_steps, t.initial_steps, t.total_steps
+                ),
+            ));
+        }
         self.agent_check().map(|_| ())
     }
 
@@ -298,6 +313,57 @@ impl RunConfig {
             Algo::Sac => self.sac.clone().unwrap_or_default().common,
         }
     }
+}
+
+/// One key whose value differs between two configs.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Change {
+    /// Dotted key, e.g. `dac.common.learning_rate`.
+    pub key: String,
+    /// The first config's value (`-` when absent).
+    pub from: String,
+    /// The second config's value (`-` when absent).
+    pub to: String,
+}
+
+impl std::fmt::Display for Change {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "`{}` {} -> {}", self.key, self.from, self.to)
+    }
+}
+
+/// Every key whose value differs between `a` and `b`, in key order. An enum
+/// table such as `copy_schedule` (it has a `kind`) compares as one value.
+pub fn changed_keys(a: &RunConfig, b: &RunConfig) -> Vec<Change> {
+    fn walk(prefix: &str, a: Option<&Value>, b: Option<&Value>, out: &mut Vec<Change>) {
+        let is_table =
+            |v: Option<&Value>| matches!(v, Some(Value::Table(t)) if !t.contains_key("kind"));
+        if is_table(a) || is_table(b) {
+            let empty = Table::new();
+            let ta = a.and_then(Value::as_table).unwrap_or(&empty);
+            let tb = b.and_then(Value::as_table).unwrap_or(&empty);
+            let keys: std::collections::BTreeSet<&String> = ta.keys().chain(tb.keys()).collect();
+            for k in keys {
+                let key = if prefix.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{prefix}.{k}")
+                };
+                walk(&key, ta.get(k), tb.get(k), out);
+            }
+        } else if a != b {
+            let show = |v: Option<&Value>| v.map_or("-".to_string(), |v| v.to_string());
+            out.push(Change {
+                key: prefix.to_string(),
+                from: show(a),
+                to: show(b),
+            });
+        }
+    }
+    let table = |c: &RunConfig| Value::try_from(c).expect("a RunConfig serialises");
+    let mut out = Vec::new();
+    walk("", Some(&table(a)), Some(&table(b)), &mut out);
+    out
 }
 
 /// A checked agent config of either algorithm.
@@ -416,6 +482,33 @@ mod tests {
         assert_eq!(c.common().learning_rate, 1e-4);
         let again = RunConfig::resolve(Some(&c.to_toml()), &[]).unwrap();
         assert_eq!(again, c);
+    }
+
+    #[test]
+    fn changed_keys_names_each_difference() {
+        let a = RunConfig::resolve(None, &[ov("task=pendulum")]).unwrap();
+        let b = RunConfig::resolve(
+            None,
+            &[
+                ov("task=pendulum"),
+                ov("trainer.replay_ratio=15"),
+                ov("agent.common.actor_hidden=[64, 64]"),
+                ov("dac.copy_schedule={ kind = \"every\", every = 20000 }"),
+            ],
+        )
+        .unwrap();
+        assert!(changed_keys(&a, &a).is_empty());
+        let keys: Vec<String> = changed_keys(&a, &b).into_iter().map(|c| c.key).collect();
+        assert_eq!(
+            keys,
+            [
+                "dac.common.actor_hidden",
+                "dac.copy_schedule",
+                "trainer.replay_ratio"
+            ]
+        );
+        let c = &changed_keys(&a, &b)[2];
+        assert_eq!(c.to_string(), "`trainer.replay_ratio` 3 -> 15");
     }
 
     #[test]

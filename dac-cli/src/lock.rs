@@ -114,10 +114,7 @@ mod tests {
         // flock locks belong to the open file description: a second open in
         // the same process conflicts like another process would.
         let e = RunLock::acquire(&dir).unwrap_err().to_string();
-        assert!(
-            e.contains(&format!("PID {}", std::process::id())),
-            "{e}"
-        );
+        assert!(e.contains(&format!("PID {}", std::process::id())), "{e}");
         drop(held);
         RunLock::acquire(&dir).unwrap();
         fs::remove_dir_all(&dir).unwrap();

@@ -17,7 +17,10 @@ use toml::Value;
 #[command(
     name = "dac",
     version,
-    about = "Decoupled Actor-Critic on DeepMind Control tasks"
+    about = "Decoupled Actor-Critic on DeepMind Control tasks",
+    // A repeated flag replaces the earlier value (`--steps 5 --steps 7` is
+    // 7), as in most tools; only `--set` accumulates.
+    args_override_self = true
 )]
 struct Cli {
     #[command(subcommand)]
@@ -67,9 +70,10 @@ struct HyperArgs {
     /// Action repeat (default 2 on DMC tasks, 1 on pendulum).
     #[arg(long)]
     action_repeat: Option<u64>,
-    /// Hidden widths of actors and critics, comma-separated.
-    #[arg(long, value_delimiter = ',')]
-    hidden: Option<Vec<u64>>,
+    /// Hidden widths of actors and critics, comma-separated (repeating the
+    /// flag replaces the widths, it does not add layers).
+    #[arg(long, value_parser = parse_widths, value_name = "W1,W2,..")]
+    hidden: Option<Widths>,
     /// Minibatch size.
     #[arg(long)]
     batch_size: Option<u64>,
@@ -89,6 +93,21 @@ struct HyperArgs {
     /// stands for the algorithm's table). Repeatable; applied last.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     set: Vec<String>,
+}
+
+/// The widths of `--hidden`: one value, so that a repeated flag replaces it.
+#[derive(Clone, Debug)]
+struct Widths(Vec<u64>);
+
+fn parse_widths(s: &str) -> Result<Widths, String> {
+    s.split(',')
+        .map(|w| {
+            w.trim().parse::<u64>().map_err(|_| {
+                format!("{w:?} is not a width; allowed: positive integers, e.g. 256,256")
+            })
+        })
+        .collect::<Result<Vec<u64>, String>>()
+        .map(Widths)
 }
 
 fn int(x: u64) -> Value {
@@ -119,7 +138,7 @@ impl HyperArgs {
         let hidden = self
             .hidden
             .as_ref()
-            .map(|h| Value::Array(h.iter().map(|&w| int(w)).collect()));
+            .map(|h| Value::Array(h.0.iter().map(|&w| int(w)).collect()));
         put("agent.common.actor_hidden", hidden.clone());
         put("agent.common.critic_hidden", hidden);
         put("agent.common.batch_size", self.batch_size.map(int));
@@ -159,6 +178,10 @@ struct TrainArgs {
     /// Print plain lines even on a terminal (no progress bar).
     #[arg(long)]
     plain: bool,
+    /// Resolve the config and build the environments and the agent, print
+    /// what would be trained, and stop (no run directory is written).
+    #[arg(long)]
+    dry_run: bool,
     #[command(flatten)]
     hyper: HyperArgs,
 }
@@ -188,6 +211,10 @@ struct ResumeArgs {
     /// Resume from this checkpoint file instead of the run's own.
     #[arg(long)]
     checkpoint: Option<PathBuf>,
+    /// Extend the run to this many agent steps (raises trainer.total_steps;
+    /// also continues a finished run that kept its checkpoint).
+    #[arg(long)]
+    steps: Option<u64>,
     /// Print plain lines even on a terminal (no progress bar).
     #[arg(long)]
     plain: bool,
@@ -210,6 +237,9 @@ struct SweepArgs {
     /// Runs trained at once (one thread each).
     #[arg(long, default_value_t = 2)]
     workers: usize,
+    /// Resolve every cell's config, print the grid, and stop.
+    #[arg(long)]
+    dry_run: bool,
     #[command(flatten)]
     hyper: HyperArgs,
 }
@@ -274,6 +304,21 @@ fn train(a: TrainArgs) -> Result<()> {
     }
     o.extend(a.hyper.overrides()?);
     let config = RunConfig::resolve(a.hyper.base()?.as_deref(), &o)?;
+    if a.dry_run {
+        let t = run::make_trainer(&config)?;
+        println!(
+            "would train {} on {} (obs {}, action {}) for {} steps ({} warm-up), seed {}, backend {}",
+            config.algo.name(),
+            config.task,
+            t.agent.obs_dim(),
+            t.agent.action_dim(),
+            config.trainer.total_steps,
+            config.trainer.initial_steps,
+            config.trainer.seed,
+            config.backend.name()
+        );
+        return Ok(());
+    }
     let dir = match a.run_dir {
         Some(d) => d,
         None => {
@@ -368,6 +413,9 @@ fn sweep_cmd(a: SweepArgs) -> Result<()> {
         a.workers,
         s.out.display()
     );
+    if a.dry_run {
+        return Ok(());
+    }
     let outcomes = sweep::run(&cells, a.workers, false)?;
     let failed = outcomes
         .iter()
@@ -494,7 +542,12 @@ fn main() -> Result<()> {
         Command::Train(a) => train(a),
         Command::Eval(a) => eval(a),
         Command::Resume(a) => {
-            run::resume(&a.run_dir, a.checkpoint.as_deref(), console(a.plain))?;
+            run::resume(
+                &a.run_dir,
+                a.checkpoint.as_deref(),
+                a.steps,
+                console(a.plain),
+            )?;
             Ok(())
         }
         Command::Sweep(a) => sweep_cmd(a),

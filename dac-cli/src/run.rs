@@ -569,40 +569,85 @@ fn start_fresh(
     trainer: RunTrainer,
     console: Console,
 ) -> Result<Summary> {
-    let s = session(lock, rd, config, trainer, console, None)?;
-    s.logger.println(format!(
-        "training {} on {} (obs {}, action {}) for {} steps, seed {}, backend {}; logs in {}",
-        s.trainer.agent.name(),
-        s.config.task,
-        s.obs_dim,
-        s.action_dim,
-        s.config.trainer.total_steps,
-        s.config.trainer.seed,
-        s.config.backend.name(),
-        s.dir.root.display()
-    ));
-    s.drive()
+    session(lock, rd, config, trainer, console, None)?.start()
 }
 
+impl Session {
+    /// Prints what is trained and trains it from step 0.
+    fn start(self) -> Result<Summary> {
+        let s = self;
+        s.logger.println(format!(
+            "training {} on {} (obs {}, action {}) for {} steps, seed {}, backend {}; logs in {}",
+            s.trainer.agent.name(),
+            s.config.task,
+            s.obs_dim,
+            s.action_dim,
+            s.config.trainer.total_steps,
+            s.config.trainer.seed,
+            s.config.backend.name(),
+            s.dir.root.display()
+        ));
+        s.drive()
+    }
+}
+
+/// Keys a resumed run may change in `config.toml`: they decide how the run
+/// is computed or logged to disk, not what it computes (`trainer.total_steps`
+/// may also grow, see [`resume`]).
+pub const RESUMABLE_CHANGES: [&str; 4] =
+    ["backend", "threads", "checkpoint_every", "keep_checkpoint"];
+
 /// Continues the run in `dir` from its checkpoint (or `checkpoint`), or
-/// starts it over when it has none yet. Refuses a checkpoint of another
-/// task, algorithm or network layout, and a corrupt or truncated one.
-pub fn resume(dir: &Path, checkpoint: Option<&Path>, console: Console) -> Result<Summary> {
+/// starts it over when it has none yet. With `steps`, first raises the
+/// run's `trainer.total_steps` to it (extending an interrupted run, or a
+/// finished one that kept its checkpoint). Refuses a checkpoint of another
+/// task, algorithm or network layout, a corrupt or truncated one, and a
+/// `config.toml` changed since the checkpoint (naming the changed keys).
+pub fn resume(
+    dir: &Path,
+    checkpoint: Option<&Path>,
+    steps: Option<u64>,
+    console: Console,
+) -> Result<Summary> {
     let rd = RunDir::new(dir);
     if !rd.config().exists() {
         bail!("{} is not a run directory (no config.toml)", dir.display());
     }
     let lock = RunLock::acquire(dir)?;
-    let config = rd
+    let mut config = rd
         .read_config()
         .with_context(|| format!("{} is not a run directory", dir.display()))?;
-    if rd.is_complete() && checkpoint.is_none() {
-        bail!("{} is already complete", dir.display());
+    let extend = match steps {
+        Some(n) if n < config.trainer.total_steps => bail!(
+            "--steps {n} is below the run's trainer.total_steps = {}; a run can only be extended",
+            config.trainer.total_steps
+        ),
+        Some(n) => n > config.trainer.total_steps,
+        None => false,
+    };
+    if extend {
+        config.trainer.total_steps = steps.expect("extend implies steps");
+        config.check()?;
     }
     let path = checkpoint.map_or_else(|| rd.checkpoint(), Path::to_path_buf);
+    if rd.is_complete() && checkpoint.is_none() && !extend {
+        bail!(
+            "{} is already complete; extend it with `dac resume {} --steps N`",
+            dir.display(),
+            dir.display()
+        );
+    }
     if !path.exists() {
         if checkpoint.is_some() {
             bail!("no checkpoint at {}", path.display());
+        }
+        if rd.is_complete() {
+            bail!(
+                "{} finished without keeping its checkpoint (keep_checkpoint = false), so its \
+                 replay buffer is gone and it cannot be extended; start a new run (set \
+                 keep_checkpoint = true for runs you may extend)",
+                dir.display()
+            );
         }
         if console != Console::Quiet {
             println!(
@@ -611,7 +656,12 @@ pub fn resume(dir: &Path, checkpoint: Option<&Path>, console: Console) -> Result
             );
         }
         let trainer = make_trainer(&config)?;
-        return start_fresh(lock, rd, config, trainer, console);
+        if extend {
+            checkpoint::write_atomic(&rd.config(), config.to_toml().as_bytes())?;
+        }
+        let mut s = session(lock, rd, config, trainer, console, None)?;
+        s.resumes = s.dir.read_summary().map_or(0, |p| p.resumes) + 1;
+        return s.start();
     }
     let (state, info) = checkpoint::load_trainer(&path)?;
     let refuse = |what: &str, found: &dyn std::fmt::Display, here: &dyn std::fmt::Display| {
@@ -625,6 +675,9 @@ pub fn resume(dir: &Path, checkpoint: Option<&Path>, console: Console) -> Result
     }
     if info.algo != config.algo.name() {
         return Err(refuse("algorithm", &info.algo, &config.algo.name()));
+    }
+    if let Some(text) = &info.config {
+        check_unchanged(&path, text, &config)?;
     }
     let prior = rd.read_summary();
     // Validate the checkpoint against this run before touching its logs.
@@ -640,6 +693,9 @@ pub fn resume(dir: &Path, checkpoint: Option<&Path>, console: Console) -> Result
     trainer
         .restore(&state)
         .map_err(|e| anyhow!("checkpoint {} does not fit this run: {e}", path.display()))?;
+    if extend {
+        checkpoint::write_atomic(&rd.config(), config.to_toml().as_bytes())?;
+    }
     let mut s = session(lock, rd, config, trainer, console, Some(&info))?;
     s.seconds_before = info.train_seconds;
     s.resumes = prior.map_or(0, |p| p.resumes) + 1;
@@ -661,6 +717,33 @@ pub fn resume(dir: &Path, checkpoint: Option<&Path>, console: Console) -> Result
         path.display()
     ));
     s.drive()
+}
+
+/// Refuses `config` (the run directory's `config.toml`, with `--steps`
+/// applied) unless it equals `stored` (what the checkpoint was written
+/// with) up to [`RESUMABLE_CHANGES`] and a grown `trainer.total_steps`.
+fn check_unchanged(path: &Path, stored: &str, config: &RunConfig) -> Result<()> {
+    let old = RunConfig::resolve(Some(stored), &[])
+        .with_context(|| format!("the config recorded in {}", path.display()))?;
+    let changes: Vec<String> = crate::config::changed_keys(&old, config)
+        .into_iter()
+        .filter(|c| !RESUMABLE_CHANGES.contains(&c.key.as_str()))
+        .filter(|c| {
+            c.key != "trainer.total_steps" || config.trainer.total_steps < old.trainer.total_steps
+        })
+        .map(|c| c.to_string())
+        .collect();
+    if !changes.is_empty() {
+        bail!(
+            "config.toml differs from the config checkpoint {} was written with: {}; \
+             a resumed run keeps its hyperparameters (restore these values, or start a new run). \
+             Only trainer.total_steps may grow (`dac resume DIR --steps N`), and {} may change",
+            path.display(),
+            changes.join(", "),
+            RESUMABLE_CHANGES.join(", ")
+        );
+    }
+    Ok(())
 }
 
 /// Evaluates the saved agent of a run directory (its `agent.safetensors`, or

@@ -142,7 +142,7 @@ pub fn run(cells: &[Cell], workers: usize, quiet: bool) -> Result<Vec<Outcome>> 
                             println!("[{:>4}/{n}] start {name}", i + 1);
                         }
                         let r = if rd.config().exists() {
-                            run::resume(&c.dir, None, Console::Quiet)
+                            run::resume(&c.dir, None, None, Console::Quiet)
                         } else {
                             run::train(&c.dir, c.config.clone(), Console::Quiet)
                         };

@@ -18,7 +18,10 @@ fn a_second_writer_is_refused_naming_the_holder() {
     let pid = format!("PID {}", holder.id());
 
     let e = fails(dac().arg("resume").arg(&dir).output().unwrap());
-    assert!(e.contains("in use by another dac process") && e.contains(&pid), "{e}");
+    assert!(
+        e.contains("in use by another dac process") && e.contains(&pid),
+        "{e}"
+    );
     // A second `dac train` into the same directory.
     let e = fails(
         dac()
@@ -31,7 +34,9 @@ fn a_second_writer_is_refused_naming_the_holder() {
     );
     assert!(e.contains("already holds a run"), "{e}");
     // SIGKILL: the kernel frees the lock; a resume takes it at once.
-    wait_for("a checkpoint", || dir.join("checkpoint.safetensors").exists());
+    wait_for("a checkpoint", || {
+        dir.join("checkpoint.safetensors").exists()
+    });
     holder.kill().unwrap();
     holder.wait().unwrap();
     let mut next = dac()

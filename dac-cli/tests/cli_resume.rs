@@ -239,7 +239,10 @@ fn bad_checkpoints_are_refused_naming_why() {
     // Other network layout (hidden widths).
     let narrow = kept(&root, "narrow", &["--hidden", "16,16"]);
     let e = resume_with(&narrow, &ckpt);
-    assert!(e.contains("shape"), "{e}");
+    assert!(
+        e.contains("`dac.common.actor_hidden` [48, 48] -> [16, 16]"),
+        "{e}"
+    );
     // Other task: DMC pendulum-swingup has the gym pendulum's sizes (3, 1),
     // so only the task name tells them apart. Needs the DMC models.
     if dac_env::make("pendulum-swingup", 0).is_ok() {
@@ -388,7 +391,7 @@ fn sweep_skips_complete_runs_then_aggregates_and_plots() {
     assert!(text.contains("0 trained, 4 skipped"), "{text}");
     // A changed config for the same cells is refused.
     let mut changed = args.to_vec();
-    changed[12] = "1500";
+    changed[12] = "200"; // --initial-steps
     let e = fails(dac().args(&changed).arg(&out).output().unwrap());
     assert!(e.contains("another config"), "{e}");
 

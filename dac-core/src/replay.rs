@@ -53,7 +53,10 @@ pub struct ReplayBuffer {
 }
 
 impl ReplayBuffer {
-    /// Allocates the whole ring up front.
+    /// Allocates the whole ring up front, zeroed (`vec![0.0; n]` asks the
+    /// allocator for zeroed memory: the OS maps pages in as rows are
+    /// written, so a large capacity costs address space, not resident
+    /// memory, until it fills).
     pub fn new(capacity: usize, obs_dim: usize, action_dim: usize) -> Self {
         assert!(capacity > 0, "replay capacity must be positive");
         Self {

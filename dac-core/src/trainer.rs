@@ -1,7 +1,8 @@
 //! The training loop: uniform-random warm-up, then per agent step one
 //! exploration action, one stored transition and `replay_ratio` gradient
 //! steps; deterministic evaluation on a separate environment every
-//! `eval_every` steps; the agent's own schedules (DAC's copy) after each
+//! `eval_every` steps and at the last step (every run ends with its final
+//! evaluation, whatever `eval_every` is); the agent's own schedules (DAC's copy) after each
 //! environment step, before that step's gradient steps (Algorithm 1's order).
 
 use rand::{RngExt, SeedableRng};
@@ -182,12 +183,12 @@ impl<A: Agent, E: Env> Trainer<A, E> {
                 agent: agent.action_dim(),
             });
         }
-        let capacity = config
-            .replay_capacity
-            .min(config.total_steps as usize)
-            .max(1);
+        // The configured capacity, not min(capacity, total_steps): a run
+        // extended past its first total_steps continues with the same ring.
+        // The rows are zeroed allocations, so the pages a short run never
+        // writes are never resident.
         Ok(Self {
-            buffer: ReplayBuffer::new(capacity, o, a),
+            buffer: ReplayBuffer::new(config.replay_capacity, o, a),
             batch: Batch::new(agent.batch_size(), o, a),
             rng: Xoshiro256PlusPlus::seed_from_u64(config.seed.wrapping_add(0x5EED)),
             spec: env.action_spec(),
@@ -303,7 +304,8 @@ impl<A: Agent, E: Env> Trainer<A, E> {
             }
         }
         observer.on_step(self.step);
-        if self.step.is_multiple_of(self.config.eval_every) {
+        if self.step.is_multiple_of(self.config.eval_every) || self.step == self.config.total_steps
+        {
             let record = self.evaluate()?;
             observer.on_eval(&record);
             self.history.push(record);

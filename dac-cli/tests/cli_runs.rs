@@ -1,0 +1,132 @@
+//! What a run does is what it says: no silent no-op runs (a warm-up that
+//! fills the run is refused, every run ends with an evaluation), resumes
+//! check the config, `dac resume --steps` extends a run exactly.
+
+mod common;
+
+use std::fs;
+use std::path::Path;
+
+use common::*;
+
+fn train(dir: &Path, extra: &[&str]) -> String {
+    ok(dac()
+        .arg("train")
+        .args(TINY)
+        .args(["--plain", "--run-dir"])
+        .arg(dir)
+        .args(extra)
+        .output()
+        .unwrap())
+}
+
+#[test]
+fn a_run_ends_with_an_evaluation_and_a_warm_up_filling_it_is_refused() {
+    let root = scratch("noop");
+    let dir = root.join("r");
+    // eval_every beyond the run: still one evaluation, at the last step.
+    let text = train(&dir, &["--steps", "500", "--eval-every", "10000"]);
+    let eval = fs::read_to_string(dir.join("eval.csv")).unwrap();
+    let rows: Vec<&str> = eval.lines().skip(1).collect();
+    assert_eq!(rows.len(), 1, "{eval}");
+    assert!(rows[0].starts_with("500,"), "{eval}");
+    assert!(!text.contains("NaN"), "{text}");
+
+    let none = root.join("none");
+    let e = fails(
+        dac()
+            .arg("train")
+            .args(TINY)
+            .args(["--steps", "5000", "--initial-steps", "10000", "--run-dir"])
+            .arg(&none)
+            .output()
+            .unwrap(),
+    );
+    assert!(
+        e.contains("trainer.initial_steps") && e.contains("10000") && e.contains("5000"),
+        "{e}"
+    );
+    assert!(!none.exists(), "a refused run left a directory");
+    fs::remove_dir_all(&root).unwrap();
+}
+
+const FILES: [&str; 4] = [
+    "agent.safetensors",
+    "eval.csv",
+    "metrics.jsonl",
+    "episodes.csv",
+];
+
+#[test]
+fn resume_steps_extends_a_finished_run_exactly_and_refuses_changed_configs() {
+    let root = scratch("extend");
+    let keep = ["--set", "keep_checkpoint=true", "--replay-ratio", "2"];
+    // Extended 1000 -> 1400 steps equals a 1400-step run: the replay ring
+    // has the configured capacity, not the first total_steps.
+    let whole = root.join("whole");
+    train(&whole, &[&["--steps", "1400"][..], &keep].concat());
+    let ext = root.join("ext");
+    train(&ext, &[&["--steps", "1000"][..], &keep].concat());
+    // A changed hyperparameter is refused, naming it.
+    let cfg = fs::read_to_string(ext.join("config.toml")).unwrap();
+    assert!(cfg.contains("replay_ratio = 2"), "{cfg}");
+    fs::write(
+        ext.join("config.toml"),
+        cfg.replace("replay_ratio = 2", "replay_ratio = 3")
+            .replace("threads = 1", "threads = 2"),
+    )
+    .unwrap();
+    let e = fails(
+        dac()
+            .arg("resume")
+            .arg(&ext)
+            .args(["--steps", "1400"])
+            .output()
+            .unwrap(),
+    );
+    assert!(e.contains("`trainer.replay_ratio` 2 -> 3"), "{e}");
+    assert!(!e.contains("`threads`"), "threads may change: {e}");
+    fs::write(ext.join("config.toml"), &cfg).unwrap();
+    let e = fails(dac().arg("resume").arg(&ext).output().unwrap());
+    assert!(
+        e.contains("already complete") && e.contains("--steps"),
+        "{e}"
+    );
+    let e = fails(
+        dac()
+            .arg("resume")
+            .arg(&ext)
+            .args(["--steps", "900"])
+            .output()
+            .unwrap(),
+    );
+    assert!(e.contains("can only be extended"), "{e}");
+    ok(dac()
+        .arg("resume")
+        .arg(&ext)
+        .args(["--steps", "1400", "--plain"])
+        .output()
+        .unwrap());
+    for f in FILES {
+        assert!(
+            fs::read(whole.join(f)).unwrap() == fs::read(ext.join(f)).unwrap(),
+            "{f} differs between the extended and the straight run"
+        );
+    }
+    let cfg = fs::read_to_string(ext.join("config.toml")).unwrap();
+    assert!(cfg.contains("total_steps = 1400"), "{cfg}");
+
+    // Without its checkpoint a finished run cannot be extended; it says why.
+    let gone = root.join("gone");
+    train(&gone, &["--steps", "400"]);
+    let e = fails(
+        dac()
+            .arg("resume")
+            .arg(&gone)
+            .args(["--steps", "800"])
+            .output()
+            .unwrap(),
+    );
+    assert!(e.contains("without keeping its checkpoint"), "{e}");
+    fs::remove_dir_all(&root).unwrap();
+}

@@ -1,0 +1,256 @@
+//! Every `dac` command shown in docs/cli.md runs, in a tiny version: the
+//! examples are read from the document itself (```sh blocks and `$ dac`
+//! lines), so an example that stops working fails this test.
+//!
+//! Tiny means the same command with small budgets appended (the last
+//! occurrence of a flag wins): few steps, small networks, one seed, one
+//! evaluation episode, few bootstrap resamples. The files and directories an
+//! example refers to are made first when no earlier example made them (a
+//! config file, an interrupted run for `dac resume`).
+
+mod common;
+
+use std::fs;
+use std::path::Path;
+use std::process::Stdio;
+
+use common::*;
+
+/// Splits a shell line into words (quotes and `#` comments; no expansion).
+fn words(line: &str) -> Vec<String> {
+    let (mut out, mut cur, mut quote, mut started) = (Vec::new(), String::new(), None, false);
+    for c in line.chars() {
+        match (quote, c) {
+            (Some(q), c) if c == q => quote = None,
+            (Some(_), c) => cur.push(c),
+            (None, '\'' | '"') => {
+                quote = Some(c);
+                started = true;
+            }
+            (None, ' ' | '\t') => {
+                if started {
+                    out.push(std::mem::take(&mut cur));
+                    started = false;
+                }
+            }
+            (None, '#') if !started => break,
+            (None, c) => {
+                cur.push(c);
+                started = true;
+            }
+        }
+    }
+    if started {
+        out.push(cur);
+    }
+    out
+}
+
+/// The `dac ...` commands of a Markdown document, in order.
+fn examples(md: &str) -> Vec<Vec<String>> {
+    let (mut out, mut in_sh, mut pending) = (Vec::new(), false, String::new());
+    for line in md.lines() {
+        let t = line.trim();
+        if t.starts_with("```") {
+            in_sh = t == "```sh";
+            continue;
+        }
+        let line = if in_sh {
+            t
+        } else if let Some(rest) = t.strip_prefix("$ ") {
+            rest
+        } else {
+            continue;
+        };
+        pending.push_str(line.trim_end_matches('\\'));
+        pending.push(' ');
+        if line.ends_with('\\') {
+            continue;
+        }
+        let w = words(&pending);
+        pending.clear();
+        if w.first().is_some_and(|c| c == "dac") {
+            out.push(w);
+        }
+    }
+    out
+}
+
+fn value_of<'a>(w: &'a [String], flag: &str) -> Option<&'a str> {
+    w.iter()
+        .position(|x| x == flag)
+        .and_then(|i| w.get(i + 1))
+        .map(String::as_str)
+}
+
+fn set_value(w: &mut [String], flag: &str, value: &str) {
+    if let Some(i) = w.iter().position(|x| x == flag) {
+        w[i + 1] = value.to_string();
+    }
+}
+
+const BUDGET: [&str; 14] = [
+    "--initial-steps",
+    "100",
+    "--eval-every",
+    "200",
+    "--eval-episodes",
+    "1",
+    "--hidden",
+    "16,16",
+    "--batch-size",
+    "16",
+    "--replay-ratio",
+    "1",
+    "--metrics-every",
+    "50",
+];
+
+/// Leaves at `dir` a run of the same task and algorithm (pendulum DAC when
+/// none is there) killed after its first checkpoint.
+fn interrupted(cwd: &Path, dir: &str) {
+    let path = cwd.join(dir);
+    let config = fs::read_to_string(path.join("config.toml")).ok();
+    let _ = fs::remove_dir_all(&path);
+    let mut cmd = dac();
+    cmd.current_dir(cwd).arg("train").args(BUDGET);
+    match config {
+        Some(text) => {
+            let c = cwd.join("interrupted.toml");
+            fs::write(&c, text).unwrap();
+            cmd.arg("--config").arg(c);
+        }
+        None => {
+            cmd.args(["--task", "pendulum"]);
+        }
+    }
+    let mut child = cmd
+        .args([
+            "--steps",
+            "3000",
+            "--checkpoint-every",
+            "100",
+            "--run-dir",
+            dir,
+        ])
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap();
+    wait_for("a checkpoint", || {
+        path.join("checkpoint.safetensors").exists()
+    });
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert!(!path.join("agent.safetensors").exists(), "{dir} finished");
+}
+
+/// Writes the config file an example names, unless it exists.
+fn config(cwd: &Path, example: &[String]) {
+    if let Some(c) = value_of(example, "--config")
+        && !cwd.join(c).exists()
+    {
+        fs::write(cwd.join(c), "metrics_every = 100\n").unwrap();
+    }
+}
+
+/// The tiny version of one example, after preparing what it refers to.
+fn tiny(cwd: &Path, example: &[String]) -> Vec<String> {
+    let mut w = example[1..].to_vec();
+    match w[0].as_str() {
+        "train" => {
+            w.extend(BUDGET.map(String::from));
+            w.extend(["--steps", "400", "--plain"].map(String::from));
+        }
+        "sweep" => {
+            w.extend(BUDGET.map(String::from));
+            w.extend(["--steps", "200", "--seeds", "1"].map(String::from));
+        }
+        "resume" => {
+            let dir = w[1].clone();
+            interrupted(cwd, &dir);
+            if let Some(ckpt) = value_of(&w, "--checkpoint") {
+                let to = cwd.join(ckpt);
+                fs::create_dir_all(to.parent().unwrap()).unwrap();
+                fs::copy(cwd.join(&dir).join("checkpoint.safetensors"), to).unwrap();
+            }
+            set_value(&mut w, "--steps", "3400");
+            w.push("--plain".into());
+        }
+        "eval" => set_value(&mut w, "--episodes", "1"),
+        "aggregate" => {
+            set_value(&mut w, "--resamples", "200");
+            w.extend(["--curve-resamples", "50"].map(String::from));
+        }
+        _ => {}
+    }
+    w
+}
+
+#[test]
+fn every_example_of_docs_cli_md_runs() {
+    let md = fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/cli.md")).unwrap();
+    let all = examples(&md);
+    let kinds: Vec<&str> = all.iter().map(|w| w[1].as_str()).collect();
+    for k in [
+        "tasks",
+        "train",
+        "resume",
+        "eval",
+        "sweep",
+        "aggregate",
+        "plot",
+    ] {
+        assert!(
+            kinds.contains(&k),
+            "no `dac {k}` example found in {kinds:?}"
+        );
+    }
+    let cwd = scratch("doc-examples");
+    for example in &all {
+        if matches!(example[1].as_str(), "train" | "sweep") {
+            // The example as written must resolve to a valid run (the
+            // tiny budget below would hide, e.g., a warm-up longer than
+            // the run).
+            config(&cwd, example);
+            let out = dac()
+                .current_dir(&cwd)
+                .args(&example[1..])
+                .arg("--dry-run")
+                .output()
+                .unwrap();
+            assert!(
+                out.status.success(),
+                "docs/cli.md example `{}` is refused:\n{}",
+                example.join(" "),
+                String::from_utf8_lossy(&out.stderr)
+            );
+        }
+        let args = tiny(&cwd, example);
+        let out = dac().current_dir(&cwd).args(&args).output().unwrap();
+        let text = format!(
+            "{}{}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert!(
+            out.status.success(),
+            "docs/cli.md example `{}` failed (tiny version: dac {}):\n{text}",
+            example.join(" "),
+            args.join(" ")
+        );
+    }
+    fs::remove_dir_all(&cwd).unwrap();
+}
+
+#[test]
+fn examples_are_found_with_continuations_quotes_and_comments() {
+    let md = "x\n```sh\n# c\ndac train --a 1 \\\n    --b '{ k = \"v\" }'  # note\nls\n```\n\
+              ```text\n$ dac tasks\ndac not-a-command\n```\n";
+    assert_eq!(
+        examples(md),
+        [
+            vec!["dac", "train", "--a", "1", "--b", "{ k = \"v\" }"],
+            vec!["dac", "tasks"]
+        ]
+    );
+}
