@@ -202,7 +202,23 @@ impl RunConfig {
                 algo.name()
             );
         }
-        let mut merged = Table::try_from(Self::defaults(&task, algo))?;
+        let defaults = Table::try_from(Self::defaults(&task, algo))?;
+        // Each override alone on the defaults first: a wrongly typed value
+        // is then reported with its key (serde's message names only types).
+        for (key, value) in overrides {
+            let key = match key.strip_prefix("agent.") {
+                Some(rest) => format!("{}.{rest}", algo.name()),
+                None => key.clone(),
+            };
+            let mut one = Table::new();
+            set_path(&mut one, &key, value.clone())?;
+            let mut t = defaults.clone();
+            merge(&mut t, one);
+            if let Err(e) = Value::Table(t).try_into::<RunConfig>() {
+                bail!("invalid config: `{key}` = {value}: {}", e.message());
+            }
+        }
+        let mut merged = defaults;
         merge(&mut merged, user);
         let config: RunConfig = Value::Table(merged)
             .try_into()
@@ -530,6 +546,14 @@ mod tests {
         let e =
             RunConfig::resolve(Some("algo = \"sac\"\n[dac]\ntarget_kl = 1.0\n"), &[]).unwrap_err();
         assert!(format!("{e:#}").contains("[dac]"), "{e:#}");
+        let e = RunConfig::resolve(None, &[ov("dac.common.batch_size=abc")]).unwrap_err();
+        let msg = format!("{e:#}");
+        assert!(msg.contains("`dac.common.batch_size` = \"abc\""), "{msg}");
+        let e = RunConfig::resolve(None, &[ov("agent.common.actor_hidden=64")]).unwrap_err();
+        assert!(
+            format!("{e:#}").contains("dac.common.actor_hidden"),
+            "{e:#}"
+        );
         let e = RunConfig::resolve(None, &[ov("backend=tpu")]).unwrap_err();
         assert!(format!("{e:#}").contains("tpu"), "{e:#}");
     }

@@ -23,6 +23,9 @@ use toml::Value;
     args_override_self = true
 )]
 struct Cli {
+    /// On an error, also print its backtrace (as RUST_BACKTRACE=full does).
+    #[arg(short, long, global = true)]
+    verbose: bool,
     #[command(subcommand)]
     command: Command,
 }
@@ -535,10 +538,31 @@ fn limit_candle_threads() {
     }
 }
 
-fn main() -> Result<()> {
+/// Runs the command; an error is printed as one message (its causes joined
+/// by `: `). Errors here are the user's (bad input, a missing file); bugs
+/// panic and keep Rust's panic output. The backtrace anyhow captured under
+/// RUST_BACKTRACE=1 (which many shells export) is shown only with `-v` or
+/// RUST_BACKTRACE=full.
+fn main() -> std::process::ExitCode {
     tune_allocator();
     limit_candle_threads();
-    match Cli::parse().command {
+    let cli = Cli::parse();
+    let verbose = cli.verbose || std::env::var("RUST_BACKTRACE").is_ok_and(|v| v == "full");
+    match run_command(cli.command) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            if verbose {
+                eprintln!("error: {e:?}");
+            } else {
+                eprintln!("error: {e:#}");
+            }
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+fn run_command(command: Command) -> Result<()> {
+    match command {
         Command::Train(a) => train(a),
         Command::Eval(a) => eval(a),
         Command::Resume(a) => {

@@ -42,9 +42,98 @@ pub fn make_env(task: &str, seed: u64, repeat: usize) -> Result<RunEnv> {
     let env: Box<dyn Env + Send> = if task == "pendulum" {
         Box::new(Pendulum::new())
     } else {
-        dac_env::make(task, seed).map_err(|e| anyhow!("{e}"))?
+        dac_env::make(task, seed).map_err(|e| match missing_common() {
+            Some(why) => anyhow!("{why}"),
+            None => anyhow!("{e}"),
+        })?
     };
     ActionRepeat::new(env, repeat).map_err(|e| anyhow!("{e}"))
+}
+
+/// Why the DMC models cannot load when the suite folder exists but its
+/// `common/` folder (included by every task's XML) does not: MuJoCo's own
+/// error then names the task file, which is there.
+fn missing_common() -> Option<String> {
+    let suite = dac_env::assets::suite_dir();
+    let common = suite.join("common");
+    let complete = ["materials.xml", "skybox.xml", "visual.xml"]
+        .iter()
+        .all(|f| common.join(f).is_file());
+    (suite.is_dir() && !complete).then(|| {
+        format!(
+            "the DMC model folder {} is missing or incomplete (it needs materials.xml, \
+             skybox.xml and visual.xml, which every task's XML includes); fetch the model \
+             files again with `{}` or set {} to a complete copy",
+            common.display(),
+            dac_env::assets::FETCH_COMMAND,
+            dac_env::assets::MODELS_ENV
+        )
+    })
+}
+
+/// Parameters of an MLP `input -> hidden.. -> output` (weights, biases and,
+/// with `layer_norm`, a gain and a bias per hidden unit).
+fn mlp_parameters(input: usize, hidden: &[usize], output: usize, layer_norm: bool) -> u128 {
+    let mut widths = vec![input as u128];
+    widths.extend(hidden.iter().map(|&h| h as u128));
+    widths.push(output as u128);
+    let dense: u128 = widths.windows(2).map(|w| w[0] * w[1] + w[1]).sum();
+    let norm: u128 = if layer_norm {
+        hidden.iter().map(|&h| 2 * h as u128).sum()
+    } else {
+        0
+    };
+    dense + norm
+}
+
+/// A lower bound of the bytes the agent's networks take: per trained
+/// parameter the value, its gradient and two Adam moments in f32, plus the
+/// target critics.
+pub fn network_bytes(config: &RunConfig, obs_dim: usize, action_dim: usize) -> u128 {
+    let c = config.common();
+    let actor = mlp_parameters(obs_dim, &c.actor_hidden, 2 * action_dim, false);
+    let critic = c.num_critics as u128
+        * mlp_parameters(
+            obs_dim + action_dim,
+            &c.critic_hidden,
+            1,
+            c.critic_layer_norm,
+        );
+    // DAC trains a second (optimistic) actor.
+    let actors = if config.dac.is_some() { 2 } else { 1 };
+    16 * (actors * actor + critic) + 4 * critic
+}
+
+/// This machine's physical memory in bytes, if known.
+fn physical_memory() -> Option<u128> {
+    // SAFETY: sysconf reads system constants; no memory is passed.
+    let (pages, size) = unsafe {
+        (
+            libc::sysconf(libc::_SC_PHYS_PAGES),
+            libc::sysconf(libc::_SC_PAGESIZE),
+        )
+    };
+    (pages > 0 && size > 0).then(|| pages as u128 * size as u128)
+}
+
+/// Refuses networks that cannot fit in memory, before anything is
+/// allocated (an allocation failure aborts the process without a word).
+pub fn check_memory(config: &RunConfig, obs_dim: usize, action_dim: usize) -> Result<()> {
+    let need = network_bytes(config, obs_dim, action_dim);
+    if let Some(have) = physical_memory()
+        && need > have
+    {
+        let c = config.common();
+        bail!(
+            "the networks of this run (actor {:?}, critics {:?}) need at least {need} bytes \
+             ({:.1} GiB for parameters, gradients and Adam moments), more than this machine's \
+             {have} bytes of memory; choose smaller hidden widths",
+            c.actor_hidden,
+            c.critic_hidden,
+            need as f64 / (1u64 << 30) as f64
+        );
+    }
+    Ok(())
 }
 
 /// Builds the configured agent on any backend.
@@ -61,8 +150,10 @@ pub fn agent_on<B: Backend + 'static>(
     })
 }
 
-/// Builds the configured agent on the configured backend.
+/// Builds the configured agent on the configured backend (refusing
+/// networks too large for memory first).
 pub fn make_agent(config: &RunConfig, obs_dim: usize, action_dim: usize) -> Result<Box<dyn Agent>> {
+    check_memory(config, obs_dim, action_dim)?;
     match config.backend {
         BackendKind::Faer => agent_on(
             Faer::<f32>::new(config.threads),
