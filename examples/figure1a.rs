@@ -135,10 +135,18 @@ fn main() -> anyhow::Result<()> {
     }
     println!("sweep took {:.0}s", start.elapsed().as_secs_f64());
 
-    let runs = aggregate::find_runs(&out)?;
+    let found = aggregate::find_runs(&out, false)?;
+    if let Some(x) = found.excluded.first() {
+        anyhow::bail!(
+            "{} runs unusable; first: {}: {}",
+            found.excluded.len(),
+            x.dir.display(),
+            x.reason
+        );
+    }
     let mut options = Options::default();
     options.bootstrap.resamples = resamples;
-    let report = aggregate::aggregate(&runs, &options)?;
+    let report = aggregate::aggregate(&found.runs, &options)?;
     let agg = out.join("aggregate");
     aggregate::write(&report, &agg)?;
     plot::all(&agg, &agg)?;

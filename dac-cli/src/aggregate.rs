@@ -45,7 +45,8 @@ pub struct RunCurve {
     pub returns: Vec<f64>,
 }
 
-/// Reads `eval.csv` (`step,return_0..,mean`): steps and means.
+/// Reads `eval.csv` (`step,return_0..,mean`): steps and means. An error
+/// names the line.
 pub fn read_eval(path: &Path) -> Result<(Vec<u64>, Vec<f64>)> {
     let mut r =
         csv::Reader::from_path(path).with_context(|| format!("reading {}", path.display()))?;
@@ -55,31 +56,107 @@ pub fn read_eval(path: &Path) -> Result<(Vec<u64>, Vec<f64>)> {
         .position(|h| h == "mean")
         .with_context(|| format!("{} has no `mean` column", path.display()))?;
     let (mut steps, mut means) = (Vec::new(), Vec::new());
-    for rec in r.records() {
-        let rec = rec?;
-        steps.push(rec[0].parse()?);
-        means.push(rec[mean_col].parse()?);
+    for (i, rec) in r.records().enumerate() {
+        let line = i + 2;
+        let rec = rec.with_context(|| format!("eval.csv line {line}"))?;
+        let field = |c: usize| {
+            rec.get(c)
+                .with_context(|| format!("eval.csv line {line} has no column {}", c + 1))
+        };
+        steps.push(
+            field(0)?
+                .parse()
+                .with_context(|| format!("eval.csv line {line}: step {:?}", &rec[0]))?,
+        );
+        let m: f64 = field(mean_col)?
+            .parse()
+            .with_context(|| format!("eval.csv line {line}: mean {:?}", &rec[mean_col]))?;
+        means.push(m);
     }
     Ok((steps, means))
 }
 
-/// Every run directory under `root` (any depth) with an `eval.csv`.
-pub fn find_runs(root: &Path) -> Result<Vec<RunCurve>> {
-    let mut out = Vec::new();
+/// A run directory left out of the statistics, and why.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Excluded {
+    /// The run directory.
+    pub dir: PathBuf,
+    /// Why it was left out.
+    pub reason: String,
+}
+
+/// What [`find_runs`] found under a root.
+#[derive(Clone, Debug, Default)]
+pub struct Found {
+    /// The runs to aggregate.
+    pub runs: Vec<RunCurve>,
+    /// Every other run directory, with the reason.
+    pub excluded: Vec<Excluded>,
+}
+
+impl Found {
+    /// `algo/task` -> number of runs included.
+    pub fn counts(&self) -> BTreeMap<String, usize> {
+        let mut c = BTreeMap::new();
+        for r in &self.runs {
+            *c.entry(format!("{}/{}", r.algo, r.task)).or_insert(0) += 1;
+        }
+        c
+    }
+}
+
+/// Reads one run directory, or says why it cannot be aggregated.
+fn read_run(rd: &RunDir, include_incomplete: bool) -> Result<RunCurve, String> {
+    let c = rd
+        .read_config()
+        .map_err(|e| format!("config.toml: {e:#}"))?;
+    if !rd.eval().exists() {
+        return Err("no eval.csv (no evaluation yet)".into());
+    }
+    let (steps, returns) = read_eval(&rd.eval()).map_err(|e| format!("{e:#}"))?;
+    let complete = match fs::read_to_string(rd.summary()) {
+        Err(_) => false,
+        Ok(text) => match serde_json::from_str::<crate::run::Summary>(&text) {
+            Ok(s) => s.complete,
+            Err(e) => return Err(format!("summary.json is unreadable ({e})")),
+        },
+    };
+    if !complete && !include_incomplete {
+        return Err(format!(
+            "unfinished ({} evaluations so far; --include-incomplete to use it)",
+            steps.len()
+        ));
+    }
+    if steps.is_empty() {
+        return Err("eval.csv holds no evaluation".into());
+    }
+    Ok(RunCurve {
+        algo: c.algo.name().to_string(),
+        task: c.task.clone(),
+        seed: c.trainer.seed,
+        complete,
+        steps,
+        returns,
+    })
+}
+
+/// Every run directory under `root` (any depth; a folder with a
+/// `config.toml`): the ones to aggregate (finished, unless
+/// `include_incomplete`) and every other one with the reason. Nothing is
+/// dropped silently.
+pub fn find_runs(root: &Path, include_incomplete: bool) -> Result<Found> {
+    if !root.is_dir() {
+        bail!("{} is not a folder", root.display());
+    }
+    let mut found = Found::default();
     let mut stack = vec![root.to_path_buf()];
     while let Some(d) = stack.pop() {
         let rd = RunDir::new(&d);
-        if rd.config().exists() && rd.eval().exists() {
-            let c = rd.read_config()?;
-            let (steps, returns) = read_eval(&rd.eval())?;
-            out.push(RunCurve {
-                algo: c.algo.name().to_string(),
-                task: c.task.clone(),
-                seed: c.trainer.seed,
-                complete: rd.is_complete(),
-                steps,
-                returns,
-            });
+        if rd.config().exists() {
+            match read_run(&rd, include_incomplete) {
+                Ok(r) => found.runs.push(r),
+                Err(reason) => found.excluded.push(Excluded { dir: d, reason }),
+            }
             continue;
         }
         let mut entries: Vec<PathBuf> = fs::read_dir(&d)
@@ -90,8 +167,11 @@ pub fn find_runs(root: &Path) -> Result<Vec<RunCurve>> {
         entries.sort();
         stack.extend(entries.into_iter().rev());
     }
-    out.sort_by(|a, b| (&a.algo, &a.task, a.seed).cmp(&(&b.algo, &b.task, b.seed)));
-    Ok(out)
+    found
+        .runs
+        .sort_by(|a, b| (&a.algo, &a.task, a.seed).cmp(&(&b.algo, &b.task, b.seed)));
+    found.excluded.sort_by(|a, b| a.dir.cmp(&b.dir));
+    Ok(found)
 }
 
 /// Where each run's score is read.
@@ -117,6 +197,28 @@ pub struct Options {
     pub point: Point,
     /// Include runs that have not finished.
     pub include_incomplete: bool,
+}
+
+impl Options {
+    /// Refuses settings that would give NaN or empty statistics, naming the
+    /// flag and what is allowed.
+    pub fn check(&self) -> Result<()> {
+        let n = self.normalizer;
+        if !(n.is_finite() && n > 0.0) {
+            bail!("invalid --normalizer {n}; allowed: a finite number > 0 (DMC: 1000)");
+        }
+        if self.bootstrap.resamples == 0 {
+            bail!("invalid --resamples 0; allowed: an integer >= 1 (RLiable: 50000)");
+        }
+        if self.curve_resamples == 0 {
+            bail!("invalid --curve-resamples 0; allowed: an integer >= 1");
+        }
+        let c = self.bootstrap.confidence;
+        if !(c > 0.0 && c < 1.0) {
+            bail!("invalid confidence {c}; allowed: a number in (0, 1)");
+        }
+        Ok(())
+    }
 }
 
 impl Default for Options {
@@ -228,6 +330,7 @@ fn row(algo: &str, task: Option<&str>, a: Aggregate, i: Interval) -> StatRow {
 
 /// Computes every statistic over `runs`.
 pub fn aggregate(runs: &[RunCurve], options: &Options) -> Result<Report> {
+    options.check()?;
     let runs: Vec<&RunCurve> = runs
         .iter()
         .filter(|r| (r.complete || options.include_incomplete) && !r.steps.is_empty())

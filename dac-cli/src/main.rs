@@ -272,6 +272,9 @@ struct AggregateArgs {
     /// Include runs that have not finished.
     #[arg(long)]
     include_incomplete: bool,
+    /// Fail (and write nothing) when any run directory is excluded.
+    #[arg(long)]
+    strict: bool,
     /// Also draw the plots into the output folder.
     #[arg(long)]
     plot: bool,
@@ -439,7 +442,6 @@ fn sweep_cmd(a: SweepArgs) -> Result<()> {
 }
 
 fn aggregate_cmd(a: AggregateArgs) -> Result<()> {
-    let runs = aggregate::find_runs(&a.root)?;
     let options = aggregate::Options {
         normalizer: a.normalizer,
         bootstrap: Bootstrap {
@@ -451,7 +453,31 @@ fn aggregate_cmd(a: AggregateArgs) -> Result<()> {
         point: a.point,
         include_incomplete: a.include_incomplete,
     };
-    let report = aggregate::aggregate(&runs, &options)?;
+    options.check()?;
+    let found = aggregate::find_runs(&a.root, a.include_incomplete)?;
+    if !found.excluded.is_empty() {
+        println!("excluded {} run directories:", found.excluded.len());
+        for x in &found.excluded {
+            println!("  {}: {}", x.dir.display(), x.reason);
+        }
+        if a.strict {
+            bail!(
+                "{} run directories excluded (listed above); --strict aggregates all or nothing",
+                found.excluded.len()
+            );
+        }
+    }
+    let counts = found.counts();
+    println!(
+        "aggregating {} runs: {}",
+        found.runs.len(),
+        counts
+            .iter()
+            .map(|(k, n)| format!("{k} {n}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    let report = aggregate::aggregate(&found.runs, &options)?;
     let out = a.out.unwrap_or_else(|| a.root.join("aggregate"));
     aggregate::write(&report, &out)?;
     println!(
