@@ -5,3 +5,9 @@
 //! algorithm and on [`dac_nn`] for the backends.
 pub use dac_core;
 pub use dac_nn;
+
+/// The README's Rust snippet, compiled by `cargo test --doc` so that it
+/// cannot drift from the API.
+#[doc = include_str!("../README.md")]
+#[cfg(doctest)]
+pub struct ReadmeDoctests;

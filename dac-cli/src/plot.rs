@@ -40,6 +40,31 @@ fn err<E: std::fmt::Display>(e: E) -> anyhow::Error {
     anyhow!("drawing: {e}")
 }
 
+/// Tick labels on the x axis of a learning curve (at most).
+const X_LABELS: usize = 10;
+/// Tick labels on the x axis of an aggregate panel (at most).
+const AGGREGATE_LABELS: usize = 5;
+
+/// The label of tick `x` on an axis whose ticks are at least `step` apart:
+/// in millions (`M`) or thousands (`k`) when `max_abs` reaches 1e5 or 1e3,
+/// with just enough decimals that two ticks never print alike.
+fn tick_label(x: f64, max_abs: f64, step: f64) -> String {
+    let (unit, suffix) = if max_abs >= 1e5 {
+        (1e6, "M")
+    } else if max_abs >= 1e3 {
+        (1e3, "k")
+    } else {
+        (1.0, "")
+    };
+    let s = step / unit;
+    let decimals = if s >= 1.0 || !s.is_finite() || s <= 0.0 {
+        0
+    } else {
+        ((-s.log10()).ceil() as usize).min(9)
+    };
+    format!("{:.*}{suffix}", decimals, x / unit)
+}
+
 /// One learning-curve panel: `series` is algo -> rows sorted by step.
 fn curve_png(
     path: &Path,
@@ -77,15 +102,8 @@ fn curve_png(
         .x_desc("environment steps")
         .y_desc(y_label)
         .label_style(("sans-serif", 16))
-        .x_label_formatter(&|x| {
-            if x_max >= 1e5 {
-                format!("{:.1}M", x / 1e6)
-            } else if x_max >= 1e3 {
-                format!("{:.1}k", x / 1e3)
-            } else {
-                format!("{x:.0}")
-            }
-        })
+        .x_labels(X_LABELS)
+        .x_label_formatter(&|x| tick_label(*x, x_max, x_max / X_LABELS as f64))
         .draw()
         .map_err(err)?;
     for (i, (algo, rows)) in series.iter().enumerate() {
@@ -222,9 +240,11 @@ pub fn aggregate_chart(rows: &[StatRow], path: &Path) -> Result<()> {
             .configure_mesh()
             .disable_y_mesh()
             .disable_y_axis()
-            .x_labels(5)
+            .x_labels(AGGREGATE_LABELS)
             .label_style(("sans-serif", 15))
-            .x_label_formatter(&|x| format!("{x:.2}"))
+            .x_label_formatter(&|x| {
+                tick_label(*x, 0.0, (hi - lo + 2.0 * pad) / AGGREGATE_LABELS as f64)
+            })
             .draw()
             .map_err(err)?;
         for (i, a) in algos.iter().enumerate() {
@@ -273,4 +293,34 @@ pub fn all(agg_dir: &Path, out: &Path) -> Result<Vec<PathBuf>> {
     aggregate_chart(&stats, &p)?;
     paths.push(p);
     Ok(paths)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::tick_label;
+
+    #[test]
+    fn tick_labels_never_repeat() {
+        // (axis start, span, labels, scaled like a curve's x axis)
+        for (start, span, n, curve) in [
+            (0.0, 1000.0, 10, true),
+            (0.0, 1200.0, 10, true),
+            (0.0, 400.0, 10, true),
+            (0.0, 150_000.0, 10, true),
+            (0.0, 1_000_000.0, 10, true),
+            (0.41, 0.003, 5, false),
+            (-0.2, 1.4, 5, false),
+        ] {
+            let step = span / n as f64;
+            let max_abs = if curve { span } else { 0.0 };
+            let labels: Vec<String> = (0..=n)
+                .map(|k| tick_label(start + k as f64 * step, max_abs, step))
+                .collect();
+            let mut unique = labels.clone();
+            unique.dedup();
+            assert_eq!(unique, labels, "repeated tick labels");
+        }
+        assert_eq!(tick_label(500_000.0, 1e6, 1e5), "0.5M");
+        assert_eq!(tick_label(2000.0, 1e4, 1000.0), "2k");
+    }
 }

@@ -5,7 +5,7 @@
 //! A run directory holds:
 //! - `config.toml`: the resolved config (every hyperparameter);
 //! - `eval.csv`: `step,return_0,...,return_{n-1},mean`, one row per evaluation;
-//! - `episodes.csv`: `step,return`, one row per training episode;
+//! - `episodes.csv`: `step,return` (header, then one row per training episode);
 //! - `metrics.jsonl`: every `metrics_every` gradient steps, one JSON object
 //!   with `update`, `step` and every `dac_core::UpdateMetrics` field;
 //! - `checkpoint.safetensors`: the latest checkpoint (see [`crate::checkpoint`]);
@@ -24,7 +24,7 @@ use dac_core::{
     ActionRepeat, Agent, Backend, Dac, Env, EvalRecord, Observer, Sac, Trainer, UpdateMetrics,
 };
 use dac_nn::Faer;
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::{ProgressBar, ProgressState, ProgressStyle};
 use serde::{Deserialize, Serialize};
 
 use crate::checkpoint::{self, RunInfo};
@@ -351,6 +351,19 @@ impl Logger {
     }
 }
 
+/// A metrics.jsonl line: SAC has no DAC-only metrics, so they are all
+/// `null` (dac-core reports `kl_per_dim` as an empty list for SAC).
+fn metrics_json(line: &MetricsLine) -> serde_json::Result<serde_json::Value> {
+    let mut v = serde_json::to_value(line)?;
+    if line.metrics.kl.is_none()
+        && line.metrics.kl_per_dim.is_empty()
+        && let Some(o) = v.as_object_mut()
+    {
+        o.insert("kl_per_dim".into(), serde_json::Value::Null);
+    }
+    Ok(v)
+}
+
 impl Observer for Logger {
     fn on_update(&mut self, step: u64, metrics: &UpdateMetrics) {
         self.updates += 1;
@@ -360,7 +373,8 @@ impl Observer for Logger {
                 step,
                 metrics,
             };
-            let r = serde_json::to_writer(&mut self.metrics, &line)
+            let r = metrics_json(&line)
+                .and_then(|v| serde_json::to_writer(&mut self.metrics, &v))
                 .map_err(std::io::Error::other)
                 .and_then(|_| self.metrics.write_all(b"\n"));
             self.io(r);
@@ -448,6 +462,18 @@ struct Session {
     resumes: u64,
 }
 
+/// Steps per second for the progress bar: whole steps, three significant
+/// digits below 100 (`2367 steps/s`, `45.2 steps/s`).
+fn rate(per_sec: f64) -> String {
+    if per_sec >= 100.0 || per_sec == 0.0 {
+        format!("{per_sec:.0} steps/s")
+    } else if per_sec >= 10.0 {
+        format!("{per_sec:.1} steps/s")
+    } else {
+        format!("{per_sec:.2} steps/s")
+    }
+}
+
 fn bar(console: Console, total: u64, start: u64) -> ProgressBar {
     let bar = if console == Console::Interactive {
         ProgressBar::new(total)
@@ -456,9 +482,12 @@ fn bar(console: Console, total: u64, start: u64) -> ProgressBar {
     };
     bar.set_style(
         ProgressStyle::with_template(
-            "{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} steps ({per_sec}, ETA {eta}) {msg}",
+            "{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} steps ({rate}, ETA {eta}) {msg}",
         )
-        .expect("valid template"),
+        .expect("valid template")
+        .with_key("rate", |s: &ProgressState, w: &mut dyn std::fmt::Write| {
+            let _ = w.write_str(&rate(s.per_sec()));
+        }),
     );
     bar.set_position(start);
     bar.reset_eta();
@@ -597,12 +626,16 @@ fn session(
         }
     }
     let (obs_dim, action_dim) = (trainer.agent.obs_dim(), trainer.agent.action_dim());
+    let mut episodes = open_log(&dir.episodes(), lens.map(|i| i.episodes_bytes))?;
+    if lens.is_none() {
+        writeln!(episodes, "step,return")?;
+    }
     let logger = Logger {
         bar: bar(console, config.trainer.total_steps, 0),
         console,
         metrics: open_log(&dir.metrics(), lens.map(|i| i.metrics_bytes))?,
         eval: open_log(&dir.eval(), lens.map(|i| i.eval_bytes))?,
-        episodes: open_log(&dir.episodes(), lens.map(|i| i.episodes_bytes))?,
+        episodes,
         metrics_every: config.metrics_every,
         updates: lens.map_or(0, |i| i.updates),
         episode_count: 0,
@@ -752,6 +785,7 @@ pub fn resume(
         }
         let mut s = session(lock, rd, config, trainer, console, None)?;
         s.resumes = s.dir.read_summary().map_or(0, |p| p.resumes) + 1;
+        s.write_summary(&s.summary(0.0, false))?;
         return s.start();
     }
     let (state, info) = checkpoint::load_trainer(&path)?;
@@ -792,6 +826,9 @@ pub fn resume(
     s.resumes = prior.map_or(0, |p| p.resumes) + 1;
     s.logger.last_eval = s.trainer.eval_history().last().map(|r| r.mean);
     s.logger.episode_count = state.meta.episodes;
+    // Counted now, not at the next checkpoint: a resume killed before one
+    // still counts.
+    s.write_summary(&s.summary(s.seconds_before, false))?;
     s.logger.bar.set_position(s.trainer.step_count());
     s.logger.bar.reset_eta();
     let note = if info.backend != s.config.backend.name() {
@@ -879,4 +916,17 @@ pub fn evaluate(
         .import_state(&state)
         .map_err(|e| anyhow!("{} does not fit {}: {e}", file.display(), config.task))?;
     Ok(trainer.evaluate()?)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::rate;
+
+    #[test]
+    fn the_rate_has_a_sensible_precision() {
+        assert_eq!(rate(2366.5635), "2367 steps/s");
+        assert_eq!(rate(45.234), "45.2 steps/s");
+        assert_eq!(rate(3.14159), "3.14 steps/s");
+        assert_eq!(rate(0.0), "0 steps/s");
+    }
 }

@@ -130,3 +130,59 @@ fn resume_steps_extends_a_finished_run_exactly_and_refuses_changed_configs() {
     assert!(e.contains("without keeping its checkpoint"), "{e}");
     fs::remove_dir_all(&root).unwrap();
 }
+
+#[test]
+fn logs_have_headers_and_sac_has_null_dac_metrics() {
+    let root = scratch("logs");
+    for algo in ["sac", "dac"] {
+        let dir = root.join(algo);
+        train(&dir, &["--steps", "400", "--algo", algo]);
+        let episodes = fs::read_to_string(dir.join("episodes.csv")).unwrap();
+        assert!(episodes.starts_with("step,return\n200,"), "{episodes}");
+        let metrics = fs::read_to_string(dir.join("metrics.jsonl")).unwrap();
+        let first = metrics.lines().next().unwrap();
+        if algo == "sac" {
+            for k in ["kl_per_dim", "kl", "beta_ub", "tau", "optimistic_loss"] {
+                assert!(first.contains(&format!("\"{k}\":null")), "{k}: {first}");
+            }
+        } else {
+            assert!(first.contains("\"kl_per_dim\":["), "{first}");
+        }
+    }
+    fs::remove_dir_all(&root).unwrap();
+}
+
+#[test]
+fn every_resume_is_counted_even_when_killed_before_a_checkpoint() {
+    let root = scratch("resumes");
+    let dir = root.join("r");
+    let mut first = spawn_long_run(&dir, &["--checkpoint-every", "200"]);
+    wait_for("a checkpoint", || {
+        dir.join("checkpoint.safetensors").exists()
+    });
+    first.kill().unwrap();
+    first.wait().unwrap();
+    // No further checkpoint: only the resume itself can record the count.
+    let cfg = fs::read_to_string(dir.join("config.toml")).unwrap();
+    fs::write(
+        dir.join("config.toml"),
+        cfg.replace("checkpoint_every = 200", "checkpoint_every = 0"),
+    )
+    .unwrap();
+    for k in 1..=3 {
+        let mut r = dac()
+            .arg("resume")
+            .arg(&dir)
+            .arg("--plain")
+            .stdout(std::process::Stdio::null())
+            .spawn()
+            .unwrap();
+        wait_for(&format!("resumes = {k} in summary.json"), || {
+            fs::read_to_string(dir.join("summary.json"))
+                .is_ok_and(|s| s.contains(&format!("\"resumes\": {k}")))
+        });
+        r.kill().unwrap();
+        r.wait().unwrap();
+    }
+    fs::remove_dir_all(&root).unwrap();
+}

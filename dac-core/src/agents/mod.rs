@@ -2,6 +2,7 @@
 //! and the [`Agent`] interface the trainer drives.
 
 pub mod dac;
+mod for_env;
 pub mod nets;
 pub mod sac;
 
