@@ -24,9 +24,10 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 
 use anyhow::{Context, Result, anyhow, bail};
+use dac_core::replay::ReplayBuffer;
 use dac_core::state::{AgentMeta, AgentState, Tensor, TensorData, TensorMap};
 use dac_core::trainer::{TrainerMeta, TrainerState};
-use safetensors::tensor::{Dtype, SafeTensors, TensorView};
+use safetensors::tensor::{Dtype, SafeTensors};
 use serde::{Deserialize, Serialize};
 
 /// The one safetensors header metadata key; its value is a JSON object of
@@ -125,11 +126,105 @@ fn fnv1a(hash: &mut u64, bytes: &[u8]) {
     }
 }
 
-fn to_bytes(data: &TensorData) -> (Dtype, Vec<u8>) {
-    match data {
-        TensorData::F32(v) => (Dtype::F32, v.iter().flat_map(|x| x.to_le_bytes()).collect()),
-        TensorData::F64(v) => (Dtype::F64, v.iter().flat_map(|x| x.to_le_bytes()).collect()),
+/// Borrowed values of one tensor to write.
+#[derive(Clone, Copy, Debug)]
+pub enum Values<'a> {
+    /// f32 values.
+    F32(&'a [f32]),
+    /// f64 values.
+    F64(&'a [f64]),
+}
+
+impl<'a> Values<'a> {
+    fn of(data: &'a TensorData) -> Self {
+        match data {
+            TensorData::F32(v) => Values::F32(v),
+            TensorData::F64(v) => Values::F64(v),
+        }
     }
+    fn dtype(self) -> Dtype {
+        match self {
+            Values::F32(_) => Dtype::F32,
+            Values::F64(_) => Dtype::F64,
+        }
+    }
+    fn len(self) -> usize {
+        match self {
+            Values::F32(v) => v.len(),
+            Values::F64(v) => v.len(),
+        }
+    }
+    fn byte_len(self) -> usize {
+        match self {
+            Values::F32(v) => 4 * v.len(),
+            Values::F64(v) => 8 * v.len(),
+        }
+    }
+    /// Feeds the little-endian bytes to `sink` in chunks of at most 64 KiB
+    /// through one small reused buffer: a tensor is never copied whole.
+    fn for_each_chunk(
+        self,
+        mut sink: impl FnMut(&[u8]) -> std::io::Result<()>,
+    ) -> std::io::Result<()> {
+        const VALUES: usize = 8192;
+        let mut buf = Vec::with_capacity(8 * VALUES);
+        match self {
+            Values::F32(v) => {
+                for c in v.chunks(VALUES) {
+                    buf.clear();
+                    buf.extend(c.iter().flat_map(|x| x.to_le_bytes()));
+                    sink(&buf)?;
+                }
+            }
+            Values::F64(v) => {
+                for c in v.chunks(VALUES) {
+                    buf.clear();
+                    buf.extend(c.iter().flat_map(|x| x.to_le_bytes()));
+                    sink(&buf)?;
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// One tensor to write: full name, shape, borrowed values.
+#[derive(Clone, Debug)]
+pub struct Entry<'a> {
+    /// Full name (`agent.<name>`, `replay.<name>`).
+    pub name: String,
+    /// Shape.
+    pub shape: Vec<usize>,
+    /// Values.
+    pub values: Values<'a>,
+}
+
+fn finish_checksum(mut h: u64, meta: &HashMap<String, String>) -> String {
+    let mut keys: Vec<_> = meta.keys().filter(|k| *k != "checksum").collect();
+    keys.sort();
+    for k in keys {
+        fnv1a(&mut h, k.as_bytes());
+        fnv1a(&mut h, meta[k].as_bytes());
+    }
+    format!("{h:016x}")
+}
+
+fn checksum_entries(entries: &[Entry<'_>], meta: &HashMap<String, String>) -> String {
+    let mut h = 0xcbf2_9ce4_8422_2325u64;
+    for e in entries {
+        fnv1a(&mut h, e.name.as_bytes());
+        for s in &e.shape {
+            fnv1a(&mut h, &(*s as u64).to_le_bytes());
+        }
+        fnv1a(&mut h, format!("{:?}", e.values.dtype()).as_bytes());
+        e.values
+            .for_each_chunk(|b| {
+                fnv1a(&mut h, b);
+                Ok(())
+            })
+            .expect("hashing cannot fail");
+    }
+    finish_checksum(h, meta)
 }
 
 fn checksum<'a>(
@@ -145,42 +240,81 @@ fn checksum<'a>(
         fnv1a(&mut h, format!("{dtype:?}").as_bytes());
         fnv1a(&mut h, bytes);
     }
-    let mut keys: Vec<_> = meta.keys().filter(|k| *k != "checksum").collect();
-    keys.sort();
-    for k in keys {
-        fnv1a(&mut h, k.as_bytes());
-        fnv1a(&mut h, meta[k].as_bytes());
-    }
-    format!("{h:016x}")
+    finish_checksum(h, meta)
 }
 
-/// Serialises tensors and metadata into safetensors bytes (with checksum).
-fn encode(tensors: &[(String, &Tensor)], mut meta: HashMap<String, String>) -> Result<Vec<u8>> {
-    let bytes: Vec<(String, Vec<usize>, Dtype, Vec<u8>)> = tensors
-        .iter()
-        .map(|(n, t)| {
-            let (d, b) = to_bytes(&t.data);
-            (n.clone(), t.shape.clone(), d, b)
-        })
-        .collect();
+/// Writes `entries` and `meta` as a safetensors file at `path`, atomically,
+/// streaming each tensor's bytes from the borrowed values: beyond the values
+/// it takes the header and a 64 KiB chunk, however large the replay buffer.
+/// The checksum (in the header, which comes first) is computed in a first
+/// pass over the same values.
+///
+/// Layout (the safetensors format): an 8-byte little-endian header length,
+/// the JSON header (tensor name -> dtype, shape, data offsets; and
+/// `__metadata__`) padded with spaces to a multiple of 8 bytes, then the
+/// tensors' bytes in name order.
+pub fn write_entries(
+    path: &Path,
+    mut entries: Vec<Entry<'_>>,
+    mut meta: HashMap<String, String>,
+) -> Result<()> {
+    entries.sort_by(|a, b| a.name.cmp(&b.name));
+    for e in &entries {
+        let n: usize = e.shape.iter().product();
+        if n != e.values.len() {
+            bail!(
+                "tensor `{}` has {} values for shape {:?}",
+                e.name,
+                e.values.len(),
+                e.shape
+            );
+        }
+    }
     meta.insert("format".into(), FORMAT.into());
-    let sum = checksum(
-        bytes
-            .iter()
-            .map(|(n, s, d, b)| (n.as_str(), s.as_slice(), *d, b.as_slice())),
-        &meta,
-    );
+    let sum = checksum_entries(&entries, &meta);
     meta.insert("checksum".into(), sum);
-    let views = bytes
-        .iter()
-        .map(|(n, s, d, b)| Ok((n.clone(), TensorView::new(*d, s.clone(), b)?)))
-        .collect::<Result<Vec<_>, safetensors::SafeTensorError>>()?;
-    // One header entry holding a sorted JSON map: a HashMap of several
-    // entries would be written in a random order, and equal checkpoints
-    // would not be equal bytes.
+    // One metadata entry holding a sorted JSON map: equal checkpoints are
+    // equal bytes.
     let sorted: std::collections::BTreeMap<String, String> = meta.into_iter().collect();
-    let header = HashMap::from([(HEADER_KEY.to_string(), json(&sorted))]);
-    Ok(safetensors::serialize(views, Some(header))?)
+    let mut header = serde_json::Map::new();
+    header.insert(
+        "__metadata__".into(),
+        serde_json::json!({ HEADER_KEY: json(&sorted) }),
+    );
+    let mut offset = 0usize;
+    for e in &entries {
+        let end = offset + e.values.byte_len();
+        header.insert(
+            e.name.clone(),
+            serde_json::json!({
+                "dtype": format!("{:?}", e.values.dtype()),
+                "shape": e.shape,
+                "data_offsets": [offset, end],
+            }),
+        );
+        offset = end;
+    }
+    let mut text = serde_json::to_string(&serde_json::Value::Object(header))?.into_bytes();
+    while !text.len().is_multiple_of(8) {
+        text.push(b' ');
+    }
+    write_atomic_with(path, |f| {
+        let mut w = std::io::BufWriter::with_capacity(1 << 16, f);
+        w.write_all(&(text.len() as u64).to_le_bytes())?;
+        w.write_all(&text)?;
+        for e in &entries {
+            e.values.for_each_chunk(|b| w.write_all(b))?;
+        }
+        w.flush()
+    })
+}
+
+fn agent_entries(agent: &AgentState) -> impl Iterator<Item = Entry<'_>> {
+    agent.tensors.iter().map(|(n, t)| Entry {
+        name: format!("agent.{n}"),
+        shape: t.shape.clone(),
+        values: Values::of(&t.data),
+    })
 }
 
 /// A decoded checkpoint or agent file.
@@ -278,19 +412,49 @@ fn from_json<T: for<'de> Deserialize<'de>>(d: &Decoded, key: &str, what: &Path) 
 
 /// Writes a full trainer snapshot atomically to `path`.
 pub fn save_trainer(path: &Path, state: &TrainerState, info: &RunInfo) -> Result<()> {
-    let names: Vec<(String, &Tensor)> = state
-        .agent
-        .tensors
-        .iter()
-        .map(|(n, t)| (format!("agent.{n}"), t))
-        .chain(state.replay.iter().map(|(n, t)| (n.clone(), t)))
+    let entries = agent_entries(&state.agent)
+        .chain(state.replay.iter().map(|(n, t)| Entry {
+            name: n.clone(),
+            shape: t.shape.clone(),
+            values: Values::of(&t.data),
+        }))
         .collect();
-    let meta = HashMap::from([
+    let meta = trainer_meta(&state.meta, &state.agent.meta, info);
+    write_entries(path, entries, meta)
+}
+
+/// Writes a checkpoint of a live trainer: its counters `meta`, the agent
+/// snapshot, and the replay buffer's rows streamed from `buffer` itself (no
+/// copy of the buffer is made). The same file as [`save_trainer`] of the
+/// trainer's `state()`.
+pub fn save_checkpoint(
+    path: &Path,
+    meta: &TrainerMeta,
+    agent: &AgentState,
+    buffer: &ReplayBuffer,
+    info: &RunInfo,
+) -> Result<()> {
+    let entries = agent_entries(agent)
+        .chain(
+            buffer
+                .columns()
+                .into_iter()
+                .map(|(name, rows, width)| Entry {
+                    name: name.to_string(),
+                    shape: vec![buffer.len(), width],
+                    values: Values::F32(rows),
+                }),
+        )
+        .collect();
+    write_entries(path, entries, trainer_meta(meta, &agent.meta, info))
+}
+
+fn trainer_meta(meta: &TrainerMeta, agent: &AgentMeta, info: &RunInfo) -> HashMap<String, String> {
+    HashMap::from([
         ("run".to_string(), json(info)),
-        ("trainer".to_string(), json(&state.meta)),
-        ("agent".to_string(), json(&state.agent.meta)),
-    ]);
-    write_atomic(path, &encode(&names, meta)?)
+        ("trainer".to_string(), json(meta)),
+        ("agent".to_string(), json(agent)),
+    ])
 }
 
 fn split(tensors: TensorMap) -> (TensorMap, TensorMap) {
@@ -332,16 +496,11 @@ pub fn load_trainer(path: &Path) -> Result<(TrainerState, RunInfo)> {
 
 /// Writes an agent snapshot (no replay buffer) atomically to `path`.
 pub fn save_agent(path: &Path, state: &AgentState, info: &RunInfo) -> Result<()> {
-    let names: Vec<(String, &Tensor)> = state
-        .tensors
-        .iter()
-        .map(|(n, t)| (format!("agent.{n}"), t))
-        .collect();
     let meta = HashMap::from([
         ("run".to_string(), json(info)),
         ("agent".to_string(), json(&state.meta)),
     ]);
-    write_atomic(path, &encode(&names, meta)?)
+    write_entries(path, agent_entries(state).collect(), meta)
 }
 
 /// Reads an agent snapshot from an agent file or a full checkpoint.

@@ -545,13 +545,22 @@ impl Session {
     }
 
     fn checkpoint(&mut self, seconds: f64) -> Result<()> {
-        let state = self
+        // The replay buffer is streamed into the file from where it lies:
+        // a checkpoint costs the agent snapshot, not a copy of the buffer.
+        let meta = self
             .trainer
-            .state()
+            .meta()
             .map_err(|e| anyhow!("taking a checkpoint: {e}"))?;
+        let agent = self.trainer.agent.export_state();
         let mut info = self.info()?;
         info.train_seconds = seconds;
-        checkpoint::save_trainer(&self.dir.checkpoint(), &state, &info)?;
+        checkpoint::save_checkpoint(
+            &self.dir.checkpoint(),
+            &meta,
+            &agent,
+            self.trainer.buffer(),
+            &info,
+        )?;
         self.write_summary(&self.summary(seconds, false))
     }
 

@@ -83,6 +83,11 @@ impl ReplayBuffer {
         self.len == 0
     }
 
+    /// The row the next transition goes to.
+    pub fn next_row(&self) -> usize {
+        self.next
+    }
+
     /// Maximum number of transitions kept.
     pub fn capacity(&self) -> usize {
         self.capacity
@@ -129,6 +134,20 @@ impl ReplayBuffer {
         put("mask", &self.mask, 1);
         put("next_obs", &self.next_obs, o);
         (self.len, self.next)
+    }
+
+    /// The stored rows of each column as [`Self::export`] names them, with
+    /// their widths, borrowed (a checkpoint streams them without a copy).
+    pub fn columns(&self) -> [(&'static str, &[f32], usize); 5] {
+        let n = self.len;
+        let (o, a) = (self.obs_dim, self.action_dim);
+        [
+            ("replay.obs", &self.obs[..n * o], o),
+            ("replay.action", &self.action[..n * a], a),
+            ("replay.reward", &self.reward[..n], 1),
+            ("replay.mask", &self.mask[..n], 1),
+            ("replay.next_obs", &self.next_obs[..n * o], o),
+        ]
     }
 
     /// Restores what [`Self::export`] wrote into this (same-capacity) buffer.

@@ -336,25 +336,33 @@ impl<A: Agent, E: Env> Trainer<A, E> {
     /// between episodes: every reset is seeded from the episode counter, so
     /// no environment state needs saving.
     pub fn state(&self) -> Result<TrainerState, StateError> {
+        let meta = self.meta()?;
+        let mut replay = TensorMap::new();
+        self.buffer.export(&mut replay);
+        Ok(TrainerState {
+            meta,
+            agent: self.agent.export_state(),
+            replay,
+        })
+    }
+
+    /// The counters, RNG and history of [`Self::state`] without copying the
+    /// replay buffer: with [`Self::buffer`] and the agent's `export_state`,
+    /// a checkpoint writer streams the buffer from where it lies.
+    pub fn meta(&self) -> Result<TrainerMeta, StateError> {
         if !self.needs_reset {
             return Err(StateError::NotAtBoundary);
         }
-        let mut replay = TensorMap::new();
-        let (replay_len, replay_next) = self.buffer.export(&mut replay);
-        Ok(TrainerState {
-            meta: TrainerMeta {
-                step: self.step,
-                episodes: self.episodes,
-                eval_episodes: self.eval_episodes,
-                rng: self.rng.clone(),
-                history: self.history.clone(),
-                replay_len,
-                replay_next,
-                replay_capacity: self.buffer.capacity(),
-                seed: self.config.seed,
-            },
-            agent: self.agent.export_state(),
-            replay,
+        Ok(TrainerMeta {
+            step: self.step,
+            episodes: self.episodes,
+            eval_episodes: self.eval_episodes,
+            rng: self.rng.clone(),
+            history: self.history.clone(),
+            replay_len: self.buffer.len(),
+            replay_next: self.buffer.next_row(),
+            replay_capacity: self.buffer.capacity(),
+            seed: self.config.seed,
         })
     }
 
