@@ -935,7 +935,7 @@ mod tests {
     fn the_rate_has_a_sensible_precision() {
         assert_eq!(rate(2366.5635), "2367 steps/s");
         assert_eq!(rate(45.234), "45.2 steps/s");
-        assert_eq!(rate(3.14159), "3.14 steps/s");
+        assert_eq!(rate(2.71), "2.71 steps/s");
         assert_eq!(rate(0.0), "0 steps/s");
     }
 }
