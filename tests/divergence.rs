@@ -10,11 +10,13 @@ use dac_core::{
 use dac_nn::Faer;
 use rand::SeedableRng;
 
-/// The pendulum, except that every 37th step diverges: alternately as a
-/// reported `Diverged` error and as a silently non-finite observation.
+/// The pendulum, except that every `every`th step diverges (37 for the
+/// training env): alternately as a reported `Diverged` error and as a
+/// silently non-finite observation.
 struct Unstable {
     inner: Pendulum,
     steps: u64,
+    every: u64,
 }
 
 impl Env for Unstable {
@@ -30,8 +32,8 @@ impl Env for Unstable {
     fn step(&mut self, action: &[f32], obs: &mut [f32]) -> Result<StepOutcome, EnvError> {
         self.steps += 1;
         let out = self.inner.step(action, obs)?;
-        if self.steps.is_multiple_of(37) {
-            if self.steps.is_multiple_of(74) {
+        if self.steps.is_multiple_of(self.every) {
+            if self.steps.is_multiple_of(2 * self.every) {
                 return Err(EnvError::Diverged {
                     reason: "MuJoCo warning BADQACC".into(),
                 });
@@ -82,11 +84,14 @@ fn sac() -> Sac<Faer<f32>> {
 
 #[test]
 fn divergence_is_reported_reset_and_never_stored() {
-    let env = || Unstable {
+    let env = |every| Unstable {
         inner: Pendulum::new(),
         steps: 0,
+        every,
     };
-    let mut t = Trainer::new(config(400), sac(), env(), env()).unwrap();
+    // A stable evaluation env: the run ends with an evaluation, which an
+    // env that diverges in every episode could never finish.
+    let mut t = Trainer::new(config(400), sac(), env(37), env(u64::MAX / 2)).unwrap();
     let mut log = Log::default();
     t.run(&mut log).unwrap();
     assert_eq!(t.step_count(), 400);
