@@ -5,12 +5,13 @@
 //! A run directory holds:
 //! - `config.toml`: the resolved config (every hyperparameter);
 //! - `eval.csv`: `step,return_0,...,return_{n-1},mean`, one row per evaluation;
-//! - `episodes.csv`: `step,return`, one row per training episode;
+//! - `episodes.csv`: `step,return` (header, then one row per training episode);
 //! - `metrics.jsonl`: every `metrics_every` gradient steps, one JSON object
 //!   with `update`, `step` and every `dac_core::UpdateMetrics` field;
 //! - `checkpoint.safetensors`: the latest checkpoint (see [`crate::checkpoint`]);
 //! - `agent.safetensors`: the final agent (parameters, optimiser states);
 //! - `summary.json`: [`Summary`], with `complete = true` once finished;
+//! - `.lock`: the writer's lock ([`crate::lock`]), holding its PID.
 
 use std::fs::{self, File, OpenOptions};
 use std::io::{BufWriter, Write};
@@ -23,11 +24,12 @@ use dac_core::{
     ActionRepeat, Agent, Backend, Dac, Env, EvalRecord, Observer, Sac, Trainer, UpdateMetrics,
 };
 use dac_nn::Faer;
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::{ProgressBar, ProgressState, ProgressStyle};
 use serde::{Deserialize, Serialize};
 
 use crate::checkpoint::{self, RunInfo};
 use crate::config::{AgentConfig, BackendKind, RunConfig};
+use crate::lock::RunLock;
 
 /// An environment as the runs use it.
 pub type RunEnv = ActionRepeat<Box<dyn Env + Send>>;
@@ -40,9 +42,98 @@ pub fn make_env(task: &str, seed: u64, repeat: usize) -> Result<RunEnv> {
     let env: Box<dyn Env + Send> = if task == "pendulum" {
         Box::new(Pendulum::new())
     } else {
-        dac_env::make(task, seed).map_err(|e| anyhow!("{e}"))?
+        dac_env::make(task, seed).map_err(|e| match missing_common() {
+            Some(why) => anyhow!("{why}"),
+            None => anyhow!("{e}"),
+        })?
     };
     ActionRepeat::new(env, repeat).map_err(|e| anyhow!("{e}"))
+}
+
+/// Why the DMC models cannot load when the suite folder exists but its
+/// `common/` folder (included by every task's XML) does not: MuJoCo's own
+/// error then names the task file, which is there.
+fn missing_common() -> Option<String> {
+    let suite = dac_env::assets::suite_dir();
+    let common = suite.join("common");
+    let complete = ["materials.xml", "skybox.xml", "visual.xml"]
+        .iter()
+        .all(|f| common.join(f).is_file());
+    (suite.is_dir() && !complete).then(|| {
+        format!(
+            "the DMC model folder {} is missing or incomplete (it needs materials.xml, \
+             skybox.xml and visual.xml, which every task's XML includes); fetch the model \
+             files again with `{}` or set {} to a complete copy",
+            common.display(),
+            dac_env::assets::FETCH_COMMAND,
+            dac_env::assets::MODELS_ENV
+        )
+    })
+}
+
+/// Parameters of an MLP `input -> hidden.. -> output` (weights, biases and,
+/// with `layer_norm`, a gain and a bias per hidden unit).
+fn mlp_parameters(input: usize, hidden: &[usize], output: usize, layer_norm: bool) -> u128 {
+    let mut widths = vec![input as u128];
+    widths.extend(hidden.iter().map(|&h| h as u128));
+    widths.push(output as u128);
+    let dense: u128 = widths.windows(2).map(|w| w[0] * w[1] + w[1]).sum();
+    let norm: u128 = if layer_norm {
+        hidden.iter().map(|&h| 2 * h as u128).sum()
+    } else {
+        0
+    };
+    dense + norm
+}
+
+/// A lower bound of the bytes the agent's networks take: per trained
+/// parameter the value, its gradient and two Adam moments in f32, plus the
+/// target critics.
+pub fn network_bytes(config: &RunConfig, obs_dim: usize, action_dim: usize) -> u128 {
+    let c = config.common();
+    let actor = mlp_parameters(obs_dim, &c.actor_hidden, 2 * action_dim, false);
+    let critic = c.num_critics as u128
+        * mlp_parameters(
+            obs_dim + action_dim,
+            &c.critic_hidden,
+            1,
+            c.critic_layer_norm,
+        );
+    // DAC trains a second (optimistic) actor.
+    let actors = if config.dac.is_some() { 2 } else { 1 };
+    16 * (actors * actor + critic) + 4 * critic
+}
+
+/// This machine's physical memory in bytes, if known.
+fn physical_memory() -> Option<u128> {
+    // SAFETY: sysconf reads system constants; no memory is passed.
+    let (pages, size) = unsafe {
+        (
+            libc::sysconf(libc::_SC_PHYS_PAGES),
+            libc::sysconf(libc::_SC_PAGESIZE),
+        )
+    };
+    (pages > 0 && size > 0).then(|| pages as u128 * size as u128)
+}
+
+/// Refuses networks that cannot fit in memory, before anything is
+/// allocated (an allocation failure aborts the process without a word).
+pub fn check_memory(config: &RunConfig, obs_dim: usize, action_dim: usize) -> Result<()> {
+    let need = network_bytes(config, obs_dim, action_dim);
+    if let Some(have) = physical_memory()
+        && need > have
+    {
+        let c = config.common();
+        bail!(
+            "the networks of this run (actor {:?}, critics {:?}) need at least {need} bytes \
+             ({:.1} GiB for parameters, gradients and Adam moments), more than this machine's \
+             {have} bytes of memory; choose smaller hidden widths",
+            c.actor_hidden,
+            c.critic_hidden,
+            need as f64 / (1u64 << 30) as f64
+        );
+    }
+    Ok(())
 }
 
 /// Builds the configured agent on any backend.
@@ -59,8 +150,10 @@ pub fn agent_on<B: Backend + 'static>(
     })
 }
 
-/// Builds the configured agent on the configured backend.
+/// Builds the configured agent on the configured backend (refusing
+/// networks too large for memory first).
 pub fn make_agent(config: &RunConfig, obs_dim: usize, action_dim: usize) -> Result<Box<dyn Agent>> {
+    check_memory(config, obs_dim, action_dim)?;
     match config.backend {
         BackendKind::Faer => agent_on(
             Faer::<f32>::new(config.threads),
@@ -258,6 +351,19 @@ impl Logger {
     }
 }
 
+/// A metrics.jsonl line: SAC has no DAC-only metrics, so they are all
+/// `null` (dac-core reports `kl_per_dim` as an empty list for SAC).
+fn metrics_json(line: &MetricsLine) -> serde_json::Result<serde_json::Value> {
+    let mut v = serde_json::to_value(line)?;
+    if line.metrics.kl.is_none()
+        && line.metrics.kl_per_dim.is_empty()
+        && let Some(o) = v.as_object_mut()
+    {
+        o.insert("kl_per_dim".into(), serde_json::Value::Null);
+    }
+    Ok(v)
+}
+
 impl Observer for Logger {
     fn on_update(&mut self, step: u64, metrics: &UpdateMetrics) {
         self.updates += 1;
@@ -267,7 +373,8 @@ impl Observer for Logger {
                 step,
                 metrics,
             };
-            let r = serde_json::to_writer(&mut self.metrics, &line)
+            let r = metrics_json(&line)
+                .and_then(|v| serde_json::to_writer(&mut self.metrics, &v))
                 .map_err(std::io::Error::other)
                 .and_then(|_| self.metrics.write_all(b"\n"));
             self.io(r);
@@ -343,6 +450,8 @@ fn open_log(path: &Path, len: Option<u64>) -> Result<BufWriter<File>> {
 }
 
 struct Session {
+    /// Held while the session writes the directory.
+    _lock: RunLock,
     dir: RunDir,
     config: RunConfig,
     trainer: RunTrainer,
@@ -353,6 +462,18 @@ struct Session {
     resumes: u64,
 }
 
+/// Steps per second for the progress bar: whole steps, three significant
+/// digits below 100 (`2367 steps/s`, `45.2 steps/s`).
+fn rate(per_sec: f64) -> String {
+    if per_sec >= 100.0 || per_sec == 0.0 {
+        format!("{per_sec:.0} steps/s")
+    } else if per_sec >= 10.0 {
+        format!("{per_sec:.1} steps/s")
+    } else {
+        format!("{per_sec:.2} steps/s")
+    }
+}
+
 fn bar(console: Console, total: u64, start: u64) -> ProgressBar {
     let bar = if console == Console::Interactive {
         ProgressBar::new(total)
@@ -361,9 +482,12 @@ fn bar(console: Console, total: u64, start: u64) -> ProgressBar {
     };
     bar.set_style(
         ProgressStyle::with_template(
-            "{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} steps ({per_sec}, ETA {eta}) {msg}",
+            "{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} steps ({rate}, ETA {eta}) {msg}",
         )
-        .expect("valid template"),
+        .expect("valid template")
+        .with_key("rate", |s: &ProgressState, w: &mut dyn std::fmt::Write| {
+            let _ = w.write_str(&rate(s.per_sec()));
+        }),
     );
     bar.set_position(start);
     bar.reset_eta();
@@ -384,6 +508,7 @@ impl Session {
             episodes_bytes: p,
             updates: self.logger.updates,
             train_seconds: 0.0,
+            config: Some(self.config.to_toml()),
         })
     }
 
@@ -420,13 +545,22 @@ impl Session {
     }
 
     fn checkpoint(&mut self, seconds: f64) -> Result<()> {
-        let state = self
+        // The replay buffer is streamed into the file from where it lies:
+        // a checkpoint costs the agent snapshot, not a copy of the buffer.
+        let meta = self
             .trainer
-            .state()
+            .meta()
             .map_err(|e| anyhow!("taking a checkpoint: {e}"))?;
+        let agent = self.trainer.agent.export_state();
         let mut info = self.info()?;
         info.train_seconds = seconds;
-        checkpoint::save_trainer(&self.dir.checkpoint(), &state, &info)?;
+        checkpoint::save_checkpoint(
+            &self.dir.checkpoint(),
+            &meta,
+            &agent,
+            self.trainer.buffer(),
+            &info,
+        )?;
         self.write_summary(&self.summary(seconds, false))
     }
 
@@ -476,6 +610,7 @@ impl Session {
 }
 
 fn session(
+    lock: RunLock,
     dir: RunDir,
     config: RunConfig,
     trainer: RunTrainer,
@@ -500,12 +635,16 @@ fn session(
         }
     }
     let (obs_dim, action_dim) = (trainer.agent.obs_dim(), trainer.agent.action_dim());
+    let mut episodes = open_log(&dir.episodes(), lens.map(|i| i.episodes_bytes))?;
+    if lens.is_none() {
+        writeln!(episodes, "step,return")?;
+    }
     let logger = Logger {
         bar: bar(console, config.trainer.total_steps, 0),
         console,
         metrics: open_log(&dir.metrics(), lens.map(|i| i.metrics_bytes))?,
         eval: open_log(&dir.eval(), lens.map(|i| i.eval_bytes))?,
-        episodes: open_log(&dir.episodes(), lens.map(|i| i.episodes_bytes))?,
+        episodes,
         metrics_every: config.metrics_every,
         updates: lens.map_or(0, |i| i.updates),
         episode_count: 0,
@@ -516,6 +655,7 @@ fn session(
         error: None,
     };
     Ok(Session {
+        _lock: lock,
         dir,
         config,
         trainer,
@@ -528,58 +668,119 @@ fn session(
 }
 
 /// Trains a fresh run in `dir` (created; it must not hold a run already).
+/// Everything that can fail on bad input (environment, models, agent) is
+/// built before the directory is touched, so a failed start leaves nothing.
 pub fn train(dir: &Path, config: RunConfig, console: Console) -> Result<Summary> {
     let rd = RunDir::new(dir);
+    refuse_existing_run(&rd)?;
+    let trainer = make_trainer(&config)?;
+    fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let lock = RunLock::acquire(dir)?;
+    // Again under the lock: another `dac train` may have won the race.
+    refuse_existing_run(&rd)?;
+    checkpoint::write_atomic(&rd.config(), config.to_toml().as_bytes())?;
+    start_fresh(lock, rd, config, trainer, console)
+}
+
+fn refuse_existing_run(rd: &RunDir) -> Result<()> {
+    let dir = rd.root.display();
     if rd.config().exists() {
         if rd.is_complete() {
-            bail!(
-                "{} already holds a complete run; choose another --run-dir",
-                dir.display()
-            );
+            bail!("{dir} already holds a complete run; choose another --run-dir");
         }
         bail!(
-            "{} already holds a run; continue it with `dac resume {}` or choose another --run-dir",
+            "{dir} already holds a run; continue it with `dac resume {dir}` or choose another --run-dir"
+        );
+    }
+    Ok(())
+}
+
+fn start_fresh(
+    lock: RunLock,
+    rd: RunDir,
+    config: RunConfig,
+    trainer: RunTrainer,
+    console: Console,
+) -> Result<Summary> {
+    session(lock, rd, config, trainer, console, None)?.start()
+}
+
+impl Session {
+    /// Prints what is trained and trains it from step 0.
+    fn start(self) -> Result<Summary> {
+        let s = self;
+        s.logger.println(format!(
+            "training {} on {} (obs {}, action {}) for {} steps, seed {}, backend {}; logs in {}",
+            s.trainer.agent.name(),
+            s.config.task,
+            s.obs_dim,
+            s.action_dim,
+            s.config.trainer.total_steps,
+            s.config.trainer.seed,
+            s.config.backend.name(),
+            s.dir.root.display()
+        ));
+        s.drive()
+    }
+}
+
+/// Keys a resumed run may change in `config.toml`: they decide how the run
+/// is computed or logged to disk, not what it computes (`trainer.total_steps`
+/// may also grow, see [`resume`]).
+pub const RESUMABLE_CHANGES: [&str; 4] =
+    ["backend", "threads", "checkpoint_every", "keep_checkpoint"];
+
+/// Continues the run in `dir` from its checkpoint (or `checkpoint`), or
+/// starts it over when it has none yet. With `steps`, first raises the
+/// run's `trainer.total_steps` to it (extending an interrupted run, or a
+/// finished one that kept its checkpoint). Refuses a checkpoint of another
+/// task, algorithm or network layout, a corrupt or truncated one, and a
+/// `config.toml` changed since the checkpoint (naming the changed keys).
+pub fn resume(
+    dir: &Path,
+    checkpoint: Option<&Path>,
+    steps: Option<u64>,
+    console: Console,
+) -> Result<Summary> {
+    let rd = RunDir::new(dir);
+    if !rd.config().exists() {
+        bail!("{} is not a run directory (no config.toml)", dir.display());
+    }
+    let lock = RunLock::acquire(dir)?;
+    let mut config = rd
+        .read_config()
+        .with_context(|| format!("{} is not a run directory", dir.display()))?;
+    let extend = match steps {
+        Some(n) if n < config.trainer.total_steps => bail!(
+            "--steps {n} is below the run's trainer.total_steps = {}; a run can only be extended",
+            config.trainer.total_steps
+        ),
+        Some(n) => n > config.trainer.total_steps,
+        None => false,
+    };
+    if extend {
+        config.trainer.total_steps = steps.expect("extend implies steps");
+        config.check()?;
+    }
+    let path = checkpoint.map_or_else(|| rd.checkpoint(), Path::to_path_buf);
+    if rd.is_complete() && checkpoint.is_none() && !extend {
+        bail!(
+            "{} is already complete; extend it with `dac resume {} --steps N`",
             dir.display(),
             dir.display()
         );
     }
-    fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    checkpoint::write_atomic(&rd.config(), config.to_toml().as_bytes())?;
-    start_fresh(rd, config, console)
-}
-
-fn start_fresh(rd: RunDir, config: RunConfig, console: Console) -> Result<Summary> {
-    let trainer = make_trainer(&config)?;
-    let s = session(rd, config, trainer, console, None)?;
-    s.logger.println(format!(
-        "training {} on {} (obs {}, action {}) for {} steps, seed {}, backend {}; logs in {}",
-        s.trainer.agent.name(),
-        s.config.task,
-        s.obs_dim,
-        s.action_dim,
-        s.config.trainer.total_steps,
-        s.config.trainer.seed,
-        s.config.backend.name(),
-        s.dir.root.display()
-    ));
-    s.drive()
-}
-
-/// Continues the run in `dir` from its checkpoint (or `checkpoint`), or
-/// starts it over when it has none yet. Refuses a checkpoint of another
-/// task, algorithm or network layout, and a corrupt or truncated one.
-pub fn resume(dir: &Path, checkpoint: Option<&Path>, console: Console) -> Result<Summary> {
-    let rd = RunDir::new(dir);
-    let config = rd
-        .read_config()
-        .with_context(|| format!("{} is not a run directory", dir.display()))?;
-    if rd.is_complete() && checkpoint.is_none() {
-        bail!("{} is already complete", dir.display());
-    }
-    let path = checkpoint.map_or_else(|| rd.checkpoint(), Path::to_path_buf);
     if !path.exists() {
         if checkpoint.is_some() {
             bail!("no checkpoint at {}", path.display());
+        }
+        if rd.is_complete() {
+            bail!(
+                "{} finished without keeping its checkpoint (keep_checkpoint = false), so its \
+                 replay buffer is gone and it cannot be extended; start a new run (set \
+                 keep_checkpoint = true for runs you may extend)",
+                dir.display()
+            );
         }
         if console != Console::Quiet {
             println!(
@@ -587,7 +788,14 @@ pub fn resume(dir: &Path, checkpoint: Option<&Path>, console: Console) -> Result
                 dir.display()
             );
         }
-        return start_fresh(rd, config, console);
+        let trainer = make_trainer(&config)?;
+        if extend {
+            checkpoint::write_atomic(&rd.config(), config.to_toml().as_bytes())?;
+        }
+        let mut s = session(lock, rd, config, trainer, console, None)?;
+        s.resumes = s.dir.read_summary().map_or(0, |p| p.resumes) + 1;
+        s.write_summary(&s.summary(0.0, false))?;
+        return s.start();
     }
     let (state, info) = checkpoint::load_trainer(&path)?;
     let refuse = |what: &str, found: &dyn std::fmt::Display, here: &dyn std::fmt::Display| {
@@ -601,6 +809,9 @@ pub fn resume(dir: &Path, checkpoint: Option<&Path>, console: Console) -> Result
     }
     if info.algo != config.algo.name() {
         return Err(refuse("algorithm", &info.algo, &config.algo.name()));
+    }
+    if let Some(text) = &info.config {
+        check_unchanged(&path, text, &config)?;
     }
     let prior = rd.read_summary();
     // Validate the checkpoint against this run before touching its logs.
@@ -616,11 +827,17 @@ pub fn resume(dir: &Path, checkpoint: Option<&Path>, console: Console) -> Result
     trainer
         .restore(&state)
         .map_err(|e| anyhow!("checkpoint {} does not fit this run: {e}", path.display()))?;
-    let mut s = session(rd, config, trainer, console, Some(&info))?;
+    if extend {
+        checkpoint::write_atomic(&rd.config(), config.to_toml().as_bytes())?;
+    }
+    let mut s = session(lock, rd, config, trainer, console, Some(&info))?;
     s.seconds_before = info.train_seconds;
     s.resumes = prior.map_or(0, |p| p.resumes) + 1;
     s.logger.last_eval = s.trainer.eval_history().last().map(|r| r.mean);
     s.logger.episode_count = state.meta.episodes;
+    // Counted now, not at the next checkpoint: a resume killed before one
+    // still counts.
+    s.write_summary(&s.summary(s.seconds_before, false))?;
     s.logger.bar.set_position(s.trainer.step_count());
     s.logger.bar.reset_eta();
     let note = if info.backend != s.config.backend.name() {
@@ -637,6 +854,33 @@ pub fn resume(dir: &Path, checkpoint: Option<&Path>, console: Console) -> Result
         path.display()
     ));
     s.drive()
+}
+
+/// Refuses `config` (the run directory's `config.toml`, with `--steps`
+/// applied) unless it equals `stored` (what the checkpoint was written
+/// with) up to [`RESUMABLE_CHANGES`] and a grown `trainer.total_steps`.
+fn check_unchanged(path: &Path, stored: &str, config: &RunConfig) -> Result<()> {
+    let old = RunConfig::resolve(Some(stored), &[])
+        .with_context(|| format!("the config recorded in {}", path.display()))?;
+    let changes: Vec<String> = crate::config::changed_keys(&old, config)
+        .into_iter()
+        .filter(|c| !RESUMABLE_CHANGES.contains(&c.key.as_str()))
+        .filter(|c| {
+            c.key != "trainer.total_steps" || config.trainer.total_steps < old.trainer.total_steps
+        })
+        .map(|c| c.to_string())
+        .collect();
+    if !changes.is_empty() {
+        bail!(
+            "config.toml differs from the config checkpoint {} was written with: {}; \
+             a resumed run keeps its hyperparameters (restore these values, or start a new run). \
+             Only trainer.total_steps may grow (`dac resume DIR --steps N`), and {} may change",
+            path.display(),
+            changes.join(", "),
+            RESUMABLE_CHANGES.join(", ")
+        );
+    }
+    Ok(())
 }
 
 /// Evaluates the saved agent of a run directory (its `agent.safetensors`, or
@@ -673,6 +917,7 @@ pub fn evaluate(
     config.trainer.seed = seed;
     config.trainer.eval_episodes = episodes;
     config.trainer.total_steps = 1;
+    config.trainer.initial_steps = 0;
     config.check()?;
     let mut trainer = make_trainer(&config)?;
     trainer
@@ -680,4 +925,17 @@ pub fn evaluate(
         .import_state(&state)
         .map_err(|e| anyhow!("{} does not fit {}: {e}", file.display(), config.task))?;
     Ok(trainer.evaluate()?)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::rate;
+
+    #[test]
+    fn the_rate_has_a_sensible_precision() {
+        assert_eq!(rate(2366.5635), "2367 steps/s");
+        assert_eq!(rate(45.234), "45.2 steps/s");
+        assert_eq!(rate(2.71), "2.71 steps/s");
+        assert_eq!(rate(0.0), "0 steps/s");
+    }
 }

@@ -53,7 +53,10 @@ pub struct ReplayBuffer {
 }
 
 impl ReplayBuffer {
-    /// Allocates the whole ring up front.
+    /// Allocates the whole ring up front, zeroed (`vec![0.0; n]` asks the
+    /// allocator for zeroed memory: the OS maps pages in as rows are
+    /// written, so a large capacity costs address space, not resident
+    /// memory, until it fills).
     pub fn new(capacity: usize, obs_dim: usize, action_dim: usize) -> Self {
         assert!(capacity > 0, "replay capacity must be positive");
         Self {
@@ -78,6 +81,11 @@ impl ReplayBuffer {
     /// Whether nothing is stored yet.
     pub fn is_empty(&self) -> bool {
         self.len == 0
+    }
+
+    /// The row the next transition goes to.
+    pub fn next_row(&self) -> usize {
+        self.next
     }
 
     /// Maximum number of transitions kept.
@@ -126,6 +134,20 @@ impl ReplayBuffer {
         put("mask", &self.mask, 1);
         put("next_obs", &self.next_obs, o);
         (self.len, self.next)
+    }
+
+    /// The stored rows of each column as [`Self::export`] names them, with
+    /// their widths, borrowed (a checkpoint streams them without a copy).
+    pub fn columns(&self) -> [(&'static str, &[f32], usize); 5] {
+        let n = self.len;
+        let (o, a) = (self.obs_dim, self.action_dim);
+        [
+            ("replay.obs", &self.obs[..n * o], o),
+            ("replay.action", &self.action[..n * a], a),
+            ("replay.reward", &self.reward[..n], 1),
+            ("replay.mask", &self.mask[..n], 1),
+            ("replay.next_obs", &self.next_obs[..n * o], o),
+        ]
     }
 
     /// Restores what [`Self::export`] wrote into this (same-capacity) buffer.

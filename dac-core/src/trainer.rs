@@ -1,7 +1,8 @@
 //! The training loop: uniform-random warm-up, then per agent step one
 //! exploration action, one stored transition and `replay_ratio` gradient
 //! steps; deterministic evaluation on a separate environment every
-//! `eval_every` steps; the agent's own schedules (DAC's copy) after each
+//! `eval_every` steps and at the last step (every run ends with its final
+//! evaluation, whatever `eval_every` is); the agent's own schedules (DAC's copy) after each
 //! environment step, before that step's gradient steps (Algorithm 1's order).
 
 use rand::{RngExt, SeedableRng};
@@ -183,12 +184,12 @@ impl<A: Agent, E: Env> Trainer<A, E> {
                 agent: agent.action_dim(),
             });
         }
-        let capacity = config
-            .replay_capacity
-            .min(config.total_steps as usize)
-            .max(1);
+        // The configured capacity, not min(capacity, total_steps): a run
+        // extended past its first total_steps continues with the same ring.
+        // The rows are zeroed allocations, so the pages a short run never
+        // writes are never resident.
         Ok(Self {
-            buffer: ReplayBuffer::new(capacity, o, a),
+            buffer: ReplayBuffer::new(config.replay_capacity, o, a),
             batch: Batch::new(agent.batch_size(), o, a),
             rng: Xoshiro256PlusPlus::seed_from_u64(config.seed.wrapping_add(0x5EED)),
             spec: env.action_spec(),
@@ -311,7 +312,8 @@ impl<A: Agent, E: Env> Trainer<A, E> {
             }
         }
         observer.on_step(self.step);
-        if self.step.is_multiple_of(self.config.eval_every) {
+        if self.step.is_multiple_of(self.config.eval_every) || self.step == self.config.total_steps
+        {
             let record = self.evaluate()?;
             observer.on_eval(&record);
             self.history.push(record);
@@ -342,25 +344,33 @@ impl<A: Agent, E: Env> Trainer<A, E> {
     /// between episodes: every reset is seeded from the episode counter, so
     /// no environment state needs saving.
     pub fn state(&self) -> Result<TrainerState, StateError> {
+        let meta = self.meta()?;
+        let mut replay = TensorMap::new();
+        self.buffer.export(&mut replay);
+        Ok(TrainerState {
+            meta,
+            agent: self.agent.export_state(),
+            replay,
+        })
+    }
+
+    /// The counters, RNG and history of [`Self::state`] without copying the
+    /// replay buffer: with [`Self::buffer`] and the agent's `export_state`,
+    /// a checkpoint writer streams the buffer from where it lies.
+    pub fn meta(&self) -> Result<TrainerMeta, StateError> {
         if !self.needs_reset {
             return Err(StateError::NotAtBoundary);
         }
-        let mut replay = TensorMap::new();
-        let (replay_len, replay_next) = self.buffer.export(&mut replay);
-        Ok(TrainerState {
-            meta: TrainerMeta {
-                step: self.step,
-                episodes: self.episodes,
-                eval_episodes: self.eval_episodes,
-                rng: self.rng.clone(),
-                history: self.history.clone(),
-                replay_len,
-                replay_next,
-                replay_capacity: self.buffer.capacity(),
-                seed: self.config.seed,
-            },
-            agent: self.agent.export_state(),
-            replay,
+        Ok(TrainerMeta {
+            step: self.step,
+            episodes: self.episodes,
+            eval_episodes: self.eval_episodes,
+            rng: self.rng.clone(),
+            history: self.history.clone(),
+            replay_len: self.buffer.len(),
+            replay_next: self.buffer.next_row(),
+            replay_capacity: self.buffer.capacity(),
+            seed: self.config.seed,
         })
     }
 
