@@ -1,7 +1,7 @@
 //! Snapshots: a run stopped at an episode boundary and restored into fresh
 //! objects continues bit for bit; mismatched snapshots are refused.
 
-use dac_core::config::{CommonConfig, DacConfig, SacConfig, TrainerConfig};
+use dac_core::config::{CommonConfig, DacConfig, ResetInit, SacConfig, TrainerConfig};
 use dac_core::envs::Pendulum;
 use dac_core::state::StateError;
 use dac_core::{Agent, Dac, Sac, Trainer};
@@ -28,6 +28,14 @@ fn dac(hidden: usize) -> Dac<Faer<f32>> {
 }
 
 fn trainer<A: Agent>(agent: A) -> Trainer<A, Pendulum> {
+    trainer_with_resets(agent, Vec::new(), ResetInit::Initial)
+}
+
+fn trainer_with_resets<A: Agent>(
+    agent: A,
+    reset_steps: Vec<u64>,
+    reset_init: ResetInit,
+) -> Trainer<A, Pendulum> {
     let config = TrainerConfig {
         total_steps: TOTAL,
         initial_steps: 200,
@@ -36,6 +44,8 @@ fn trainer<A: Agent>(agent: A) -> Trainer<A, Pendulum> {
         eval_every: 300,
         eval_episodes: 2,
         seed: 3,
+        reset_steps,
+        reset_init,
     };
     Trainer::new(
         config.check().unwrap(),
@@ -74,6 +84,36 @@ fn dac_resumed_run_equals_uninterrupted_run() {
     resumed.run(&mut ()).unwrap();
     assert_eq!(fingerprint(&straight), fingerprint(&resumed));
     assert_eq!(straight.eval_history().len(), 4);
+}
+
+/// Resumed before a full-parameter reset (and before a DAC copy at the
+/// same step), and again after it: both equal the uninterrupted run.
+#[test]
+fn resumed_runs_across_a_reset_equal_the_uninterrupted_run() {
+    for init in [ResetInit::Initial, ResetInit::Fresh] {
+        let make = || trainer_with_resets(dac(16), vec![1_000], init);
+        let mut straight = make();
+        straight.run(&mut ()).unwrap();
+        for at in [500, 1_000] {
+            let mut first = make();
+            while first.step_count() < at || !first.at_episode_boundary() {
+                first.advance(&mut ()).unwrap();
+            }
+            let snapshot = first.state().unwrap();
+            let mut resumed = make();
+            resumed.restore(&snapshot).unwrap();
+            resumed.run(&mut ()).unwrap();
+            assert_eq!(
+                fingerprint(&straight),
+                fingerprint(&resumed),
+                "{init:?}, snapshot at {at}"
+            );
+        }
+        // The reset happened: the run differs from one without it.
+        let mut plain = trainer(dac(16));
+        plain.run(&mut ()).unwrap();
+        assert_ne!(fingerprint(&straight).0, fingerprint(&plain).0, "{init:?}");
+    }
 }
 
 #[test]

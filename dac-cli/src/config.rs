@@ -38,6 +38,8 @@ use dac_core::{Checked, ConfigError};
 use serde::{Deserialize, Serialize};
 use toml::{Table, Value};
 
+use crate::presets;
+
 /// The algorithm of a run.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "snake_case")]
@@ -95,6 +97,10 @@ pub struct RunConfig {
     pub task: String,
     /// Algorithm.
     pub algo: Algo,
+    /// The named preset applied over the algorithm's defaults
+    /// ([`crate::presets`]), if any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub preset: Option<String>,
     /// Tensor backend.
     pub backend: BackendKind,
     /// Threads of the backend.
@@ -126,6 +132,7 @@ pub struct RunConfig {
 struct PartialRunConfig {
     task: Option<String>,
     algo: Option<Algo>,
+    preset: Option<String>,
     backend: Option<BackendKind>,
     threads: Option<usize>,
     action_repeat: Option<usize>,
@@ -144,6 +151,7 @@ impl RunConfig {
         Self {
             task: task.to_string(),
             algo,
+            preset: None,
             backend: BackendKind::Faer,
             threads: 1,
             action_repeat: if task == "pendulum" { 1 } else { 2 },
@@ -156,8 +164,9 @@ impl RunConfig {
         }
     }
 
-    /// Resolves defaults, the TOML text `file` (if any) and `overrides`
-    /// (`key.path=value`) into a config, then checks it.
+    /// Resolves defaults, the preset (`preset` in the file or the
+    /// overrides), the TOML text `file` (if any) and `overrides`
+    /// (`key.path=value`), in this order, into a config, then checks it.
     pub fn resolve(file: Option<&str>, overrides: &[(String, Value)]) -> Result<Self> {
         let mut user = match file {
             Some(text) => {
@@ -167,14 +176,32 @@ impl RunConfig {
             None => Table::new(),
         };
         for (key, value) in overrides {
-            if key == "algo" || key == "task" {
+            if key == "algo" || key == "task" || key == "preset" {
                 set_path(&mut user, key, value.clone())?;
             }
         }
-        let algo = match user.get("algo") {
-            None => Algo::Dac,
-            Some(Value::String(s)) => Algo::parse(s)?,
-            Some(v) => bail!("invalid config: `algo` = {v}; allowed: \"dac\", \"sac\""),
+        let preset = match user.get("preset") {
+            None => None,
+            Some(Value::String(s)) => Some(presets::find(s)?),
+            Some(v) => bail!("invalid config: `preset` = {v}; allowed: a preset name"),
+        };
+        let algo = match (user.get("algo"), preset) {
+            (None, None) => Algo::Dac,
+            (None, Some(p)) => p.algo,
+            (Some(Value::String(s)), p) => {
+                let algo = Algo::parse(s)?;
+                if let Some(p) = p.filter(|p| p.algo != algo) {
+                    bail!(
+                        "invalid config: `preset` = {:?} is for `algo` = {:?}, but `algo` = {s:?}; \
+                         allowed: `algo` = {:?} or no `algo`",
+                        p.name,
+                        p.algo.name(),
+                        p.algo.name()
+                    );
+                }
+                algo
+            }
+            (Some(v), _) => bail!("invalid config: `algo` = {v}; allowed: \"dac\", \"sac\""),
         };
         for (key, value) in overrides {
             let key = match key.strip_prefix("agent.") {
@@ -203,6 +230,9 @@ impl RunConfig {
             );
         }
         let mut merged = Table::try_from(Self::defaults(&task, algo))?;
+        if let Some(p) = preset {
+            merge(&mut merged, p.table());
+        }
         merge(&mut merged, user);
         let config: RunConfig = Value::Table(merged)
             .try_into()

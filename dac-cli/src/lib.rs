@@ -1,4 +1,5 @@
-//! The library behind the `dac` command: run configs ([`config`]), run
+//! The library behind the `dac` command: run configs ([`config`]),
+//! presets of the paper's settings ([`presets`]), run
 //! directories with logs, checkpoints and resumption ([`run`],
 //! [`checkpoint`]), sweeps over algorithms x tasks x seeds ([`sweep`]),
 //! RLiable statistics over run directories ([`aggregate`]) and PNG plots
@@ -9,5 +10,6 @@ pub mod aggregate;
 pub mod checkpoint;
 pub mod config;
 pub mod plot;
+pub mod presets;
 pub mod run;
 pub mod sweep;

@@ -85,6 +85,11 @@ struct HyperArgs {
     /// Gradient steps between metrics.jsonl lines.
     #[arg(long)]
     metrics_every: Option<u64>,
+    /// A named preset of the paper's settings (`sr-sac`, `sr-dac`,
+    /// `dac-plus`, `released`, ...; see docs/cli.md), applied over the
+    /// algorithm's defaults and under the config file and the other flags.
+    #[arg(long)]
+    preset: Option<String>,
     /// Any config key, e.g. `--set dac.common.learning_rate=1e-4` (`agent.`
     /// stands for the algorithm's table). Repeatable; applied last.
     #[arg(long = "set", value_name = "KEY=VALUE")]
@@ -103,6 +108,7 @@ impl HyperArgs {
                 o.push((k.to_string(), v));
             }
         };
+        put("preset", self.preset.clone().map(Value::String));
         put("trainer.total_steps", self.steps.map(int));
         put("trainer.initial_steps", self.initial_steps.map(int));
         put("trainer.replay_ratio", self.replay_ratio.map(int));

@@ -312,6 +312,32 @@ impl DacConfig {
     }
 }
 
+/// The paper's full-parameter reset steps of the high replay regime
+/// (App. E: at 50,000 and every 250,000 agent steps after).
+pub const PAPER_RESET_STEPS: [u64; 4] = [50_000, 250_000, 500_000, 750_000];
+
+/// The reset list of the authors' training script (`train_parallel.py`),
+/// which runs to 3,000,000 agent steps.
+pub const RELEASED_RESET_STEPS: [u64; 9] = [
+    50_000, 250_000, 500_000, 750_000, 1_000_000, 1_250_000, 1_500_000, 2_000_000, 2_500_000,
+];
+
+/// DAC's optimistic-actor copy steps in the high replay regime (App. E).
+pub const HIGH_REPLAY_COPY_STEPS: [u64; 5] = [25_000, 125_000, 375_000, 625_000, 875_000];
+
+/// Where the parameters of a full reset come from.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ResetInit {
+    /// Restore the exact step-0 parameters (re-run the initialisation from
+    /// the agent's seed), as the released code and SR-SAC do.
+    #[default]
+    Initial,
+    /// Draw new parameters from a seed derived from the agent's seed and the
+    /// reset step, as Nikishin et al. (2022) do.
+    Fresh,
+}
+
 /// The training loop's schedule.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -330,6 +356,13 @@ pub struct TrainerConfig {
     pub eval_episodes: usize,
     /// Master seed of the run (agent, replay sampling, envs).
     pub seed: u64,
+    /// Agent steps at which every network, target, optimiser state and
+    /// scalar of the agent is re-initialised ([`crate::Agent::reset`]); the
+    /// replay buffer and the counters are kept. Empty (no resets) in the low
+    /// replay regime; [`PAPER_RESET_STEPS`] for the SR- variants.
+    pub reset_steps: Vec<u64>,
+    /// Where the reset parameters come from.
+    pub reset_init: ResetInit,
 }
 
 impl Default for TrainerConfig {
@@ -342,6 +375,8 @@ impl Default for TrainerConfig {
             eval_every: 10_000,
             eval_episodes: 5,
             seed: 0,
+            reset_steps: Vec::new(),
+            reset_init: ResetInit::Initial,
         }
     }
 }
@@ -363,6 +398,13 @@ impl TrainerConfig {
         }
         if self.eval_episodes == 0 {
             return Err(err("eval_episodes", 0, "an integer >= 1"));
+        }
+        if self.reset_steps.contains(&0) {
+            return Err(err(
+                "reset_steps",
+                format!("{:?}", self.reset_steps),
+                "agent steps >= 1",
+            ));
         }
         Ok(Checked(self))
     }

@@ -1,8 +1,9 @@
 //! The training loop: uniform-random warm-up, then per agent step one
 //! exploration action, one stored transition and `replay_ratio` gradient
 //! steps; deterministic evaluation on a separate environment every
-//! `eval_every` steps; the agent's own schedules (DAC's copy) after each
-//! environment step, before that step's gradient steps (Algorithm 1's order).
+//! `eval_every` steps; full-parameter resets at `reset_steps` and the
+//! agent's own schedules (DAC's copy) after each environment step, before
+//! that step's gradient steps (Algorithm 1's order).
 
 use rand::{RngExt, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
@@ -286,8 +287,13 @@ impl<A: Agent, E: Env> Trainer<A, E> {
             observer.on_episode(self.step, self.episode_return);
             self.needs_reset = true;
         }
-        // Algorithm 1, lines 5-7: the agent's schedules (DAC's copy) run
-        // after BUFFER.ADD and before this step's gradient steps.
+        // Algorithm 1, lines 5-7: the agent's schedules run after
+        // BUFFER.ADD and before this step's gradient steps: first a
+        // full-parameter reset (SR- variants), then the agent's own (DAC's
+        // copy), so a copy at a reset step copies the fresh pi_c.
+        if self.config.reset_steps.contains(&self.step) {
+            self.agent.reset(self.config.reset_init, self.step);
+        }
         self.agent.on_agent_step(self.step);
         if self.step > self.config.initial_steps {
             for _ in 0..self.config.replay_ratio {

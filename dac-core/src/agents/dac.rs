@@ -16,9 +16,9 @@ use rand_xoshiro::Xoshiro256PlusPlus;
 
 use super::nets::Actor;
 use super::sac::{SoftCore, fill_noise};
-use super::{Agent, UpdateMetrics};
+use super::{Agent, UpdateMetrics, init_rng};
 use crate::backend::Backend;
-use crate::config::{Checked, CopySchedule, DacConfig, OptimisticInit};
+use crate::config::{Checked, CopySchedule, DacConfig, OptimisticInit, ResetInit};
 use crate::losses;
 use crate::optim::{AdamHyper, ScalarAdam};
 use crate::real::{One, Real, Zero};
@@ -37,6 +37,7 @@ pub struct Dac<B: Backend> {
     /// log(tau) with its Adam.
     pub kl_weight: ScalarAdam,
     config: DacConfig,
+    seed: u64,
     rng: Xoshiro256PlusPlus,
     init_rng: Xoshiro256PlusPlus,
     act_noise: Vec<B::Scalar>,
@@ -65,11 +66,7 @@ impl<B: Backend> Dac<B> {
             action_dim,
             &mut init_rng,
         );
-        // phi_0 = eta_0 (paper), or an independent draw (released code).
-        let values = match config.optimistic_init {
-            OptimisticInit::Identical => core.actor.model.to_host(&core.backend),
-            OptimisticInit::Independent => Actor::<B>::init_values(&core.actor.spec, &mut init_rng),
-        };
+        let values = optimistic_init_values(&core, config.optimistic_init, &mut init_rng);
         let hyper = AdamHyper {
             lr: config.common.learning_rate,
             ..AdamHyper::NETWORK
@@ -81,6 +78,7 @@ impl<B: Backend> Dac<B> {
             kl_weight: ScalarAdam::new(0.0, AdamHyper::NETWORK),
             rng: Xoshiro256PlusPlus::seed_from_u64(seed ^ 0x9E37_79B9_7F4A_7C15),
             init_rng,
+            seed,
             act_noise: vec![B::Scalar::zero(); action_dim],
             kl_grad_mean: vec![B::Scalar::zero(); b],
             kl_grad_log_std: vec![B::Scalar::zero(); b],
@@ -204,6 +202,19 @@ impl<B: Backend> Dac<B> {
     }
 }
 
+/// pi_o's initial parameters: phi_0 = eta_0 (paper), or an independent
+/// draw (released code).
+fn optimistic_init_values<B: Backend>(
+    core: &SoftCore<B>,
+    init: OptimisticInit,
+    rng: &mut Xoshiro256PlusPlus,
+) -> Vec<B::Scalar> {
+    match init {
+        OptimisticInit::Identical => core.actor.model.to_host(&core.backend),
+        OptimisticInit::Independent => Actor::<B>::init_values(&core.actor.spec, rng),
+    }
+}
+
 impl<B: Backend> Agent for Dac<B> {
     fn name(&self) -> &'static str {
         "dac"
@@ -304,6 +315,18 @@ impl<B: Backend> Agent for Dac<B> {
             kl_per_dim: metrics.kl_per_dim,
         };
         &self.metrics
+    }
+
+    /// Critic, pi_c, alpha, pi_o, beta_ub and tau as at construction, in
+    /// the same draw order; the released variant's re-initialisation
+    /// stream restarts with them.
+    fn reset(&mut self, init: ResetInit, step: u64) {
+        let mut rng = init_rng(self.seed, init, step);
+        self.core.reinitialise(&mut rng);
+        let values = optimistic_init_values(&self.core, self.config.optimistic_init, &mut rng);
+        self.optimistic.model.reinit(&self.core.backend, &values);
+        self.reset_adjusters();
+        self.init_rng = rng;
     }
 
     /// Algorithm 1, lines 5-7: the copy schedule.

@@ -8,8 +8,26 @@ pub mod sac;
 pub use dac::Dac;
 pub use sac::Sac;
 
+use rand::SeedableRng;
+use rand_xoshiro::Xoshiro256PlusPlus;
+
+use crate::config::ResetInit;
 use crate::replay::Batch;
 use crate::state::{AgentState, StateError};
+
+/// The RNG an agent draws its initial parameters from: seeded by `seed` at
+/// construction and at an [`ResetInit::Initial`] reset (so the parameters
+/// repeat bit for bit), by a mix of `seed` and the reset `step` at a
+/// [`ResetInit::Fresh`] one.
+pub fn init_rng(seed: u64, init: ResetInit, step: u64) -> Xoshiro256PlusPlus {
+    match init {
+        ResetInit::Initial => Xoshiro256PlusPlus::seed_from_u64(seed),
+        // A fixed odd multiplier spreads the step over the seed's bits.
+        ResetInit::Fresh => Xoshiro256PlusPlus::seed_from_u64(
+            seed ^ step.wrapping_add(1).wrapping_mul(0xD1B5_4A32_D192_ED03),
+        ),
+    }
+}
 
 /// What one gradient step measured (the quantities of the paper's Figure 3).
 #[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -59,6 +77,14 @@ pub trait Agent {
     /// with the number of agent steps taken so far; runs per-step schedules
     /// such as DAC's copy.
     fn on_agent_step(&mut self, _step: u64) {}
+    /// Full-parameter reset (the SR- variants; Nikishin et al., 2022): every
+    /// network, target network, optimiser state, temperature and adjuster
+    /// is re-initialised as at construction, from the agent's seed
+    /// ([`ResetInit::Initial`], bit-identical to step 0) or from a seed
+    /// derived from it and `step` ([`ResetInit::Fresh`]). The noise streams
+    /// keep running (they are not rewound). The trainer calls this at its
+    /// `reset_steps`, right before [`Self::on_agent_step`].
+    fn reset(&mut self, init: ResetInit, step: u64);
     /// Everything needed to continue training exactly: parameters, targets,
     /// Adam states, scalars and RNG states.
     fn export_state(&self) -> AgentState;
@@ -91,6 +117,9 @@ impl<A: Agent + ?Sized> Agent for Box<A> {
     }
     fn on_agent_step(&mut self, step: u64) {
         (**self).on_agent_step(step)
+    }
+    fn reset(&mut self, init: ResetInit, step: u64) {
+        (**self).reset(init, step)
     }
     fn export_state(&self) -> AgentState {
         (**self).export_state()

@@ -61,6 +61,13 @@ impl<B: Backend> Model<B> {
         self.steps
     }
 
+    /// Re-initialisation: the parameters become `values` and the Adam state
+    /// is fresh, as in [`Self::new`].
+    pub fn reinit(&mut self, backend: &B, values: &[B::Scalar]) {
+        self.load(backend, values);
+        self.reset_optimizer(backend);
+    }
+
     /// Replaces the parameters with canonical-layout `values`.
     pub fn load(&mut self, backend: &B, values: &[B::Scalar]) {
         let spec = backend.spec(&self.params).clone();
@@ -349,6 +356,13 @@ impl<B: Backend> Critic<B> {
             input_grad: Vec::new(),
             obs_dim,
         }
+    }
+
+    /// Re-initialisation as in [`Self::new`]: online and target parameters
+    /// become `values`, the Adam state is fresh.
+    pub fn reinit(&mut self, backend: &B, values: &[B::Scalar]) {
+        self.model.reinit(backend, values);
+        self.target = backend.params_from_host(&self.spec, values);
     }
 
     /// Number of members k.

@@ -12,9 +12,9 @@ use rand_distr::StandardNormal;
 use rand_xoshiro::Xoshiro256PlusPlus;
 
 use super::nets::{Actor, Critic};
-use super::{Agent, UpdateMetrics};
+use super::{Agent, UpdateMetrics, init_rng};
 use crate::backend::Backend;
-use crate::config::{Checked, CommonConfig, SacConfig};
+use crate::config::{Checked, CommonConfig, ResetInit, SacConfig};
 use crate::losses;
 use crate::optim::{AdamHyper, ScalarAdam};
 use crate::real::{One, Real, Zero};
@@ -28,6 +28,15 @@ pub(crate) fn fill_noise<T: Real>(rng: &mut Xoshiro256PlusPlus, buf: &mut [T]) {
     for x in buf {
         *x = T::of(rng.sample::<f64, _>(StandardNormal));
     }
+}
+
+/// log(alpha_0) with a fresh Adam state.
+fn initial_log_alpha(config: &CommonConfig) -> ScalarAdam {
+    let hyper = AdamHyper {
+        lr: config.temperature_learning_rate,
+        ..AdamHyper::NETWORK
+    };
+    ScalarAdam::new(config.init_temperature.ln(), hyper)
 }
 
 /// Critic ensemble, conservative actor and temperature: everything SAC is,
@@ -77,13 +86,9 @@ impl<B: Backend> SoftCore<B> {
         let aspec = Actor::<B>::spec(obs_dim, action_dim, &config.actor_hidden);
         let avals = Actor::<B>::init_values(&aspec, rng);
         let actor = Actor::new(&backend, aspec, &avals, hyper);
-        let temp_hyper = AdamHyper {
-            lr: config.temperature_learning_rate,
-            ..AdamHyper::NETWORK
-        };
         let b = config.batch_size;
         Self {
-            log_alpha: ScalarAdam::new(config.init_temperature.ln(), temp_hyper),
+            log_alpha: initial_log_alpha(&config),
             target_entropy: -config.target_entropy_per_dim * action_dim as f64,
             noise: vec![B::Scalar::zero(); b * action_dim],
             y: vec![B::Scalar::zero(); b],
@@ -94,6 +99,18 @@ impl<B: Backend> SoftCore<B> {
             critic,
             actor,
         }
+    }
+
+    /// Full-parameter reset: critic, target critic, actor and log(alpha)
+    /// re-drawn from `rng` exactly as [`Self::new`] draws them (critic
+    /// first, then actor), with fresh Adam states.
+    pub fn reinitialise(&mut self, rng: &mut Xoshiro256PlusPlus) {
+        let b = &self.backend;
+        let cvals = Critic::<B>::init_values(&self.critic.spec, rng);
+        self.critic.reinit(b, &cvals);
+        let avals = Actor::<B>::init_values(&self.actor.spec, rng);
+        self.actor.model.reinit(b, &avals);
+        self.log_alpha = initial_log_alpha(&self.config);
     }
 
     /// The temperature alpha.
@@ -219,6 +236,7 @@ impl<B: Backend> SoftCore<B> {
 pub struct Sac<B: Backend> {
     /// Critic, actor and temperature.
     pub core: SoftCore<B>,
+    seed: u64,
     rng: Xoshiro256PlusPlus,
     act_noise: Vec<B::Scalar>,
     metrics: UpdateMetrics,
@@ -244,6 +262,7 @@ impl<B: Backend> Sac<B> {
         );
         Self {
             core,
+            seed,
             rng,
             act_noise: vec![B::Scalar::zero(); action_dim],
             metrics: UpdateMetrics::default(),
@@ -276,6 +295,13 @@ impl<B: Backend> Agent for Sac<B> {
         let c = &mut self.core;
         c.actor
             .act(&c.backend, obs, &self.act_noise, B::Scalar::zero(), action);
+    }
+
+    /// Critic, actor and alpha as at construction. SAC's one RNG first
+    /// drew the initial parameters and then the noise; a reset takes its
+    /// parameters from [`init_rng`] and leaves the noise stream running.
+    fn reset(&mut self, init: ResetInit, step: u64) {
+        self.core.reinitialise(&mut init_rng(self.seed, init, step));
     }
 
     fn export_state(&self) -> AgentState {

@@ -1,0 +1,193 @@
+//! Named presets: the paper's experimental settings as config fragments
+//! (TOML, the same keys as a config file), applied on top of an algorithm's
+//! defaults and below the user's file and flags (`dac train --preset sr-dac`).
+//!
+//! Each preset belongs to one algorithm; `--algo` may be omitted and must
+//! agree when given. docs/cli.md lists them with the paper's names.
+
+use anyhow::{Result, anyhow};
+use toml::Table;
+
+use crate::config::Algo;
+
+/// One named preset.
+#[derive(Clone, Copy, Debug)]
+pub struct Preset {
+    /// The name `--preset` takes.
+    pub name: &'static str,
+    /// The algorithm it configures.
+    pub algo: Algo,
+    /// The paper's name and where the setting comes from.
+    pub paper: &'static str,
+    /// The config fragment.
+    pub toml: &'static str,
+}
+
+/// The high replay regime of App. E: 15 gradient steps per agent step and
+/// full-parameter resets at 50k and every 250k agent steps after, restoring
+/// the initial parameters.
+macro_rules! high_replay {
+    () => {
+        "[trainer]\nreplay_ratio = 15\nreset_steps = [50000, 250000, 500000, 750000]\n\
+         reset_init = \"initial\"\n"
+    };
+}
+
+/// Every preset.
+pub const PRESETS: &[Preset] = &[
+    Preset {
+        name: "sr-sac",
+        algo: Algo::Sac,
+        paper: "SR-SAC (App. E, G.1): replay ratio 15, resets at 50k, 250k, 500k, 750k",
+        toml: high_replay!(),
+    },
+    Preset {
+        name: "sr-dac",
+        algo: Algo::Dac,
+        paper: "SR-DAC (App. E): replay ratio 15, resets, pi_o copied at 25k, 125k, 375k, \
+                625k, 875k",
+        toml: concat!(
+            high_replay!(),
+            "[dac]\ncopy_schedule = { kind = \"at_steps\", \
+             steps = [25000, 125000, 375000, 625000, 875000] }\n"
+        ),
+    },
+    Preset {
+        name: "dac-plus",
+        algo: Algo::Dac,
+        paper: "SR-DAC+ (Table 1 DAC+ block, Sec. 4, App. G.2): SR-DAC with 25k initial \
+                steps, (256, 256, 256) networks, pi_o copied every 20k, 3M steps, resets \
+                at 50k and every 250k after",
+        toml: "[trainer]\ntotal_steps = 3000000\ninitial_steps = 25000\nreplay_ratio = 15\n\
+               reset_steps = [50000, 250000, 500000, 750000, 1000000, 1250000, 1500000, \
+               1750000, 2000000, 2250000, 2500000, 2750000]\nreset_init = \"initial\"\n\
+               [dac]\ncopy_schedule = { kind = \"every\", every = 20000 }\n\
+               [dac.common]\nactor_hidden = [256, 256, 256]\ncritic_hidden = [256, 256, 256]\n",
+    },
+    Preset {
+        name: "released",
+        algo: Algo::Dac,
+        paper: "the authors' train_parallel.py as run: 3M steps, 25k warm-up, replay ratio \
+                15, 3 x 256 networks, pi_o re-drawn every 25k (never copied), \
+                beta_ub_0 = -0.5, independent pi_o init, the script's reset list",
+        toml: "[trainer]\ntotal_steps = 3000000\ninitial_steps = 25000\nreplay_ratio = 15\n\
+               reset_steps = [50000, 250000, 500000, 750000, 1000000, 1250000, 1500000, \
+               2000000, 2500000]\nreset_init = \"initial\"\n\
+               [dac]\ninit_optimism = -0.5\noptimistic_init = \"independent\"\n\
+               copy_schedule = { kind = \"reinit_every\", every = 25000 }\n\
+               [dac.common]\nactor_hidden = [256, 256, 256]\ncritic_hidden = [256, 256, 256]\n",
+    },
+];
+
+/// The preset called `name`, or an error listing the allowed names.
+pub fn find(name: &str) -> Result<&'static Preset> {
+    PRESETS.iter().find(|p| p.name == name).ok_or_else(|| {
+        let names: Vec<_> = PRESETS.iter().map(|p| format!("{:?}", p.name)).collect();
+        anyhow!(
+            "invalid config: `preset` = {name:?}; allowed: {}",
+            names.join(", ")
+        )
+    })
+}
+
+impl Preset {
+    /// The fragment as a table.
+    pub fn table(&self) -> Table {
+        toml::from_str(self.toml).expect("presets are valid TOML")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::RunConfig;
+    use dac_core::config::{
+        CopySchedule, HIGH_REPLAY_COPY_STEPS, OptimisticInit, PAPER_RESET_STEPS,
+        RELEASED_RESET_STEPS, ResetInit,
+    };
+
+    fn preset(name: &str) -> RunConfig {
+        let o = [("preset".to_string(), toml::Value::String(name.into()))];
+        RunConfig::resolve(None, &o).unwrap()
+    }
+
+    #[test]
+    fn every_preset_resolves_to_a_valid_config_of_its_algorithm() {
+        for p in PRESETS {
+            let c = preset(p.name);
+            assert_eq!(c.algo, p.algo, "{}", p.name);
+            assert_eq!(c.preset.as_deref(), Some(p.name));
+            // The resolved config round-trips through its own TOML.
+            assert_eq!(RunConfig::resolve(Some(&c.to_toml()), &[]).unwrap(), c);
+        }
+    }
+
+    #[test]
+    fn high_replay_presets_hold_the_papers_lists() {
+        for name in ["sr-sac", "sr-dac"] {
+            let c = preset(name);
+            assert_eq!(c.trainer.replay_ratio, 15);
+            assert_eq!(c.trainer.reset_steps, PAPER_RESET_STEPS.to_vec());
+            assert_eq!(c.trainer.reset_init, ResetInit::Initial);
+            assert_eq!(c.trainer.initial_steps, 10_000);
+        }
+        let d = preset("sr-dac").dac.unwrap();
+        assert_eq!(
+            d.copy_schedule,
+            CopySchedule::AtSteps {
+                steps: HIGH_REPLAY_COPY_STEPS.to_vec()
+            }
+        );
+        let plus = preset("dac-plus");
+        assert_eq!(plus.trainer.initial_steps, 25_000);
+        assert_eq!(plus.common().actor_hidden, vec![256; 3]);
+        assert_eq!(plus.common().critic_hidden, vec![256; 3]);
+        let steps = &plus.trainer.reset_steps;
+        assert_eq!(steps[0], 50_000);
+        assert!(steps.windows(2).skip(1).all(|w| w[1] - w[0] == 250_000));
+        assert_eq!(
+            plus.dac.unwrap().copy_schedule,
+            CopySchedule::Every { every: 20_000 }
+        );
+    }
+
+    #[test]
+    fn released_preset_is_the_released_code() {
+        let c = preset("released");
+        assert_eq!(c.trainer.reset_steps, RELEASED_RESET_STEPS.to_vec());
+        assert_eq!(
+            (
+                c.trainer.initial_steps,
+                c.trainer.replay_ratio,
+                c.trainer.total_steps
+            ),
+            (25_000, 15, 3_000_000)
+        );
+        let d = c.dac.unwrap();
+        let released = dac_core::DacConfig::released_code();
+        assert_eq!(d.init_optimism, released.init_optimism);
+        assert_eq!(d.copy_schedule, released.copy_schedule);
+        assert_eq!(d.optimistic_init, OptimisticInit::Independent);
+        assert_eq!(d.common.actor_hidden, vec![256; 3]);
+    }
+
+    #[test]
+    fn user_settings_override_a_preset_and_conflicts_are_named() {
+        let o = [
+            ("preset".to_string(), toml::Value::String("sr-dac".into())),
+            ("trainer.replay_ratio".to_string(), toml::Value::Integer(5)),
+        ];
+        let c = RunConfig::resolve(None, &o).unwrap();
+        assert_eq!(c.trainer.replay_ratio, 5);
+        assert_eq!(c.trainer.reset_steps, PAPER_RESET_STEPS.to_vec());
+        let o = [
+            ("preset".to_string(), toml::Value::String("sr-dac".into())),
+            ("algo".to_string(), toml::Value::String("sac".into())),
+        ];
+        let e = format!("{:#}", RunConfig::resolve(None, &o).unwrap_err());
+        assert!(e.contains("sr-dac") && e.contains("dac"), "{e}");
+        let o = [("preset".to_string(), toml::Value::String("sr-xyz".into()))];
+        let e = format!("{:#}", RunConfig::resolve(None, &o).unwrap_err());
+        assert!(e.contains("sr-xyz") && e.contains("\"sr-sac\""), "{e}");
+    }
+}

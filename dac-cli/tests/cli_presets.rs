@@ -1,0 +1,97 @@
+//! `dac train --preset`: the docs/cli.md commands in a tiny version. A
+//! preset's settings reach the run's `config.toml` (and so the run), flags
+//! override them, and a wrong name or a conflicting `--algo` is refused
+//! with the allowed values.
+
+use std::fs;
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+fn dac(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_dac"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+fn text(out: &Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    )
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("dac-cli-{name}-{}", std::process::id()));
+    let _ = fs::remove_dir_all(&d);
+    d
+}
+
+/// The docs' `dac train --preset sr-sac ...` and `--preset sr-dac`, on the
+/// pendulum with tiny networks and a reset inside the run.
+#[test]
+fn high_replay_presets_train_with_resets() {
+    for (preset, algo) in [("sr-sac", "sac"), ("sr-dac", "dac")] {
+        let dir = scratch(preset);
+        let d = dir.display().to_string();
+        let out = dac(&[
+            "train",
+            "--task",
+            "pendulum",
+            "--preset",
+            preset,
+            "--steps",
+            "500",
+            "--initial-steps",
+            "100",
+            "--eval-every",
+            "250",
+            "--eval-episodes",
+            "1",
+            "--hidden",
+            "16,16",
+            "--batch-size",
+            "32",
+            "--set",
+            "trainer.reset_steps=[300]",
+            "--plain",
+            "--run-dir",
+            &d,
+        ]);
+        assert!(out.status.success(), "{}", text(&out));
+        assert!(
+            text(&out).contains(&format!("training {algo}")),
+            "{}",
+            text(&out)
+        );
+        let config = fs::read_to_string(dir.join("config.toml")).unwrap();
+        assert!(
+            config.contains(&format!("preset = \"{preset}\"")),
+            "{config}"
+        );
+        assert!(config.contains("replay_ratio = 15"), "{config}");
+        assert!(config.contains("reset_steps = [300]"), "{config}");
+        let summary = fs::read_to_string(dir.join("summary.json")).unwrap();
+        // 400 learning steps at replay ratio 15.
+        assert!(summary.contains("\"updates\": 6000"), "{summary}");
+        let _ = fs::remove_dir_all(&dir);
+    }
+}
+
+#[test]
+fn bad_presets_are_refused_with_the_allowed_values() {
+    let out = dac(&["train", "--task", "pendulum", "--preset", "sr-foo"]);
+    assert!(!out.status.success());
+    let t = text(&out);
+    assert!(
+        t.contains("`preset` = \"sr-foo\"") && t.contains("\"sr-dac\""),
+        "{t}"
+    );
+    let out = dac(&[
+        "train", "--task", "pendulum", "--algo", "sac", "--preset", "sr-dac",
+    ]);
+    assert!(!out.status.success());
+    let t = text(&out);
+    assert!(t.contains("\"sr-dac\" is for `algo` = \"dac\""), "{t}");
+}
