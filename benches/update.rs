@@ -1,4 +1,4 @@
-//! One DAC and one SAC gradient step (batch 256, hidden (256, 256)) at
+//! One DAC, SAC and TD3 gradient step (batch 256, hidden (256, 256)) at
 //! cheetah-run sizes (obs 17, action 6) and humanoid sizes (obs 67, action
 //! 21) on one and two threads, next to faer's own 256x256x256 GEMM, all
 //! reported as FLOP/s ("elem/s" in criterion's output is FLOP/s) so that
@@ -7,9 +7,9 @@
 //! (see docs/backends.md).
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
-use dac_core::config::{CommonConfig, DacConfig, SacConfig};
+use dac_core::config::{CommonConfig, DacConfig, SacConfig, Td3Config};
 use dac_core::replay::Batch;
-use dac_core::{Agent, Backend, Dac, MlpSpec, Sac};
+use dac_core::{Agent, Backend, Dac, MlpSpec, Sac, Td3};
 use dac_nn::{Candle, Faer, Vjp};
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, Par};
@@ -27,33 +27,48 @@ fn pass(spec: &MlpSpec) -> (u64, u64) {
     (total, first)
 }
 
+/// The algorithms benchmarked.
+#[derive(Clone, Copy, PartialEq)]
+enum Algo {
+    Dac,
+    Sac,
+    Td3,
+}
+
+const ALGOS: [(&str, Algo); 3] = [("dac", Algo::Dac), ("sac", Algo::Sac), ("td3", Algo::Td3)];
+
 /// Matmul FLOPs of one update, pass by pass. A VJP with weight gradients
 /// costs one pass for dW plus one for dX without the first layer's; a VJP
-/// to the input only costs one pass.
-fn update_flops(obs: usize, act: usize, dac: bool) -> u64 {
+/// to the input only costs one pass. TD3's actor step (every 2nd update)
+/// is counted at half its cost.
+fn update_flops(obs: usize, act: usize, algo: Algo) -> u64 {
     let critic = MlpSpec {
         ensemble: 2,
         input: obs + act,
         hidden: HIDDEN.to_vec(),
         output: 1,
-        layer_norm: dac,
+        layer_norm: algo == Algo::Dac,
     };
     let actor = MlpSpec {
         ensemble: 1,
         input: obs,
         hidden: HIDDEN.to_vec(),
-        output: 2 * act,
+        output: if algo == Algo::Td3 { act } else { 2 * act },
         layer_norm: false,
     };
     let ((c, c1), (a, a1)) = (pass(&critic), pass(&actor));
     let with_weights = |f: u64, f1: u64| 2 * f - f1;
-    // Critic step: pi_c(s'), target Q(s', a'), Q(s, a) and its VJP.
+    // Critic step: pi(s') (TD3: the target actor), target Q(s', a'), Q(s, a) and its VJP.
     let critic_step = a + c + c + with_weights(c, c1);
     // Conservative actor: pi_c(s), Q(s, a), VJP to a, VJP into pi_c.
     let actor_step = a + c + c + with_weights(a, a1);
     // Optimistic actor: pi_c(s), pi_o(s), Q(s, a), VJP to a, VJP into pi_o.
     let optimistic_step = a + a + c + c + with_weights(a, a1);
-    critic_step + actor_step + if dac { optimistic_step } else { 0 }
+    match algo {
+        Algo::Dac => critic_step + actor_step + optimistic_step,
+        Algo::Sac => critic_step + actor_step,
+        Algo::Td3 => critic_step + actor_step / 2,
+    }
 }
 
 fn random_batch(obs: usize, act: usize) -> Batch {
@@ -81,33 +96,42 @@ fn common() -> CommonConfig {
     }
 }
 
-/// DAC (LayerNorm critic) or SAC (plain critic) with default hyperparameters.
-fn agent<B: Backend>(backend: B, obs: usize, act: usize, is_dac: bool) -> Box<dyn Agent> {
-    if is_dac {
-        let config = DacConfig {
-            common: common(),
-            ..DacConfig::default()
-        };
-        Box::new(Dac::new(backend, config.check().unwrap(), obs, act, 0))
-    } else {
-        let common = CommonConfig {
-            critic_layer_norm: false,
-            ..common()
-        };
-        Box::new(Sac::new(
+/// DAC (LayerNorm critic), SAC or TD3 (plain critic) with default
+/// hyperparameters.
+fn agent<B: Backend>(backend: B, obs: usize, act: usize, algo: Algo) -> Box<dyn Agent> {
+    let plain = CommonConfig {
+        critic_layer_norm: false,
+        ..common()
+    };
+    match algo {
+        Algo::Dac => {
+            let config = DacConfig {
+                common: common(),
+                ..DacConfig::default()
+            };
+            Box::new(Dac::new(backend, config.check().unwrap(), obs, act, 0))
+        }
+        Algo::Sac => Box::new(Sac::new(
             backend,
-            SacConfig { common }.check().unwrap(),
+            SacConfig { common: plain }.check().unwrap(),
             obs,
             act,
             0,
-        ))
+        )),
+        Algo::Td3 => {
+            let config = Td3Config {
+                common: plain,
+                ..Td3Config::default()
+            };
+            Box::new(Td3::new(backend, config.check().unwrap(), obs, act, 0))
+        }
     }
 }
 
 fn updates(c: &mut Criterion) {
     for (name, obs, act) in SIZES {
-        for (algo, is_dac) in [("dac", true), ("sac", false)] {
-            let flops = update_flops(obs, act, is_dac);
+        for (algo, kind) in ALGOS {
+            let flops = update_flops(obs, act, kind);
             println!(
                 "{algo} update at {name} sizes: {:.3} GFLOP",
                 flops as f64 * 1e-9
@@ -116,7 +140,7 @@ fn updates(c: &mut Criterion) {
             group.throughput(Throughput::Elements(flops));
             for threads in [1, 2] {
                 let backend = Faer::<f32>::new(threads);
-                let mut agent = agent(backend, obs, act, is_dac);
+                let mut agent = agent(backend, obs, act, kind);
                 let batch = random_batch(obs, act);
                 group.bench_function(BenchmarkId::new("threads", threads), |b| {
                     b.iter(|| {
@@ -136,8 +160,8 @@ fn updates(c: &mut Criterion) {
 /// run on the calling thread.
 fn candle_updates(c: &mut Criterion) {
     for (name, obs, act) in SIZES {
-        for (algo, is_dac) in [("dac", true), ("sac", false)] {
-            let flops = update_flops(obs, act, is_dac);
+        for (algo, kind) in ALGOS {
+            let flops = update_flops(obs, act, kind);
             let mut group = c.benchmark_group(format!("{algo}_update_{name}_candle"));
             group.throughput(Throughput::Elements(flops));
             let variants = [
@@ -149,7 +173,7 @@ fn candle_updates(c: &mut Criterion) {
                 ),
             ];
             for (variant, backend) in variants {
-                let mut agent = agent(backend, obs, act, is_dac);
+                let mut agent = agent(backend, obs, act, kind);
                 let batch = random_batch(obs, act);
                 group.bench_function(variant, |b| {
                     b.iter(|| {

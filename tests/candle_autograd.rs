@@ -19,11 +19,15 @@
 //!
 //! The agents' noise buffer (`core.noise`) is set explicitly and the same
 //! noise enters the candle graph.
+//!
+//! TD3's critic regression (target-policy smoothing, the bound of the
+//! target critics) and its actor loss (both objectives, through the tanh of
+//! the deterministic actor) are checked the same way.
 
-use dac_core::config::{CommonConfig, CopySchedule, DacConfig};
+use dac_core::config::{CommonConfig, CopySchedule, DacConfig, Td3Config, Td3Objective};
 use dac_core::losses::{OPTIMISM_FLOOR, kl_weight_loss, optimism_loss, temperature_loss};
 use dac_core::replay::Batch;
-use dac_core::{Backend, Dac, MlpSpec};
+use dac_core::{Backend, Dac, MlpSpec, Td3};
 use dac_nn::candle::candle_core::{Device, Result, Tensor, Var};
 use dac_nn::{Candle, Faer, Vjp};
 use rand::{RngExt, SeedableRng};
@@ -464,6 +468,115 @@ fn chain_rule_on_candle() {
         check(Candle::<f64>::cpu(), ln, 5);
         check(Candle::<f64>::cpu().with_vjp(Vjp::Autograd), ln, 7);
     }
+}
+
+// ---------------------------------------------------------------------------
+// TD3: the critic regression with target-policy smoothing and the actor's
+// two objectives, through a deterministic tanh actor.
+
+/// (critic loss, its gradient, actor loss, its gradient) in candle.
+fn td3_losses<B: Backend<Scalar = f64>>(
+    td3: &Td3<B>,
+    batch: &Batch,
+    noise: &[f64],
+) -> Result<(f64, Vec<f64>, f64, Vec<f64>)> {
+    let be = &td3.backend;
+    let host_params = |p: &B::Params| {
+        let mut v = vec![0.0; be.spec(p).num_params()];
+        be.params_to_host(p, &mut v);
+        v
+    };
+    let c = td3.config();
+    let (cspec, aspec) = (&td3.critic.spec, &td3.actor.spec);
+    let critic = Net::new(cspec, &host_params(&td3.critic.model.params))?;
+    let target = Net::new(cspec, &host_params(&td3.critic.target))?;
+    let actor = Net::new(aspec, &host_params(&td3.actor.model.params))?;
+    let actor_t = Net::new(aspec, &host_params(&td3.actor.target))?;
+    let (sd, clip) = (c.target_noise_std, c.target_noise_clip);
+    let eps: Vec<f64> = noise.iter().map(|n| (sd * n).clamp(-clip, clip)).collect();
+    let eps = Tensor::from_vec(eps, (BATCH, ACT), &Device::Cpu)?;
+    let next_obs = host(&batch.next_obs, BATCH, OBS)?;
+    let a_next = (actor_t.forward(&next_obs)?[0].tanh()? + eps)?.clamp(-1.0, 1.0)?;
+    let q_next = target.forward(&Tensor::cat(&[&next_obs, &a_next], 1)?)?;
+    let (_, mean, std) = ensemble(&q_next)?;
+    let bound = (mean + (std * td3.beta)?)?;
+    let reward = Tensor::from_vec(
+        batch.reward.iter().map(|&x| x as f64).collect::<Vec<_>>(),
+        BATCH,
+        &Device::Cpu,
+    )?;
+    let mask = Tensor::from_vec(
+        batch.mask.iter().map(|&x| x as f64).collect::<Vec<_>>(),
+        BATCH,
+        &Device::Cpu,
+    )?;
+    let y = (reward + ((mask * bound)? * c.common.discount)?)?.detach();
+    let obs = host(&batch.obs, BATCH, OBS)?;
+    let action = host(&batch.action, BATCH, ACT)?;
+    let (q, _, _) = ensemble(&critic.forward(&Tensor::cat(&[&obs, &action], 1)?)?)?;
+    let closs = (q.broadcast_sub(&y.unsqueeze(1)?)?.sqr()?.sum_all()? / BATCH as f64)?;
+    let cgrad = critic.grads(&closs.backward()?)?;
+    // The actor's loss with the critic fixed.
+    let fixed = Net::new(cspec, &host_params(&td3.critic.model.params))?;
+    let a = actor.forward(&obs)?[0].tanh()?;
+    let (q, mean, std) = ensemble(&fixed.forward(&Tensor::cat(&[&obs, &a], 1)?)?)?;
+    let value = match c.objective {
+        Td3Objective::FirstCritic => q.narrow(1, 0, 1)?.mean_all()?,
+        Td3Objective::Bound => (mean + (std * td3.beta)?)?.mean_all()?,
+    };
+    let aloss = value.neg()?;
+    let agrad = actor.grads(&aloss.backward()?)?;
+    Ok((scalar(&closs)?, cgrad, scalar(&aloss)?, agrad))
+}
+
+fn td3_check<B: Backend<Scalar = f64>>(make: impl Fn() -> B, seed: u64) {
+    for objective in [Td3Objective::FirstCritic, Td3Objective::Bound] {
+        let config = Td3Config {
+            common: small(false),
+            objective,
+            ..Td3Config::default()
+        }
+        .check()
+        .unwrap();
+        let mut td3 = Td3::new(make(), config, OBS, ACT, seed);
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed + 100);
+        {
+            // Targets off the online networks, so a mix-up would show.
+            let be = &td3.backend;
+            let moved = |v: Vec<f64>, rng: &mut Xoshiro256PlusPlus| {
+                let n = randn(rng, v.len(), 0.05);
+                v.iter().zip(n).map(|(a, b)| a + b).collect::<Vec<_>>()
+            };
+            let t = moved(td3.critic.model.to_host(be), &mut rng);
+            td3.critic.target = be.params_from_host(&td3.critic.spec, &t);
+            let t = moved(td3.actor.model.to_host(be), &mut rng);
+            td3.actor.target = be.params_from_host(&td3.actor.spec, &t);
+        }
+        td3.beta = -0.6;
+        let batch = random_batch(seed + 1);
+        let noise = randn(&mut rng, BATCH * ACT, 1.0);
+        td3.noise.copy_from_slice(&noise);
+        let (closs, _, _) = td3.critic_loss_grad(&batch);
+        let cchain = td3.critic.model.grads_to_host(&td3.backend);
+        let aloss = td3.actor_loss_grad(&batch);
+        let achain = td3.actor.model.grads_to_host(&td3.backend);
+        let (g_closs, cgraph, g_aloss, agraph) = td3_losses(&td3, &batch, &noise).unwrap();
+        let tag = format!("{}, {objective:?}", td3.backend.name());
+        close(&format!("TD3 critic loss ({tag})"), closs, g_closs);
+        close(&format!("TD3 actor loss ({tag})"), aloss, g_aloss);
+        for (what, chain, graph) in [("critic", &cchain, &cgraph), ("actor", &achain, &agraph)] {
+            let e = rel(chain, graph);
+            eprintln!("TD3 {what} loss ({tag}): gradient rel. error {e:.2e}");
+            assert!(e < TOL, "TD3 {what} loss ({tag}): {e:.2e}");
+        }
+    }
+}
+
+#[test]
+fn td3_chain_rule_on_both_backends() {
+    td3_check(|| Faer::<f64>::new(1), 21);
+    td3_check(Candle::<f64>::cpu, 23);
+    td3_check(|| Candle::<f64>::cpu().with_vjp(Vjp::Autograd), 25);
 }
 
 /// Below the optimism floor the barrier term enters eq. 9's gradient.

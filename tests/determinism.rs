@@ -95,3 +95,38 @@ fn sac_same_seed_is_bitwise_identical() {
     };
     assert_eq!(run(), run());
 }
+
+#[test]
+fn td3_same_seed_is_bitwise_identical() {
+    let run = |seed| {
+        let config = dac_core::Td3Config {
+            common: CommonConfig {
+                critic_layer_norm: false,
+                ..common()
+            },
+            ..dac_core::Td3Config::default()
+        }
+        .check()
+        .unwrap();
+        let agent = dac_core::Td3::new(Faer::<f32>::new(1), config, 3, 1, seed);
+        let mut t = Trainer::new(
+            trainer_config(seed),
+            agent,
+            Pendulum::new(),
+            Pendulum::new(),
+        )
+        .unwrap();
+        t.run(&mut ()).unwrap();
+        let a = &t.agent;
+        let mut p = a.critic.model.to_host(&a.backend);
+        p.extend(a.actor.model.to_host(&a.backend));
+        let evals: Vec<f64> = t.eval_history().iter().map(|r| r.mean).collect();
+        (p.iter().map(|x| x.to_bits()).collect::<Vec<_>>(), evals)
+    };
+    assert_eq!(run(5), run(5));
+    assert_ne!(
+        run(5).0,
+        run(6).0,
+        "a different seed must give a different run"
+    );
+}

@@ -1,4 +1,4 @@
-//! Every loss of SAC and DAC differentiated by dac-core's chain rule through
+//! Every loss of SAC, DAC and TD3 differentiated by dac-core's chain rule through
 //! the faer backend, against central finite differences in f64 on random
 //! inputs. Criterion: the largest deviation between the analytic and the
 //! numerical gradient, relative to the largest gradient entry, is < 1e-4.
@@ -185,6 +185,48 @@ fn optimistic_actor_loss_gradient_with_its_kl_term() {
             |p| {
                 dac.optimistic.model.load(&backend, p);
                 dac.optimistic_loss_grad(&batch).0
+            },
+        );
+    }
+}
+
+/// TD3's critic regression (target actor, smoothing noise and target
+/// critics held fixed) and its actor loss, both objectives, through the
+/// tanh of the deterministic actor.
+#[test]
+fn td3_critic_and_actor_loss_gradients() {
+    use dac_core::Td3;
+    use dac_core::config::{Td3Config, Td3Objective};
+    for objective in [Td3Objective::FirstCritic, Td3Objective::Bound] {
+        let config = Td3Config {
+            common: small(false),
+            objective,
+            ..Td3Config::default()
+        }
+        .check()
+        .unwrap();
+        let mut td3 = Td3::new(B::new(1), config, OBS, ACT, 11);
+        td3.beta = -0.6;
+        let batch = random_batch(12);
+        fill_noise(13, &mut td3.noise);
+        td3.critic_loss_grad(&batch);
+        let b = B::new(1);
+        let analytic = td3.critic.model.grads_to_host(&b);
+        let base = td3.critic.model.to_host(&b);
+        check("TD3 critic loss", &base, &analytic, |p| {
+            td3.critic.model.load(&b, p);
+            td3.critic_loss_grad(&batch).0
+        });
+        td3.actor_loss_grad(&batch);
+        let analytic = td3.actor.model.grads_to_host(&b);
+        let base = td3.actor.model.to_host(&b);
+        check(
+            &format!("TD3 actor loss ({objective:?})"),
+            &base,
+            &analytic,
+            |p| {
+                td3.actor.model.load(&b, p);
+                td3.actor_loss_grad(&batch)
             },
         );
     }

@@ -1,4 +1,4 @@
-//! Learning, end to end: SAC and DAC solve the pure-Rust pendulum swing-up
+//! Learning, end to end: SAC, DAC and TD3 solve the pure-Rust pendulum swing-up
 //! (gym `Pendulum-v1` dynamics and reward) on three seeds each.
 //!
 //! Budget: 10,000 agent steps (1,000 uniform-random), replay ratio 1, batch
@@ -7,9 +7,9 @@
 //! the solved level of -200. A random policy scores about -1,200.
 //! Release mode only: in debug it would take minutes.
 
-use dac_core::config::{CommonConfig, DacConfig, SacConfig, TrainerConfig};
+use dac_core::config::{CommonConfig, DacConfig, SacConfig, Td3Config, TrainerConfig};
 use dac_core::envs::{Pendulum, pendulum::SOLVED_RETURN};
-use dac_core::{Agent, Dac, Sac, Trainer};
+use dac_core::{Agent, Dac, Sac, Td3, Trainer};
 use dac_nn::Faer;
 
 const BUDGET: u64 = 10_000;
@@ -24,6 +24,11 @@ fn common() -> CommonConfig {
 
 /// Trains `agent` and returns every evaluation's mean return.
 fn learn(agent: impl Agent, seed: u64) -> Vec<f64> {
+    learn_keep(agent, seed).0
+}
+
+/// [`learn`], also returning the trained agent.
+fn learn_keep<A: Agent>(agent: A, seed: u64) -> (Vec<f64>, A) {
     let config = TrainerConfig {
         total_steps: BUDGET,
         initial_steps: 1_000,
@@ -37,7 +42,8 @@ fn learn(agent: impl Agent, seed: u64) -> Vec<f64> {
     .unwrap();
     let mut t = Trainer::new(config, agent, Pendulum::new(), Pendulum::new()).unwrap();
     t.run(&mut ()).unwrap();
-    t.eval_history().iter().map(|r| r.mean).collect()
+    let curve = t.eval_history().iter().map(|r| r.mean).collect();
+    (curve, t.agent)
 }
 
 fn assert_solves(name: &str, curve: &[f64], seed: u64) {
@@ -82,5 +88,28 @@ fn dac_solves_pendulum_on_three_seeds() {
         .unwrap();
         let curve = learn(Dac::new(Faer::<f32>::new(1), config, 3, 1, seed), seed);
         assert_solves("DAC", &curve, seed);
+    }
+}
+
+/// TD3 (Table 1 noise: exploration 0.5, target 0.2 clipped at 0.5), and its
+/// mechanism: the actor and the targets moved on every 2nd gradient step.
+#[test]
+#[cfg_attr(debug_assertions, ignore = "trains agents: run with --release")]
+fn td3_solves_pendulum_on_three_seeds_with_a_delayed_actor() {
+    for seed in 0..3 {
+        let config = Td3Config {
+            common: CommonConfig {
+                critic_layer_norm: false,
+                ..common()
+            },
+            ..Td3Config::default()
+        }
+        .check()
+        .unwrap();
+        let (curve, agent) = learn_keep(Td3::new(Faer::<f32>::new(1), config, 3, 1, seed), seed);
+        assert_solves("TD3", &curve, seed);
+        let updates = BUDGET - 1_000;
+        assert_eq!(agent.critic.model.optimizer_steps(), updates);
+        assert_eq!(agent.actor.model.optimizer_steps(), updates / 2);
     }
 }

@@ -5,12 +5,13 @@
 //! replay buffer or its counters.
 
 use dac_core::config::{
-    CommonConfig, CopySchedule, DacConfig, OptimisticInit, ResetInit, SacConfig, TrainerConfig,
+    CommonConfig, CopySchedule, DacConfig, OptimisticInit, ResetInit, SacConfig, Td3Config,
+    TrainerConfig,
 };
 use dac_core::envs::Pendulum;
 use dac_core::replay::Batch;
 use dac_core::state::TensorMap;
-use dac_core::{Agent, AgentState, Dac, Sac, StateError, Trainer, UpdateMetrics};
+use dac_core::{Agent, AgentState, Dac, Sac, StateError, Td3, Trainer, UpdateMetrics};
 use dac_nn::Faer;
 
 mod common;
@@ -44,18 +45,32 @@ fn dac(seed: u64, init: OptimisticInit) -> Box<dyn Agent> {
     Box::new(Dac::new(Faer::<f32>::new(1), c, OBS, ACT, seed))
 }
 
+fn td3(seed: u64) -> Box<dyn Agent> {
+    let c = Td3Config {
+        common: small(),
+        ..Td3Config::default()
+    }
+    .check()
+    .unwrap();
+    Box::new(Td3::new(Faer::<f32>::new(1), c, OBS, ACT, seed))
+}
+
+/// Builds an agent from a seed.
+type Maker = Box<dyn Fn(u64) -> Box<dyn Agent>>;
+
 /// Every agent kind under test, built from a seed.
-fn makers() -> Vec<(&'static str, Box<dyn Fn(u64) -> Box<dyn Agent>>)> {
+fn makers() -> Vec<(&'static str, Maker)> {
     vec![
         ("sac", Box::new(sac)),
         (
             "dac",
-            Box::new(|s| dac(s, OptimisticInit::Identical)) as Box<dyn Fn(u64) -> _>,
+            Box::new(|s| dac(s, OptimisticInit::Identical)) as Maker,
         ),
         (
             "dac (independent pi_o)",
             Box::new(|s| dac(s, OptimisticInit::Independent)),
         ),
+        ("td3", Box::new(td3)),
     ]
 }
 

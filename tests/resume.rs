@@ -116,6 +116,36 @@ fn resumed_runs_across_a_reset_equal_the_uninterrupted_run() {
     }
 }
 
+/// TD3 resumed before and after a reset: the policy-delay counter and
+/// the target actor come back too.
+#[test]
+fn td3_resumed_run_across_a_reset_equals_uninterrupted_run() {
+    let td3 = || {
+        let config = dac_core::Td3Config {
+            common: CommonConfig {
+                critic_layer_norm: false,
+                ..common(16)
+            },
+            ..dac_core::Td3Config::default()
+        };
+        dac_core::Td3::new(Faer::<f32>::new(1), config.check().unwrap(), 3, 1, 5)
+    };
+    let make = || trainer_with_resets(td3(), vec![700], ResetInit::Initial);
+    let mut straight = make();
+    straight.run(&mut ()).unwrap();
+    for at in [300, 700] {
+        let mut first = make();
+        while first.step_count() < at || !first.at_episode_boundary() {
+            first.advance(&mut ()).unwrap();
+        }
+        let snapshot = first.state().unwrap();
+        let mut resumed = make();
+        resumed.restore(&snapshot).unwrap();
+        resumed.run(&mut ()).unwrap();
+        assert_eq!(fingerprint(&straight), fingerprint(&resumed), "at {at}");
+    }
+}
+
 #[test]
 fn sac_resumed_run_equals_uninterrupted_run() {
     let sac = || {

@@ -3,7 +3,7 @@
 //!
 //! ```toml
 //! task = "cheetah-run"
-//! algo = "dac"            # or "sac"
+//! algo = "dac"            # or "sac", "td3"
 //! backend = "faer"        # or "candle"
 //! threads = 1
 //! action_repeat = 2       # default: 2 on DMC tasks, 1 on pendulum
@@ -15,7 +15,7 @@
 //! total_steps = 1000000
 //! replay_ratio = 3
 //!
-//! [dac]                   # dac_core::DacConfig (a `[sac]` table for SAC)
+//! [dac]                   # dac_core::DacConfig (`[sac]`, `[td3]` for the others)
 //! init_optimism = 0.0
 //! copy_schedule = { kind = "at_steps", steps = [60000, 500000] }
 //!
@@ -33,7 +33,7 @@
 use std::path::Path;
 
 use anyhow::{Context, Result, anyhow, bail};
-use dac_core::config::{CommonConfig, DacConfig, SacConfig, TrainerConfig};
+use dac_core::config::{CommonConfig, DacConfig, SacConfig, Td3Config, TrainerConfig};
 use dac_core::{Checked, ConfigError};
 use serde::{Deserialize, Serialize};
 use toml::{Table, Value};
@@ -48,24 +48,43 @@ pub enum Algo {
     Dac,
     /// Soft Actor-Critic.
     Sac,
+    /// TD3 (Fujimoto et al., 2018).
+    Td3,
 }
 
 impl Algo {
-    /// `dac` or `sac`.
+    /// Every algorithm.
+    pub const ALL: [Algo; 3] = [Algo::Dac, Algo::Sac, Algo::Td3];
+
+    /// `dac`, `sac`, `td3`: also the name of its config table.
     pub fn name(self) -> &'static str {
         match self {
             Algo::Dac => "dac",
             Algo::Sac => "sac",
+            Algo::Td3 => "td3",
         }
     }
 
-    /// Parses `dac` or `sac`.
+    /// Parses an algorithm name.
     pub fn parse(s: &str) -> Result<Self> {
-        match s {
-            "dac" => Ok(Algo::Dac),
-            "sac" => Ok(Algo::Sac),
-            _ => bail!("invalid config: `algo` = {s:?}; allowed: \"dac\", \"sac\""),
-        }
+        Self::ALL
+            .into_iter()
+            .find(|a| a.name() == s)
+            .ok_or_else(|| {
+                anyhow!(
+                    "invalid config: `algo` = {s:?}; allowed: {}",
+                    Self::allowed()
+                )
+            })
+    }
+
+    /// The allowed names, quoted, for error messages.
+    pub fn allowed() -> String {
+        let names: Vec<_> = Self::ALL
+            .iter()
+            .map(|a| format!("{:?}", a.name()))
+            .collect();
+        names.join(", ")
     }
 }
 
@@ -122,6 +141,9 @@ pub struct RunConfig {
     /// SAC's hyperparameters (present when `algo = "sac"`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sac: Option<SacConfig>,
+    /// TD3's hyperparameters (present when `algo = "td3"`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub td3: Option<Td3Config>,
 }
 
 /// The same fields with every one optional: parses a user's file directly,
@@ -142,6 +164,7 @@ struct PartialRunConfig {
     trainer: Option<TrainerConfig>,
     dac: Option<DacConfig>,
     sac: Option<SacConfig>,
+    td3: Option<Td3Config>,
 }
 
 impl RunConfig {
@@ -161,6 +184,7 @@ impl RunConfig {
             trainer: TrainerConfig::default(),
             dac: (algo == Algo::Dac).then(DacConfig::default),
             sac: (algo == Algo::Sac).then(SacConfig::default),
+            td3: (algo == Algo::Td3).then(Td3Config::default),
         }
     }
 
@@ -201,7 +225,7 @@ impl RunConfig {
                 }
                 algo
             }
-            (Some(v), _) => bail!("invalid config: `algo` = {v}; allowed: \"dac\", \"sac\""),
+            (Some(v), _) => bail!("invalid config: `algo` = {v}; allowed: {}", Algo::allowed()),
         };
         for (key, value) in overrides {
             let key = match key.strip_prefix("agent.") {
@@ -217,11 +241,11 @@ impl RunConfig {
                 bail!("invalid config: `task` = {v}; allowed: a task name (see `dac tasks`)")
             }
         };
-        let other = match algo {
-            Algo::Dac => "sac",
-            Algo::Sac => "dac",
-        };
-        if user.contains_key(other) {
+        if let Some(other) = Algo::ALL
+            .iter()
+            .map(|a| a.name())
+            .find(|&o| o != algo.name() && user.contains_key(o))
+        {
             bail!(
                 "invalid config: a `[{other}]` table is given but `algo` = \"{}\"; \
                  allowed: the `[{}]` table only",
@@ -305,6 +329,13 @@ impl RunConfig {
                 .check()
                 .map(AgentConfig::Sac)
                 .map_err(|e| fix(e, "sac")),
+            Algo::Td3 => self
+                .td3
+                .clone()
+                .unwrap_or_default()
+                .check()
+                .map(AgentConfig::Td3)
+                .map_err(|e| fix(e, "td3")),
         }
     }
 
@@ -326,6 +357,7 @@ impl RunConfig {
         match self.algo {
             Algo::Dac => self.dac.clone().unwrap_or_default().common,
             Algo::Sac => self.sac.clone().unwrap_or_default().common,
+            Algo::Td3 => self.td3.clone().unwrap_or_default().common,
         }
     }
 }
@@ -337,6 +369,8 @@ pub enum AgentConfig {
     Dac(Checked<DacConfig>),
     /// SAC.
     Sac(Checked<SacConfig>),
+    /// TD3.
+    Td3(Checked<Td3Config>),
 }
 
 fn common_keys() -> Vec<String> {
@@ -446,6 +480,21 @@ mod tests {
         assert_eq!(c.common().learning_rate, 1e-4);
         let again = RunConfig::resolve(Some(&c.to_toml()), &[]).unwrap();
         assert_eq!(again, c);
+    }
+
+    #[test]
+    fn td3_config_round_trips_with_and_without_the_optional_clip() {
+        for extra in [vec![], vec![ov("td3.exploration_noise_clip=0.3")]] {
+            let mut o = vec![ov("algo=td3"), ov("task=pendulum")];
+            o.extend(extra.clone());
+            let c = RunConfig::resolve(None, &o).unwrap();
+            let td3 = c.td3.clone().unwrap();
+            assert_eq!(td3.exploration_noise_clip, extra.first().map(|_| 0.3));
+            assert!(!c.common().critic_layer_norm);
+            assert_eq!(RunConfig::resolve(Some(&c.to_toml()), &[]).unwrap(), c);
+        }
+        let e = RunConfig::resolve(None, &[ov("algo=td3"), ov("td3.policy_delay=0")]);
+        assert!(format!("{:#}", e.unwrap_err()).contains("td3.policy_delay"));
     }
 
     #[test]

@@ -20,7 +20,7 @@ use std::time::Instant;
 use anyhow::{Context, Result, anyhow, bail};
 use dac_core::envs::Pendulum;
 use dac_core::{
-    ActionRepeat, Agent, Backend, Dac, Env, EvalRecord, Observer, Sac, Trainer, UpdateMetrics,
+    ActionRepeat, Agent, Backend, Dac, Env, EvalRecord, Observer, Sac, Td3, Trainer, UpdateMetrics,
 };
 use dac_nn::Faer;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -56,6 +56,7 @@ pub fn agent_on<B: Backend + 'static>(
     Ok(match config.agent()? {
         AgentConfig::Dac(c) => Box::new(Dac::new(backend, c, obs_dim, action_dim, seed)),
         AgentConfig::Sac(c) => Box::new(Sac::new(backend, c, obs_dim, action_dim, seed)),
+        AgentConfig::Td3(c) => Box::new(Td3::new(backend, c, obs_dim, action_dim, seed)),
     })
 }
 

@@ -3,7 +3,7 @@
 //! * One MLP pass at the design's sizes (critic ensemble k = 2, 23 -> 256
 //!   -> 256 -> 1 with LayerNorm; actor 17 -> 256 -> 256 -> 12), batch 256:
 //!   forward outputs, parameter gradients and input gradients.
-//! * 100 DAC and 100 SAC updates (`Agent::update`) of agents built with the
+//! * 100 DAC, SAC and TD3 updates (`Agent::update`) of agents built with the
 //!   same seed (so the same initial parameters and the same noise stream:
 //!   the agents draw noise from their own RNG) on the same seeded batches:
 //!   every network, target network and scalar adjuster afterwards.
@@ -210,6 +210,32 @@ fn run_sac<B: Backend>(be: B, steps: u64) -> Snapshot {
     }
 }
 
+fn run_td3<B: Backend>(be: B, steps: u64) -> Snapshot {
+    let config = dac_core::Td3Config {
+        common: CommonConfig {
+            critic_layer_norm: false,
+            ..common()
+        },
+        ..dac_core::Td3Config::default()
+    }
+    .check()
+    .unwrap();
+    let mut agent = dac_core::Td3::new(be, config, OBS, ACT, 42);
+    for t in 0..steps {
+        agent.update(&batch(t));
+    }
+    let be = &agent.backend;
+    Snapshot {
+        nets: vec![
+            ("critic", params(be, &agent.critic.model.params)),
+            ("target critic", params(be, &agent.critic.target)),
+            ("actor", params(be, &agent.actor.model.params)),
+            ("target actor", params(be, &agent.actor.target)),
+        ],
+        scalars: vec![],
+    }
+}
+
 /// Compares two snapshots after updates; `start` is the initial state.
 fn compare(what: &str, start: &Snapshot, a: &Snapshot, b: &Snapshot, tol: f64, tol_moved: f64) {
     let mut worst = 0.0f64;
@@ -229,7 +255,11 @@ fn compare(what: &str, start: &Snapshot, a: &Snapshot, b: &Snapshot, tol: f64, t
         worst = worst.max(d);
         worst_moved = worst_moved.max(dm);
     }
-    let ds = rel_diff(&a.scalars, &b.scalars);
+    let ds = if a.scalars.is_empty() {
+        0.0
+    } else {
+        rel_diff(&a.scalars, &b.scalars)
+    };
     eprintln!("{what}: scalar log-parameters: {ds:.2e}");
     assert!(
         worst < tol,
@@ -282,6 +312,26 @@ fn sac_100_updates_f32() {
     compare("SAC f32, 100 updates", &start, &a, &b, 1e-6, 1e-4);
 }
 
+#[test]
+fn td3_100_updates_f64() {
+    let start = run_td3(Faer::<f64>::new(1), 0);
+    let (a, b) = (
+        run_td3(Faer::<f64>::new(1), 100),
+        run_td3(Candle::<f64>::cpu(), 100),
+    );
+    compare("TD3 f64, 100 updates", &start, &a, &b, 1e-9, 1e-7);
+}
+
+#[test]
+fn td3_100_updates_f32() {
+    let start = run_td3(Faer::<f32>::new(1), 0);
+    let (a, b) = (
+        run_td3(Faer::<f32>::new(1), 100),
+        run_td3(Candle::<f32>::cpu(), 100),
+    );
+    compare("TD3 f32, 100 updates", &start, &a, &b, 1e-6, 1e-4);
+}
+
 /// The agents move: after 100 updates the parameters are far (relative to
 /// the tolerances above) from where they started, so the parity is not
 /// vacuous.
@@ -294,6 +344,14 @@ fn updates_move_the_parameters() {
     for ((name, x), (_, y)) in a.nets.iter().zip(&b.nets) {
         let d = rel_diff(x, y);
         assert!(d > 1e-3, "{name} moved only {d:.2e}");
+    }
+    let (a, b) = (
+        run_td3(Faer::<f64>::new(1), 0),
+        run_td3(Faer::<f64>::new(1), 100),
+    );
+    for ((name, x), (_, y)) in a.nets.iter().zip(&b.nets) {
+        let d = rel_diff(x, y);
+        assert!(d > 1e-3, "TD3 {name} moved only {d:.2e}");
     }
 }
 

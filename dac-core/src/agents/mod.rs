@@ -1,12 +1,14 @@
-//! The agents: SAC (the paper's baseline) and DAC (the paper's Algorithm 1),
+//! The agents: DAC (the paper's Algorithm 1) and its baselines SAC and TD3,
 //! and the [`Agent`] interface the trainer drives.
 
 pub mod dac;
 pub mod nets;
 pub mod sac;
+pub mod td3;
 
 pub use dac::Dac;
 pub use sac::Sac;
+pub use td3::Td3;
 
 use rand::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;

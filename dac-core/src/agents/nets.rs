@@ -5,8 +5,10 @@
 
 use crate::backend::{Backend, MlpSpec};
 use crate::init::{OutputInit, RELU_GAIN, init_mlp};
+use crate::losses;
 use crate::optim::AdamHyper;
-use crate::real::{Real, Zero};
+use crate::real::{Float, One, Real, Zero};
+use crate::replay::Batch;
 use crate::state::{AgentMeta, StateError, Tensor, TensorData, TensorMap, get_f64};
 use crate::tanh_normal::{HeadGrads, TanhNormalBatch};
 
@@ -307,6 +309,7 @@ pub struct Critic<B: Backend> {
     target_tape: B::Tape,
     input: Vec<B::Scalar>,
     input_grad: Vec<B::Scalar>,
+    batch_action: Vec<B::Scalar>,
     obs_dim: usize,
 }
 
@@ -354,8 +357,30 @@ impl<B: Backend> Critic<B> {
             action_grad: Vec::new(),
             input: Vec::new(),
             input_grad: Vec::new(),
+            batch_action: Vec::new(),
             obs_dim,
         }
+    }
+
+    /// Eq. 1's regression: `sum_i mean_j (Q_i(s_j, a_j) - y_j)^2` on the
+    /// replayed (s, a), the gradient through Q only written into the
+    /// model's gradient. Returns `(loss, mean Q_mu, mean Q_sigma)`.
+    pub fn regress(&mut self, backend: &B, batch: &Batch, y: &[B::Scalar]) -> (f64, f64, f64) {
+        let k = self.members();
+        let mut action = std::mem::take(&mut self.batch_action);
+        to_scalar(&batch.action, &mut action);
+        self.forward(backend, &batch.obs, &action);
+        self.batch_action = action;
+        let loss = losses::critic_loss(&self.q, y, k, &mut self.grad_q);
+        self.backward_to_params(backend);
+        let (mut q_mean, mut q_spread) = (0.0, 0.0);
+        for j in 0..batch.size {
+            let (m, s) = losses::ensemble_stats(&self.q, k, batch.size, j);
+            q_mean += m.f64();
+            q_spread += s.f64();
+        }
+        let n = batch.size as f64;
+        (loss.f64(), q_mean / n, q_spread / n)
     }
 
     /// Re-initialisation as in [`Self::new`]: online and target parameters
@@ -457,5 +482,137 @@ impl<B: Backend> Critic<B> {
     /// Polyak step of the target towards the online critic.
     pub fn update_target(&mut self, backend: &B, rate: f64) {
         backend.polyak(&self.model.params, &mut self.target, B::Scalar::of(rate));
+    }
+}
+
+/// A deterministic tanh actor `a = tanh(mu(s))` (TD3, ND-TOP) with its
+/// Polyak-averaged target copy.
+pub struct DetActor<B: Backend> {
+    /// Parameters and optimiser.
+    pub model: Model<B>,
+    /// The target actor's parameters.
+    pub target: B::Params,
+    /// Shape of the MLP (output = action_dim).
+    pub spec: MlpSpec,
+    /// Last online action `[batch, action_dim]`, in (-1, 1).
+    pub action: Vec<B::Scalar>,
+    /// Last target action `[batch, action_dim]`.
+    pub target_action: Vec<B::Scalar>,
+    tape: B::Tape,
+    target_tape: B::Tape,
+    act_tape: B::Tape,
+    obs: Vec<B::Scalar>,
+    grad_out: Vec<B::Scalar>,
+}
+
+impl<B: Backend> DetActor<B> {
+    /// The actor's MLP shape.
+    pub fn spec(obs_dim: usize, action_dim: usize, hidden: &[usize]) -> MlpSpec {
+        MlpSpec {
+            ensemble: 1,
+            input: obs_dim,
+            hidden: hidden.to_vec(),
+            output: action_dim,
+            layer_norm: false,
+        }
+    }
+
+    /// Initial parameters: orthogonal with gain sqrt(2) everywhere, the
+    /// output layer included (the JaxRL scheme of every baseline).
+    pub fn init_values<R: rand::Rng + ?Sized>(spec: &MlpSpec, rng: &mut R) -> Vec<B::Scalar> {
+        init_mlp(spec, OutputInit::Gain(RELU_GAIN), rng)
+    }
+
+    /// An actor whose target starts equal to it.
+    pub fn new(backend: &B, spec: MlpSpec, values: &[B::Scalar], hyper: AdamHyper) -> Self {
+        Self {
+            model: Model::new(backend, &spec, values, hyper),
+            target: backend.params_from_host(&spec, values),
+            tape: backend.new_tape(&spec),
+            target_tape: backend.new_tape(&spec),
+            act_tape: backend.new_tape(&spec),
+            spec,
+            action: Vec::new(),
+            target_action: Vec::new(),
+            obs: Vec::new(),
+            grad_out: Vec::new(),
+        }
+    }
+
+    /// Re-initialisation as in [`Self::new`].
+    pub fn reinit(&mut self, backend: &B, values: &[B::Scalar]) {
+        self.model.reinit(backend, values);
+        self.target = backend.params_from_host(&self.spec, values);
+    }
+
+    /// Online `tanh(mu(s))` for a batch into `self.action`, recording the tape.
+    pub fn forward(&mut self, backend: &B, obs: &[f32]) {
+        to_scalar(obs, &mut self.obs);
+        let batch = obs.len() / self.spec.input;
+        let out = backend.mlp_forward(&self.model.params, &self.obs, batch, &mut self.tape);
+        self.action.clear();
+        self.action.extend(out.iter().map(|x| x.tanh()));
+    }
+
+    /// Target `tanh(mu_t(s))` into `self.target_action`.
+    pub fn forward_target(&mut self, backend: &B, obs: &[f32]) {
+        to_scalar(obs, &mut self.obs);
+        let batch = obs.len() / self.spec.input;
+        let out = backend.mlp_forward(&self.target, &self.obs, batch, &mut self.target_tape);
+        self.target_action.clear();
+        self.target_action.extend(out.iter().map(|x| x.tanh()));
+    }
+
+    /// VJP of the last [`Self::forward`] along `grad_action` (through the
+    /// tanh, `d tanh(x) = 1 - tanh(x)^2`) into `self.model.grads`.
+    pub fn backward(&mut self, backend: &B, grad_action: &[B::Scalar]) {
+        self.grad_out.clear();
+        self.grad_out.extend(
+            grad_action
+                .iter()
+                .zip(&self.action)
+                .map(|(&g, &a)| g * (B::Scalar::one() - a * a)),
+        );
+        backend.mlp_backward(
+            &self.model.params,
+            &mut self.tape,
+            &self.grad_out,
+            Some(&mut self.model.grads),
+            None,
+        );
+    }
+
+    /// `tanh(mu(s))` for one observation (its own tape).
+    pub fn act(&mut self, backend: &B, obs: &[f32], action: &mut [f32]) {
+        let mut buf = std::mem::take(&mut self.obs);
+        to_scalar(obs, &mut buf);
+        let out = backend.mlp_forward(&self.model.params, &buf, 1, &mut self.act_tape);
+        for (a, &x) in action.iter_mut().zip(out) {
+            *a = x.tanh().f32();
+        }
+        self.obs = buf;
+    }
+
+    /// Polyak step of the target towards the online actor.
+    pub fn update_target(&mut self, backend: &B, rate: f64) {
+        backend.polyak(&self.model.params, &mut self.target, B::Scalar::of(rate));
+    }
+
+    /// Adds the actor (`actor.*`) and its target (`actor_target.*`) to a snapshot.
+    pub fn export(&self, backend: &B, tensors: &mut TensorMap, meta: &mut AgentMeta) {
+        self.model.export(backend, "actor", tensors, meta);
+        export_params(backend, &self.target, "actor_target", tensors);
+    }
+
+    /// Restores what [`Self::export`] wrote.
+    pub fn import(
+        &mut self,
+        backend: &B,
+        tensors: &TensorMap,
+        meta: &AgentMeta,
+    ) -> Result<(), StateError> {
+        self.model.import(backend, "actor", tensors, meta)?;
+        self.target = import_params(backend, &self.spec, "actor_target", tensors)?;
+        Ok(())
     }
 }

@@ -57,7 +57,6 @@ pub struct SoftCore<B: Backend> {
     /// Noise for a batch `[batch, action_dim]`.
     pub noise: Vec<B::Scalar>,
     y: Vec<B::Scalar>,
-    batch_action: Vec<B::Scalar>,
     grad_log_prob: Vec<B::Scalar>,
 }
 
@@ -92,7 +91,6 @@ impl<B: Backend> SoftCore<B> {
             target_entropy: -config.target_entropy_per_dim * action_dim as f64,
             noise: vec![B::Scalar::zero(); b * action_dim],
             y: vec![B::Scalar::zero(); b],
-            batch_action: vec![B::Scalar::zero(); b * action_dim],
             grad_log_prob: vec![B::Scalar::zero(); b],
             backend,
             config,
@@ -141,20 +139,7 @@ impl<B: Backend> SoftCore<B> {
             &mut self.y,
         );
         // sum_i mean_j (Q_i(s, a) - y)^2, the gradient through Q only.
-        for (d, &s) in self.batch_action.iter_mut().zip(&batch.action) {
-            *d = B::Scalar::of_f32(s);
-        }
-        self.critic.forward(b, &batch.obs, &self.batch_action);
-        let loss = losses::critic_loss(&self.critic.q, &self.y, k, &mut self.critic.grad_q);
-        self.critic.backward_to_params(b);
-        let (mut q_mean, mut q_spread) = (0.0, 0.0);
-        for j in 0..batch.size {
-            let (m, s) = losses::ensemble_stats(&self.critic.q, k, batch.size, j);
-            q_mean += m.f64();
-            q_spread += s.f64();
-        }
-        let n = batch.size as f64;
-        (loss.f64(), q_mean / n, q_spread / n)
+        self.critic.regress(b, batch, &self.y)
     }
 
     /// Eq. 2: the conservative actor's loss `mean(alpha log pi_c(a|s)) -

@@ -1,7 +1,7 @@
-//! `dac train --preset`: the docs/cli.md commands in a tiny version. A
-//! preset's settings reach the run's `config.toml` (and so the run), flags
-//! override them, and a wrong name or a conflicting `--algo` is refused
-//! with the allowed values.
+//! `dac train --algo` and `--preset`: the docs/cli.md commands in a tiny
+//! version. Every algorithm trains from the CLI; a preset's settings reach
+//! the run's `config.toml` (and so the run), flags override them, and a
+//! wrong name or a conflicting `--algo` is refused with the allowed values.
 
 use std::fs;
 use std::path::PathBuf;
@@ -94,4 +94,46 @@ fn bad_presets_are_refused_with_the_allowed_values() {
     assert!(!out.status.success());
     let t = text(&out);
     assert!(t.contains("\"sr-dac\" is for `algo` = \"dac\""), "{t}");
+}
+
+/// `dac train --task pendulum --algo td3 ...` and the other algorithms.
+#[test]
+fn every_algorithm_trains_from_the_cli() {
+    for algo in ["dac", "sac", "td3"] {
+        let dir = scratch(&format!("algo-{algo}"));
+        let d = dir.display().to_string();
+        let out = dac(&[
+            "train",
+            "--task",
+            "pendulum",
+            "--algo",
+            algo,
+            "--steps",
+            "400",
+            "--initial-steps",
+            "100",
+            "--eval-every",
+            "200",
+            "--eval-episodes",
+            "1",
+            "--hidden",
+            "16,16",
+            "--batch-size",
+            "32",
+            "--plain",
+            "--run-dir",
+            &d,
+        ]);
+        assert!(out.status.success(), "{}", text(&out));
+        let summary = fs::read_to_string(dir.join("summary.json")).unwrap();
+        assert!(
+            summary.contains(&format!("\"algo\": \"{algo}\"")),
+            "{summary}"
+        );
+        assert!(summary.contains("\"complete\": true"), "{summary}");
+        let _ = fs::remove_dir_all(&dir);
+    }
+    let out = dac(&["train", "--task", "pendulum", "--algo", "ddpg"]);
+    assert!(!out.status.success());
+    assert!(text(&out).contains("td3"), "{}", text(&out));
 }

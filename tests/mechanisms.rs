@@ -1,0 +1,123 @@
+//! Each baseline's own mechanism, checked directly on the agent: TD3's
+//! delayed actor and targets and its target-policy smoothing.
+
+use dac_core::config::{CommonConfig, TargetUpdate, Td3Config};
+use dac_core::{Agent, Td3};
+use dac_nn::Faer;
+use rand::SeedableRng;
+use rand_distr::{Distribution, StandardNormal};
+use rand_xoshiro::Xoshiro256PlusPlus;
+
+mod common;
+
+const OBS: usize = 4;
+const ACT: usize = 2;
+const BATCH: usize = 16;
+
+fn td3(target_update: TargetUpdate) -> Td3<Faer<f64>> {
+    let config = Td3Config {
+        common: CommonConfig {
+            actor_hidden: vec![16],
+            critic_hidden: vec![16],
+            critic_layer_norm: false,
+            batch_size: BATCH,
+            ..CommonConfig::default()
+        },
+        target_update,
+        ..Td3Config::default()
+    };
+    Td3::new(Faer::new(1), config.check().unwrap(), OBS, ACT, 3)
+}
+
+/// Over 10 gradient steps the critic moves 10 times, the actor 5 times (on
+/// the 2nd, 4th, ... step), the targets 5 times with the actor or 10 times
+/// when they move every step.
+#[test]
+fn td3_actor_and_targets_move_on_every_second_step() {
+    for (target_update, target_moves) in
+        [(TargetUpdate::WithActor, 5), (TargetUpdate::EveryStep, 10)]
+    {
+        let mut agent = td3(target_update);
+        // A second backend converts parameters to host values.
+        let b = Faer::<f64>::new(1);
+        let host = |p: &<Faer<f64> as dac_core::Backend>::Params| {
+            let mut v = vec![0.0; dac_core::Backend::spec(&b, p).num_params()];
+            dac_core::Backend::params_to_host(&b, p, &mut v);
+            v
+        };
+        let mut last = [
+            host(&agent.critic.model.params),
+            host(&agent.actor.model.params),
+            host(&agent.critic.target),
+            host(&agent.actor.target),
+        ];
+        let mut moves = [0; 4];
+        let mut actor_steps_at = Vec::new();
+        for t in 1..=10 {
+            agent.update(&common::random_batch(t, BATCH, OBS, ACT));
+            let now = [
+                host(&agent.critic.model.params),
+                host(&agent.actor.model.params),
+                host(&agent.critic.target),
+                host(&agent.actor.target),
+            ];
+            for i in 0..4 {
+                if now[i] != last[i] {
+                    moves[i] += 1;
+                    if i == 1 {
+                        actor_steps_at.push(t);
+                    }
+                }
+            }
+            last = now;
+        }
+        assert_eq!(
+            moves,
+            [10, 5, target_moves, target_moves],
+            "{target_update:?}"
+        );
+        assert_eq!(actor_steps_at, vec![2, 4, 6, 8, 10]);
+    }
+}
+
+/// `a' - mu_t(s')` lies in [-0.5, 0.5] before the action clip, the clip is
+/// reached with large noise, and `a'` lies in [-1, 1].
+#[test]
+fn td3_target_noise_is_clipped_and_actions_stay_in_bounds() {
+    let mut agent = td3(TargetUpdate::WithActor);
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(1);
+    for x in &mut agent.noise {
+        let n: f64 = StandardNormal.sample(&mut rng);
+        *x = 10.0 * n;
+    }
+    let batch = common::random_batch(2, BATCH, OBS, ACT);
+    agent.critic_loss_grad(&batch);
+    let mut at_clip = 0;
+    for (&a, &mu) in agent.next_action.iter().zip(&agent.actor.target_action) {
+        assert!((-1.0..=1.0).contains(&a), "{a}");
+        if a.abs() < 1.0 {
+            let d = a - mu;
+            assert!(
+                d.abs() <= 0.5 + 1e-12,
+                "smoothing noise {d} beyond the clip"
+            );
+            if (d.abs() - 0.5).abs() < 1e-12 {
+                at_clip += 1;
+            }
+        }
+    }
+    assert!(at_clip > 0, "large noise never reached the clip");
+    // Exploration: noisy, clipped to [-1, 1]; evaluation: deterministic.
+    let obs = &batch.obs[..OBS];
+    let (mut a1, mut a2, mut e) = ([0.0f32; ACT], [0.0f32; ACT], [0.0f32; ACT]);
+    agent.act(obs, &mut a1);
+    agent.act(obs, &mut a2);
+    assert_eq!(a1, a2);
+    let mut differs = false;
+    for _ in 0..50 {
+        agent.explore(obs, &mut e);
+        assert!(e.iter().all(|x| (-1.0..=1.0).contains(x)));
+        differs |= e != a1;
+    }
+    assert!(differs, "exploration adds no noise");
+}
