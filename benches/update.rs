@@ -1,4 +1,4 @@
-//! One DAC, SAC and TD3 gradient step (batch 256, hidden (256, 256)) at
+//! One DAC, SAC, TD3 and RedQ (10 critics, every actor step) gradient step (batch 256, hidden (256, 256)) at
 //! cheetah-run sizes (obs 17, action 6) and humanoid sizes (obs 67, action
 //! 21) on one and two threads, next to faer's own 256x256x256 GEMM, all
 //! reported as FLOP/s ("elem/s" in criterion's output is FLOP/s) so that
@@ -7,9 +7,9 @@
 //! (see docs/backends.md).
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
-use dac_core::config::{CommonConfig, DacConfig, SacConfig, Td3Config};
+use dac_core::config::{CommonConfig, DacConfig, RedqConfig, SacConfig, Td3Config};
 use dac_core::replay::Batch;
-use dac_core::{Agent, Backend, Dac, MlpSpec, Sac, Td3};
+use dac_core::{Agent, Backend, Dac, MlpSpec, Redq, Sac, Td3};
 use dac_nn::{Candle, Faer, Vjp};
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, Par};
@@ -33,9 +33,15 @@ enum Algo {
     Dac,
     Sac,
     Td3,
+    Redq,
 }
 
-const ALGOS: [(&str, Algo); 3] = [("dac", Algo::Dac), ("sac", Algo::Sac), ("td3", Algo::Td3)];
+const ALGOS: [(&str, Algo); 4] = [
+    ("dac", Algo::Dac),
+    ("sac", Algo::Sac),
+    ("td3", Algo::Td3),
+    ("redq", Algo::Redq),
+];
 
 /// Matmul FLOPs of one update, pass by pass. A VJP with weight gradients
 /// costs one pass for dW plus one for dX without the first layer's; a VJP
@@ -43,7 +49,7 @@ const ALGOS: [(&str, Algo); 3] = [("dac", Algo::Dac), ("sac", Algo::Sac), ("td3"
 /// is counted at half its cost.
 fn update_flops(obs: usize, act: usize, algo: Algo) -> u64 {
     let critic = MlpSpec {
-        ensemble: 2,
+        ensemble: if algo == Algo::Redq { 10 } else { 2 },
         input: obs + act,
         hidden: HIDDEN.to_vec(),
         output: 1,
@@ -66,7 +72,7 @@ fn update_flops(obs: usize, act: usize, algo: Algo) -> u64 {
     let optimistic_step = a + a + c + c + with_weights(a, a1);
     match algo {
         Algo::Dac => critic_step + actor_step + optimistic_step,
-        Algo::Sac => critic_step + actor_step,
+        Algo::Sac | Algo::Redq => critic_step + actor_step,
         Algo::Td3 => critic_step + actor_step / 2,
     }
 }
@@ -96,7 +102,7 @@ fn common() -> CommonConfig {
     }
 }
 
-/// DAC (LayerNorm critic), SAC or TD3 (plain critic) with default
+/// DAC (LayerNorm critic), SAC, TD3 or RedQ (plain critics) with default
 /// hyperparameters.
 fn agent<B: Backend>(backend: B, obs: usize, act: usize, algo: Algo) -> Box<dyn Agent> {
     let plain = CommonConfig {
@@ -124,6 +130,16 @@ fn agent<B: Backend>(backend: B, obs: usize, act: usize, algo: Algo) -> Box<dyn 
                 ..Td3Config::default()
             };
             Box::new(Td3::new(backend, config.check().unwrap(), obs, act, 0))
+        }
+        Algo::Redq => {
+            let config = RedqConfig {
+                common: CommonConfig {
+                    num_critics: 10,
+                    ..plain
+                },
+                ..RedqConfig::default()
+            };
+            Box::new(Redq::new(backend, config.check().unwrap(), obs, act, 0))
         }
     }
 }

@@ -22,12 +22,14 @@
 //!
 //! TD3's critic regression (target-policy smoothing, the bound of the
 //! target critics) and its actor loss (both objectives, through the tanh of
-//! the deterministic actor) are checked the same way.
+//! the deterministic actor) are checked the same way, and so are RedQ's
+//! (the min over a random pair of target members, the actor on the mean of
+//! all members).
 
 use dac_core::config::{CommonConfig, CopySchedule, DacConfig, Td3Config, Td3Objective};
 use dac_core::losses::{OPTIMISM_FLOOR, kl_weight_loss, optimism_loss, temperature_loss};
 use dac_core::replay::Batch;
-use dac_core::{Backend, Dac, MlpSpec, Td3};
+use dac_core::{Backend, Dac, MlpSpec, Redq, RedqConfig, Td3};
 use dac_nn::candle::candle_core::{Device, Result, Tensor, Var};
 use dac_nn::{Candle, Faer, Vjp};
 use rand::{RngExt, SeedableRng};
@@ -577,6 +579,110 @@ fn td3_chain_rule_on_both_backends() {
     td3_check(|| Faer::<f64>::new(1), 21);
     td3_check(Candle::<f64>::cpu, 23);
     td3_check(|| Candle::<f64>::cpu().with_vjp(Vjp::Autograd), 25);
+}
+
+// ---------------------------------------------------------------------------
+// RedQ: the min over a random pair of the target ensemble, every member
+// regressing to it, and the actor on the mean of all members.
+
+fn redq_check<B: Backend<Scalar = f64>>(backend: B, seed: u64) {
+    let config = RedqConfig {
+        common: CommonConfig {
+            num_critics: 6,
+            ..small(false)
+        },
+        ..RedqConfig::default()
+    }
+    .check()
+    .unwrap();
+    let mut redq = Redq::new(backend, config, OBS, ACT, seed);
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed + 100);
+    {
+        let c = &mut redq.core;
+        let be = &c.backend;
+        let t: Vec<f64> = c
+            .critic
+            .model
+            .to_host(be)
+            .iter()
+            .zip(randn(&mut rng, c.critic.spec.num_params(), 0.05))
+            .map(|(a, b)| a + b)
+            .collect();
+        c.critic.target = be.params_from_host(&c.critic.spec, &t);
+        c.log_alpha.value = 0.3f64.ln();
+    }
+    redq.draw_subset();
+    let subset = redq.subset().to_vec();
+    let batch = random_batch(seed + 1);
+    let c = &redq.core;
+    let be = &c.backend;
+    let mut target = vec![0.0; c.critic.spec.num_params()];
+    be.params_to_host(&c.critic.target, &mut target);
+    let (critic0, actor0) = (c.critic.model.to_host(be), c.actor.model.to_host(be));
+    let (cspec, aspec) = (c.critic.spec.clone(), c.actor.spec.clone());
+    let (alpha, gamma) = (c.log_alpha.value.exp(), c.config.discount);
+    let tag = redq.core.backend.name();
+
+    // Critic: y from the min over the subset's target members.
+    let noise = randn(&mut rng, BATCH * ACT, 1.0);
+    redq.core.noise.copy_from_slice(&noise);
+    let (loss, _, _) = redq.critic_loss_grad(&batch);
+    let chain = redq.core.critic.model.grads_to_host(&redq.core.backend);
+    let graph = (|| -> Result<(f64, Vec<f64>)> {
+        let critic = Net::new(&cspec, &critic0)?;
+        let target = Net::new(&cspec, &target)?;
+        let actor = Net::new(&aspec, &actor0)?;
+        let noise = Tensor::from_slice(&noise, (BATCH, ACT), &Device::Cpu)?;
+        let next_obs = host(&batch.next_obs, BATCH, OBS)?;
+        let pi = policy(&actor.forward(&next_obs)?[0], &noise, 1.0)?;
+        let q_next = target.forward(&Tensor::cat(&[&next_obs, &pi.action], 1)?)?;
+        let pair: Vec<Tensor> = subset.iter().map(|&i| q_next[i].clone()).collect();
+        let min = Tensor::cat(&pair, 1)?.min(1)?;
+        let soft = (min - (pi.log_prob * alpha)?)?;
+        let reward = host(&batch.reward, BATCH, 1)?.squeeze(1)?;
+        let mask = host(&batch.mask, BATCH, 1)?.squeeze(1)?;
+        let y = (reward + ((mask * soft)? * gamma)?)?.detach();
+        let obs = host(&batch.obs, BATCH, OBS)?;
+        let action = host(&batch.action, BATCH, ACT)?;
+        let (q, _, _) = ensemble(&critic.forward(&Tensor::cat(&[&obs, &action], 1)?)?)?;
+        let loss = (q.broadcast_sub(&y.unsqueeze(1)?)?.sqr()?.sum_all()? / BATCH as f64)?;
+        let store = loss.backward()?;
+        Ok((scalar(&loss)?, critic.grads(&store)?))
+    })()
+    .unwrap();
+    close(&format!("RedQ critic loss ({tag})"), loss, graph.0);
+    let e = rel(&chain, &graph.1);
+    eprintln!("RedQ critic loss ({tag}, subset {subset:?}): gradient rel. error {e:.2e}");
+    assert!(e < TOL, "RedQ critic loss ({tag}): {e:.2e}");
+
+    // Actor: the mean of all members.
+    let noise = randn(&mut rng, BATCH * ACT, 1.0);
+    redq.core.noise.copy_from_slice(&noise);
+    let (loss, _) = redq.actor_loss_grad(&batch);
+    let chain = redq.core.actor.model.grads_to_host(&redq.core.backend);
+    let graph = (|| -> Result<(f64, Vec<f64>)> {
+        let critic = Net::new(&cspec, &critic0)?;
+        let actor = Net::new(&aspec, &actor0)?;
+        let noise = Tensor::from_slice(&noise, (BATCH, ACT), &Device::Cpu)?;
+        let obs = host(&batch.obs, BATCH, OBS)?;
+        let pi = policy(&actor.forward(&obs)?[0], &noise, 1.0)?;
+        let q = Tensor::cat(&critic.forward(&Tensor::cat(&[&obs, &pi.action], 1)?)?, 1)?;
+        let loss = ((pi.log_prob.mean_all()? * alpha)? - q.mean_all()?)?;
+        let store = loss.backward()?;
+        Ok((scalar(&loss)?, actor.grads(&store)?))
+    })()
+    .unwrap();
+    close(&format!("RedQ actor loss ({tag})"), loss, graph.0);
+    let e = rel(&chain, &graph.1);
+    eprintln!("RedQ actor loss ({tag}): gradient rel. error {e:.2e}");
+    assert!(e < TOL, "RedQ actor loss ({tag}): {e:.2e}");
+}
+
+#[test]
+fn redq_chain_rule_on_both_backends() {
+    redq_check(Faer::<f64>::new(1), 31);
+    redq_check(Candle::<f64>::cpu(), 33);
+    redq_check(Candle::<f64>::cpu().with_vjp(Vjp::Autograd), 35);
 }
 
 /// Below the optimism floor the barrier term enters eq. 9's gradient.

@@ -130,3 +130,35 @@ fn td3_same_seed_is_bitwise_identical() {
         "a different seed must give a different run"
     );
 }
+
+#[test]
+fn redq_same_seed_is_bitwise_identical() {
+    let run = |seed| {
+        let config = dac_core::RedqConfig {
+            common: CommonConfig {
+                critic_layer_norm: false,
+                num_critics: 10,
+                ..common()
+            },
+            ..dac_core::RedqConfig::default()
+        }
+        .check()
+        .unwrap();
+        let agent = dac_core::Redq::new(Faer::<f32>::new(1), config, 3, 1, seed);
+        let mut t = Trainer::new(
+            trainer_config(seed),
+            agent,
+            Pendulum::new(),
+            Pendulum::new(),
+        )
+        .unwrap();
+        t.run(&mut ()).unwrap();
+        let c = &t.agent.core;
+        let mut p = c.critic.model.to_host(&c.backend);
+        p.extend(c.actor.model.to_host(&c.backend));
+        p.push(c.alpha() as f32);
+        p.iter().map(|x| x.to_bits()).collect::<Vec<_>>()
+    };
+    assert_eq!(run(5), run(5));
+    assert_ne!(run(5), run(6), "a different seed must give a different run");
+}

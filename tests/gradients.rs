@@ -1,4 +1,4 @@
-//! Every loss of SAC, DAC and TD3 differentiated by dac-core's chain rule through
+//! Every loss of SAC, DAC, TD3 and RedQ differentiated by dac-core's chain rule through
 //! the faer backend, against central finite differences in f64 on random
 //! inputs. Criterion: the largest deviation between the analytic and the
 //! numerical gradient, relative to the largest gradient entry, is < 1e-4.
@@ -230,6 +230,41 @@ fn td3_critic_and_actor_loss_gradients() {
             },
         );
     }
+}
+
+/// RedQ's critic loss with the target bound over a 2-of-5 subset (all
+/// five members regress) and its actor loss on the mean of all members.
+#[test]
+fn redq_critic_and_actor_loss_gradients() {
+    use dac_core::{Redq, RedqConfig};
+    let config = RedqConfig {
+        common: CommonConfig {
+            num_critics: 5,
+            ..small(false)
+        },
+        ..RedqConfig::default()
+    }
+    .check()
+    .unwrap();
+    let mut redq = Redq::new(B::new(1), config, OBS, ACT, 14);
+    redq.draw_subset();
+    let batch = random_batch(15);
+    fill_noise(16, &mut redq.core.noise);
+    redq.critic_loss_grad(&batch);
+    let b = B::new(1);
+    let analytic = redq.core.critic.model.grads_to_host(&b);
+    let base = redq.core.critic.model.to_host(&b);
+    check("RedQ critic loss", &base, &analytic, |p| {
+        redq.core.critic.model.load(&b, p);
+        redq.critic_loss_grad(&batch).0
+    });
+    redq.actor_loss_grad(&batch);
+    let analytic = redq.core.actor.model.grads_to_host(&b);
+    let base = redq.core.actor.model.to_host(&b);
+    check("RedQ actor loss", &base, &analytic, |p| {
+        redq.core.actor.model.load(&b, p);
+        redq.actor_loss_grad(&batch).0
+    });
 }
 
 #[test]

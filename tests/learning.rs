@@ -1,4 +1,4 @@
-//! Learning, end to end: SAC, DAC and TD3 solve the pure-Rust pendulum swing-up
+//! Learning, end to end: SAC, DAC, TD3 and RedQ solve the pure-Rust pendulum swing-up
 //! (gym `Pendulum-v1` dynamics and reward) on three seeds each.
 //!
 //! Budget: 10,000 agent steps (1,000 uniform-random), replay ratio 1, batch
@@ -7,9 +7,9 @@
 //! the solved level of -200. A random policy scores about -1,200.
 //! Release mode only: in debug it would take minutes.
 
-use dac_core::config::{CommonConfig, DacConfig, SacConfig, Td3Config, TrainerConfig};
+use dac_core::config::{CommonConfig, DacConfig, RedqConfig, SacConfig, Td3Config, TrainerConfig};
 use dac_core::envs::{Pendulum, pendulum::SOLVED_RETURN};
-use dac_core::{Agent, Dac, Sac, Td3, Trainer};
+use dac_core::{Agent, Dac, Redq, Sac, Td3, Trainer};
 use dac_nn::Faer;
 
 const BUDGET: u64 = 10_000;
@@ -111,5 +111,34 @@ fn td3_solves_pendulum_on_three_seeds_with_a_delayed_actor() {
         let updates = BUDGET - 1_000;
         assert_eq!(agent.critic.model.optimizer_steps(), updates);
         assert_eq!(agent.actor.model.optimizer_steps(), updates / 2);
+    }
+}
+
+/// RedQ (10 critics, the min over a random pair, actor on the mean of all
+/// 10, one actor step per gradient step at this replay ratio of 1), and
+/// its mechanism: the target pair changed between gradient steps.
+#[test]
+#[cfg_attr(debug_assertions, ignore = "trains agents: run with --release")]
+fn redq_solves_pendulum_on_three_seeds() {
+    for seed in 0..3 {
+        let config = RedqConfig {
+            common: CommonConfig {
+                critic_layer_norm: false,
+                num_critics: 10,
+                ..common()
+            },
+            ..RedqConfig::default()
+        }
+        .check()
+        .unwrap();
+        let agent = Redq::new(Faer::<f32>::new(1), config, 3, 1, seed);
+        let (curve, mut agent) = learn_keep(agent, seed);
+        assert_solves("RedQ", &curve, seed);
+        let before = agent.subset().to_vec();
+        let changed = (0..10).any(|_| {
+            agent.draw_subset();
+            agent.subset() != before.as_slice()
+        });
+        assert!(changed, "RedQ seed {seed}: the subset never changes");
     }
 }

@@ -1,8 +1,9 @@
 //! Each baseline's own mechanism, checked directly on the agent: TD3's
-//! delayed actor and targets and its target-policy smoothing.
+//! delayed actor and targets and its target-policy smoothing; RedQ's
+//! random target subset.
 
-use dac_core::config::{CommonConfig, TargetUpdate, Td3Config};
-use dac_core::{Agent, Td3};
+use dac_core::config::{CommonConfig, RedqConfig, TargetUpdate, Td3Config};
+use dac_core::{Agent, Redq, Td3};
 use dac_nn::Faer;
 use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
@@ -120,4 +121,48 @@ fn td3_target_noise_is_clipped_and_actions_stay_in_bounds() {
         differs |= e != a1;
     }
     assert!(differs, "exploration adds no noise");
+}
+
+/// RedQ draws 2 distinct members of 10 per gradient step; the pair changes
+/// between steps and, over many, every member is drawn about equally often.
+#[test]
+fn redq_subsets_are_distinct_pairs_that_change() {
+    let config = RedqConfig {
+        common: CommonConfig {
+            actor_hidden: vec![8],
+            critic_hidden: vec![8],
+            critic_layer_norm: false,
+            num_critics: 10,
+            batch_size: BATCH,
+            ..CommonConfig::default()
+        },
+        ..RedqConfig::default()
+    };
+    let mut agent = Redq::new(Faer::<f64>::new(1), config.check().unwrap(), OBS, ACT, 3);
+    let mut counts = [0usize; 10];
+    let mut changes = 0;
+    let mut last = Vec::new();
+    for t in 0..20 {
+        agent.update(&common::random_batch(t, BATCH, OBS, ACT));
+        let s = agent.subset().to_vec();
+        assert_eq!(s.len(), 2);
+        assert_ne!(s[0], s[1], "{s:?}");
+        changes += usize::from(s != last);
+        last = s;
+    }
+    assert!(
+        changes >= 15,
+        "the subset changed only {changes} times in 20 steps"
+    );
+    for _ in 0..5_000 {
+        agent.draw_subset();
+        for &i in agent.subset() {
+            counts[i] += 1;
+        }
+    }
+    // Each member: expected 1,000 of 10,000 draws.
+    assert!(
+        counts.iter().all(|&c| (850..1150).contains(&c)),
+        "{counts:?}"
+    );
 }

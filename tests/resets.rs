@@ -5,13 +5,13 @@
 //! replay buffer or its counters.
 
 use dac_core::config::{
-    CommonConfig, CopySchedule, DacConfig, OptimisticInit, ResetInit, SacConfig, Td3Config,
-    TrainerConfig,
+    CommonConfig, CopySchedule, DacConfig, OptimisticInit, RedqConfig, ResetInit, SacConfig,
+    Td3Config, TrainerConfig,
 };
 use dac_core::envs::Pendulum;
 use dac_core::replay::Batch;
 use dac_core::state::TensorMap;
-use dac_core::{Agent, AgentState, Dac, Sac, StateError, Td3, Trainer, UpdateMetrics};
+use dac_core::{Agent, AgentState, Dac, Redq, Sac, StateError, Td3, Trainer, UpdateMetrics};
 use dac_nn::Faer;
 
 mod common;
@@ -55,6 +55,21 @@ fn td3(seed: u64) -> Box<dyn Agent> {
     Box::new(Td3::new(Faer::<f32>::new(1), c, OBS, ACT, seed))
 }
 
+fn redq(seed: u64) -> Box<dyn Agent> {
+    let c = RedqConfig {
+        common: CommonConfig {
+            num_critics: 10,
+            critic_layer_norm: false,
+            ..small()
+        },
+        actor_every: 2,
+        ..RedqConfig::default()
+    }
+    .check()
+    .unwrap();
+    Box::new(Redq::new(Faer::<f32>::new(1), c, OBS, ACT, seed))
+}
+
 /// Builds an agent from a seed.
 type Maker = Box<dyn Fn(u64) -> Box<dyn Agent>>;
 
@@ -71,6 +86,7 @@ fn makers() -> Vec<(&'static str, Maker)> {
             Box::new(|s| dac(s, OptimisticInit::Independent)),
         ),
         ("td3", Box::new(td3)),
+        ("redq", Box::new(redq)),
     ]
 }
 

@@ -146,6 +146,38 @@ fn td3_resumed_run_across_a_reset_equals_uninterrupted_run() {
     }
 }
 
+/// RedQ (10 critics, actor every 2nd step) resumed across a reset: the
+/// subset stream and the actor counter come back too.
+#[test]
+fn redq_resumed_run_across_a_reset_equals_uninterrupted_run() {
+    let redq = || {
+        let config = dac_core::RedqConfig {
+            common: CommonConfig {
+                critic_layer_norm: false,
+                num_critics: 10,
+                ..common(16)
+            },
+            actor_every: 2,
+            ..dac_core::RedqConfig::default()
+        };
+        dac_core::Redq::new(Faer::<f32>::new(1), config.check().unwrap(), 3, 1, 5)
+    };
+    let make = || trainer_with_resets(redq(), vec![700], ResetInit::Initial);
+    let mut straight = make();
+    straight.run(&mut ()).unwrap();
+    for at in [300, 700] {
+        let mut first = make();
+        while first.step_count() < at || !first.at_episode_boundary() {
+            first.advance(&mut ()).unwrap();
+        }
+        let snapshot = first.state().unwrap();
+        let mut resumed = make();
+        resumed.restore(&snapshot).unwrap();
+        resumed.run(&mut ()).unwrap();
+        assert_eq!(fingerprint(&straight), fingerprint(&resumed), "at {at}");
+    }
+}
+
 #[test]
 fn sac_resumed_run_equals_uninterrupted_run() {
     let sac = || {

@@ -3,7 +3,7 @@
 //!
 //! ```toml
 //! task = "cheetah-run"
-//! algo = "dac"            # or "sac", "td3"
+//! algo = "dac"            # or "sac", "td3", "redq"
 //! backend = "faer"        # or "candle"
 //! threads = 1
 //! action_repeat = 2       # default: 2 on DMC tasks, 1 on pendulum
@@ -15,7 +15,7 @@
 //! total_steps = 1000000
 //! replay_ratio = 3
 //!
-//! [dac]                   # dac_core::DacConfig (`[sac]`, `[td3]` for the others)
+//! [dac]                   # dac_core::DacConfig (`[sac]`, `[td3]`, `[redq]` for the others)
 //! init_optimism = 0.0
 //! copy_schedule = { kind = "at_steps", steps = [60000, 500000] }
 //!
@@ -33,7 +33,7 @@
 use std::path::Path;
 
 use anyhow::{Context, Result, anyhow, bail};
-use dac_core::config::{CommonConfig, DacConfig, SacConfig, Td3Config, TrainerConfig};
+use dac_core::config::{CommonConfig, DacConfig, RedqConfig, SacConfig, Td3Config, TrainerConfig};
 use dac_core::{Checked, ConfigError};
 use serde::{Deserialize, Serialize};
 use toml::{Table, Value};
@@ -50,18 +50,21 @@ pub enum Algo {
     Sac,
     /// TD3 (Fujimoto et al., 2018).
     Td3,
+    /// RedQ (Chen et al., 2021).
+    Redq,
 }
 
 impl Algo {
     /// Every algorithm.
-    pub const ALL: [Algo; 3] = [Algo::Dac, Algo::Sac, Algo::Td3];
+    pub const ALL: [Algo; 4] = [Algo::Dac, Algo::Sac, Algo::Td3, Algo::Redq];
 
-    /// `dac`, `sac`, `td3`: also the name of its config table.
+    /// `dac`, `sac`, `td3`, `redq`: also the name of its config table.
     pub fn name(self) -> &'static str {
         match self {
             Algo::Dac => "dac",
             Algo::Sac => "sac",
             Algo::Td3 => "td3",
+            Algo::Redq => "redq",
         }
     }
 
@@ -144,6 +147,9 @@ pub struct RunConfig {
     /// TD3's hyperparameters (present when `algo = "td3"`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub td3: Option<Td3Config>,
+    /// RedQ's hyperparameters (present when `algo = "redq"`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub redq: Option<RedqConfig>,
 }
 
 /// The same fields with every one optional: parses a user's file directly,
@@ -165,6 +171,7 @@ struct PartialRunConfig {
     dac: Option<DacConfig>,
     sac: Option<SacConfig>,
     td3: Option<Td3Config>,
+    redq: Option<RedqConfig>,
 }
 
 impl RunConfig {
@@ -185,6 +192,7 @@ impl RunConfig {
             dac: (algo == Algo::Dac).then(DacConfig::default),
             sac: (algo == Algo::Sac).then(SacConfig::default),
             td3: (algo == Algo::Td3).then(Td3Config::default),
+            redq: (algo == Algo::Redq).then(RedqConfig::default),
         }
     }
 
@@ -336,6 +344,13 @@ impl RunConfig {
                 .check()
                 .map(AgentConfig::Td3)
                 .map_err(|e| fix(e, "td3")),
+            Algo::Redq => self
+                .redq
+                .clone()
+                .unwrap_or_default()
+                .check()
+                .map(AgentConfig::Redq)
+                .map_err(|e| fix(e, "redq")),
         }
     }
 
@@ -358,6 +373,7 @@ impl RunConfig {
             Algo::Dac => self.dac.clone().unwrap_or_default().common,
             Algo::Sac => self.sac.clone().unwrap_or_default().common,
             Algo::Td3 => self.td3.clone().unwrap_or_default().common,
+            Algo::Redq => self.redq.clone().unwrap_or_default().common,
         }
     }
 }
@@ -371,6 +387,8 @@ pub enum AgentConfig {
     Sac(Checked<SacConfig>),
     /// TD3.
     Td3(Checked<Td3Config>),
+    /// RedQ.
+    Redq(Checked<RedqConfig>),
 }
 
 fn common_keys() -> Vec<String> {

@@ -53,6 +53,13 @@ pub const PRESETS: &[Preset] = &[
         ),
     },
     Preset {
+        name: "redq",
+        algo: Algo::Redq,
+        paper: "RedQ (Table 1; baselines A15-A16): 10 critics, replay ratio 15, one actor \
+                step per agent step, no resets",
+        toml: "[trainer]\nreplay_ratio = 15\n[redq]\nactor_every = 15\n",
+    },
+    Preset {
         name: "dac-plus",
         algo: Algo::Dac,
         paper: "SR-DAC+ (Table 1 DAC+ block, Sec. 4, App. G.2): SR-DAC with 25k initial \
@@ -149,6 +156,15 @@ mod tests {
             plus.dac.unwrap().copy_schedule,
             CopySchedule::Every { every: 20_000 }
         );
+    }
+
+    #[test]
+    fn redq_preset_takes_one_actor_step_per_agent_step() {
+        let c = preset("redq");
+        let r = c.redq.unwrap();
+        assert_eq!(r.actor_every, c.trainer.replay_ratio);
+        assert_eq!((r.common.num_critics, r.target_subset), (10, 2));
+        assert!(c.trainer.reset_steps.is_empty());
     }
 
     #[test]

@@ -20,7 +20,8 @@ use std::time::Instant;
 use anyhow::{Context, Result, anyhow, bail};
 use dac_core::envs::Pendulum;
 use dac_core::{
-    ActionRepeat, Agent, Backend, Dac, Env, EvalRecord, Observer, Sac, Td3, Trainer, UpdateMetrics,
+    ActionRepeat, Agent, Backend, Dac, Env, EvalRecord, Observer, Redq, Sac, Td3, Trainer,
+    UpdateMetrics,
 };
 use dac_nn::Faer;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -57,6 +58,7 @@ pub fn agent_on<B: Backend + 'static>(
         AgentConfig::Dac(c) => Box::new(Dac::new(backend, c, obs_dim, action_dim, seed)),
         AgentConfig::Sac(c) => Box::new(Sac::new(backend, c, obs_dim, action_dim, seed)),
         AgentConfig::Td3(c) => Box::new(Td3::new(backend, c, obs_dim, action_dim, seed)),
+        AgentConfig::Redq(c) => Box::new(Redq::new(backend, c, obs_dim, action_dim, seed)),
     })
 }
 

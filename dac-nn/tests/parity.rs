@@ -3,7 +3,7 @@
 //! * One MLP pass at the design's sizes (critic ensemble k = 2, 23 -> 256
 //!   -> 256 -> 1 with LayerNorm; actor 17 -> 256 -> 256 -> 12), batch 256:
 //!   forward outputs, parameter gradients and input gradients.
-//! * 100 DAC, SAC and TD3 updates (`Agent::update`) of agents built with the
+//! * 100 DAC, SAC, TD3 and RedQ (10 critics) updates (`Agent::update`) of agents built with the
 //!   same seed (so the same initial parameters and the same noise stream:
 //!   the agents draw noise from their own RNG) on the same seeded batches:
 //!   every network, target network and scalar adjuster afterwards.
@@ -236,6 +236,33 @@ fn run_td3<B: Backend>(be: B, steps: u64) -> Snapshot {
     }
 }
 
+fn run_redq<B: Backend>(be: B, steps: u64) -> Snapshot {
+    let config = dac_core::RedqConfig {
+        common: CommonConfig {
+            critic_layer_norm: false,
+            num_critics: 10,
+            ..common()
+        },
+        ..dac_core::RedqConfig::default()
+    }
+    .check()
+    .unwrap();
+    let mut agent = dac_core::Redq::new(be, config, OBS, ACT, 42);
+    for t in 0..steps {
+        agent.update(&batch(t));
+    }
+    let c = &agent.core;
+    let be = &c.backend;
+    Snapshot {
+        nets: vec![
+            ("critic", params(be, &c.critic.model.params)),
+            ("target critic", params(be, &c.critic.target)),
+            ("actor", params(be, &c.actor.model.params)),
+        ],
+        scalars: vec![c.log_alpha.value],
+    }
+}
+
 /// Compares two snapshots after updates; `start` is the initial state.
 fn compare(what: &str, start: &Snapshot, a: &Snapshot, b: &Snapshot, tol: f64, tol_moved: f64) {
     let mut worst = 0.0f64;
@@ -330,6 +357,26 @@ fn td3_100_updates_f32() {
         run_td3(Candle::<f32>::cpu(), 100),
     );
     compare("TD3 f32, 100 updates", &start, &a, &b, 1e-6, 1e-4);
+}
+
+#[test]
+fn redq_100_updates_f64() {
+    let start = run_redq(Faer::<f64>::new(1), 0);
+    let (a, b) = (
+        run_redq(Faer::<f64>::new(1), 100),
+        run_redq(Candle::<f64>::cpu(), 100),
+    );
+    compare("RedQ f64, 100 updates", &start, &a, &b, 1e-9, 1e-7);
+}
+
+#[test]
+fn redq_100_updates_f32() {
+    let start = run_redq(Faer::<f32>::new(1), 0);
+    let (a, b) = (
+        run_redq(Faer::<f32>::new(1), 100),
+        run_redq(Candle::<f32>::cpu(), 100),
+    );
+    compare("RedQ f32, 100 updates", &start, &a, &b, 1e-6, 1e-4);
 }
 
 /// The agents move: after 100 updates the parameters are far (relative to

@@ -1,12 +1,14 @@
-//! The agents: DAC (the paper's Algorithm 1) and its baselines SAC and TD3,
+//! The agents: DAC (the paper's Algorithm 1) and its baselines SAC, TD3 and RedQ,
 //! and the [`Agent`] interface the trainer drives.
 
 pub mod dac;
 pub mod nets;
+pub mod redq;
 pub mod sac;
 pub mod td3;
 
 pub use dac::Dac;
+pub use redq::Redq;
 pub use sac::Sac;
 pub use td3::Td3;
 

@@ -57,6 +57,7 @@ pub struct SoftCore<B: Backend> {
     /// Noise for a batch `[batch, action_dim]`.
     pub noise: Vec<B::Scalar>,
     y: Vec<B::Scalar>,
+    subset_q: Vec<B::Scalar>,
     grad_log_prob: Vec<B::Scalar>,
 }
 
@@ -91,6 +92,7 @@ impl<B: Backend> SoftCore<B> {
             target_entropy: -config.target_entropy_per_dim * action_dim as f64,
             noise: vec![B::Scalar::zero(); b * action_dim],
             y: vec![B::Scalar::zero(); b],
+            subset_q: Vec::new(),
             grad_log_prob: vec![B::Scalar::zero(); b],
             backend,
             config,
@@ -120,17 +122,38 @@ impl<B: Backend> SoftCore<B> {
     /// from `self.noise`; writes the gradient into the critic model and
     /// returns `(loss, mean Q_mu, mean Q_sigma)` on the replayed (s, a).
     pub fn critic_loss_grad(&mut self, batch: &Batch) -> (f64, f64, f64) {
+        self.critic_loss_grad_over(batch, None)
+    }
+
+    /// [`Self::critic_loss_grad`] with the target's bound taken over the
+    /// target members `subset` only (RedQ's random pair), or over all.
+    pub fn critic_loss_grad_over(
+        &mut self,
+        batch: &Batch,
+        subset: Option<&[usize]>,
+    ) -> (f64, f64, f64) {
         let (b, c) = (&self.backend, &self.config);
-        let k = self.critic.members();
         let one = B::Scalar::one();
         // a' ~ pi_c(.|s'), y = r + gamma mask (Q_lb,t(s', a') - alpha log pi_c(a'|s'))
         self.actor.forward(b, &batch.next_obs, &self.noise, one);
         self.critic
             .forward_target(b, &batch.next_obs, &self.actor.sample.action);
+        let (q_next, k) = match subset {
+            None => (&self.critic.q_target, self.critic.members()),
+            Some(members) => {
+                // Rows of the chosen members, `[|subset|, batch]`.
+                self.subset_q.clear();
+                for &i in members {
+                    let row = &self.critic.q_target[i * batch.size..(i + 1) * batch.size];
+                    self.subset_q.extend_from_slice(row);
+                }
+                (&self.subset_q, members.len())
+            }
+        };
         losses::td_target(
             &batch.reward,
             &batch.mask,
-            &self.critic.q_target,
+            q_next,
             k,
             &self.actor.sample.log_prob,
             B::Scalar::of(self.log_alpha.value.exp()),
@@ -147,6 +170,12 @@ impl<B: Backend> SoftCore<B> {
     /// current critic; writes the actor's gradient and returns
     /// `(loss, entropy estimate -mean(log pi_c))`.
     pub fn actor_loss_grad(&mut self, batch: &Batch) -> (f64, f64) {
+        self.actor_loss_grad_with(batch, self.config.pessimism)
+    }
+
+    /// [`Self::actor_loss_grad`] with the bound `Q_mu + beta Q_sigma` of
+    /// the given `beta` (RedQ: 0, the mean of all members).
+    pub fn actor_loss_grad_with(&mut self, batch: &Batch, beta: f64) -> (f64, f64) {
         let b = &self.backend;
         let k = self.critic.members();
         let alpha = B::Scalar::of(self.log_alpha.value.exp());
@@ -158,7 +187,7 @@ impl<B: Backend> SoftCore<B> {
             &self.critic.q,
             k,
             batch.size,
-            B::Scalar::of(self.config.pessimism),
+            B::Scalar::of(beta),
             -B::Scalar::one(),
             &mut self.critic.grad_q,
         );
