@@ -86,29 +86,42 @@ fn dac_resumed_run_equals_uninterrupted_run() {
     assert_eq!(straight.eval_history().len(), 4);
 }
 
+/// Runs `make()` straight through, and again stopped at the first episode
+/// boundary after each of `stops`, snapshotted and restored into a fresh
+/// trainer: every resumed run must equal the straight one.
+fn assert_resumes_exactly<A: Agent>(
+    what: &str,
+    make: impl Fn() -> Trainer<A, Pendulum>,
+    stops: &[u64],
+) {
+    let mut straight = make();
+    straight.run(&mut ()).unwrap();
+    for &at in stops {
+        let mut first = make();
+        while first.step_count() < at || !first.at_episode_boundary() {
+            first.advance(&mut ()).unwrap();
+        }
+        let snapshot = first.state().unwrap();
+        let mut resumed = make();
+        resumed.restore(&snapshot).unwrap();
+        resumed.run(&mut ()).unwrap();
+        // Not assert_eq!: the fingerprints are long.
+        assert!(
+            fingerprint(&straight) == fingerprint(&resumed),
+            "{what}, snapshot at {at}: the resumed run differs"
+        );
+    }
+}
+
 /// Resumed before a full-parameter reset (and before a DAC copy at the
 /// same step), and again after it: both equal the uninterrupted run.
 #[test]
 fn resumed_runs_across_a_reset_equal_the_uninterrupted_run() {
     for init in [ResetInit::Initial, ResetInit::Fresh] {
         let make = || trainer_with_resets(dac(16), vec![1_000], init);
+        assert_resumes_exactly(&format!("DAC, {init:?}"), make, &[500, 1_000]);
         let mut straight = make();
         straight.run(&mut ()).unwrap();
-        for at in [500, 1_000] {
-            let mut first = make();
-            while first.step_count() < at || !first.at_episode_boundary() {
-                first.advance(&mut ()).unwrap();
-            }
-            let snapshot = first.state().unwrap();
-            let mut resumed = make();
-            resumed.restore(&snapshot).unwrap();
-            resumed.run(&mut ()).unwrap();
-            assert_eq!(
-                fingerprint(&straight),
-                fingerprint(&resumed),
-                "{init:?}, snapshot at {at}"
-            );
-        }
         // The reset happened: the run differs from one without it.
         let mut plain = trainer(dac(16));
         plain.run(&mut ()).unwrap();
@@ -131,19 +144,7 @@ fn td3_resumed_run_across_a_reset_equals_uninterrupted_run() {
         dac_core::Td3::new(Faer::<f32>::new(1), config.check().unwrap(), 3, 1, 5)
     };
     let make = || trainer_with_resets(td3(), vec![700], ResetInit::Initial);
-    let mut straight = make();
-    straight.run(&mut ()).unwrap();
-    for at in [300, 700] {
-        let mut first = make();
-        while first.step_count() < at || !first.at_episode_boundary() {
-            first.advance(&mut ()).unwrap();
-        }
-        let snapshot = first.state().unwrap();
-        let mut resumed = make();
-        resumed.restore(&snapshot).unwrap();
-        resumed.run(&mut ()).unwrap();
-        assert_eq!(fingerprint(&straight), fingerprint(&resumed), "at {at}");
-    }
+    assert_resumes_exactly("TD3", make, &[300, 700]);
 }
 
 /// RedQ (10 critics, actor every 2nd step) resumed across a reset: the
@@ -163,19 +164,7 @@ fn redq_resumed_run_across_a_reset_equals_uninterrupted_run() {
         dac_core::Redq::new(Faer::<f32>::new(1), config.check().unwrap(), 3, 1, 5)
     };
     let make = || trainer_with_resets(redq(), vec![700], ResetInit::Initial);
-    let mut straight = make();
-    straight.run(&mut ()).unwrap();
-    for at in [300, 700] {
-        let mut first = make();
-        while first.step_count() < at || !first.at_episode_boundary() {
-            first.advance(&mut ()).unwrap();
-        }
-        let snapshot = first.state().unwrap();
-        let mut resumed = make();
-        resumed.restore(&snapshot).unwrap();
-        resumed.run(&mut ()).unwrap();
-        assert_eq!(fingerprint(&straight), fingerprint(&resumed), "at {at}");
-    }
+    assert_resumes_exactly("RedQ", make, &[300, 700]);
 }
 
 #[test]
@@ -189,17 +178,7 @@ fn sac_resumed_run_equals_uninterrupted_run() {
             2,
         )
     };
-    let mut straight = trainer(sac());
-    straight.run(&mut ()).unwrap();
-    let mut first = trainer(sac());
-    while first.step_count() < 300 || !first.at_episode_boundary() {
-        first.advance(&mut ()).unwrap();
-    }
-    let snapshot = first.state().unwrap();
-    let mut resumed = trainer(sac());
-    resumed.restore(&snapshot).unwrap();
-    resumed.run(&mut ()).unwrap();
-    assert_eq!(fingerprint(&straight), fingerprint(&resumed));
+    assert_resumes_exactly("SAC", || trainer(sac()), &[300]);
 }
 
 #[test]

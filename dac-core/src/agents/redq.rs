@@ -17,7 +17,6 @@ use super::sac::{SoftCore, fill_noise};
 use super::{Agent, UpdateMetrics, init_rng};
 use crate::backend::Backend;
 use crate::config::{Checked, RedqConfig, ResetInit};
-use crate::real::{One, Zero};
 use crate::replay::Batch;
 use crate::state::{AgentState, StateError};
 
@@ -30,7 +29,6 @@ pub struct Redq<B: Backend> {
     updates: u64,
     rng: Xoshiro256PlusPlus,
     members: Vec<usize>,
-    act_noise: Vec<B::Scalar>,
     actor_loss: f64,
     entropy: f64,
     metrics: UpdateMetrics,
@@ -61,7 +59,6 @@ impl<B: Backend> Redq<B> {
             seed,
             updates: 0,
             rng: Xoshiro256PlusPlus::seed_from_u64(seed ^ 0x9E37_79B9_7F4A_7C15),
-            act_noise: vec![B::Scalar::zero(); action_dim],
             actor_loss: 0.0,
             entropy: 0.0,
             metrics: UpdateMetrics::default(),
@@ -121,17 +118,12 @@ impl<B: Backend> Agent for Redq<B> {
 
     /// A sample of the actor, `tanh(u)`, `u ~ N(mu, sigma^2)`.
     fn explore(&mut self, obs: &[f32], action: &mut [f32]) {
-        fill_noise(&mut self.rng, &mut self.act_noise);
-        let c = &mut self.core;
-        c.actor
-            .act(&c.backend, obs, &self.act_noise, B::Scalar::one(), action);
+        self.core.explore(&mut self.rng, obs, action);
     }
 
     /// Evaluation: `tanh(mu)`.
     fn act(&mut self, obs: &[f32], action: &mut [f32]) {
-        let c = &mut self.core;
-        c.actor
-            .act(&c.backend, obs, &self.act_noise, B::Scalar::zero(), action);
+        self.core.act(obs, action);
     }
 
     fn update(&mut self, batch: &Batch) -> &UpdateMetrics {

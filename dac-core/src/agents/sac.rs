@@ -58,6 +58,7 @@ pub struct SoftCore<B: Backend> {
     pub noise: Vec<B::Scalar>,
     y: Vec<B::Scalar>,
     subset_q: Vec<B::Scalar>,
+    act_noise: Vec<B::Scalar>,
     grad_log_prob: Vec<B::Scalar>,
 }
 
@@ -93,6 +94,7 @@ impl<B: Backend> SoftCore<B> {
             noise: vec![B::Scalar::zero(); b * action_dim],
             y: vec![B::Scalar::zero(); b],
             subset_q: Vec::new(),
+            act_noise: vec![B::Scalar::zero(); action_dim],
             grad_log_prob: vec![B::Scalar::zero(); b],
             backend,
             config,
@@ -111,6 +113,30 @@ impl<B: Backend> SoftCore<B> {
         let avals = Actor::<B>::init_values(&self.actor.spec, rng);
         self.actor.model.reinit(b, &avals);
         self.log_alpha = initial_log_alpha(&self.config);
+    }
+
+    /// Exploration with pi_c's own sample at temperature 1 (SAC, RedQ),
+    /// the noise drawn from `rng`.
+    pub fn explore(&mut self, rng: &mut Xoshiro256PlusPlus, obs: &[f32], action: &mut [f32]) {
+        fill_noise(rng, &mut self.act_noise);
+        self.actor.act(
+            &self.backend,
+            obs,
+            &self.act_noise,
+            B::Scalar::one(),
+            action,
+        );
+    }
+
+    /// Evaluation: pi_c's deterministic `tanh(mean)`.
+    pub fn act(&mut self, obs: &[f32], action: &mut [f32]) {
+        self.actor.act(
+            &self.backend,
+            obs,
+            &self.act_noise,
+            B::Scalar::zero(),
+            action,
+        );
     }
 
     /// The temperature alpha.
@@ -252,7 +278,6 @@ pub struct Sac<B: Backend> {
     pub core: SoftCore<B>,
     seed: u64,
     rng: Xoshiro256PlusPlus,
-    act_noise: Vec<B::Scalar>,
     metrics: UpdateMetrics,
 }
 
@@ -278,7 +303,6 @@ impl<B: Backend> Sac<B> {
             core,
             seed,
             rng,
-            act_noise: vec![B::Scalar::zero(); action_dim],
             metrics: UpdateMetrics::default(),
         }
     }
@@ -299,16 +323,11 @@ impl<B: Backend> Agent for Sac<B> {
     }
 
     fn explore(&mut self, obs: &[f32], action: &mut [f32]) {
-        fill_noise(&mut self.rng, &mut self.act_noise);
-        let c = &mut self.core;
-        c.actor
-            .act(&c.backend, obs, &self.act_noise, B::Scalar::one(), action);
+        self.core.explore(&mut self.rng, obs, action);
     }
 
     fn act(&mut self, obs: &[f32], action: &mut [f32]) {
-        let c = &mut self.core;
-        c.actor
-            .act(&c.backend, obs, &self.act_noise, B::Scalar::zero(), action);
+        self.core.act(obs, action);
     }
 
     /// Critic, actor and alpha as at construction. SAC's one RNG first
