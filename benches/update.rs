@@ -36,6 +36,8 @@ enum Algo {
     Redq,
 }
 
+/// OAC's update is SAC's (its exploration step differs), so it is not
+/// benchmarked separately.
 const ALGOS: [(&str, Algo); 4] = [
     ("dac", Algo::Dac),
     ("sac", Algo::Sac),

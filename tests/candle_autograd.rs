@@ -24,12 +24,12 @@
 //! target critics) and its actor loss (both objectives, through the tanh of
 //! the deterministic actor) are checked the same way, and so are RedQ's
 //! (the min over a random pair of target members, the actor on the mean of
-//! all members).
+//! all members), and OAC's exploration gradient in the pre-tanh mean.
 
 use dac_core::config::{CommonConfig, CopySchedule, DacConfig, Td3Config, Td3Objective};
 use dac_core::losses::{OPTIMISM_FLOOR, kl_weight_loss, optimism_loss, temperature_loss};
 use dac_core::replay::Batch;
-use dac_core::{Backend, Dac, MlpSpec, Redq, RedqConfig, Td3};
+use dac_core::{Backend, Dac, MlpSpec, Oac, OacConfig, Redq, RedqConfig, Td3};
 use dac_nn::candle::candle_core::{Device, Result, Tensor, Var};
 use dac_nn::{Candle, Faer, Vjp};
 use rand::{RngExt, SeedableRng};
@@ -683,6 +683,56 @@ fn redq_chain_rule_on_both_backends() {
     redq_check(Faer::<f64>::new(1), 31);
     redq_check(Candle::<f64>::cpu(), 33);
     redq_check(Candle::<f64>::cpu().with_vjp(Vjp::Autograd), 35);
+}
+
+// ---------------------------------------------------------------------------
+// OAC: the gradient of the upper bound Q_mu + beta_UB Q_sigma of the online
+// critics at tanh(mu), with respect to the pre-tanh mean mu.
+
+fn oac_check<B: Backend<Scalar = f64>>(backend: B, seed: u64) {
+    let config = OacConfig {
+        common: small(false),
+        ..OacConfig::default()
+    };
+    let beta = config.optimism;
+    let mut oac = Oac::new(backend, config.check().unwrap(), OBS, ACT, seed);
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed + 100);
+    let obs: Vec<f32> = randn(&mut rng, OBS, 1.0)
+        .iter()
+        .map(|&x| x as f32)
+        .collect();
+    let mu = randn(&mut rng, ACT, 0.7);
+    let q_ub = oac.upper_bound_grad(&obs, &mu);
+    let chain = oac.grad.clone();
+    let c = &oac.sac.core;
+    let critic = c.critic.model.to_host(&c.backend);
+    let graph = (|| -> Result<(f64, Vec<f64>)> {
+        let net = Net::new(&c.critic.spec, &critic)?;
+        let m = Var::from_slice(&mu, (1, ACT), &Device::Cpu)?;
+        let x = Tensor::cat(&[&host(&obs, 1, OBS)?, &m.as_tensor().tanh()?], 1)?;
+        let (_, mean, std) = ensemble(&net.forward(&x)?)?;
+        let bound = (mean + (std * beta)?)?.sum_all()?;
+        let store = bound.backward()?;
+        let g = store
+            .get(&m)
+            .expect("gradient")
+            .flatten_all()?
+            .to_vec1::<f64>()?;
+        Ok((scalar(&bound)?, g))
+    })()
+    .unwrap();
+    let tag = c.backend.name();
+    close(&format!("OAC upper bound ({tag})"), q_ub, graph.0);
+    let e = rel(&chain, &graph.1);
+    eprintln!("OAC exploration gradient ({tag}): rel. error {e:.2e}");
+    assert!(e < TOL, "OAC exploration gradient ({tag}): {e:.2e}");
+}
+
+#[test]
+fn oac_exploration_gradient_on_both_backends() {
+    oac_check(Faer::<f64>::new(1), 41);
+    oac_check(Candle::<f64>::cpu(), 43);
+    oac_check(Candle::<f64>::cpu().with_vjp(Vjp::Autograd), 45);
 }
 
 /// Below the optimism floor the barrier term enters eq. 9's gradient.

@@ -162,3 +162,38 @@ fn redq_same_seed_is_bitwise_identical() {
     assert_eq!(run(5), run(5));
     assert_ne!(run(5), run(6), "a different seed must give a different run");
 }
+
+#[test]
+fn oac_same_seed_is_bitwise_identical() {
+    let run = |seed| {
+        let config = dac_core::OacConfig {
+            common: CommonConfig {
+                critic_layer_norm: false,
+                ..common()
+            },
+            ..dac_core::OacConfig::default()
+        }
+        .check()
+        .unwrap();
+        let agent = dac_core::Oac::new(Faer::<f32>::new(1), config, 3, 1, seed);
+        let mut t = Trainer::new(
+            trainer_config(seed),
+            agent,
+            Pendulum::new(),
+            Pendulum::new(),
+        )
+        .unwrap();
+        t.run(&mut ()).unwrap();
+        let c = &t.agent.sac.core;
+        let mut p = c.critic.model.to_host(&c.backend);
+        p.extend(c.actor.model.to_host(&c.backend));
+        let evals: Vec<f64> = t.eval_history().iter().map(|r| r.mean).collect();
+        (p.iter().map(|x| x.to_bits()).collect::<Vec<_>>(), evals)
+    };
+    assert_eq!(run(5), run(5));
+    assert_ne!(
+        run(5).0,
+        run(6).0,
+        "a different seed must give a different run"
+    );
+}

@@ -1,4 +1,4 @@
-//! Learning, end to end: SAC, DAC, TD3 and RedQ solve the pure-Rust pendulum swing-up
+//! Learning, end to end: SAC, DAC, TD3, RedQ and OAC solve the pure-Rust pendulum swing-up
 //! (gym `Pendulum-v1` dynamics and reward) on three seeds each.
 //!
 //! Budget: 10,000 agent steps (1,000 uniform-random), replay ratio 1, batch
@@ -7,9 +7,11 @@
 //! the solved level of -200. A random policy scores about -1,200.
 //! Release mode only: in debug it would take minutes.
 
-use dac_core::config::{CommonConfig, DacConfig, RedqConfig, SacConfig, Td3Config, TrainerConfig};
+use dac_core::config::{
+    CommonConfig, DacConfig, OacConfig, RedqConfig, SacConfig, Td3Config, TrainerConfig,
+};
 use dac_core::envs::{Pendulum, pendulum::SOLVED_RETURN};
-use dac_core::{Agent, Dac, Redq, Sac, Td3, Trainer};
+use dac_core::{Agent, Dac, Oac, Redq, Sac, Td3, Trainer};
 use dac_nn::Faer;
 
 const BUDGET: u64 = 10_000;
@@ -140,5 +142,42 @@ fn redq_solves_pendulum_on_three_seeds() {
             agent.subset() != before.as_slice()
         });
         assert!(changed, "RedQ seed {seed}: the subset never changes");
+    }
+}
+
+/// OAC (beta_UB 4.36, delta 3.69), and its mechanism: after training, the
+/// exploration mean sits sqrt(2 delta) from pi's mean in the Sigma-norm.
+#[test]
+#[cfg_attr(debug_assertions, ignore = "trains agents: run with --release")]
+fn oac_solves_pendulum_on_three_seeds_exploring_optimistically() {
+    for seed in 0..3 {
+        let config = OacConfig {
+            common: CommonConfig {
+                critic_layer_norm: false,
+                ..common()
+            },
+            ..OacConfig::default()
+        }
+        .check()
+        .unwrap();
+        let agent = Oac::new(Faer::<f32>::new(1), config, 3, 1, seed);
+        let (curve, mut agent) = learn_keep(agent, seed);
+        assert_solves("OAC", &curve, seed);
+        agent.optimistic_shift(&[0.3, -0.8, 1.2]);
+        let maha = (0..1)
+            .map(|i| ((agent.shifted_mean[i] - agent.mean[i]) / agent.std[i]).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        // sqrt(2 delta), up to the eps: * ||g||_Sigma / (||g||_Sigma + eps).
+        let norm = (agent.grad[0] * agent.std[0]).abs();
+        let want = (2.0f64 * 3.69).sqrt() * norm / (norm + 1e-5);
+        assert!(
+            (maha - want).abs() < 1e-9 * want,
+            "OAC seed {seed}: shift {maha} vs {want}"
+        );
+        assert!(
+            (maha - want).abs() < 1e-3 * want,
+            "OAC seed {seed}: shift {maha}"
+        );
     }
 }

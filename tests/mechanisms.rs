@@ -1,9 +1,9 @@
 //! Each baseline's own mechanism, checked directly on the agent: TD3's
 //! delayed actor and targets and its target-policy smoothing; RedQ's
-//! random target subset.
+//! random target subset; OAC's optimistic shift of the exploration mean.
 
-use dac_core::config::{CommonConfig, RedqConfig, TargetUpdate, Td3Config};
-use dac_core::{Agent, Redq, Td3};
+use dac_core::config::{CommonConfig, OacConfig, OacShift, RedqConfig, TargetUpdate, Td3Config};
+use dac_core::{Agent, Oac, Redq, Td3};
 use dac_nn::Faer;
 use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
@@ -165,4 +165,98 @@ fn redq_subsets_are_distinct_pairs_that_change() {
         counts.iter().all(|&c| (850..1150).contains(&c)),
         "{counts:?}"
     );
+}
+
+fn oac(shift: OacShift) -> Oac<Faer<f64>> {
+    let config = OacConfig {
+        common: CommonConfig {
+            actor_hidden: vec![16, 16],
+            critic_hidden: vec![16, 16],
+            critic_layer_norm: false,
+            batch_size: BATCH,
+            ..CommonConfig::default()
+        },
+        shift,
+        ..OacConfig::default()
+    };
+    let mut agent = Oac::new(Faer::new(1), config.check().unwrap(), OBS, ACT, 5);
+    // A few updates so that the two critics disagree and the std is not
+    // the initial one.
+    for t in 0..5 {
+        agent.update(&common::random_batch(t, BATCH, OBS, ACT));
+    }
+    agent
+}
+
+/// `mu_E - mu_T` has Mahalanobis length `sqrt(2 delta)` (or `delta` in the
+/// released code's rule) and points along `Sigma g`; `g` is the derivative
+/// of `Q_UB(s, tanh(mu))` in the pre-tanh mean (central differences).
+#[test]
+fn oac_shift_has_the_kl_bound_length_along_sigma_g() {
+    for (shift, length) in [
+        (OacShift::Sqrt2Delta, (2.0f64 * 3.69).sqrt()),
+        (OacShift::Linear, 3.69),
+    ] {
+        let mut agent = oac(shift);
+        for t in 0..4 {
+            let batch = common::random_batch(100 + t, BATCH, OBS, ACT);
+            let obs = &batch.obs[..OBS];
+            agent.optimistic_shift(obs);
+            let (mu, sd, g, mu_e) = (
+                agent.mean.clone(),
+                agent.std.clone(),
+                agent.grad.clone(),
+                agent.shifted_mean.clone(),
+            );
+            let maha = (0..ACT)
+                .map(|i| ((mu_e[i] - mu[i]) / sd[i]).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            // Exactly the bound's length, up to the eps in the denominator:
+            // length * ||g|| / (||g|| + eps).
+            let norm = (0..ACT).map(|i| (g[i] * sd[i]).powi(2)).sum::<f64>().sqrt();
+            let want = length * norm / (norm + 1e-5);
+            assert!(
+                (maha - want).abs() < 1e-9 * want,
+                "{shift:?}: length {maha} vs {want}"
+            );
+            assert!(
+                norm > 1e-4,
+                "the test needs a non-trivial gradient, got {norm}"
+            );
+            // Parallel to Sigma g: (mu_E - mu_T)_i / (sigma_i^2 g_i) is one constant.
+            let ratios: Vec<f64> = (0..ACT)
+                .map(|i| (mu_e[i] - mu[i]) / (sd[i] * sd[i] * g[i]))
+                .collect();
+            assert!(
+                ratios
+                    .iter()
+                    .all(|r| (r - ratios[0]).abs() < 1e-9 * ratios[0].abs())
+            );
+            assert!(ratios[0] > 0.0, "the shift must increase the bound");
+            // g against central differences of the bound.
+            let h = 1e-6;
+            for i in 0..ACT {
+                let (mut up, mut down) = (mu.clone(), mu.clone());
+                up[i] += h;
+                down[i] -= h;
+                let fd = (agent.upper_bound_grad(obs, &up) - agent.upper_bound_grad(obs, &down))
+                    / (2.0 * h);
+                assert!(
+                    (fd - g[i]).abs() < 1e-6 * g[i].abs().max(1.0),
+                    "g[{i}]: {} vs {fd}",
+                    g[i]
+                );
+            }
+        }
+        // Exploration samples around mu_E; evaluation stays at tanh(mu_T).
+        let batch = common::random_batch(7, BATCH, OBS, ACT);
+        let obs = &batch.obs[..OBS];
+        let mut a = [0.0f32; ACT];
+        agent.act(obs, &mut a);
+        agent.optimistic_shift(obs);
+        for (&x, m) in a.iter().zip(&agent.mean) {
+            assert!((x as f64 - m.tanh()).abs() < 1e-6);
+        }
+    }
 }

@@ -1,5 +1,5 @@
-//! The training hot loop allocates nothing after warm-up: a DAC, SAC, TD3
-//! and RedQ gradient step, and whole trainer steps (act, env step, store, sample,
+//! The training hot loop allocates nothing after warm-up: a DAC, SAC, TD3,
+//! RedQ and OAC gradient step and exploration step, and whole trainer steps (act, env step, store, sample,
 //! update), counted by a global allocator. A `harness = false` test: the
 //! counter is process-wide, and libtest's own threads allocate while they
 //! report, so the checks run one after the other in `main`.
@@ -7,10 +7,12 @@
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use dac_core::config::{CommonConfig, DacConfig, RedqConfig, SacConfig, Td3Config, TrainerConfig};
+use dac_core::config::{
+    CommonConfig, DacConfig, OacConfig, RedqConfig, SacConfig, Td3Config, TrainerConfig,
+};
 use dac_core::envs::Pendulum;
 use dac_core::replay::Batch;
-use dac_core::{Agent, Dac, Redq, Sac, Td3, Trainer};
+use dac_core::{Agent, Dac, Oac, Redq, Sac, Td3, Trainer};
 use dac_nn::Faer;
 
 struct Counting;
@@ -104,6 +106,18 @@ fn updates_allocate_nothing_after_warm_up() {
         1,
         0,
     );
+    let mut oac = Oac::new(
+        Faer::<f32>::new(1),
+        OacConfig {
+            common: common(),
+            ..OacConfig::default()
+        }
+        .check()
+        .unwrap(),
+        3,
+        1,
+        0,
+    );
     let b = batch();
     let mut action = [0.0f32];
     for _ in 0..3 {
@@ -112,6 +126,8 @@ fn updates_allocate_nothing_after_warm_up() {
         td3.update(&b);
         redq.update(&b);
         redq.explore(&b.obs[..3], &mut action);
+        oac.update(&b);
+        oac.explore(&b.obs[..3], &mut action);
         dac.explore(&b.obs[..3], &mut action);
         dac.act(&b.obs[..3], &mut action);
         td3.explore(&b.obs[..3], &mut action);
@@ -124,6 +140,8 @@ fn updates_allocate_nothing_after_warm_up() {
             td3.update(&b);
             redq.update(&b);
             redq.explore(&b.obs[..3], &mut action);
+            oac.update(&b);
+            oac.explore(&b.obs[..3], &mut action);
             dac.explore(&b.obs[..3], &mut action);
             dac.act(&b.obs[..3], &mut action);
             td3.explore(&b.obs[..3], &mut action);

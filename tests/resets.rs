@@ -5,13 +5,13 @@
 //! replay buffer or its counters.
 
 use dac_core::config::{
-    CommonConfig, CopySchedule, DacConfig, OptimisticInit, RedqConfig, ResetInit, SacConfig,
-    Td3Config, TrainerConfig,
+    CommonConfig, CopySchedule, DacConfig, OacConfig, OptimisticInit, RedqConfig, ResetInit,
+    SacConfig, Td3Config, TrainerConfig,
 };
 use dac_core::envs::Pendulum;
 use dac_core::replay::Batch;
 use dac_core::state::TensorMap;
-use dac_core::{Agent, AgentState, Dac, Redq, Sac, StateError, Td3, Trainer, UpdateMetrics};
+use dac_core::{Agent, AgentState, Dac, Oac, Redq, Sac, StateError, Td3, Trainer, UpdateMetrics};
 use dac_nn::Faer;
 
 mod common;
@@ -70,6 +70,19 @@ fn redq(seed: u64) -> Box<dyn Agent> {
     Box::new(Redq::new(Faer::<f32>::new(1), c, OBS, ACT, seed))
 }
 
+fn oac(seed: u64) -> Box<dyn Agent> {
+    let c = OacConfig {
+        common: CommonConfig {
+            critic_layer_norm: false,
+            ..small()
+        },
+        ..OacConfig::default()
+    }
+    .check()
+    .unwrap();
+    Box::new(Oac::new(Faer::<f32>::new(1), c, OBS, ACT, seed))
+}
+
 /// Builds an agent from a seed.
 type Maker = Box<dyn Fn(u64) -> Box<dyn Agent>>;
 
@@ -87,6 +100,7 @@ fn makers() -> Vec<(&'static str, Maker)> {
         ),
         ("td3", Box::new(td3)),
         ("redq", Box::new(redq)),
+        ("oac", Box::new(oac)),
     ]
 }
 

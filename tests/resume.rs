@@ -167,6 +167,23 @@ fn redq_resumed_run_across_a_reset_equals_uninterrupted_run() {
     assert_resumes_exactly("RedQ", make, &[300, 700]);
 }
 
+/// OAC resumed across a reset: its exploration noise stream comes back too.
+#[test]
+fn oac_resumed_run_across_a_reset_equals_uninterrupted_run() {
+    let oac = || {
+        let config = dac_core::OacConfig {
+            common: CommonConfig {
+                critic_layer_norm: false,
+                ..common(16)
+            },
+            ..dac_core::OacConfig::default()
+        };
+        dac_core::Oac::new(Faer::<f32>::new(1), config.check().unwrap(), 3, 1, 5)
+    };
+    let make = || trainer_with_resets(oac(), vec![700], ResetInit::Initial);
+    assert_resumes_exactly("OAC", make, &[300, 700]);
+}
+
 #[test]
 fn sac_resumed_run_equals_uninterrupted_run() {
     let sac = || {

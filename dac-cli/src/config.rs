@@ -3,7 +3,7 @@
 //!
 //! ```toml
 //! task = "cheetah-run"
-//! algo = "dac"            # or "sac", "td3", "redq"
+//! algo = "dac"            # or "sac", "td3", "redq", "oac"
 //! backend = "faer"        # or "candle"
 //! threads = 1
 //! action_repeat = 2       # default: 2 on DMC tasks, 1 on pendulum
@@ -15,7 +15,7 @@
 //! total_steps = 1000000
 //! replay_ratio = 3
 //!
-//! [dac]                   # dac_core::DacConfig (`[sac]`, `[td3]`, `[redq]` for the others)
+//! [dac]                   # dac_core::DacConfig (`[sac]`, `[td3]`, ... for the others)
 //! init_optimism = 0.0
 //! copy_schedule = { kind = "at_steps", steps = [60000, 500000] }
 //!
@@ -33,7 +33,9 @@
 use std::path::Path;
 
 use anyhow::{Context, Result, anyhow, bail};
-use dac_core::config::{CommonConfig, DacConfig, RedqConfig, SacConfig, Td3Config, TrainerConfig};
+use dac_core::config::{
+    CommonConfig, DacConfig, OacConfig, RedqConfig, SacConfig, Td3Config, TrainerConfig,
+};
 use dac_core::{Checked, ConfigError};
 use serde::{Deserialize, Serialize};
 use toml::{Table, Value};
@@ -52,19 +54,22 @@ pub enum Algo {
     Td3,
     /// RedQ (Chen et al., 2021).
     Redq,
+    /// OAC (Ciosek et al., 2019).
+    Oac,
 }
 
 impl Algo {
     /// Every algorithm.
-    pub const ALL: [Algo; 4] = [Algo::Dac, Algo::Sac, Algo::Td3, Algo::Redq];
+    pub const ALL: [Algo; 5] = [Algo::Dac, Algo::Sac, Algo::Td3, Algo::Redq, Algo::Oac];
 
-    /// `dac`, `sac`, `td3`, `redq`: also the name of its config table.
+    /// `dac`, `sac`, `td3`, `redq`, `oac`: also the name of its config table.
     pub fn name(self) -> &'static str {
         match self {
             Algo::Dac => "dac",
             Algo::Sac => "sac",
             Algo::Td3 => "td3",
             Algo::Redq => "redq",
+            Algo::Oac => "oac",
         }
     }
 
@@ -150,6 +155,9 @@ pub struct RunConfig {
     /// RedQ's hyperparameters (present when `algo = "redq"`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub redq: Option<RedqConfig>,
+    /// OAC's hyperparameters (present when `algo = "oac"`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub oac: Option<OacConfig>,
 }
 
 /// The same fields with every one optional: parses a user's file directly,
@@ -172,6 +180,7 @@ struct PartialRunConfig {
     sac: Option<SacConfig>,
     td3: Option<Td3Config>,
     redq: Option<RedqConfig>,
+    oac: Option<OacConfig>,
 }
 
 impl RunConfig {
@@ -193,6 +202,7 @@ impl RunConfig {
             sac: (algo == Algo::Sac).then(SacConfig::default),
             td3: (algo == Algo::Td3).then(Td3Config::default),
             redq: (algo == Algo::Redq).then(RedqConfig::default),
+            oac: (algo == Algo::Oac).then(OacConfig::default),
         }
     }
 
@@ -351,6 +361,13 @@ impl RunConfig {
                 .check()
                 .map(AgentConfig::Redq)
                 .map_err(|e| fix(e, "redq")),
+            Algo::Oac => self
+                .oac
+                .clone()
+                .unwrap_or_default()
+                .check()
+                .map(AgentConfig::Oac)
+                .map_err(|e| fix(e, "oac")),
         }
     }
 
@@ -374,6 +391,7 @@ impl RunConfig {
             Algo::Sac => self.sac.clone().unwrap_or_default().common,
             Algo::Td3 => self.td3.clone().unwrap_or_default().common,
             Algo::Redq => self.redq.clone().unwrap_or_default().common,
+            Algo::Oac => self.oac.clone().unwrap_or_default().common,
         }
     }
 }
@@ -389,6 +407,8 @@ pub enum AgentConfig {
     Td3(Checked<Td3Config>),
     /// RedQ.
     Redq(Checked<RedqConfig>),
+    /// OAC.
+    Oac(Checked<OacConfig>),
 }
 
 fn common_keys() -> Vec<String> {

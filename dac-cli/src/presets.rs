@@ -53,6 +53,12 @@ pub const PRESETS: &[Preset] = &[
         ),
     },
     Preset {
+        name: "sr-oac",
+        algo: Algo::Oac,
+        paper: "SR-OAC (App. E, G.1): replay ratio 15, resets at 50k, 250k, 500k, 750k",
+        toml: high_replay!(),
+    },
+    Preset {
         name: "redq",
         algo: Algo::Redq,
         paper: "RedQ (Table 1; baselines A15-A16): 10 critics, replay ratio 15, one actor \
@@ -131,7 +137,7 @@ mod tests {
 
     #[test]
     fn high_replay_presets_hold_the_papers_lists() {
-        for name in ["sr-sac", "sr-dac"] {
+        for name in ["sr-sac", "sr-dac", "sr-oac"] {
             let c = preset(name);
             assert_eq!(c.trainer.replay_ratio, 15);
             assert_eq!(c.trainer.reset_steps, PAPER_RESET_STEPS.to_vec());

@@ -20,7 +20,7 @@ use std::time::Instant;
 use anyhow::{Context, Result, anyhow, bail};
 use dac_core::envs::Pendulum;
 use dac_core::{
-    ActionRepeat, Agent, Backend, Dac, Env, EvalRecord, Observer, Redq, Sac, Td3, Trainer,
+    ActionRepeat, Agent, Backend, Dac, Env, EvalRecord, Oac, Observer, Redq, Sac, Td3, Trainer,
     UpdateMetrics,
 };
 use dac_nn::Faer;
@@ -59,6 +59,7 @@ pub fn agent_on<B: Backend + 'static>(
         AgentConfig::Sac(c) => Box::new(Sac::new(backend, c, obs_dim, action_dim, seed)),
         AgentConfig::Td3(c) => Box::new(Td3::new(backend, c, obs_dim, action_dim, seed)),
         AgentConfig::Redq(c) => Box::new(Redq::new(backend, c, obs_dim, action_dim, seed)),
+        AgentConfig::Oac(c) => Box::new(Oac::new(backend, c, obs_dim, action_dim, seed)),
     })
 }
 

@@ -1,6 +1,6 @@
 //! dac-core: Decoupled Actor-Critic, written once, generic over tensor backends.
 //!
-//! - [`agents`]: [`Dac`] (the paper's Algorithm 1), [`Sac`], [`Td3`] and [`Redq`] (its baselines),
+//! - [`agents`]: [`Dac`] (the paper's Algorithm 1), [`Sac`], [`Td3`], [`Redq`] and [`Oac`] (its baselines),
 //!   generic over a [`Backend`]; the [`Agent`] trait the trainer drives.
 //! - [`backend`]: the [`Backend`] trait (MLP / ensemble / Tanh-Normal forward
 //!   passes and VJPs, Adam, Polyak) and the canonical parameter layout.
@@ -32,10 +32,10 @@ pub mod stats;
 pub mod tanh_normal;
 pub mod trainer;
 
-pub use agents::{Agent, Dac, Redq, Sac, Td3, UpdateMetrics};
+pub use agents::{Agent, Dac, Oac, Redq, Sac, Td3, UpdateMetrics};
 pub use backend::{Backend, MlpSpec};
 pub use config::{
-    Checked, ConfigError, DacConfig, RedqConfig, SacConfig, Td3Config, TrainerConfig,
+    Checked, ConfigError, DacConfig, OacConfig, RedqConfig, SacConfig, Td3Config, TrainerConfig,
 };
 pub use env::{ActionRepeat, ActionSpec, Env, EnvError, ObservationSpec, StepOutcome};
 pub use real::Real;

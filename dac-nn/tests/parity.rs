@@ -379,6 +379,47 @@ fn redq_100_updates_f32() {
     compare("RedQ f32, 100 updates", &start, &a, &b, 1e-6, 1e-4);
 }
 
+/// OAC trains as SAC (compared above); its exploration step, the shifted
+/// mean from the critics' gradient, agrees across backends after 20
+/// updates on the same batches.
+#[test]
+fn oac_shift_f64() {
+    let run = |be: &mut dyn FnMut() -> Vec<f64>| be();
+    let make = |candle: bool| -> Vec<f64> {
+        let config = dac_core::OacConfig {
+            common: CommonConfig {
+                critic_layer_norm: false,
+                ..common()
+            },
+            ..dac_core::OacConfig::default()
+        }
+        .check()
+        .unwrap();
+        fn go<B: Backend>(be: B, config: dac_core::Checked<dac_core::OacConfig>) -> Vec<f64> {
+            let mut agent = dac_core::Oac::new(be, config, OBS, ACT, 42);
+            for t in 0..20 {
+                agent.update(&batch(t));
+            }
+            let mut out = Vec::new();
+            for t in 0..5 {
+                agent.optimistic_shift(&batch(100 + t).obs[..OBS]);
+                out.extend(&agent.shifted_mean);
+                out.extend(&agent.grad);
+            }
+            out
+        }
+        if candle {
+            go(Candle::<f64>::cpu(), config)
+        } else {
+            go(Faer::<f64>::new(1), config)
+        }
+    };
+    let (a, b) = (run(&mut || make(false)), run(&mut || make(true)));
+    let d = rel_diff(&a, &b);
+    eprintln!("OAC f64: shifted means and gradients differ by {d:.2e}");
+    assert!(d < 1e-9, "{d:.2e}");
+}
+
 /// The agents move: after 100 updates the parameters are far (relative to
 /// the tolerances above) from where they started, so the parity is not
 /// vacuous.

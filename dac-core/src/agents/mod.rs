@@ -1,13 +1,16 @@
-//! The agents: DAC (the paper's Algorithm 1) and its baselines SAC, TD3 and RedQ,
+//! The agents: DAC (the paper's Algorithm 1) and its baselines SAC, TD3,
+//! RedQ and OAC,
 //! and the [`Agent`] interface the trainer drives.
 
 pub mod dac;
 pub mod nets;
+pub mod oac;
 pub mod redq;
 pub mod sac;
 pub mod td3;
 
 pub use dac::Dac;
+pub use oac::Oac;
 pub use redq::Redq;
 pub use sac::Sac;
 pub use td3::Td3;

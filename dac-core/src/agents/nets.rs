@@ -263,6 +263,11 @@ impl<B: Backend> Actor<B> {
         );
     }
 
+    /// The sample of the last [`Self::act`] (mean, std, action, ...).
+    pub fn last_act(&self) -> &TanhNormalBatch<B::Scalar> {
+        &self.act_sample
+    }
+
     /// Acts on one observation (its own tape, so training state is untouched).
     /// `temperature = 0` gives the deterministic `tanh(mean)`.
     pub fn act(
@@ -310,7 +315,16 @@ pub struct Critic<B: Backend> {
     input: Vec<B::Scalar>,
     input_grad: Vec<B::Scalar>,
     batch_action: Vec<B::Scalar>,
+    probe: Probe<B>,
     obs_dim: usize,
+}
+
+/// What [`Critic::probe_action_grad`] needs, apart from the training tape.
+struct Probe<B: Backend> {
+    tape: B::Tape,
+    input: Vec<B::Scalar>,
+    input_grad: Vec<B::Scalar>,
+    grad_q: Vec<B::Scalar>,
 }
 
 impl<B: Backend> Critic<B> {
@@ -345,6 +359,12 @@ impl<B: Backend> Critic<B> {
         values: &[B::Scalar],
         hyper: AdamHyper,
     ) -> Self {
+        let probe = Probe {
+            tape: backend.new_tape(&spec),
+            input: Vec::new(),
+            input_grad: Vec::new(),
+            grad_q: Vec::new(),
+        };
         Self {
             model: Model::new(backend, &spec, values, hyper),
             target: backend.params_from_host(&spec, values),
@@ -358,8 +378,40 @@ impl<B: Backend> Critic<B> {
             input: Vec::new(),
             input_grad: Vec::new(),
             batch_action: Vec::new(),
+            probe,
             obs_dim,
         }
+    }
+
+    /// At one state-action pair, on a tape of its own (acting leaves the
+    /// training state alone): the bound `Q_mu + beta Q_sigma` of the online
+    /// members and its gradient with respect to the action, written into
+    /// `action_grad` `[action_dim]` (OAC's exploration).
+    pub fn probe_action_grad(
+        &mut self,
+        backend: &B,
+        obs: &[f32],
+        action: &[B::Scalar],
+        beta: B::Scalar,
+        action_grad: &mut [B::Scalar],
+    ) -> B::Scalar {
+        let (o, k) = (self.obs_dim, self.members());
+        let p = &mut self.probe;
+        to_scalar(obs, &mut p.input);
+        p.input.extend_from_slice(action);
+        let q = backend.mlp_forward(&self.model.params, &p.input, 1, &mut p.tape);
+        p.grad_q.resize(k, B::Scalar::zero());
+        let bound = losses::bound_mean(q, k, 1, beta, B::Scalar::one(), &mut p.grad_q);
+        p.input_grad.resize(p.input.len(), B::Scalar::zero());
+        backend.mlp_backward(
+            &self.model.params,
+            &mut p.tape,
+            &p.grad_q,
+            None,
+            Some(&mut p.input_grad),
+        );
+        action_grad.copy_from_slice(&p.input_grad[o..]);
+        bound
     }
 
     /// Eq. 1's regression: `sum_i mean_j (Q_i(s_j, a_j) - y_j)^2` on the

@@ -276,6 +276,7 @@ impl<B: Backend> SoftCore<B> {
 pub struct Sac<B: Backend> {
     /// Critic, actor and temperature.
     pub core: SoftCore<B>,
+    name: &'static str,
     seed: u64,
     rng: Xoshiro256PlusPlus,
     metrics: UpdateMetrics,
@@ -301,6 +302,7 @@ impl<B: Backend> Sac<B> {
         );
         Self {
             core,
+            name: "sac",
             seed,
             rng,
             metrics: UpdateMetrics::default(),
@@ -308,9 +310,18 @@ impl<B: Backend> Sac<B> {
     }
 }
 
+impl<B: Backend> Sac<B> {
+    /// The same learner under another algorithm name (OAC trains as SAC;
+    /// its snapshots carry its own name).
+    pub(crate) fn named(mut self, name: &'static str) -> Self {
+        self.name = name;
+        self
+    }
+}
+
 impl<B: Backend> Agent for Sac<B> {
     fn name(&self) -> &'static str {
-        "sac"
+        self.name
     }
     fn obs_dim(&self) -> usize {
         self.core.actor.spec.input
