@@ -197,3 +197,39 @@ fn oac_same_seed_is_bitwise_identical() {
         "a different seed must give a different run"
     );
 }
+
+#[test]
+fn top_same_seed_is_bitwise_identical() {
+    let run = |seed| {
+        let config = dac_core::Td3Config {
+            common: CommonConfig {
+                critic_layer_norm: false,
+                ..common()
+            },
+            ..dac_core::Td3Config::nd_top()
+        }
+        .check()
+        .unwrap();
+        let agent = dac_core::Td3::new(Faer::<f32>::new(1), config, 3, 1, seed);
+        let mut t = Trainer::new(
+            trainer_config(seed),
+            agent,
+            Pendulum::new(),
+            Pendulum::new(),
+        )
+        .unwrap();
+        t.run(&mut ()).unwrap();
+        let a = &t.agent;
+        let mut p: Vec<f64> = a
+            .critic
+            .model
+            .to_host(&a.backend)
+            .iter()
+            .map(|&x| x as f64)
+            .collect();
+        p.extend(a.bandit.as_ref().unwrap().weights());
+        p.iter().map(|x| x.to_bits()).collect::<Vec<_>>()
+    };
+    assert_eq!(run(5), run(5));
+    assert_ne!(run(5), run(6), "a different seed must give a different run");
+}

@@ -181,3 +181,29 @@ fn oac_solves_pendulum_on_three_seeds_exploring_optimistically() {
         );
     }
 }
+
+/// ND-TOP (TD3 with beta in {-1, 0} chosen per episode by the bandit), and
+/// its mechanism: the bandit's arm probabilities moved away from uniform.
+#[test]
+#[cfg_attr(debug_assertions, ignore = "trains agents: run with --release")]
+fn top_solves_pendulum_on_three_seeds_with_a_learning_bandit() {
+    for seed in 0..3 {
+        let config = Td3Config {
+            common: CommonConfig {
+                critic_layer_norm: false,
+                ..common()
+            },
+            ..Td3Config::nd_top()
+        }
+        .check()
+        .unwrap();
+        let (curve, agent) = learn_keep(Td3::new(Faer::<f32>::new(1), config, 3, 1, seed), seed);
+        assert_solves("ND-TOP", &curve, seed);
+        let p = agent.bandit.as_ref().unwrap().probabilities();
+        eprintln!("ND-TOP seed {seed}: arm probabilities {p:?}");
+        assert!(
+            (p[0] - 0.5).abs() > 1e-3,
+            "ND-TOP seed {seed}: the bandit never moved"
+        );
+    }
+}

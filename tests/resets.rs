@@ -83,6 +83,16 @@ fn oac(seed: u64) -> Box<dyn Agent> {
     Box::new(Oac::new(Faer::<f32>::new(1), c, OBS, ACT, seed))
 }
 
+fn top(seed: u64) -> Box<dyn Agent> {
+    let c = Td3Config {
+        common: small(),
+        ..Td3Config::nd_top()
+    }
+    .check()
+    .unwrap();
+    Box::new(Td3::new(Faer::<f32>::new(1), c, OBS, ACT, seed))
+}
+
 /// Builds an agent from a seed.
 type Maker = Box<dyn Fn(u64) -> Box<dyn Agent>>;
 
@@ -101,6 +111,7 @@ fn makers() -> Vec<(&'static str, Maker)> {
         ("td3", Box::new(td3)),
         ("redq", Box::new(redq)),
         ("oac", Box::new(oac)),
+        ("top", Box::new(top)),
     ]
 }
 

@@ -184,6 +184,32 @@ fn oac_resumed_run_across_a_reset_equals_uninterrupted_run() {
     assert_resumes_exactly("OAC", make, &[300, 700]);
 }
 
+/// ND-TOP resumed across a reset and across bandit updates (pendulum
+/// episodes end every 200 steps): weights, window, last return, arm and
+/// the bandit's RNG come back too.
+#[test]
+fn top_resumed_run_across_a_reset_and_bandit_updates_equals_uninterrupted_run() {
+    let top = || {
+        let config = dac_core::Td3Config {
+            common: CommonConfig {
+                critic_layer_norm: false,
+                ..common(16)
+            },
+            ..dac_core::Td3Config::nd_top()
+        };
+        dac_core::Td3::new(Faer::<f32>::new(1), config.check().unwrap(), 3, 1, 5)
+    };
+    let make = || trainer_with_resets(top(), vec![700], ResetInit::Initial);
+    assert_resumes_exactly("ND-TOP", make, &[300, 700]);
+    let mut t = make();
+    t.run(&mut ()).unwrap();
+    let b = t.agent.bandit.as_ref().unwrap();
+    assert!(
+        b.weights().iter().any(|&w| w != 0.0),
+        "the bandit never learned"
+    );
+}
+
 #[test]
 fn sac_resumed_run_equals_uninterrupted_run() {
     let sac = || {

@@ -56,13 +56,22 @@ pub enum Algo {
     Redq,
     /// OAC (Ciosek et al., 2019).
     Oac,
+    /// ND-TOP: TD3 with a per-episode bandit over beta (Moskovitz et al., 2021).
+    Top,
 }
 
 impl Algo {
     /// Every algorithm.
-    pub const ALL: [Algo; 5] = [Algo::Dac, Algo::Sac, Algo::Td3, Algo::Redq, Algo::Oac];
+    pub const ALL: [Algo; 6] = [
+        Algo::Dac,
+        Algo::Sac,
+        Algo::Td3,
+        Algo::Redq,
+        Algo::Oac,
+        Algo::Top,
+    ];
 
-    /// `dac`, `sac`, `td3`, `redq`, `oac`: also the name of its config table.
+    /// `dac`, `sac`, `td3`, `redq`, `oac`, `top`: also the name of its config table.
     pub fn name(self) -> &'static str {
         match self {
             Algo::Dac => "dac",
@@ -70,6 +79,7 @@ impl Algo {
             Algo::Td3 => "td3",
             Algo::Redq => "redq",
             Algo::Oac => "oac",
+            Algo::Top => "top",
         }
     }
 
@@ -158,6 +168,10 @@ pub struct RunConfig {
     /// OAC's hyperparameters (present when `algo = "oac"`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub oac: Option<OacConfig>,
+    /// ND-TOP's hyperparameters, TD3's with a bandit (present when
+    /// `algo = "top"`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub top: Option<Td3Config>,
 }
 
 /// The same fields with every one optional: parses a user's file directly,
@@ -181,6 +195,7 @@ struct PartialRunConfig {
     td3: Option<Td3Config>,
     redq: Option<RedqConfig>,
     oac: Option<OacConfig>,
+    top: Option<Td3Config>,
 }
 
 impl RunConfig {
@@ -203,6 +218,7 @@ impl RunConfig {
             td3: (algo == Algo::Td3).then(Td3Config::default),
             redq: (algo == Algo::Redq).then(RedqConfig::default),
             oac: (algo == Algo::Oac).then(OacConfig::default),
+            top: (algo == Algo::Top).then(Td3Config::nd_top),
         }
     }
 
@@ -368,6 +384,13 @@ impl RunConfig {
                 .check()
                 .map(AgentConfig::Oac)
                 .map_err(|e| fix(e, "oac")),
+            Algo::Top => self
+                .top
+                .clone()
+                .unwrap_or_else(Td3Config::nd_top)
+                .check()
+                .map(AgentConfig::Td3)
+                .map_err(|e| fix(e, "top")),
         }
     }
 
@@ -392,6 +415,7 @@ impl RunConfig {
             Algo::Td3 => self.td3.clone().unwrap_or_default().common,
             Algo::Redq => self.redq.clone().unwrap_or_default().common,
             Algo::Oac => self.oac.clone().unwrap_or_default().common,
+            Algo::Top => self.top.clone().unwrap_or_else(Td3Config::nd_top).common,
         }
     }
 }
@@ -403,7 +427,7 @@ pub enum AgentConfig {
     Dac(Checked<DacConfig>),
     /// SAC.
     Sac(Checked<SacConfig>),
-    /// TD3.
+    /// TD3, and ND-TOP (TD3 with a bandit).
     Td3(Checked<Td3Config>),
     /// RedQ.
     Redq(Checked<RedqConfig>),

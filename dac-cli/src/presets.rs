@@ -59,6 +59,13 @@ pub const PRESETS: &[Preset] = &[
         toml: high_replay!(),
     },
     Preset {
+        name: "sr-top",
+        algo: Algo::Top,
+        paper: "SR-TOP (App. E, G.1): ND-TOP with replay ratio 15 and resets at 50k, 250k, \
+                500k, 750k (the bandit is kept across resets, A11)",
+        toml: high_replay!(),
+    },
+    Preset {
         name: "redq",
         algo: Algo::Redq,
         paper: "RedQ (Table 1; baselines A15-A16): 10 critics, replay ratio 15, one actor \
@@ -137,7 +144,7 @@ mod tests {
 
     #[test]
     fn high_replay_presets_hold_the_papers_lists() {
-        for name in ["sr-sac", "sr-dac", "sr-oac"] {
+        for name in ["sr-sac", "sr-dac", "sr-oac", "sr-top"] {
             let c = preset(name);
             assert_eq!(c.trainer.replay_ratio, 15);
             assert_eq!(c.trainer.reset_steps, PAPER_RESET_STEPS.to_vec());

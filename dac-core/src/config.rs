@@ -360,6 +360,9 @@ pub struct Td3Config {
     pub target_update: TargetUpdate,
     /// The actor's objective (TD3: Q1).
     pub objective: Td3Objective,
+    /// ND-TOP: the bandit that picks beta (the TD target's and the
+    /// actor's) per episode; none for TD3.
+    pub bandit: Option<crate::bandit::BanditConfig>,
 }
 
 impl Default for Td3Config {
@@ -376,11 +379,22 @@ impl Default for Td3Config {
             target_noise_clip: 0.5,
             target_update: TargetUpdate::WithActor,
             objective: Td3Objective::FirstCritic,
+            bandit: None,
         }
     }
 }
 
 impl Td3Config {
+    /// ND-TOP (App. G.1): TD3 whose beta, in the critic target and in the
+    /// actor's bound `Q_mu + beta Q_sigma`, a bandit picks per episode.
+    pub fn nd_top() -> Self {
+        Self {
+            objective: Td3Objective::Bound,
+            bandit: Some(crate::bandit::BanditConfig::default()),
+            ..Self::default()
+        }
+    }
+
     /// Validates every field.
     pub fn check(self) -> Result<Checked<Td3Config>, ConfigError> {
         self.common.validate("")?;
@@ -400,6 +414,22 @@ impl Td3Config {
         }
         non_negative("target_noise_std", self.target_noise_std)?;
         non_negative("target_noise_clip", self.target_noise_clip)?;
+        if let Some(b) = &self.bandit {
+            if b.arms.is_empty() || !b.arms.iter().all(|a| a.is_finite()) {
+                return Err(err(
+                    "bandit.arms",
+                    format!("{:?}", b.arms),
+                    "a non-empty list of finite betas",
+                ));
+            }
+            positive("bandit.learning_rate", b.learning_rate)?;
+            if b.window == 0 {
+                return Err(err("bandit.window", 0, "an integer >= 1"));
+            }
+            if !(0.0..=1.0).contains(&b.decay) {
+                return Err(err("bandit.decay", b.decay, "a number in [0, 1]"));
+            }
+        }
         Ok(Checked(self))
     }
 }

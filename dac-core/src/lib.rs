@@ -1,6 +1,6 @@
 //! dac-core: Decoupled Actor-Critic, written once, generic over tensor backends.
 //!
-//! - [`agents`]: [`Dac`] (the paper's Algorithm 1), [`Sac`], [`Td3`], [`Redq`] and [`Oac`] (its baselines),
+//! - [`agents`]: [`Dac`] (the paper's Algorithm 1), [`Sac`], [`Td3`] (and ND-TOP, TD3 with a [`bandit`]), [`Redq`] and [`Oac`] (its baselines),
 //!   generic over a [`Backend`]; the [`Agent`] trait the trainer drives.
 //! - [`backend`]: the [`Backend`] trait (MLP / ensemble / Tanh-Normal forward
 //!   passes and VJPs, Adam, Polyak) and the canonical parameter layout.
@@ -18,6 +18,7 @@
 
 pub mod agents;
 pub mod backend;
+pub mod bandit;
 pub mod config;
 pub mod env;
 pub mod envs;

@@ -285,6 +285,7 @@ impl<A: Agent, E: Env> Trainer<A, E> {
         self.step += 1;
         if outcome.done() {
             observer.on_episode(self.step, self.episode_return);
+            self.agent.on_episode_end(self.episode_return);
             self.needs_reset = true;
         }
         // Algorithm 1, lines 5-7: the agent's schedules run after

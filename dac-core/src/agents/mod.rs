@@ -92,6 +92,9 @@ pub trait Agent {
     /// keep running (they are not rewound). The trainer calls this at its
     /// `reset_steps`, right before [`Self::on_agent_step`].
     fn reset(&mut self, init: ResetInit, step: u64);
+    /// Called when a training episode ends, with its undiscounted return
+    /// (ND-TOP's bandit learns from it and picks the next episode's beta).
+    fn on_episode_end(&mut self, _episode_return: f64) {}
     /// Everything needed to continue training exactly: parameters, targets,
     /// Adam states, scalars and RNG states.
     fn export_state(&self) -> AgentState;
@@ -127,6 +130,9 @@ impl<A: Agent + ?Sized> Agent for Box<A> {
     }
     fn reset(&mut self, init: ResetInit, step: u64) {
         (**self).reset(init, step)
+    }
+    fn on_episode_end(&mut self, episode_return: f64) {
+        (**self).on_episode_end(episode_return)
     }
     fn export_state(&self) -> AgentState {
         (**self).export_state()

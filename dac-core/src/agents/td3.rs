@@ -17,6 +17,7 @@ use super::nets::{Critic, DetActor};
 use super::sac::fill_noise;
 use super::{Agent, UpdateMetrics, init_rng};
 use crate::backend::Backend;
+use crate::bandit::Bandit;
 use crate::config::{Checked, ResetInit, TargetUpdate, Td3Config, Td3Objective};
 use crate::losses;
 use crate::optim::AdamHyper;
@@ -40,6 +41,8 @@ pub struct Td3<B: Backend> {
     pub noise: Vec<B::Scalar>,
     /// The last smoothed target action `a'` `[batch, action_dim]`.
     pub next_action: Vec<B::Scalar>,
+    /// ND-TOP's bandit, which sets `beta` per episode (none for TD3).
+    pub bandit: Option<Bandit>,
     config: Td3Config,
     seed: u64,
     updates: u64,
@@ -78,11 +81,16 @@ impl<B: Backend> Td3<B> {
         let cvals = Critic::<B>::init_values(&cspec, &mut rng);
         let avals = DetActor::<B>::init_values(&aspec, &mut rng);
         let b = c.batch_size;
+        let bandit = config
+            .bandit
+            .clone()
+            .map(|bc| Bandit::new(bc, seed ^ 0x70B0_70B0_70B0_70B0));
         Self {
+            beta: bandit.as_ref().map_or(c.pessimism, Bandit::beta),
+            bandit,
             critic: Critic::new(&backend, cspec, obs_dim, &cvals, hyper),
             actor: DetActor::new(&backend, aspec, &avals, hyper),
             backend,
-            beta: c.pessimism,
             noise: vec![B::Scalar::zero(); b * action_dim],
             seed,
             updates: 0,
@@ -175,7 +183,16 @@ impl<B: Backend> Td3<B> {
 
 impl<B: Backend> Agent for Td3<B> {
     fn name(&self) -> &'static str {
-        "td3"
+        if self.bandit.is_some() { "top" } else { "td3" }
+    }
+
+    /// ND-TOP: the bandit learns from the episode's return and sets the
+    /// next episode's beta.
+    fn on_episode_end(&mut self, episode_return: f64) {
+        if let Some(b) = &mut self.bandit {
+            b.update(episode_return);
+            self.beta = b.beta();
+        }
     }
     fn obs_dim(&self) -> usize {
         self.actor.spec.input
@@ -237,6 +254,16 @@ impl<B: Backend> Agent for Td3<B> {
         let avals = DetActor::<B>::init_values(&self.actor.spec, &mut rng);
         self.actor.reinit(&self.backend, &avals);
         self.updates = 0;
+        if let Some(b) = &mut self.bandit
+            && self
+                .config
+                .bandit
+                .as_ref()
+                .is_some_and(|c| c.reset_with_agent)
+        {
+            b.reset();
+            self.beta = b.beta();
+        }
     }
 
     fn export_state(&self) -> AgentState {
@@ -248,6 +275,9 @@ impl<B: Backend> Agent for Td3<B> {
         m.optimizer_steps
             .insert("gradient_steps".into(), self.updates);
         m.rngs.insert("noise".into(), self.rng.clone());
+        if let Some(b) = &self.bandit {
+            b.export(&mut state.tensors, &mut state.meta);
+        }
         state
     }
 
@@ -258,6 +288,10 @@ impl<B: Backend> Agent for Td3<B> {
         self.actor.import(&self.backend, &state.tensors, m)?;
         self.updates = m.steps("gradient_steps")?;
         self.rng = m.rng("noise")?;
+        if let Some(b) = &mut self.bandit {
+            b.import(&state.tensors, m)?;
+            self.beta = b.beta();
+        }
         Ok(())
     }
 }
