@@ -1,6 +1,7 @@
 //! Each baseline's own mechanism, checked directly on the agent: TD3's
 //! delayed actor and targets and its target-policy smoothing; RedQ's
-//! random target subset; OAC's optimistic shift of the exploration mean.
+//! random target subset; OAC's optimistic shift of the exploration mean;
+//! DAC's ablation switches (fixed beta_ub and tau, no KL penalty).
 
 use dac_core::config::{CommonConfig, OacConfig, OacShift, RedqConfig, TargetUpdate, Td3Config};
 use dac_core::{Agent, Oac, Redq, Td3};
@@ -259,4 +260,51 @@ fn oac_shift_has_the_kl_bound_length_along_sigma_g() {
             assert!((x as f64 - m.tanh()).abs() < 1e-6);
         }
     }
+}
+
+/// The "-beta", "-tau" and "-KL" switches: fixed adjusters stay at their
+/// initial values while the adjusted one moves; without the penalty pi_o's
+/// loss is `-Q_ub` alone although the KL is still measured.
+#[test]
+fn dac_ablation_switches_fix_the_adjusters_and_drop_the_penalty() {
+    use dac_core::Dac;
+    use dac_core::config::DacConfig;
+    let make = |f: fn(&mut DacConfig)| {
+        let mut c = DacConfig {
+            common: CommonConfig {
+                actor_hidden: vec![16],
+                critic_hidden: vec![16],
+                batch_size: BATCH,
+                ..CommonConfig::default()
+            },
+            ..DacConfig::default()
+        };
+        f(&mut c);
+        let mut d = Dac::new(Faer::<f64>::new(1), c.check().unwrap(), OBS, ACT, 2);
+        for t in 0..10 {
+            d.update(&common::random_batch(t, BATCH, OBS, ACT));
+        }
+        d
+    };
+    let full = make(|_| {});
+    assert!(full.beta_ub() != 0.0 && full.tau() != 1.0);
+    let d = make(|c| c.adjust_optimism = false);
+    assert_eq!(d.beta_ub(), 0.0);
+    assert!(d.tau() != 1.0);
+    let d = make(|c| c.adjust_kl_weight = false);
+    assert_eq!(d.tau(), 1.0);
+    assert!(d.beta_ub() != 0.0);
+    let mut on = make(|_| {});
+    let mut off = make(|c| c.kl_penalty = false);
+    // Same state for both, pi_o moved off pi_c so the KL is not zero.
+    off.import_state(&on.export_state()).unwrap();
+    let batch = common::random_batch(50, BATCH, OBS, ACT);
+    on.core.noise.fill(0.3);
+    off.core.noise.fill(0.3);
+    let (with_kl, kl_on) = on.optimistic_loss_grad(&batch);
+    let (without, kl_off) = off.optimistic_loss_grad(&batch);
+    assert!(kl_on > 0.0 && kl_on == kl_off, "{kl_on} {kl_off}");
+    let weight = on.tau().min(20.0);
+    let kl = kl_on * ACT as f64;
+    assert!((with_kl - without - weight * kl).abs() < 1e-9 * with_kl.abs().max(1.0));
 }

@@ -36,6 +36,48 @@ macro_rules! high_replay {
 /// Every preset.
 pub const PRESETS: &[Preset] = &[
     Preset {
+        name: "minus-kl",
+        algo: Algo::Dac,
+        paper: "-KL (Fig. 4, App. G.3): no KL penalty in pi_o's loss",
+        toml: "[dac]\nkl_penalty = false\n",
+    },
+    Preset {
+        name: "minus-tau",
+        algo: Algo::Dac,
+        paper: "-tau (Fig. 4): the KL weight tau fixed at tau_0, beta_ub adjusted",
+        toml: "[dac]\nadjust_kl_weight = false\n",
+    },
+    Preset {
+        name: "minus-beta",
+        algo: Algo::Dac,
+        paper: "-beta (Fig. 4): the optimism beta_ub fixed at beta_ub_0, tau adjusted",
+        toml: "[dac]\nadjust_optimism = false\n",
+    },
+    Preset {
+        name: "minus-tau-beta",
+        algo: Algo::Dac,
+        paper: "-tau&beta (Fig. 4): both fixed",
+        toml: "[dac]\nadjust_optimism = false\nadjust_kl_weight = false\n",
+    },
+    Preset {
+        name: "minus-sigma",
+        algo: Algo::Dac,
+        paper: "-sigma (Fig. 4): no std multiplier, f_sigma = 1",
+        toml: "[dac]\nstd_multiplier = 1.0\n",
+    },
+    Preset {
+        name: "minus-copy",
+        algo: Algo::Dac,
+        paper: "-Copy (Fig. 4): pi_o never copied, beta_ub and tau never re-initialised",
+        toml: "[dac]\ncopy_schedule = { kind = \"never\" }\n",
+    },
+    Preset {
+        name: "minus-ln",
+        algo: Algo::Dac,
+        paper: "-LN (Fig. 4): no LayerNorm in the critic",
+        toml: "[dac.common]\ncritic_layer_norm = false\n",
+    },
+    Preset {
         name: "sr-sac",
         algo: Algo::Sac,
         paper: "SR-SAC (App. E, G.1): replay ratio 15, resets at 50k, 250k, 500k, 750k",
@@ -178,6 +220,31 @@ mod tests {
         assert_eq!(r.actor_every, c.trainer.replay_ratio);
         assert_eq!((r.common.num_critics, r.target_subset), (10, 2));
         assert!(c.trainer.reset_steps.is_empty());
+    }
+
+    #[test]
+    fn ablation_presets_change_their_component_only() {
+        let base = dac_core::DacConfig::default();
+        type Change = fn(&mut dac_core::DacConfig);
+        let cases: [(&str, Change); 7] = [
+            ("minus-kl", |d| d.kl_penalty = false),
+            ("minus-tau", |d| d.adjust_kl_weight = false),
+            ("minus-beta", |d| d.adjust_optimism = false),
+            ("minus-tau-beta", |d| {
+                d.adjust_optimism = false;
+                d.adjust_kl_weight = false;
+            }),
+            ("minus-sigma", |d| d.std_multiplier = 1.0),
+            ("minus-copy", |d| d.copy_schedule = CopySchedule::Never),
+            ("minus-ln", |d| d.common.critic_layer_norm = false),
+        ];
+        for (name, change) in cases {
+            let mut want = base.clone();
+            change(&mut want);
+            let c = preset(name);
+            assert_eq!(c.dac.unwrap(), want, "{name}");
+            assert_eq!(c.trainer, dac_core::TrainerConfig::default(), "{name}");
+        }
     }
 
     #[test]

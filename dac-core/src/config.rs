@@ -246,6 +246,14 @@ pub struct DacConfig {
     pub copy_schedule: CopySchedule,
     /// pi_o's initial parameters (paper: identical to pi_c).
     pub optimistic_init: OptimisticInit,
+    /// Adjust beta_ub by eq. 9 (false: fixed at `init_optimism`, the
+    /// "-beta" ablation).
+    pub adjust_optimism: bool,
+    /// Adjust tau by eq. 10 (false: fixed at `init_kl_weight`, "-tau").
+    pub adjust_kl_weight: bool,
+    /// The KL penalty in pi_o's loss (false: no penalty, "-KL"; the KL is
+    /// still measured and still drives the adjusters).
+    pub kl_penalty: bool,
 }
 
 impl Default for DacConfig {
@@ -263,6 +271,9 @@ impl Default for DacConfig {
                 steps: vec![60_000, 500_000],
             },
             optimistic_init: OptimisticInit::Identical,
+            adjust_optimism: true,
+            adjust_kl_weight: true,
+            kl_penalty: true,
         }
     }
 }

@@ -150,7 +150,11 @@ impl<B: Backend> Dac<B> {
         let b = &core.backend;
         let k = core.critic.members();
         let dim = self.optimistic.action_dim();
-        let weight = B::Scalar::of(self.kl_weight.value.exp().min(c.kl_weight_cap));
+        let weight = if c.kl_penalty {
+            B::Scalar::of(self.kl_weight.value.exp().min(c.kl_weight_cap))
+        } else {
+            B::Scalar::zero()
+        };
         let beta_ub = B::Scalar::of(self.optimism.value.exp() - 1.0);
         core.actor
             .forward(b, &batch.obs, &core.noise, B::Scalar::one());
@@ -197,8 +201,12 @@ impl<B: Backend> Dac<B> {
         let target = self.config.target_kl;
         let (_, g_beta) = losses::optimism_loss(self.optimism.value, kl_per_dim, target);
         let (_, g_tau) = losses::kl_weight_loss(self.kl_weight.value, kl_per_dim, target);
-        self.optimism.step(g_beta);
-        self.kl_weight.step(g_tau);
+        if self.config.adjust_optimism {
+            self.optimism.step(g_beta);
+        }
+        if self.config.adjust_kl_weight {
+            self.kl_weight.step(g_tau);
+        }
     }
 }
 
