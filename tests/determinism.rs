@@ -96,140 +96,102 @@ fn sac_same_seed_is_bitwise_identical() {
     assert_eq!(run(), run());
 }
 
-#[test]
-fn td3_same_seed_is_bitwise_identical() {
-    let run = |seed| {
-        let config = dac_core::Td3Config {
-            common: CommonConfig {
-                critic_layer_norm: false,
-                ..common()
-            },
-            ..dac_core::Td3Config::default()
+/// A pendulum run of `agent`: the bits of every exported tensor
+/// (parameters, targets, Adam moments, bandit state) and the eval log.
+fn run_bits<A: Agent>(agent: A, seed: u64) -> (Vec<u64>, Vec<f64>) {
+    let mut t = Trainer::new(
+        trainer_config(seed),
+        agent,
+        Pendulum::new(),
+        Pendulum::new(),
+    )
+    .unwrap();
+    t.run(&mut ()).unwrap();
+    let mut bits = Vec::new();
+    for tensor in t.agent.export_state().tensors.values() {
+        if let dac_core::state::TensorData::F64(v) = &tensor.data {
+            bits.extend(v.iter().map(|x| x.to_bits()));
         }
-        .check()
-        .unwrap();
-        let agent = dac_core::Td3::new(Faer::<f32>::new(1), config, 3, 1, seed);
-        let mut t = Trainer::new(
-            trainer_config(seed),
-            agent,
-            Pendulum::new(),
-            Pendulum::new(),
-        )
-        .unwrap();
-        t.run(&mut ()).unwrap();
-        let a = &t.agent;
-        let mut p = a.critic.model.to_host(&a.backend);
-        p.extend(a.actor.model.to_host(&a.backend));
-        let evals: Vec<f64> = t.eval_history().iter().map(|r| r.mean).collect();
-        (p.iter().map(|x| x.to_bits()).collect::<Vec<_>>(), evals)
-    };
-    assert_eq!(run(5), run(5));
-    assert_ne!(
-        run(5).0,
-        run(6).0,
-        "a different seed must give a different run"
+    }
+    (bits, t.eval_history().iter().map(|r| r.mean).collect())
+}
+
+/// Two runs with one seed are identical; another seed differs.
+fn assert_deterministic<A: Agent>(name: &str, make: impl Fn(u64) -> A) {
+    let a = run_bits(make(5), 5);
+    assert!(
+        a == run_bits(make(5), 5),
+        "{name}: same seed, different runs"
     );
+    assert!(
+        a.0 != run_bits(make(6), 6).0,
+        "{name}: another seed, same run"
+    );
+}
+
+fn plain() -> CommonConfig {
+    CommonConfig {
+        critic_layer_norm: false,
+        ..common()
+    }
+}
+
+#[test]
+fn td3_and_top_same_seed_are_bitwise_identical() {
+    use dac_core::{Td3, Td3Config};
+    for (name, config) in [
+        ("TD3", Td3Config::default()),
+        ("ND-TOP", Td3Config::nd_top()),
+    ] {
+        let config = Td3Config {
+            common: plain(),
+            ..config
+        };
+        assert_deterministic(name, |seed| {
+            Td3::new(
+                Faer::<f32>::new(1),
+                config.clone().check().unwrap(),
+                3,
+                1,
+                seed,
+            )
+        });
+    }
 }
 
 #[test]
 fn redq_same_seed_is_bitwise_identical() {
-    let run = |seed| {
-        let config = dac_core::RedqConfig {
-            common: CommonConfig {
-                critic_layer_norm: false,
-                num_critics: 10,
-                ..common()
-            },
-            ..dac_core::RedqConfig::default()
-        }
-        .check()
-        .unwrap();
-        let agent = dac_core::Redq::new(Faer::<f32>::new(1), config, 3, 1, seed);
-        let mut t = Trainer::new(
-            trainer_config(seed),
-            agent,
-            Pendulum::new(),
-            Pendulum::new(),
-        )
-        .unwrap();
-        t.run(&mut ()).unwrap();
-        let c = &t.agent.core;
-        let mut p = c.critic.model.to_host(&c.backend);
-        p.extend(c.actor.model.to_host(&c.backend));
-        p.push(c.alpha() as f32);
-        p.iter().map(|x| x.to_bits()).collect::<Vec<_>>()
+    let config = dac_core::RedqConfig {
+        common: CommonConfig {
+            num_critics: 10,
+            ..plain()
+        },
+        ..dac_core::RedqConfig::default()
     };
-    assert_eq!(run(5), run(5));
-    assert_ne!(run(5), run(6), "a different seed must give a different run");
+    assert_deterministic("RedQ", |seed| {
+        dac_core::Redq::new(
+            Faer::<f32>::new(1),
+            config.clone().check().unwrap(),
+            3,
+            1,
+            seed,
+        )
+    });
 }
 
 #[test]
 fn oac_same_seed_is_bitwise_identical() {
-    let run = |seed| {
-        let config = dac_core::OacConfig {
-            common: CommonConfig {
-                critic_layer_norm: false,
-                ..common()
-            },
-            ..dac_core::OacConfig::default()
-        }
-        .check()
-        .unwrap();
-        let agent = dac_core::Oac::new(Faer::<f32>::new(1), config, 3, 1, seed);
-        let mut t = Trainer::new(
-            trainer_config(seed),
-            agent,
-            Pendulum::new(),
-            Pendulum::new(),
-        )
-        .unwrap();
-        t.run(&mut ()).unwrap();
-        let c = &t.agent.sac.core;
-        let mut p = c.critic.model.to_host(&c.backend);
-        p.extend(c.actor.model.to_host(&c.backend));
-        let evals: Vec<f64> = t.eval_history().iter().map(|r| r.mean).collect();
-        (p.iter().map(|x| x.to_bits()).collect::<Vec<_>>(), evals)
+    let config = dac_core::OacConfig {
+        common: plain(),
+        ..dac_core::OacConfig::default()
     };
-    assert_eq!(run(5), run(5));
-    assert_ne!(
-        run(5).0,
-        run(6).0,
-        "a different seed must give a different run"
-    );
-}
-
-#[test]
-fn top_same_seed_is_bitwise_identical() {
-    let run = |seed| {
-        let config = dac_core::Td3Config {
-            common: CommonConfig {
-                critic_layer_norm: false,
-                ..common()
-            },
-            ..dac_core::Td3Config::nd_top()
-        }
-        .check()
-        .unwrap();
-        let agent = dac_core::Td3::new(Faer::<f32>::new(1), config, 3, 1, seed);
-        let mut t = Trainer::new(
-            trainer_config(seed),
-            agent,
-            Pendulum::new(),
-            Pendulum::new(),
+    assert_deterministic("OAC", |seed| {
+        dac_core::Oac::new(
+            Faer::<f32>::new(1),
+            config.clone().check().unwrap(),
+            3,
+            1,
+            seed,
         )
-        .unwrap();
-        t.run(&mut ()).unwrap();
-        let a = &t.agent;
-        let mut p: Vec<f64> = a
-            .critic
-            .model
-            .to_host(&a.backend)
-            .iter()
-            .map(|&x| x as f64)
-            .collect();
-        p.extend(a.bandit.as_ref().unwrap().weights());
-        p.iter().map(|x| x.to_bits()).collect::<Vec<_>>()
-    };
-    assert_eq!(run(5), run(5));
-    assert_ne!(run(5), run(6), "a different seed must give a different run");
+    });
 }
