@@ -7,9 +7,12 @@
 //! the solved level of -200. A random policy scores about -1,200.
 //! Release mode only: in debug it would take minutes.
 
-use dac_core::config::{CommonConfig, CopySchedule, DacConfig, SacConfig, TrainerConfig};
+use dac_core::config::{
+    CommonConfig, CopySchedule, DacConfig, OacConfig, RedqConfig, SacConfig, Td3Config,
+    TrainerConfig,
+};
 use dac_core::envs::{Pendulum, pendulum::SOLVED_RETURN};
-use dac_core::{Agent, Dac, Observer, Sac, Trainer, UpdateMetrics};
+use dac_core::{Agent, Dac, Oac, Observer, Redq, Sac, Td3, Trainer, UpdateMetrics};
 use dac_nn::Faer;
 
 const BUDGET: u64 = 10_000;
@@ -36,7 +39,7 @@ impl Observer for DacTrace {
 
 /// Trains `agent` and returns every evaluation's mean return, the DAC
 /// trace, and the trained agent.
-fn learn<A: Agent>(agent: A, seed: u64) -> (Vec<f64>, DacTrace, A) {
+fn learn_traced<A: Agent>(agent: A, seed: u64) -> (Vec<f64>, DacTrace, A) {
     let config = TrainerConfig {
         total_steps: BUDGET,
         initial_steps: 1_000,
@@ -53,6 +56,17 @@ fn learn<A: Agent>(agent: A, seed: u64) -> (Vec<f64>, DacTrace, A) {
     t.run(&mut trace).unwrap();
     let curve = t.eval_history().iter().map(|r| r.mean).collect();
     (curve, trace, t.agent)
+}
+
+/// Trains `agent` and returns every evaluation's mean return.
+fn learn(agent: impl Agent, seed: u64) -> Vec<f64> {
+    learn_traced(agent, seed).0
+}
+
+/// [`learn`], also returning the trained agent.
+fn learn_keep<A: Agent>(agent: A, seed: u64) -> (Vec<f64>, A) {
+    let (curve, _, agent) = learn_traced(agent, seed);
+    (curve, agent)
 }
 
 fn assert_solves(name: &str, curve: &[f64], seed: u64) {
@@ -76,7 +90,7 @@ fn sac_solves_pendulum_on_three_seeds() {
         }
         .check()
         .unwrap();
-        let (curve, _, _) = learn(Sac::new(Faer::<f32>::new(1), config, 3, 1, seed), seed);
+        let curve = learn(Sac::new(Faer::<f32>::new(1), config, 3, 1, seed), seed);
         assert_solves("SAC", &curve, seed);
     }
 }
@@ -94,7 +108,8 @@ fn dac_run(seed: u64, adjust_lr: f64) -> (Vec<f64>, Vec<TraceRow>, Dac<Faer<f32>
     }
     .check()
     .unwrap();
-    let (curve, trace, agent) = learn(Dac::new(Faer::<f32>::new(1), config, 3, 1, seed), seed);
+    let (curve, trace, agent) =
+        learn_traced(Dac::new(Faer::<f32>::new(1), config, 3, 1, seed), seed);
     (curve, trace.0, agent)
 }
 
@@ -187,4 +202,119 @@ fn after_copy(trace: &[TraceRow], agent: &Dac<Faer<f32>>, seed: u64) -> (f64, f6
         "seed {seed}: pi_o collapsed onto pi_c"
     );
     (tail_kl, excess)
+}
+
+/// TD3 (Table 1 noise: exploration 0.5, target 0.2 clipped at 0.5), and its
+/// mechanism: the actor and the targets moved on every 2nd gradient step.
+#[test]
+#[cfg_attr(debug_assertions, ignore = "trains agents: run with --release")]
+fn td3_solves_pendulum_on_three_seeds_with_a_delayed_actor() {
+    for seed in 0..3 {
+        let config = Td3Config {
+            common: CommonConfig {
+                critic_layer_norm: false,
+                ..common()
+            },
+            ..Td3Config::default()
+        }
+        .check()
+        .unwrap();
+        let (curve, agent) = learn_keep(Td3::new(Faer::<f32>::new(1), config, 3, 1, seed), seed);
+        assert_solves("TD3", &curve, seed);
+        let updates = BUDGET - 1_000;
+        assert_eq!(agent.critic.model.optimizer_steps(), updates);
+        assert_eq!(agent.actor.model.optimizer_steps(), updates / 2);
+    }
+}
+
+/// RedQ (10 critics, the min over a random pair, actor on the mean of all
+/// 10, one actor step per gradient step at this replay ratio of 1), and
+/// its mechanism: the target pair changed between gradient steps.
+#[test]
+#[cfg_attr(debug_assertions, ignore = "trains agents: run with --release")]
+fn redq_solves_pendulum_on_three_seeds() {
+    for seed in 0..3 {
+        let config = RedqConfig {
+            common: CommonConfig {
+                critic_layer_norm: false,
+                num_critics: 10,
+                ..common()
+            },
+            ..RedqConfig::default()
+        }
+        .check()
+        .unwrap();
+        let agent = Redq::new(Faer::<f32>::new(1), config, 3, 1, seed);
+        let (curve, mut agent) = learn_keep(agent, seed);
+        assert_solves("RedQ", &curve, seed);
+        let before = agent.subset().to_vec();
+        let changed = (0..10).any(|_| {
+            agent.draw_subset();
+            agent.subset() != before.as_slice()
+        });
+        assert!(changed, "RedQ seed {seed}: the subset never changes");
+    }
+}
+
+/// OAC (beta_UB 4.36, delta 3.69), and its mechanism: after training, the
+/// exploration mean sits sqrt(2 delta) from pi's mean in the Sigma-norm.
+#[test]
+#[cfg_attr(debug_assertions, ignore = "trains agents: run with --release")]
+fn oac_solves_pendulum_on_three_seeds_exploring_optimistically() {
+    for seed in 0..3 {
+        let config = OacConfig {
+            common: CommonConfig {
+                critic_layer_norm: false,
+                ..common()
+            },
+            ..OacConfig::default()
+        }
+        .check()
+        .unwrap();
+        let agent = Oac::new(Faer::<f32>::new(1), config, 3, 1, seed);
+        let (curve, mut agent) = learn_keep(agent, seed);
+        assert_solves("OAC", &curve, seed);
+        agent.optimistic_shift(&[0.3, -0.8, 1.2]);
+        let maha = (0..1)
+            .map(|i| ((agent.shifted_mean[i] - agent.mean[i]) / agent.std[i]).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        // sqrt(2 delta), up to the eps: * ||g||_Sigma / (||g||_Sigma + eps).
+        let norm = (agent.grad[0] * agent.std[0]).abs();
+        let want = (2.0f64 * 3.69).sqrt() * norm / (norm + 1e-5);
+        assert!(
+            (maha - want).abs() < 1e-9 * want,
+            "OAC seed {seed}: shift {maha} vs {want}"
+        );
+        assert!(
+            (maha - want).abs() < 1e-3 * want,
+            "OAC seed {seed}: shift {maha}"
+        );
+    }
+}
+
+/// ND-TOP (TD3 with beta in {-1, 0} chosen per episode by the bandit), and
+/// its mechanism: the bandit's arm probabilities moved away from uniform.
+#[test]
+#[cfg_attr(debug_assertions, ignore = "trains agents: run with --release")]
+fn top_solves_pendulum_on_three_seeds_with_a_learning_bandit() {
+    for seed in 0..3 {
+        let config = Td3Config {
+            common: CommonConfig {
+                critic_layer_norm: false,
+                ..common()
+            },
+            ..Td3Config::nd_top()
+        }
+        .check()
+        .unwrap();
+        let (curve, agent) = learn_keep(Td3::new(Faer::<f32>::new(1), config, 3, 1, seed), seed);
+        assert_solves("ND-TOP", &curve, seed);
+        let p = agent.bandit.as_ref().unwrap().probabilities();
+        eprintln!("ND-TOP seed {seed}: arm probabilities {p:?}");
+        assert!(
+            (p[0] - 0.5).abs() > 1e-3,
+            "ND-TOP seed {seed}: the bandit never moved"
+        );
+    }
 }

@@ -1,7 +1,7 @@
 //! Snapshots: a run stopped at an episode boundary and restored into fresh
 //! objects continues bit for bit; mismatched snapshots are refused.
 
-use dac_core::config::{CommonConfig, DacConfig, SacConfig, TrainerConfig};
+use dac_core::config::{CommonConfig, DacConfig, ResetInit, SacConfig, TrainerConfig};
 use dac_core::envs::Pendulum;
 use dac_core::state::StateError;
 use dac_core::{Agent, Dac, Sac, Trainer};
@@ -28,6 +28,14 @@ fn dac(hidden: usize) -> Dac<Faer<f32>> {
 }
 
 fn trainer<A: Agent>(agent: A) -> Trainer<A, Pendulum> {
+    trainer_with_resets(agent, Vec::new(), ResetInit::Initial)
+}
+
+fn trainer_with_resets<A: Agent>(
+    agent: A,
+    reset_steps: Vec<u64>,
+    reset_init: ResetInit,
+) -> Trainer<A, Pendulum> {
     let config = TrainerConfig {
         total_steps: TOTAL,
         initial_steps: 200,
@@ -36,6 +44,8 @@ fn trainer<A: Agent>(agent: A) -> Trainer<A, Pendulum> {
         eval_every: 300,
         eval_episodes: 2,
         seed: 3,
+        reset_steps,
+        reset_init,
     };
     Trainer::new(
         config.check().unwrap(),
@@ -76,6 +86,130 @@ fn dac_resumed_run_equals_uninterrupted_run() {
     assert_eq!(straight.eval_history().len(), 4);
 }
 
+/// Runs `make()` straight through, and again stopped at the first episode
+/// boundary after each of `stops`, snapshotted and restored into a fresh
+/// trainer: every resumed run must equal the straight one.
+fn assert_resumes_exactly<A: Agent>(
+    what: &str,
+    make: impl Fn() -> Trainer<A, Pendulum>,
+    stops: &[u64],
+) {
+    let mut straight = make();
+    straight.run(&mut ()).unwrap();
+    for &at in stops {
+        let mut first = make();
+        while first.step_count() < at || !first.at_episode_boundary() {
+            first.advance(&mut ()).unwrap();
+        }
+        let snapshot = first.state().unwrap();
+        let mut resumed = make();
+        resumed.restore(&snapshot).unwrap();
+        resumed.run(&mut ()).unwrap();
+        // Not assert_eq!: the fingerprints are long.
+        assert!(
+            fingerprint(&straight) == fingerprint(&resumed),
+            "{what}, snapshot at {at}: the resumed run differs"
+        );
+    }
+}
+
+/// Resumed before a full-parameter reset (and before a DAC copy at the
+/// same step), and again after it: both equal the uninterrupted run.
+#[test]
+fn resumed_runs_across_a_reset_equal_the_uninterrupted_run() {
+    for init in [ResetInit::Initial, ResetInit::Fresh] {
+        let make = || trainer_with_resets(dac(16), vec![1_000], init);
+        assert_resumes_exactly(&format!("DAC, {init:?}"), make, &[500, 1_000]);
+        let mut straight = make();
+        straight.run(&mut ()).unwrap();
+        // The reset happened: the run differs from one without it.
+        let mut plain = trainer(dac(16));
+        plain.run(&mut ()).unwrap();
+        assert_ne!(fingerprint(&straight).0, fingerprint(&plain).0, "{init:?}");
+    }
+}
+
+/// TD3 resumed before and after a reset: the policy-delay counter and
+/// the target actor come back too.
+#[test]
+fn td3_resumed_run_across_a_reset_equals_uninterrupted_run() {
+    let td3 = || {
+        let config = dac_core::Td3Config {
+            common: CommonConfig {
+                critic_layer_norm: false,
+                ..common(16)
+            },
+            ..dac_core::Td3Config::default()
+        };
+        dac_core::Td3::new(Faer::<f32>::new(1), config.check().unwrap(), 3, 1, 5)
+    };
+    let make = || trainer_with_resets(td3(), vec![700], ResetInit::Initial);
+    assert_resumes_exactly("TD3", make, &[300, 700]);
+}
+
+/// RedQ (10 critics, actor every 2nd step) resumed across a reset: the
+/// subset stream and the actor counter come back too.
+#[test]
+fn redq_resumed_run_across_a_reset_equals_uninterrupted_run() {
+    let redq = || {
+        let config = dac_core::RedqConfig {
+            common: CommonConfig {
+                critic_layer_norm: false,
+                num_critics: 10,
+                ..common(16)
+            },
+            actor_every: 2,
+            ..dac_core::RedqConfig::default()
+        };
+        dac_core::Redq::new(Faer::<f32>::new(1), config.check().unwrap(), 3, 1, 5)
+    };
+    let make = || trainer_with_resets(redq(), vec![700], ResetInit::Initial);
+    assert_resumes_exactly("RedQ", make, &[300, 700]);
+}
+
+/// OAC resumed across a reset: its exploration noise stream comes back too.
+#[test]
+fn oac_resumed_run_across_a_reset_equals_uninterrupted_run() {
+    let oac = || {
+        let config = dac_core::OacConfig {
+            common: CommonConfig {
+                critic_layer_norm: false,
+                ..common(16)
+            },
+            ..dac_core::OacConfig::default()
+        };
+        dac_core::Oac::new(Faer::<f32>::new(1), config.check().unwrap(), 3, 1, 5)
+    };
+    let make = || trainer_with_resets(oac(), vec![700], ResetInit::Initial);
+    assert_resumes_exactly("OAC", make, &[300, 700]);
+}
+
+/// ND-TOP resumed across a reset and across bandit updates (pendulum
+/// episodes end every 200 steps): weights, window, last return, arm and
+/// the bandit's RNG come back too.
+#[test]
+fn top_resumed_run_across_a_reset_and_bandit_updates_equals_uninterrupted_run() {
+    let top = || {
+        let config = dac_core::Td3Config {
+            common: CommonConfig {
+                critic_layer_norm: false,
+                ..common(16)
+            },
+            ..dac_core::Td3Config::nd_top()
+        };
+        dac_core::Td3::new(Faer::<f32>::new(1), config.check().unwrap(), 3, 1, 5)
+    };
+    let make = || trainer_with_resets(top(), vec![700], ResetInit::Initial);
+    assert_resumes_exactly("ND-TOP", make, &[300, 700]);
+    let mut t = make();
+    t.run(&mut ()).unwrap();
+    let b = t.agent.bandit.as_ref().unwrap();
+    assert!(
+        b.weights().iter().any(|&w| w != 0.0),
+        "the bandit never learned"
+    );
+}
+
 #[test]
 fn sac_resumed_run_equals_uninterrupted_run() {
     let sac = || {
@@ -87,17 +221,7 @@ fn sac_resumed_run_equals_uninterrupted_run() {
             2,
         )
     };
-    let mut straight = trainer(sac());
-    straight.run(&mut ()).unwrap();
-    let mut first = trainer(sac());
-    while first.step_count() < 300 || !first.at_episode_boundary() {
-        first.advance(&mut ()).unwrap();
-    }
-    let snapshot = first.state().unwrap();
-    let mut resumed = trainer(sac());
-    resumed.restore(&snapshot).unwrap();
-    resumed.run(&mut ()).unwrap();
-    assert_eq!(fingerprint(&straight), fingerprint(&resumed));
+    assert_resumes_exactly("SAC", || trainer(sac()), &[300]);
 }
 
 #[test]

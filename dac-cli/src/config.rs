@@ -3,7 +3,7 @@
 //!
 //! ```toml
 //! task = "cheetah-run"
-//! algo = "dac"            # or "sac"
+//! algo = "dac"            # or "sac", "td3", "redq", "oac"
 //! backend = "faer"        # or "candle"
 //! threads = 1
 //! action_repeat = 2       # default: 2 on DMC tasks, 1 on pendulum
@@ -15,7 +15,7 @@
 //! total_steps = 1000000
 //! replay_ratio = 3
 //!
-//! [dac]                   # dac_core::DacConfig (a `[sac]` table for SAC)
+//! [dac]                   # dac_core::DacConfig (`[sac]`, `[td3]`, ... for the others)
 //! init_optimism = 0.0
 //! copy_schedule = { kind = "at_steps", steps = [60000, 500000] }
 //!
@@ -33,10 +33,14 @@
 use std::path::Path;
 
 use anyhow::{Context, Result, anyhow, bail};
-use dac_core::config::{CommonConfig, DacConfig, SacConfig, TrainerConfig};
+use dac_core::config::{
+    CommonConfig, DacConfig, OacConfig, RedqConfig, SacConfig, Td3Config, TrainerConfig,
+};
 use dac_core::{Checked, ConfigError};
 use serde::{Deserialize, Serialize};
 use toml::{Table, Value};
+
+use crate::presets;
 
 /// The algorithm of a run.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
@@ -46,24 +50,59 @@ pub enum Algo {
     Dac,
     /// Soft Actor-Critic.
     Sac,
+    /// TD3 (Fujimoto et al., 2018).
+    Td3,
+    /// RedQ (Chen et al., 2021).
+    Redq,
+    /// OAC (Ciosek et al., 2019).
+    Oac,
+    /// ND-TOP: TD3 with a per-episode bandit over beta (Moskovitz et al., 2021).
+    Top,
 }
 
 impl Algo {
-    /// `dac` or `sac`.
+    /// Every algorithm.
+    pub const ALL: [Algo; 6] = [
+        Algo::Dac,
+        Algo::Sac,
+        Algo::Td3,
+        Algo::Redq,
+        Algo::Oac,
+        Algo::Top,
+    ];
+
+    /// `dac`, `sac`, `td3`, `redq`, `oac`, `top`: also the name of its config table.
     pub fn name(self) -> &'static str {
         match self {
             Algo::Dac => "dac",
             Algo::Sac => "sac",
+            Algo::Td3 => "td3",
+            Algo::Redq => "redq",
+            Algo::Oac => "oac",
+            Algo::Top => "top",
         }
     }
 
-    /// Parses `dac` or `sac`.
+    /// Parses an algorithm name.
     pub fn parse(s: &str) -> Result<Self> {
-        match s {
-            "dac" => Ok(Algo::Dac),
-            "sac" => Ok(Algo::Sac),
-            _ => bail!("invalid config: `algo` = {s:?}; allowed: \"dac\", \"sac\""),
-        }
+        Self::ALL
+            .into_iter()
+            .find(|a| a.name() == s)
+            .ok_or_else(|| {
+                anyhow!(
+                    "invalid config: `algo` = {s:?}; allowed: {}",
+                    Self::allowed()
+                )
+            })
+    }
+
+    /// The allowed names, quoted, for error messages.
+    pub fn allowed() -> String {
+        let names: Vec<_> = Self::ALL
+            .iter()
+            .map(|a| format!("{:?}", a.name()))
+            .collect();
+        names.join(", ")
     }
 }
 
@@ -95,6 +134,10 @@ pub struct RunConfig {
     pub task: String,
     /// Algorithm.
     pub algo: Algo,
+    /// The named preset applied over the algorithm's defaults
+    /// ([`crate::presets`]), if any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub preset: Option<String>,
     /// Tensor backend.
     pub backend: BackendKind,
     /// Threads of the backend.
@@ -116,6 +159,19 @@ pub struct RunConfig {
     /// SAC's hyperparameters (present when `algo = "sac"`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sac: Option<SacConfig>,
+    /// TD3's hyperparameters (present when `algo = "td3"`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub td3: Option<Td3Config>,
+    /// RedQ's hyperparameters (present when `algo = "redq"`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub redq: Option<RedqConfig>,
+    /// OAC's hyperparameters (present when `algo = "oac"`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub oac: Option<OacConfig>,
+    /// ND-TOP's hyperparameters, TD3's with a bandit (present when
+    /// `algo = "top"`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub top: Option<Td3Config>,
 }
 
 /// The same fields with every one optional: parses a user's file directly,
@@ -126,6 +182,7 @@ pub struct RunConfig {
 struct PartialRunConfig {
     task: Option<String>,
     algo: Option<Algo>,
+    preset: Option<String>,
     backend: Option<BackendKind>,
     threads: Option<usize>,
     action_repeat: Option<usize>,
@@ -135,6 +192,10 @@ struct PartialRunConfig {
     trainer: Option<TrainerConfig>,
     dac: Option<DacConfig>,
     sac: Option<SacConfig>,
+    td3: Option<Td3Config>,
+    redq: Option<RedqConfig>,
+    oac: Option<OacConfig>,
+    top: Option<Td3Config>,
 }
 
 impl RunConfig {
@@ -144,6 +205,7 @@ impl RunConfig {
         Self {
             task: task.to_string(),
             algo,
+            preset: None,
             backend: BackendKind::Faer,
             threads: 1,
             action_repeat: if task == "pendulum" { 1 } else { 2 },
@@ -153,11 +215,16 @@ impl RunConfig {
             trainer: TrainerConfig::default(),
             dac: (algo == Algo::Dac).then(DacConfig::default),
             sac: (algo == Algo::Sac).then(SacConfig::default),
+            td3: (algo == Algo::Td3).then(Td3Config::default),
+            redq: (algo == Algo::Redq).then(RedqConfig::default),
+            oac: (algo == Algo::Oac).then(OacConfig::default),
+            top: (algo == Algo::Top).then(Td3Config::nd_top),
         }
     }
 
-    /// Resolves defaults, the TOML text `file` (if any) and `overrides`
-    /// (`key.path=value`) into a config, then checks it.
+    /// Resolves defaults, the preset (`preset` in the file or the
+    /// overrides), the TOML text `file` (if any) and `overrides`
+    /// (`key.path=value`), in this order, into a config, then checks it.
     pub fn resolve(file: Option<&str>, overrides: &[(String, Value)]) -> Result<Self> {
         let mut user = match file {
             Some(text) => {
@@ -167,14 +234,32 @@ impl RunConfig {
             None => Table::new(),
         };
         for (key, value) in overrides {
-            if key == "algo" || key == "task" {
+            if key == "algo" || key == "task" || key == "preset" {
                 set_path(&mut user, key, value.clone())?;
             }
         }
-        let algo = match user.get("algo") {
-            None => Algo::Dac,
-            Some(Value::String(s)) => Algo::parse(s)?,
-            Some(v) => bail!("invalid config: `algo` = {v}; allowed: \"dac\", \"sac\""),
+        let preset = match user.get("preset") {
+            None => None,
+            Some(Value::String(s)) => Some(presets::find(s)?),
+            Some(v) => bail!("invalid config: `preset` = {v}; allowed: a preset name"),
+        };
+        let algo = match (user.get("algo"), preset) {
+            (None, None) => Algo::Dac,
+            (None, Some(p)) => p.algo,
+            (Some(Value::String(s)), p) => {
+                let algo = Algo::parse(s)?;
+                if let Some(p) = p.filter(|p| p.algo != algo) {
+                    bail!(
+                        "invalid config: `preset` = {:?} is for `algo` = {:?}, but `algo` = {s:?}; \
+                         allowed: `algo` = {:?} or no `algo`",
+                        p.name,
+                        p.algo.name(),
+                        p.algo.name()
+                    );
+                }
+                algo
+            }
+            (Some(v), _) => bail!("invalid config: `algo` = {v}; allowed: {}", Algo::allowed()),
         };
         for (key, value) in overrides {
             let key = match key.strip_prefix("agent.") {
@@ -190,11 +275,11 @@ impl RunConfig {
                 bail!("invalid config: `task` = {v}; allowed: a task name (see `dac tasks`)")
             }
         };
-        let other = match algo {
-            Algo::Dac => "sac",
-            Algo::Sac => "dac",
-        };
-        if user.contains_key(other) {
+        if let Some(other) = Algo::ALL
+            .iter()
+            .map(|a| a.name())
+            .find(|&o| o != algo.name() && user.contains_key(o))
+        {
             bail!(
                 "invalid config: a `[{other}]` table is given but `algo` = \"{}\"; \
                  allowed: the `[{}]` table only",
@@ -202,7 +287,10 @@ impl RunConfig {
                 algo.name()
             );
         }
-        let defaults = Table::try_from(Self::defaults(&task, algo))?;
+        let mut defaults = Table::try_from(Self::defaults(&task, algo))?;
+        if let Some(p) = preset {
+            merge(&mut defaults, p.table());
+        }
         // Each override alone on the defaults first: a wrongly typed value
         // is then reported with its key (serde's message names only types).
         for (key, value) in overrides {
@@ -319,6 +407,34 @@ impl RunConfig {
                 .check()
                 .map(AgentConfig::Sac)
                 .map_err(|e| fix(e, "sac")),
+            Algo::Td3 => self
+                .td3
+                .clone()
+                .unwrap_or_default()
+                .check()
+                .map(AgentConfig::Td3)
+                .map_err(|e| fix(e, "td3")),
+            Algo::Redq => self
+                .redq
+                .clone()
+                .unwrap_or_default()
+                .check()
+                .map(AgentConfig::Redq)
+                .map_err(|e| fix(e, "redq")),
+            Algo::Oac => self
+                .oac
+                .clone()
+                .unwrap_or_default()
+                .check()
+                .map(AgentConfig::Oac)
+                .map_err(|e| fix(e, "oac")),
+            Algo::Top => self
+                .top
+                .clone()
+                .unwrap_or_else(Td3Config::nd_top)
+                .check()
+                .map(AgentConfig::Td3)
+                .map_err(|e| fix(e, "top")),
         }
     }
 
@@ -340,6 +456,10 @@ impl RunConfig {
         match self.algo {
             Algo::Dac => self.dac.clone().unwrap_or_default().common,
             Algo::Sac => self.sac.clone().unwrap_or_default().common,
+            Algo::Td3 => self.td3.clone().unwrap_or_default().common,
+            Algo::Redq => self.redq.clone().unwrap_or_default().common,
+            Algo::Oac => self.oac.clone().unwrap_or_default().common,
+            Algo::Top => self.top.clone().unwrap_or_else(Td3Config::nd_top).common,
         }
     }
 }
@@ -402,6 +522,12 @@ pub enum AgentConfig {
     Dac(Checked<DacConfig>),
     /// SAC.
     Sac(Checked<SacConfig>),
+    /// TD3, and ND-TOP (TD3 with a bandit).
+    Td3(Checked<Td3Config>),
+    /// RedQ.
+    Redq(Checked<RedqConfig>),
+    /// OAC.
+    Oac(Checked<OacConfig>),
 }
 
 fn common_keys() -> Vec<String> {
@@ -538,6 +664,21 @@ mod tests {
         );
         let c = &changed_keys(&a, &b)[2];
         assert_eq!(c.to_string(), "`trainer.replay_ratio` 3 -> 15");
+    }
+
+    #[test]
+    fn td3_config_round_trips_with_and_without_the_optional_clip() {
+        for extra in [vec![], vec![ov("td3.exploration_noise_clip=0.3")]] {
+            let mut o = vec![ov("algo=td3"), ov("task=pendulum")];
+            o.extend(extra.clone());
+            let c = RunConfig::resolve(None, &o).unwrap();
+            let td3 = c.td3.clone().unwrap();
+            assert_eq!(td3.exploration_noise_clip, extra.first().map(|_| 0.3));
+            assert!(!c.common().critic_layer_norm);
+            assert_eq!(RunConfig::resolve(Some(&c.to_toml()), &[]).unwrap(), c);
+        }
+        let e = RunConfig::resolve(None, &[ov("algo=td3"), ov("td3.policy_delay=0")]);
+        assert!(format!("{:#}", e.unwrap_err()).contains("td3.policy_delay"));
     }
 
     #[test]

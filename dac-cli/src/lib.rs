@@ -1,4 +1,5 @@
-//! The library behind the `dac` command: run configs ([`config`]), run
+//! The library behind the `dac` command: run configs ([`config`]),
+//! presets of the paper's settings ([`presets`]), run
 //! directories with logs, checkpoints and resumption ([`run`],
 //! [`checkpoint`]) and their one-writer lock ([`lock`]), sweeps over algorithms x tasks x seeds ([`sweep`]),
 //! RLiable statistics over run directories ([`aggregate`]) and PNG plots
@@ -10,5 +11,6 @@ pub mod checkpoint;
 pub mod config;
 pub mod lock;
 pub mod plot;
+pub mod presets;
 pub mod run;
 pub mod sweep;

@@ -246,6 +246,14 @@ pub struct DacConfig {
     pub copy_schedule: CopySchedule,
     /// pi_o's initial parameters (paper: identical to pi_c).
     pub optimistic_init: OptimisticInit,
+    /// Adjust beta_ub by eq. 9 (false: fixed at `init_optimism`, the
+    /// "-beta" ablation).
+    pub adjust_optimism: bool,
+    /// Adjust tau by eq. 10 (false: fixed at `init_kl_weight`, "-tau").
+    pub adjust_kl_weight: bool,
+    /// The KL penalty in pi_o's loss (false: no penalty, "-KL"; the KL is
+    /// still measured and still drives the adjusters).
+    pub kl_penalty: bool,
 }
 
 impl Default for DacConfig {
@@ -263,6 +271,9 @@ impl Default for DacConfig {
                 steps: vec![60_000, 500_000],
             },
             optimistic_init: OptimisticInit::Identical,
+            adjust_optimism: true,
+            adjust_kl_weight: true,
+            kl_penalty: true,
         }
     }
 }
@@ -312,6 +323,282 @@ impl DacConfig {
     }
 }
 
+/// When TD3's (and ND-TOP's) target critic and target actor move.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TargetUpdate {
+    /// With the delayed actor step, every `policy_delay` gradient steps
+    /// (TD3, TOP).
+    WithActor,
+    /// After every gradient step (the released code's learner).
+    EveryStep,
+}
+
+/// What TD3's deterministic actor maximises.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Td3Objective {
+    /// The first critic, `Q1(s, mu(s))` (TD3).
+    FirstCritic,
+    /// The bound `Q_mu + beta Q_sigma` with the TD target's beta (the
+    /// released code's learner; ND-TOP with the bandit's beta).
+    Bound,
+}
+
+/// TD3 (Fujimoto et al., 2018): a deterministic tanh actor, clipped double-Q
+/// targets with target-policy smoothing, a delayed actor. Table 1 values;
+/// `common`'s temperature fields are unused.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Td3Config {
+    /// Shared hyperparameters (no LayerNorm; `pessimism` is the TD
+    /// target's beta, -1 = the min of the two target critics).
+    pub common: CommonConfig,
+    /// Gradient steps per actor step d (2).
+    pub policy_delay: usize,
+    /// Std of the Gaussian exploration noise on the post-tanh action
+    /// (Table 1: 0.5; TD3's code 0.1).
+    pub exploration_std: f64,
+    /// Clip of the exploration noise (none: the action alone is clipped to
+    /// [-1, 1]; Table 1's "exploration noise clip" is read as the target
+    /// noise clip, A2).
+    pub exploration_noise_clip: Option<f64>,
+    /// Std of the target-policy smoothing noise (0.2).
+    pub target_noise_std: f64,
+    /// Clip of the target-policy smoothing noise (0.5).
+    pub target_noise_clip: f64,
+    /// When the targets move (TD3: with the actor).
+    pub target_update: TargetUpdate,
+    /// The actor's objective (TD3: Q1).
+    pub objective: Td3Objective,
+    /// ND-TOP: the bandit that picks beta (the TD target's and the
+    /// actor's) per episode; none for TD3.
+    pub bandit: Option<crate::bandit::BanditConfig>,
+}
+
+impl Default for Td3Config {
+    fn default() -> Self {
+        Self {
+            common: CommonConfig {
+                critic_layer_norm: false,
+                ..CommonConfig::default()
+            },
+            policy_delay: 2,
+            exploration_std: 0.5,
+            exploration_noise_clip: None,
+            target_noise_std: 0.2,
+            target_noise_clip: 0.5,
+            target_update: TargetUpdate::WithActor,
+            objective: Td3Objective::FirstCritic,
+            bandit: None,
+        }
+    }
+}
+
+impl Td3Config {
+    /// ND-TOP (App. G.1): TD3 whose beta, in the critic target and in the
+    /// actor's bound `Q_mu + beta Q_sigma`, a bandit picks per episode.
+    pub fn nd_top() -> Self {
+        Self {
+            objective: Td3Objective::Bound,
+            bandit: Some(crate::bandit::BanditConfig::default()),
+            ..Self::default()
+        }
+    }
+
+    /// Validates every field.
+    pub fn check(self) -> Result<Checked<Td3Config>, ConfigError> {
+        self.common.validate("")?;
+        if self.policy_delay == 0 {
+            return Err(err("policy_delay", 0, "an integer >= 1"));
+        }
+        let non_negative = |field: &str, x: f64| {
+            if x.is_finite() && x >= 0.0 {
+                Ok(())
+            } else {
+                Err(err(field, x, "a finite number >= 0"))
+            }
+        };
+        non_negative("exploration_std", self.exploration_std)?;
+        if let Some(c) = self.exploration_noise_clip {
+            non_negative("exploration_noise_clip", c)?;
+        }
+        non_negative("target_noise_std", self.target_noise_std)?;
+        non_negative("target_noise_clip", self.target_noise_clip)?;
+        if let Some(b) = &self.bandit {
+            if b.arms.is_empty() || !b.arms.iter().all(|a| a.is_finite()) {
+                return Err(err(
+                    "bandit.arms",
+                    format!("{:?}", b.arms),
+                    "a non-empty list of finite betas",
+                ));
+            }
+            positive("bandit.learning_rate", b.learning_rate)?;
+            if b.window == 0 {
+                return Err(err("bandit.window", 0, "an integer >= 1"));
+            }
+            if !(0.0..=1.0).contains(&b.decay) {
+                return Err(err("bandit.decay", b.decay, "a number in [0, 1]"));
+            }
+        }
+        Ok(Checked(self))
+    }
+}
+
+/// How far OAC moves the exploration mean.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum OacShift {
+    /// `sqrt(2 delta)` in the covariance's norm, the maximiser of the
+    /// linearised bound under `KL <= delta` (OAC's paper and code).
+    Sqrt2Delta,
+    /// `delta` itself (the released DAC code's OAC learner).
+    Linear,
+}
+
+/// OAC (Ciosek et al., 2019): SAC, exploring with the mean shifted along
+/// the gradient of the upper bound `Q_mu + beta_ub Q_sigma`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OacConfig {
+    /// Shared hyperparameters (no LayerNorm), trained exactly as SAC.
+    pub common: CommonConfig,
+    /// beta_UB of the exploration bound (Table 1: 4.36).
+    pub optimism: f64,
+    /// The KL bound delta (Table 1: 3.69).
+    pub kl_bound: f64,
+    /// The shift's length rule (default `sqrt(2 delta)`, A10).
+    pub shift: OacShift,
+    /// Added to the gradient's norm before dividing (OAC: 1e-5).
+    pub norm_eps: f64,
+}
+
+impl Default for OacConfig {
+    fn default() -> Self {
+        Self {
+            common: CommonConfig {
+                critic_layer_norm: false,
+                ..CommonConfig::default()
+            },
+            optimism: 4.36,
+            kl_bound: 3.69,
+            shift: OacShift::Sqrt2Delta,
+            norm_eps: 1e-5,
+        }
+    }
+}
+
+impl OacConfig {
+    /// Validates every field.
+    pub fn check(self) -> Result<Checked<OacConfig>, ConfigError> {
+        self.common.validate("")?;
+        if !self.optimism.is_finite() {
+            return Err(err("optimism", self.optimism, "a finite number"));
+        }
+        if !(self.kl_bound.is_finite() && self.kl_bound >= 0.0) {
+            return Err(err("kl_bound", self.kl_bound, "a finite number >= 0"));
+        }
+        positive("norm_eps", self.norm_eps)?;
+        Ok(Checked(self))
+    }
+
+    /// The Mahalanobis length of the shift: `sqrt(2 delta)` or `delta`.
+    pub fn shift_length(&self) -> f64 {
+        match self.shift {
+            OacShift::Sqrt2Delta => (2.0 * self.kl_bound).sqrt(),
+            OacShift::Linear => self.kl_bound,
+        }
+    }
+}
+
+/// RedQ (Chen et al., 2021): SAC with an ensemble of N critics, the TD
+/// target's bound over a random subset of M target critics drawn per
+/// gradient step, the actor on the mean of all N.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RedqConfig {
+    /// Shared hyperparameters: `num_critics` is N (10), no LayerNorm;
+    /// `pessimism` is the target's beta over the subset (-1: its min).
+    pub common: CommonConfig,
+    /// Subset size M (2).
+    pub target_subset: usize,
+    /// beta of the actor's objective `Q_mu + beta Q_sigma` over all N
+    /// members (0: their mean).
+    pub actor_pessimism: f64,
+    /// Gradient steps per actor (and temperature) step. 1: every step, as
+    /// the library's SAC; RedQ's own choice, one actor step per agent step
+    /// after its critic steps, is this equal to the replay ratio (the
+    /// `redq` preset: 15).
+    pub actor_every: usize,
+}
+
+impl Default for RedqConfig {
+    fn default() -> Self {
+        Self {
+            common: CommonConfig {
+                num_critics: 10,
+                critic_layer_norm: false,
+                ..CommonConfig::default()
+            },
+            target_subset: 2,
+            actor_pessimism: 0.0,
+            actor_every: 1,
+        }
+    }
+}
+
+impl RedqConfig {
+    /// Validates every field.
+    pub fn check(self) -> Result<Checked<RedqConfig>, ConfigError> {
+        self.common.validate("")?;
+        let n = self.common.num_critics;
+        if self.target_subset == 0 || self.target_subset > n {
+            return Err(err(
+                "target_subset",
+                self.target_subset,
+                &format!("an integer in [1, num_critics = {n}]"),
+            ));
+        }
+        if !self.actor_pessimism.is_finite() {
+            return Err(err(
+                "actor_pessimism",
+                self.actor_pessimism,
+                "a finite number (0 = mean of the critics)",
+            ));
+        }
+        if self.actor_every == 0 {
+            return Err(err("actor_every", 0, "an integer >= 1"));
+        }
+        Ok(Checked(self))
+    }
+}
+
+/// The paper's full-parameter reset steps of the high replay regime
+/// (App. E: at 50,000 and every 250,000 agent steps after).
+pub const PAPER_RESET_STEPS: [u64; 4] = [50_000, 250_000, 500_000, 750_000];
+
+/// The reset list of the authors' training script (`train_parallel.py`),
+/// which runs to 3,000,000 agent steps.
+pub const RELEASED_RESET_STEPS: [u64; 9] = [
+    50_000, 250_000, 500_000, 750_000, 1_000_000, 1_250_000, 1_500_000, 2_000_000, 2_500_000,
+];
+
+/// DAC's optimistic-actor copy steps in the high replay regime (App. E).
+pub const HIGH_REPLAY_COPY_STEPS: [u64; 5] = [25_000, 125_000, 375_000, 625_000, 875_000];
+
+/// Where the parameters of a full reset come from.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ResetInit {
+    /// Restore the exact step-0 parameters (re-run the initialisation from
+    /// the agent's seed), as the released code and SR-SAC do.
+    #[default]
+    Initial,
+    /// Draw new parameters from a seed derived from the agent's seed and the
+    /// reset step, as Nikishin et al. (2022) do.
+    Fresh,
+}
+
 /// The training loop's schedule.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -330,6 +617,13 @@ pub struct TrainerConfig {
     pub eval_episodes: usize,
     /// Master seed of the run (agent, replay sampling, envs).
     pub seed: u64,
+    /// Agent steps at which every network, target, optimiser state and
+    /// scalar of the agent is re-initialised ([`crate::Agent::reset`]); the
+    /// replay buffer and the counters are kept. Empty (no resets) in the low
+    /// replay regime; [`PAPER_RESET_STEPS`] for the SR- variants.
+    pub reset_steps: Vec<u64>,
+    /// Where the reset parameters come from.
+    pub reset_init: ResetInit,
 }
 
 impl Default for TrainerConfig {
@@ -342,6 +636,8 @@ impl Default for TrainerConfig {
             eval_every: 10_000,
             eval_episodes: 5,
             seed: 0,
+            reset_steps: Vec::new(),
+            reset_init: ResetInit::Initial,
         }
     }
 }
@@ -363,6 +659,13 @@ impl TrainerConfig {
         }
         if self.eval_episodes == 0 {
             return Err(err("eval_episodes", 0, "an integer >= 1"));
+        }
+        if self.reset_steps.contains(&0) {
+            return Err(err(
+                "reset_steps",
+                format!("{:?}", self.reset_steps),
+                "agent steps >= 1",
+            ));
         }
         Ok(Checked(self))
     }

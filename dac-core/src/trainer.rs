@@ -2,7 +2,8 @@
 //! exploration action, one stored transition and `replay_ratio` gradient
 //! steps; deterministic evaluation on a separate environment every
 //! `eval_every` steps and at the last step (every run ends with its final
-//! evaluation, whatever `eval_every` is); the agent's own schedules (DAC's copy) after each
+//! evaluation, whatever `eval_every` is); full-parameter resets at
+//! `reset_steps` and the agent's own schedules (DAC's copy) after each
 //! environment step, before that step's gradient steps (Algorithm 1's order).
 
 use rand::{RngExt, SeedableRng};
@@ -293,10 +294,16 @@ impl<A: Agent, E: Env> Trainer<A, E> {
         self.step += 1;
         if outcome.done() {
             observer.on_episode(self.step, self.episode_return);
+            self.agent.on_episode_end(self.episode_return);
             self.needs_reset = true;
         }
-        // Algorithm 1, lines 5-7: the agent's schedules (DAC's copy) run
-        // after BUFFER.ADD and before this step's gradient steps.
+        // Algorithm 1, lines 5-7: the agent's schedules run after
+        // BUFFER.ADD and before this step's gradient steps: first a
+        // full-parameter reset (SR- variants), then the agent's own (DAC's
+        // copy), so a copy at a reset step copies the fresh pi_c.
+        if self.config.reset_steps.contains(&self.step) {
+            self.agent.reset(self.config.reset_init, self.step);
+        }
         self.agent.on_agent_step(self.step);
         if self.step > self.config.initial_steps {
             for _ in 0..self.config.replay_ratio {

@@ -12,9 +12,9 @@ use rand_distr::StandardNormal;
 use rand_xoshiro::Xoshiro256PlusPlus;
 
 use super::nets::{Actor, Critic};
-use super::{Agent, UpdateMetrics};
+use super::{Agent, UpdateMetrics, init_rng};
 use crate::backend::Backend;
-use crate::config::{Checked, CommonConfig, SacConfig};
+use crate::config::{Checked, CommonConfig, ResetInit, SacConfig};
 use crate::losses;
 use crate::optim::{AdamHyper, ScalarAdam};
 use crate::real::{One, Real, Zero};
@@ -28,6 +28,15 @@ pub(crate) fn fill_noise<T: Real>(rng: &mut Xoshiro256PlusPlus, buf: &mut [T]) {
     for x in buf {
         *x = T::of(rng.sample::<f64, _>(StandardNormal));
     }
+}
+
+/// log(alpha_0) with a fresh Adam state.
+fn initial_log_alpha(config: &CommonConfig) -> ScalarAdam {
+    let hyper = AdamHyper {
+        lr: config.temperature_learning_rate,
+        ..AdamHyper::NETWORK
+    };
+    ScalarAdam::new(config.init_temperature.ln(), hyper)
 }
 
 /// Critic ensemble, conservative actor and temperature: everything SAC is,
@@ -48,7 +57,8 @@ pub struct SoftCore<B: Backend> {
     /// Noise for a batch `[batch, action_dim]`.
     pub noise: Vec<B::Scalar>,
     y: Vec<B::Scalar>,
-    batch_action: Vec<B::Scalar>,
+    subset_q: Vec<B::Scalar>,
+    act_noise: Vec<B::Scalar>,
     grad_log_prob: Vec<B::Scalar>,
 }
 
@@ -77,23 +87,56 @@ impl<B: Backend> SoftCore<B> {
         let aspec = Actor::<B>::spec(obs_dim, action_dim, &config.actor_hidden);
         let avals = Actor::<B>::init_values(&aspec, rng);
         let actor = Actor::new(&backend, aspec, &avals, hyper);
-        let temp_hyper = AdamHyper {
-            lr: config.temperature_learning_rate,
-            ..AdamHyper::NETWORK
-        };
         let b = config.batch_size;
         Self {
-            log_alpha: ScalarAdam::new(config.init_temperature.ln(), temp_hyper),
+            log_alpha: initial_log_alpha(&config),
             target_entropy: -config.target_entropy_per_dim * action_dim as f64,
             noise: vec![B::Scalar::zero(); b * action_dim],
             y: vec![B::Scalar::zero(); b],
-            batch_action: vec![B::Scalar::zero(); b * action_dim],
+            subset_q: Vec::new(),
+            act_noise: vec![B::Scalar::zero(); action_dim],
             grad_log_prob: vec![B::Scalar::zero(); b],
             backend,
             config,
             critic,
             actor,
         }
+    }
+
+    /// Full-parameter reset: critic, target critic, actor and log(alpha)
+    /// re-drawn from `rng` exactly as [`Self::new`] draws them (critic
+    /// first, then actor), with fresh Adam states.
+    pub fn reinitialise(&mut self, rng: &mut Xoshiro256PlusPlus) {
+        let b = &self.backend;
+        let cvals = Critic::<B>::init_values(&self.critic.spec, rng);
+        self.critic.reinit(b, &cvals);
+        let avals = Actor::<B>::init_values(&self.actor.spec, rng);
+        self.actor.model.reinit(b, &avals);
+        self.log_alpha = initial_log_alpha(&self.config);
+    }
+
+    /// Exploration with pi_c's own sample at temperature 1 (SAC, RedQ),
+    /// the noise drawn from `rng`.
+    pub fn explore(&mut self, rng: &mut Xoshiro256PlusPlus, obs: &[f32], action: &mut [f32]) {
+        fill_noise(rng, &mut self.act_noise);
+        self.actor.act(
+            &self.backend,
+            obs,
+            &self.act_noise,
+            B::Scalar::one(),
+            action,
+        );
+    }
+
+    /// Evaluation: pi_c's deterministic `tanh(mean)`.
+    pub fn act(&mut self, obs: &[f32], action: &mut [f32]) {
+        self.actor.act(
+            &self.backend,
+            obs,
+            &self.act_noise,
+            B::Scalar::zero(),
+            action,
+        );
     }
 
     /// The temperature alpha.
@@ -105,17 +148,38 @@ impl<B: Backend> SoftCore<B> {
     /// from `self.noise`; writes the gradient into the critic model and
     /// returns `(loss, mean Q_mu, mean Q_sigma)` on the replayed (s, a).
     pub fn critic_loss_grad(&mut self, batch: &Batch) -> (f64, f64, f64) {
+        self.critic_loss_grad_over(batch, None)
+    }
+
+    /// [`Self::critic_loss_grad`] with the target's bound taken over the
+    /// target members `subset` only (RedQ's random pair), or over all.
+    pub fn critic_loss_grad_over(
+        &mut self,
+        batch: &Batch,
+        subset: Option<&[usize]>,
+    ) -> (f64, f64, f64) {
         let (b, c) = (&self.backend, &self.config);
-        let k = self.critic.members();
         let one = B::Scalar::one();
         // a' ~ pi_c(.|s'), y = r + gamma mask (Q_lb,t(s', a') - alpha log pi_c(a'|s'))
         self.actor.forward(b, &batch.next_obs, &self.noise, one);
         self.critic
             .forward_target(b, &batch.next_obs, &self.actor.sample.action);
+        let (q_next, k) = match subset {
+            None => (&self.critic.q_target, self.critic.members()),
+            Some(members) => {
+                // Rows of the chosen members, `[|subset|, batch]`.
+                self.subset_q.clear();
+                for &i in members {
+                    let row = &self.critic.q_target[i * batch.size..(i + 1) * batch.size];
+                    self.subset_q.extend_from_slice(row);
+                }
+                (&self.subset_q, members.len())
+            }
+        };
         losses::td_target(
             &batch.reward,
             &batch.mask,
-            &self.critic.q_target,
+            q_next,
             k,
             &self.actor.sample.log_prob,
             B::Scalar::of(self.log_alpha.value.exp()),
@@ -124,20 +188,7 @@ impl<B: Backend> SoftCore<B> {
             &mut self.y,
         );
         // sum_i mean_j (Q_i(s, a) - y)^2, the gradient through Q only.
-        for (d, &s) in self.batch_action.iter_mut().zip(&batch.action) {
-            *d = B::Scalar::of_f32(s);
-        }
-        self.critic.forward(b, &batch.obs, &self.batch_action);
-        let loss = losses::critic_loss(&self.critic.q, &self.y, k, &mut self.critic.grad_q);
-        self.critic.backward_to_params(b);
-        let (mut q_mean, mut q_spread) = (0.0, 0.0);
-        for j in 0..batch.size {
-            let (m, s) = losses::ensemble_stats(&self.critic.q, k, batch.size, j);
-            q_mean += m.f64();
-            q_spread += s.f64();
-        }
-        let n = batch.size as f64;
-        (loss.f64(), q_mean / n, q_spread / n)
+        self.critic.regress(b, batch, &self.y)
     }
 
     /// Eq. 2: the conservative actor's loss `mean(alpha log pi_c(a|s)) -
@@ -145,6 +196,12 @@ impl<B: Backend> SoftCore<B> {
     /// current critic; writes the actor's gradient and returns
     /// `(loss, entropy estimate -mean(log pi_c))`.
     pub fn actor_loss_grad(&mut self, batch: &Batch) -> (f64, f64) {
+        self.actor_loss_grad_with(batch, self.config.pessimism)
+    }
+
+    /// [`Self::actor_loss_grad`] with the bound `Q_mu + beta Q_sigma` of
+    /// the given `beta` (RedQ: 0, the mean of all members).
+    pub fn actor_loss_grad_with(&mut self, batch: &Batch, beta: f64) -> (f64, f64) {
         let b = &self.backend;
         let k = self.critic.members();
         let alpha = B::Scalar::of(self.log_alpha.value.exp());
@@ -156,7 +213,7 @@ impl<B: Backend> SoftCore<B> {
             &self.critic.q,
             k,
             batch.size,
-            B::Scalar::of(self.config.pessimism),
+            B::Scalar::of(beta),
             -B::Scalar::one(),
             &mut self.critic.grad_q,
         );
@@ -219,8 +276,9 @@ impl<B: Backend> SoftCore<B> {
 pub struct Sac<B: Backend> {
     /// Critic, actor and temperature.
     pub core: SoftCore<B>,
+    name: &'static str,
+    seed: u64,
     rng: Xoshiro256PlusPlus,
-    act_noise: Vec<B::Scalar>,
     metrics: UpdateMetrics,
 }
 
@@ -244,16 +302,26 @@ impl<B: Backend> Sac<B> {
         );
         Self {
             core,
+            name: "sac",
+            seed,
             rng,
-            act_noise: vec![B::Scalar::zero(); action_dim],
             metrics: UpdateMetrics::default(),
         }
     }
 }
 
+impl<B: Backend> Sac<B> {
+    /// The same learner under another algorithm name (OAC trains as SAC;
+    /// its snapshots carry its own name).
+    pub(crate) fn named(mut self, name: &'static str) -> Self {
+        self.name = name;
+        self
+    }
+}
+
 impl<B: Backend> Agent for Sac<B> {
     fn name(&self) -> &'static str {
-        "sac"
+        self.name
     }
     fn obs_dim(&self) -> usize {
         self.core.actor.spec.input
@@ -266,16 +334,18 @@ impl<B: Backend> Agent for Sac<B> {
     }
 
     fn explore(&mut self, obs: &[f32], action: &mut [f32]) {
-        fill_noise(&mut self.rng, &mut self.act_noise);
-        let c = &mut self.core;
-        c.actor
-            .act(&c.backend, obs, &self.act_noise, B::Scalar::one(), action);
+        self.core.explore(&mut self.rng, obs, action);
     }
 
     fn act(&mut self, obs: &[f32], action: &mut [f32]) {
-        let c = &mut self.core;
-        c.actor
-            .act(&c.backend, obs, &self.act_noise, B::Scalar::zero(), action);
+        self.core.act(obs, action);
+    }
+
+    /// Critic, actor and alpha as at construction. SAC's one RNG first
+    /// drew the initial parameters and then the noise; a reset takes its
+    /// parameters from [`init_rng`] and leaves the noise stream running.
+    fn reset(&mut self, init: ResetInit, step: u64) {
+        self.core.reinitialise(&mut init_rng(self.seed, init, step));
     }
 
     fn export_state(&self) -> AgentState {
