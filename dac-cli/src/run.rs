@@ -747,10 +747,17 @@ pub fn resume(
     console: Console,
 ) -> Result<Summary> {
     let rd = RunDir::new(dir);
-    if !rd.config().exists() {
-        bail!("{} is not a run directory (no config.toml)", dir.display());
+    let not_a_run = || anyhow!("{} is not a run directory (no config.toml)", dir.display());
+    // A `dac train` that is still starting holds the lock before it writes
+    // config.toml: where a lock file exists, ask the lock first, so that
+    // such a directory is reported as in use, not as no run at all.
+    if !rd.config().exists() && !dir.join(crate::lock::LOCK_FILE).exists() {
+        return Err(not_a_run());
     }
     let lock = RunLock::acquire(dir)?;
+    if !rd.config().exists() {
+        return Err(not_a_run());
+    }
     let mut config = rd
         .read_config()
         .with_context(|| format!("{} is not a run directory", dir.display()))?;

@@ -17,12 +17,14 @@ fn a_second_writer_is_refused_naming_the_holder() {
     wait_for_lock(&dir, holder.id());
     let pid = format!("PID {}", holder.id());
 
+    // At once, while the holder may not have written config.toml yet.
     let e = fails(dac().arg("resume").arg(&dir).output().unwrap());
     assert!(
         e.contains("in use by another dac process") && e.contains(&pid),
         "{e}"
     );
-    // A second `dac train` into the same directory.
+    // A second `dac train` into the same directory, once it holds a run.
+    wait_for("config.toml", || dir.join("config.toml").exists());
     let e = fails(
         dac()
             .arg("train")
@@ -96,5 +98,27 @@ fn two_trains_started_together_one_wins_cleanly() {
     assert!(winner.try_wait().unwrap().is_none(), "both runs ended");
     winner.kill().unwrap();
     winner.wait().unwrap();
+    fs::remove_dir_all(&root).unwrap();
+}
+
+/// A writer that holds the lock but has not written config.toml yet (a
+/// `dac train` that is starting) makes the directory "in use" for a
+/// resume, not "not a run directory". The lock is held by this test process.
+#[test]
+fn a_starting_writer_is_in_use_not_missing() {
+    let root = scratch("lock-starting");
+    let dir = root.join("run");
+    fs::create_dir_all(&dir).unwrap();
+    let held = dac_cli::lock::RunLock::acquire(&dir).unwrap();
+    let e = fails(dac().arg("resume").arg(&dir).output().unwrap());
+    let pid = format!("PID {}", std::process::id());
+    assert!(
+        e.contains("in use by another dac process") && e.contains(&pid),
+        "{e}"
+    );
+    drop(held);
+    // Unlocked and still without config.toml: not a run directory.
+    let e = fails(dac().arg("resume").arg(&dir).output().unwrap());
+    assert!(e.contains("not a run directory"), "{e}");
     fs::remove_dir_all(&root).unwrap();
 }
