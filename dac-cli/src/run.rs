@@ -21,8 +21,8 @@ use std::time::Instant;
 use anyhow::{Context, Result, anyhow, bail};
 use dac_core::envs::Pendulum;
 use dac_core::{
-    ActionRepeat, Agent, Backend, Dac, Env, EvalRecord, Oac, Observer, Redq, Sac, Td3, Trainer,
-    UpdateMetrics,
+    ActionRepeat, Agent, Backend, Dac, Env, EvalRecord, Oac, Observer, Redq, Sac, StateError, Td3,
+    Trainer, UpdateMetrics,
 };
 use dac_nn::Faer;
 use indicatif::{ProgressBar, ProgressState, ProgressStyle};
@@ -548,13 +548,17 @@ impl Session {
         checkpoint::write_atomic(&self.dir.summary(), text.as_bytes())
     }
 
-    fn checkpoint(&mut self, seconds: f64) -> Result<()> {
+    /// Writes a checkpoint; `false` (nothing written) mid-episode on an
+    /// environment that cannot snapshot itself, so the caller retries at
+    /// the next step.
+    fn checkpoint(&mut self, seconds: f64) -> Result<bool> {
         // The replay buffer is streamed into the file from where it lies:
         // a checkpoint costs the agent snapshot, not a copy of the buffer.
-        let meta = self
-            .trainer
-            .meta()
-            .map_err(|e| anyhow!("taking a checkpoint: {e}"))?;
+        let meta = match self.trainer.meta() {
+            Ok(meta) => meta,
+            Err(StateError::NotAtBoundary) => return Ok(false),
+            Err(e) => return Err(anyhow!("taking a checkpoint: {e}")),
+        };
         let agent = self.trainer.agent.export_state();
         let mut info = self.info()?;
         info.train_seconds = seconds;
@@ -565,7 +569,8 @@ impl Session {
             self.trainer.buffer(),
             &info,
         )?;
-        self.write_summary(&self.summary(seconds, false))
+        self.write_summary(&self.summary(seconds, false))?;
+        Ok(true)
     }
 
     fn drive(mut self) -> Result<Summary> {
@@ -577,21 +582,20 @@ impl Session {
         while self.trainer.step_count() < total {
             self.trainer.advance(&mut self.logger)?;
             let step = self.trainer.step_count();
-            if every > 0
-                && step < total
-                && step - last >= every
-                && self.trainer.at_episode_boundary()
-            {
+            // Mid-episode too where the environment snapshots itself (every
+            // DMC task); otherwise at the next episode boundary.
+            if every > 0 && step < total && step - last >= every {
                 let t = elapsed(&self);
-                self.checkpoint(t)?;
-                last = step;
+                if self.checkpoint(t)? {
+                    last = step;
+                }
             }
         }
         let seconds = elapsed(&self);
         // No wall-clock time in the agent file: equal runs give equal bytes.
         let info = self.info()?;
         checkpoint::save_agent(&self.dir.agent(), &self.trainer.agent.export_state(), &info)?;
-        if self.config.keep_checkpoint && self.trainer.at_episode_boundary() {
+        if self.config.keep_checkpoint {
             self.checkpoint(seconds)?;
         }
         let summary = self.summary(seconds, true);
@@ -838,7 +842,9 @@ pub fn resume(
     s.seconds_before = info.train_seconds;
     s.resumes = prior.map_or(0, |p| p.resumes) + 1;
     s.logger.last_eval = s.trainer.eval_history().last().map(|r| r.mean);
-    s.logger.episode_count = state.meta.episodes;
+    // `episodes` counts episodes started; a mid-episode checkpoint's
+    // running one is not finished yet.
+    s.logger.episode_count = state.meta.episodes - u64::from(state.meta.episode.is_some());
     // Counted now, not at the next checkpoint: a resume killed before one
     // still counts.
     s.write_summary(&s.summary(s.seconds_before, false))?;

@@ -5,6 +5,10 @@
 //! terminal state: the TD target does not bootstrap) and `truncated` (a time
 //! limit: the TD target still bootstraps) are kept apart on purpose.
 
+use std::collections::BTreeMap;
+
+use rand_xoshiro::Xoshiro256PlusPlus;
+use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 /// Box bounds of a continuous action space, one pair per action dimension.
@@ -86,6 +90,65 @@ pub enum EnvError {
     Other(String),
 }
 
+/// An environment's complete mid-episode state, opaque to the trainer:
+/// named f64 vectors, u64 vectors and RNG states, so that a checkpoint taken
+/// mid-episode continues the episode bit for bit (f64 values round-trip
+/// exactly through the CLI's JSON metadata). Each environment picks its own
+/// names; a wrapper adds its own beside its inner environment's.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct EnvSnapshot {
+    /// Real-valued state (positions, velocities, model edits).
+    pub f64s: BTreeMap<String, Vec<f64>>,
+    /// Integer state (step counters, flags as 0/1).
+    pub u64s: BTreeMap<String, Vec<u64>>,
+    /// Random-number generator states.
+    pub rngs: BTreeMap<String, Xoshiro256PlusPlus>,
+}
+
+impl EnvSnapshot {
+    /// The f64 vector `name`, or an error naming it.
+    pub fn f64s(&self, name: &str) -> Result<&[f64], EnvError> {
+        self.f64s
+            .get(name)
+            .map(Vec::as_slice)
+            .ok_or_else(|| missing("f64", name))
+    }
+
+    /// The single f64 `name`, or an error naming it.
+    pub fn f64(&self, name: &str) -> Result<f64, EnvError> {
+        match self.f64s(name)? {
+            [x] => Ok(*x),
+            v => Err(EnvError::Other(format!(
+                "env snapshot: `{name}` has {} values, expected 1",
+                v.len()
+            ))),
+        }
+    }
+
+    /// The single u64 `name`, or an error naming it.
+    pub fn u64(&self, name: &str) -> Result<u64, EnvError> {
+        match self.u64s.get(name).map(Vec::as_slice) {
+            Some([x]) => Ok(*x),
+            Some(v) => Err(EnvError::Other(format!(
+                "env snapshot: `{name}` has {} values, expected 1",
+                v.len()
+            ))),
+            None => Err(missing("u64", name)),
+        }
+    }
+
+    /// The RNG state `name`, or an error naming it.
+    pub fn rng(&self, name: &str) -> Result<&Xoshiro256PlusPlus, EnvError> {
+        self.rngs.get(name).ok_or_else(|| missing("rng", name))
+    }
+}
+
+fn missing(kind: &str, name: &str) -> EnvError {
+    EnvError::Other(format!(
+        "env snapshot lacks {kind} entry `{name}` (another task or wrapper?)"
+    ))
+}
+
 /// A continuous-control environment.
 ///
 /// Implement this for your own task to train it with dac-core's agents; see
@@ -101,6 +164,20 @@ pub trait Env {
     /// Applies `action` (within the action spec's bounds) and writes the next
     /// observation into `obs`.
     fn step(&mut self, action: &[f32], obs: &mut [f32]) -> Result<StepOutcome, EnvError>;
+    /// The complete current state, from which [`Self::restore`] continues
+    /// the running episode bit for bit; `None` (the default) when the
+    /// environment cannot snapshot itself, and then the trainer checkpoints
+    /// only between episodes.
+    fn snapshot(&self) -> Option<EnvSnapshot> {
+        None
+    }
+    /// Puts the environment into a [`Self::snapshot`] of the same task;
+    /// errors name what does not fit. The default refuses.
+    fn restore(&mut self, _snapshot: &EnvSnapshot) -> Result<(), EnvError> {
+        Err(EnvError::Other(
+            "this environment cannot restore a mid-episode snapshot".into(),
+        ))
+    }
 }
 
 impl<E: Env + ?Sized> Env for Box<E> {
@@ -115,6 +192,12 @@ impl<E: Env + ?Sized> Env for Box<E> {
     }
     fn step(&mut self, action: &[f32], obs: &mut [f32]) -> Result<StepOutcome, EnvError> {
         (**self).step(action, obs)
+    }
+    fn snapshot(&self) -> Option<EnvSnapshot> {
+        (**self).snapshot()
+    }
+    fn restore(&mut self, snapshot: &EnvSnapshot) -> Result<(), EnvError> {
+        (**self).restore(snapshot)
     }
 }
 
@@ -174,5 +257,12 @@ impl<E: Env> Env for ActionRepeat<E> {
             }
         }
         Ok(total)
+    }
+    // Stateless itself: a step is either repeated whole or not at all.
+    fn snapshot(&self) -> Option<EnvSnapshot> {
+        self.inner.snapshot()
+    }
+    fn restore(&mut self, snapshot: &EnvSnapshot) -> Result<(), EnvError> {
+        self.inner.restore(snapshot)
     }
 }

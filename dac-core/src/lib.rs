@@ -38,7 +38,7 @@ pub use backend::{Backend, MlpSpec};
 pub use config::{
     Checked, ConfigError, DacConfig, OacConfig, RedqConfig, SacConfig, Td3Config, TrainerConfig,
 };
-pub use env::{ActionRepeat, ActionSpec, Env, EnvError, ObservationSpec, StepOutcome};
+pub use env::{ActionRepeat, ActionSpec, Env, EnvError, EnvSnapshot, ObservationSpec, StepOutcome};
 pub use real::Real;
 pub use state::{AgentState, StateError};
 pub use trainer::{EvalRecord, Observer, TrainError, Trainer, TrainerState};

@@ -13,7 +13,7 @@ use thiserror::Error;
 
 use crate::agents::{Agent, UpdateMetrics};
 use crate::config::{Checked, TrainerConfig};
-use crate::env::{ActionSpec, Env, EnvError};
+use crate::env::{ActionSpec, Env, EnvError, EnvSnapshot};
 use crate::replay::{Batch, ReplayBuffer};
 use crate::state::{AgentState, StateError, TensorMap};
 
@@ -125,9 +125,25 @@ pub struct TrainerMeta {
     pub replay_capacity: usize,
     /// Run seed.
     pub seed: u64,
+    /// The running training episode, when snapshotted mid-episode (`None`
+    /// between episodes, and in checkpoints of earlier versions).
+    #[serde(default)]
+    pub episode: Option<EpisodeState>,
 }
 
-/// A complete trainer snapshot, taken between episodes.
+/// A training episode in progress: what a mid-episode snapshot adds.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeState {
+    /// The training environment's state.
+    pub env: EnvSnapshot,
+    /// The current observation (f32 values widened to f64: exact in JSON).
+    pub obs: Vec<f64>,
+    /// Return so far.
+    pub episode_return: f64,
+}
+
+/// A complete trainer snapshot, taken between episodes or, when the
+/// training environment supports [`Env::snapshot`], mid-episode.
 #[derive(Clone, Debug, PartialEq)]
 pub struct TrainerState {
     /// Counters, RNG, history.
@@ -342,14 +358,19 @@ impl<A: Agent, E: Env> Trainer<A, E> {
         Ok(())
     }
 
-    /// Whether the trainer sits between episodes, where [`Self::state`] works.
+    /// Whether the trainer sits between episodes, where [`Self::state`]
+    /// works whatever the environment.
     pub fn at_episode_boundary(&self) -> bool {
         self.needs_reset
     }
 
-    /// A snapshot from which [`Self::restore`] continues bit for bit. Only
-    /// between episodes: every reset is seeded from the episode counter, so
-    /// no environment state needs saving.
+    /// A snapshot from which [`Self::restore`] continues bit for bit.
+    /// Between episodes no environment state is saved (every reset is
+    /// seeded from the episode counter); mid-episode the training
+    /// environment's [`Env::snapshot`] is saved with the current observation
+    /// and return, and an environment without one gives
+    /// [`StateError::NotAtBoundary`]. The evaluation environment is always
+    /// between episodes here.
     pub fn state(&self) -> Result<TrainerState, StateError> {
         let meta = self.meta()?;
         let mut replay = TensorMap::new();
@@ -365,9 +386,15 @@ impl<A: Agent, E: Env> Trainer<A, E> {
     /// replay buffer: with [`Self::buffer`] and the agent's `export_state`,
     /// a checkpoint writer streams the buffer from where it lies.
     pub fn meta(&self) -> Result<TrainerMeta, StateError> {
-        if !self.needs_reset {
-            return Err(StateError::NotAtBoundary);
-        }
+        let episode = if self.needs_reset {
+            None
+        } else {
+            Some(EpisodeState {
+                env: self.env.snapshot().ok_or(StateError::NotAtBoundary)?,
+                obs: self.obs.iter().map(|&x| f64::from(x)).collect(),
+                episode_return: self.episode_return,
+            })
+        };
         Ok(TrainerMeta {
             step: self.step,
             episodes: self.episodes,
@@ -378,6 +405,7 @@ impl<A: Agent, E: Env> Trainer<A, E> {
             replay_next: self.buffer.next_row(),
             replay_capacity: self.buffer.capacity(),
             seed: self.config.seed,
+            episode,
         })
     }
 
@@ -398,17 +426,40 @@ impl<A: Agent, E: Env> Trainer<A, E> {
                 m.seed, self.config.seed
             )));
         }
+        if let Some(e) = &m.episode
+            && e.obs.len() != self.obs.len()
+        {
+            return Err(StateError::Meta(format!(
+                "episode observation has {} values, this task's has {}",
+                e.obs.len(),
+                self.obs.len()
+            )));
+        }
         self.agent.import_state(&state.agent)?;
         self.buffer
             .import(&state.replay, m.replay_len, m.replay_next)?;
+        match &m.episode {
+            Some(e) => {
+                self.env
+                    .restore(&e.env)
+                    .map_err(|err| StateError::Meta(format!("training environment: {err}")))?;
+                for (o, &x) in self.obs.iter_mut().zip(&e.obs) {
+                    *o = x as f32;
+                }
+                self.episode_return = e.episode_return;
+                self.needs_reset = false;
+            }
+            None => {
+                self.episode_return = 0.0;
+                self.needs_reset = true;
+            }
+        }
         self.step = m.step;
         self.episodes = m.episodes;
         self.eval_episodes = m.eval_episodes;
         self.rng = m.rng.clone();
         self.history = m.history.clone();
-        self.needs_reset = true;
         self.divergences = 0;
-        self.episode_return = 0.0;
         Ok(())
     }
 

@@ -2,7 +2,7 @@
 //! `mujoco.Physics`), shared by every task: reset sequence, legacy stepping,
 //! warning/divergence checks, the 1000-step limit and observation output.
 
-use dac_core::env::{ActionSpec, Env, EnvError, ObservationSpec, StepOutcome};
+use dac_core::env::{ActionSpec, Env, EnvError, EnvSnapshot, ObservationSpec, StepOutcome};
 use rand::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 
@@ -441,6 +441,11 @@ impl DmcEnv {
     }
 }
 
+/// Name of a model edit's entry in an [`EnvSnapshot`].
+fn edit_key(edit: &ModelEdit) -> String {
+    format!("model.{}.{}", edit.field.name(), edit.name)
+}
+
 impl Env for DmcEnv {
     fn observation_spec(&self) -> ObservationSpec {
         ObservationSpec {
@@ -510,5 +515,72 @@ impl Env for DmcEnv {
             terminated: false,
             truncated,
         })
+    }
+
+    /// The [`Self::physics_state`], the step count, whether an episode is
+    /// running and the task's generator.
+    fn snapshot(&self) -> Option<EnvSnapshot> {
+        let p = self.physics_state();
+        let mut s = EnvSnapshot::default();
+        for (k, v) in [
+            ("time", vec![p.time]),
+            ("qpos", p.qpos),
+            ("qvel", p.qvel),
+            ("act", p.act),
+            ("ctrl", p.ctrl),
+            ("qacc_warmstart", p.qacc_warmstart),
+        ] {
+            s.f64s.insert(k.into(), v);
+        }
+        for m in p.model {
+            s.f64s.insert(edit_key(&m.edit), m.values);
+        }
+        s.u64s.insert("step_count".into(), vec![self.step_count as u64]);
+        s.u64s.insert("running".into(), vec![u64::from(self.running)]);
+        s.rngs.insert("task".into(), self.rng.clone());
+        Some(s)
+    }
+
+    /// Through [`Self::set_physics_state`], so lengths and values are
+    /// checked and a bad snapshot leaves the state unchanged.
+    fn restore(&mut self, s: &EnvSnapshot) -> Result<(), EnvError> {
+        let name = self.info.name;
+        let model = self
+            .task
+            .model_edits()
+            .iter()
+            .map(|&edit| {
+                Ok(ModelValues {
+                    edit,
+                    values: s.f64s(&edit_key(&edit))?.to_vec(),
+                })
+            })
+            .collect::<Result<Vec<_>, EnvError>>()?;
+        let state = PhysicsState {
+            time: s.f64("time")?,
+            qpos: s.f64s("qpos")?.to_vec(),
+            qvel: s.f64s("qvel")?.to_vec(),
+            act: s.f64s("act")?.to_vec(),
+            ctrl: s.f64s("ctrl")?.to_vec(),
+            qacc_warmstart: s.f64s("qacc_warmstart")?.to_vec(),
+            model,
+        };
+        let steps = s.u64("step_count")?;
+        if steps > EPISODE_STEPS as u64 {
+            return Err(EnvError::Other(format!(
+                "{name}: snapshot step_count {steps} is past the {EPISODE_STEPS}-step limit"
+            )));
+        }
+        let running = s.u64("running")? != 0;
+        let rng = s.rng("task")?.clone();
+        let kept = self.step_count;
+        self.step_count = steps as usize;
+        if let Err(e) = self.set_physics_state(&state) {
+            self.step_count = kept;
+            return Err(e);
+        }
+        self.running = running && self.step_count < EPISODE_STEPS;
+        self.rng = rng;
+        Ok(())
     }
 }

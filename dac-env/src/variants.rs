@@ -8,7 +8,7 @@
 //!   one seed gives one noise sequence and the task's own draws are
 //!   unchanged.
 
-use dac_core::env::{ActionSpec, Env, EnvError, ObservationSpec, StepOutcome};
+use dac_core::env::{ActionSpec, Env, EnvError, EnvSnapshot, ObservationSpec, StepOutcome};
 use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
 use rand_xoshiro::Xoshiro256PlusPlus;
@@ -182,4 +182,21 @@ impl<E: Env> Env for RewardVariant<E> {
         }
         Ok(out)
     }
+
+    /// The inner environment's snapshot plus the noise generator.
+    fn snapshot(&self) -> Option<EnvSnapshot> {
+        let mut s = self.inner.snapshot()?;
+        s.rngs.insert(NOISE_RNG.into(), self.rng.clone());
+        Some(s)
+    }
+
+    fn restore(&mut self, snapshot: &EnvSnapshot) -> Result<(), EnvError> {
+        let rng = snapshot.rng(NOISE_RNG)?.clone();
+        self.inner.restore(snapshot)?;
+        self.rng = rng;
+        Ok(())
+    }
 }
+
+/// The noise generator's entry in an [`EnvSnapshot`].
+const NOISE_RNG: &str = "reward_noise";

@@ -8,7 +8,7 @@
 use rand::{RngExt, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 
-use crate::env::{ActionSpec, Env, EnvError, ObservationSpec, StepOutcome};
+use crate::env::{ActionSpec, Env, EnvError, EnvSnapshot, ObservationSpec, StepOutcome};
 
 const MAX_SPEED: f64 = 8.0;
 const MAX_TORQUE: f64 = 2.0;
@@ -111,6 +111,31 @@ impl Env for Pendulum {
             terminated: false,
             truncated,
         })
+    }
+
+    fn snapshot(&self) -> Option<EnvSnapshot> {
+        let mut s = EnvSnapshot::default();
+        s.f64s.insert("theta".into(), vec![self.theta]);
+        s.f64s.insert("speed".into(), vec![self.speed]);
+        s.u64s.insert("t".into(), vec![self.t as u64]);
+        s.u64s.insert("running".into(), vec![u64::from(self.running)]);
+        s.rngs.insert("rng".into(), self.rng.clone());
+        Some(s)
+    }
+
+    fn restore(&mut self, s: &EnvSnapshot) -> Result<(), EnvError> {
+        let (theta, speed) = (s.f64("theta")?, s.f64("speed")?);
+        let t = s.u64("t")? as usize;
+        if t > self.horizon {
+            return Err(EnvError::Other(format!(
+                "pendulum snapshot: t = {t} is past the horizon {}",
+                self.horizon
+            )));
+        }
+        let running = s.u64("running")? != 0;
+        self.rng = s.rng("rng")?.clone();
+        (self.theta, self.speed, self.t, self.running) = (theta, speed, t, running);
+        Ok(())
     }
 }
 
