@@ -1,10 +1,12 @@
-//! Snapshots: a run stopped at an episode boundary and restored into fresh
-//! objects continues bit for bit; mismatched snapshots are refused.
+//! Snapshots: a run stopped at an episode boundary, or mid-episode on an
+//! environment that snapshots itself, and restored into fresh objects
+//! continues bit for bit; mismatched snapshots are refused.
 
 use dac_core::config::{CommonConfig, DacConfig, ResetInit, SacConfig, TrainerConfig};
+use dac_core::env::{ActionSpec, EnvError, ObservationSpec, StepOutcome};
 use dac_core::envs::Pendulum;
 use dac_core::state::StateError;
-use dac_core::{Agent, Dac, Sac, Trainer};
+use dac_core::{Agent, Dac, Env, Observer, Sac, Trainer};
 use dac_nn::Faer;
 
 const TOTAL: u64 = 1_200;
@@ -224,11 +226,86 @@ fn sac_resumed_run_equals_uninterrupted_run() {
     assert_resumes_exactly("SAC", || trainer(sac()), &[300]);
 }
 
+/// Every training episode's (end step, return), bit for bit.
+#[derive(Default)]
+struct Episodes(Vec<(u64, u64)>);
+
+impl Observer for Episodes {
+    fn on_episode(&mut self, step: u64, episode_return: f64) {
+        self.0.push((step, episode_return.to_bits()));
+    }
+}
+
+/// Stopped mid-episode (pendulum episodes are 200 steps), snapshotted with
+/// the pendulum's own state, restored into a fresh trainer and pendulums:
+/// the rest of the run, its episode returns included, equals the straight run.
 #[test]
-fn snapshots_only_between_episodes() {
-    let mut t = trainer(dac(8));
+fn mid_episode_snapshot_resumes_exactly() {
+    let mut straight = trainer(dac(16));
+    let mut straight_eps = Episodes::default();
+    straight.run(&mut straight_eps).unwrap();
+    for at in [550, 1_001] {
+        let mut first = trainer(dac(16));
+        let mut eps = Episodes::default();
+        while first.step_count() < at {
+            first.advance(&mut eps).unwrap();
+        }
+        assert!(!first.at_episode_boundary());
+        let snapshot = first.state().unwrap();
+        let episode = snapshot.meta.episode.as_ref().expect("mid-episode state");
+        assert_eq!(episode.env.u64("t").unwrap(), at % 200);
+        drop(first);
+        let mut resumed = trainer(dac(16));
+        resumed.restore(&snapshot).unwrap();
+        assert!(!resumed.at_episode_boundary());
+        assert_eq!(resumed.state().unwrap(), snapshot);
+        resumed.run(&mut eps).unwrap();
+        assert!(
+            fingerprint(&straight) == fingerprint(&resumed),
+            "snapshot at {at}: the resumed run differs"
+        );
+        assert_eq!(straight_eps.0, eps.0, "snapshot at {at}: episode returns");
+    }
+}
+
+/// An environment without [`Env::snapshot`] (the trait's default).
+struct Opaque(Pendulum);
+
+impl Env for Opaque {
+    fn observation_spec(&self) -> ObservationSpec {
+        self.0.observation_spec()
+    }
+    fn action_spec(&self) -> ActionSpec {
+        self.0.action_spec()
+    }
+    fn reset(&mut self, seed: Option<u64>, obs: &mut [f32]) -> Result<(), EnvError> {
+        self.0.reset(seed, obs)
+    }
+    fn step(&mut self, action: &[f32], obs: &mut [f32]) -> Result<StepOutcome, EnvError> {
+        self.0.step(action, obs)
+    }
+}
+
+#[test]
+fn envs_without_snapshots_checkpoint_only_between_episodes() {
+    let config = TrainerConfig {
+        total_steps: 300,
+        initial_steps: 100,
+        ..TrainerConfig::default()
+    };
+    let mut t = Trainer::new(
+        config.check().unwrap(),
+        dac(8),
+        Opaque(Pendulum::new()),
+        Opaque(Pendulum::new()),
+    )
+    .unwrap();
     t.advance(&mut ()).unwrap();
     assert_eq!(t.state().unwrap_err(), StateError::NotAtBoundary);
+    while !t.at_episode_boundary() {
+        t.advance(&mut ()).unwrap();
+    }
+    assert_eq!(t.state().unwrap().meta.episode, None);
 }
 
 #[test]
