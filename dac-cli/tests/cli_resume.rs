@@ -19,8 +19,8 @@ fn scratch(name: &str) -> PathBuf {
     d
 }
 
-/// Small pendulum DAC run: ~2-4 s, a checkpoint every 1000 steps
-/// (pendulum episodes are 200 steps).
+/// Small pendulum DAC run: ~2-4 s, a checkpoint every 1050 steps
+/// (pendulum episodes are 200 steps, so most checkpoints are mid-episode).
 fn train_args(dir: &Path, extra: &[&str]) -> Vec<String> {
     let mut a: Vec<String> = [
         "train",
@@ -43,7 +43,7 @@ fn train_args(dir: &Path, extra: &[&str]) -> Vec<String> {
         "--batch-size",
         "32",
         "--checkpoint-every",
-        "1000",
+        "1050",
         "--metrics-every",
         "50",
         "--plain",
