@@ -535,8 +535,10 @@ impl Env for DmcEnv {
         for m in p.model {
             s.f64s.insert(edit_key(&m.edit), m.values);
         }
-        s.u64s.insert("step_count".into(), vec![self.step_count as u64]);
-        s.u64s.insert("running".into(), vec![u64::from(self.running)]);
+        s.u64s
+            .insert("step_count".into(), vec![self.step_count as u64]);
+        s.u64s
+            .insert("running".into(), vec![u64::from(self.running)]);
         s.rngs.insert("task".into(), self.rng.clone());
         Some(s)
     }

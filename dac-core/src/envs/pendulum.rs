@@ -118,7 +118,8 @@ impl Env for Pendulum {
         s.f64s.insert("theta".into(), vec![self.theta]);
         s.f64s.insert("speed".into(), vec![self.speed]);
         s.u64s.insert("t".into(), vec![self.t as u64]);
-        s.u64s.insert("running".into(), vec![u64::from(self.running)]);
+        s.u64s
+            .insert("running".into(), vec![u64::from(self.running)]);
         s.rngs.insert("rng".into(), self.rng.clone());
         Some(s)
     }
