@@ -46,7 +46,7 @@ use std::time::Instant;
 use dac_cli::aggregate::{self, Options};
 use dac_cli::config::Algo;
 use dac_cli::plot;
-use dac_cli::sweep::{self, DOG, Outcome, Sweep, TABLE2, TABLE3};
+use dac_cli::sweep::{self, Arm, DOG, Outcome, Sweep, TABLE2, TABLE3};
 use toml::Value;
 
 struct Preset {
@@ -175,7 +175,7 @@ fn main() -> anyhow::Result<()> {
     let out = out.unwrap_or_else(|| PathBuf::from(format!("runs/{fig}-{name}")));
     let int = |x: u64| Value::Integer(x as i64);
     let sweep = Sweep {
-        algos: p.algos.clone(),
+        arms: Arm::plain(&p.algos),
         tasks: p.tasks.iter().map(|t| t.to_string()).collect(),
         seeds: (0..p.seeds).collect(),
         base: None,

@@ -31,7 +31,7 @@ use crate::run::RunDir;
 /// One run's evaluation curve.
 #[derive(Clone, Debug)]
 pub struct RunCurve {
-    /// Algorithm.
+    /// Arm: the algorithm, or `<algo>+<preset>` (the grouping key).
     pub algo: String,
     /// Task.
     pub task: String,
@@ -131,7 +131,7 @@ fn read_run(rd: &RunDir, include_incomplete: bool) -> Result<RunCurve, String> {
         return Err("eval.csv holds no evaluation".into());
     }
     Ok(RunCurve {
-        algo: c.algo.name().to_string(),
+        algo: c.label(),
         task: c.task.clone(),
         seed: c.trainer.seed,
         complete,

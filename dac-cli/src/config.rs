@@ -322,6 +322,17 @@ impl RunConfig {
         Self::resolve(Some(&text), overrides).with_context(|| format!("in {}", path.display()))
     }
 
+    /// The name of the run's arm in sweeps and aggregates: the algorithm,
+    /// or `<algo>+<preset>` when a preset is applied (`dac+minus-kl`). The
+    /// `+` keeps a preset named like an algorithm (`redq`) apart from that
+    /// algorithm's defaults, and preset-less runs keep the plain name.
+    pub fn label(&self) -> String {
+        match &self.preset {
+            None => self.algo.name().to_string(),
+            Some(p) => format!("{}+{p}", self.algo.name()),
+        }
+    }
+
     /// The resolved config as TOML (what `config.toml` in a run directory holds).
     pub fn to_toml(&self) -> String {
         toml::to_string(self).expect("a RunConfig serialises")

@@ -231,12 +231,21 @@ struct ResumeArgs {
 
 #[derive(Args)]
 struct SweepArgs {
-    /// Root directory; runs go to {out}/{algo}/{task}/seed{seed}.
+    /// Root directory; runs go to {out}/{algo}/{task}/seed{seed}, or
+    /// {out}/{algo}+{preset}/{task}/seed{seed} for a cell with a preset.
     #[arg(long)]
     out: PathBuf,
-    /// Algorithms, comma-separated.
-    #[arg(long, value_enum, value_delimiter = ',', default_value = "dac,sac")]
-    algos: Vec<Algo>,
+    /// Algorithms, comma-separated (default: dac,sac; with --presets, the
+    /// presets' algorithms).
+    #[arg(long, value_enum, value_delimiter = ',')]
+    algos: Option<Vec<Algo>>,
+    /// Presets as a grid axis, comma-separated: each preset is one arm of
+    /// its own algorithm (`sr-sac,sr-dac`; `none`: the algorithms of
+    /// --algos with their defaults, e.g. `--algos dac --presets
+    /// none,minus-kl`). A preset of an algorithm missing from --algos is
+    /// refused. `--preset P` alone is `--presets P`.
+    #[arg(long, value_delimiter = ',')]
+    presets: Vec<String>,
     /// Tasks, comma-separated (`all-dmc`: the ten Table 2 tasks; `table3`:
     /// the 17 of Table 3; `dog`: the four dog tasks).
     #[arg(long, value_delimiter = ',', required = true)]
@@ -403,19 +412,28 @@ fn sweep_cmd(a: SweepArgs) -> Result<()> {
                 .unwrap_or_else(|| vec![t.clone()])
         })
         .collect();
+    let mut hyper = a.hyper;
+    let presets = match hyper.preset.take() {
+        None => a.presets,
+        Some(p) if a.presets.is_empty() => vec![p],
+        Some(p) => bail!(
+            "invalid --preset {p:?} with --presets {}; allowed: one of the two (add it to --presets)",
+            a.presets.join(",")
+        ),
+    };
     let s = Sweep {
-        algos: a.algos,
+        arms: sweep::arms(a.algos.as_deref(), &presets)?,
         tasks,
         seeds: parse_seeds(&a.seeds)?,
-        base: a.hyper.base()?,
-        overrides: a.hyper.overrides()?,
+        base: hyper.base()?,
+        overrides: hyper.overrides()?,
         out: a.out,
     };
     let cells = s.cells()?;
     println!(
-        "sweep: {} runs ({} algorithms x {} tasks x {} seeds) on {} workers into {}",
+        "sweep: {} runs ({} arms x {} tasks x {} seeds) on {} workers into {}",
         cells.len(),
-        s.algos.len(),
+        s.arms.len(),
         s.tasks.len(),
         s.seeds.len(),
         a.workers,

@@ -1,5 +1,7 @@
-//! Sweeps: a grid of algorithms x tasks x seeds, one run directory each
-//! (`<out>/<algo>/<task>/seed<seed>`), run by a pool of local worker threads.
+//! Sweeps: a grid of arms (algorithms, or algorithms with a preset) x tasks
+//! x seeds, one run directory each (`<out>/<algo>/<task>/seed<seed>`, or
+//! `<out>/<algo>+<preset>/<task>/seed<seed>` for a cell with a preset), run
+//! by a pool of local worker threads.
 //! Complete runs are skipped; interrupted ones are resumed from their
 //! checkpoint; a run whose stored config differs from the sweep's is refused
 //! (it would mix two experiments).
@@ -9,10 +11,11 @@ use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::time::Instant;
 
-use anyhow::{Result, bail};
+use anyhow::{Result, anyhow, bail};
 use toml::Value;
 
 use crate::config::{Algo, RunConfig};
+use crate::presets;
 use crate::run::{self, Console, RunDir, Summary};
 
 /// The ten tasks of the paper's Table 2.
@@ -64,6 +67,102 @@ pub fn task_set(name: &str) -> Option<&'static [&'static str]> {
     }
 }
 
+/// One arm of the grid: an algorithm with a preset, or with its defaults.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Arm {
+    /// The algorithm.
+    pub algo: Algo,
+    /// The preset applied over its defaults, if any.
+    pub preset: Option<String>,
+}
+
+impl Arm {
+    /// The algorithms with their defaults.
+    pub fn plain(algos: &[Algo]) -> Vec<Arm> {
+        algos
+            .iter()
+            .map(|&algo| Arm { algo, preset: None })
+            .collect()
+    }
+}
+
+/// `--presets`' name for "the algorithms of `--algos` with their defaults".
+pub const NO_PRESET: &str = "none";
+
+/// The arms of `--algos` and `--presets`. Without presets: the algorithms
+/// (default DAC and SAC). With presets: one arm per preset, of the
+/// algorithm the preset belongs to (`none`: every algorithm of `--algos`
+/// with its defaults). A preset whose algorithm is not in `--algos`, an
+/// algorithm no preset uses, and a repeated arm are refused: each would
+/// silently drop or double cells.
+pub fn arms(algos: Option<&[Algo]>, names: &[String]) -> Result<Vec<Arm>> {
+    let listed = || {
+        algos
+            .unwrap_or_default()
+            .iter()
+            .map(|a| a.name())
+            .collect::<Vec<_>>()
+            .join(",")
+    };
+    let mut arms = Vec::new();
+    if names.is_empty() {
+        arms = Arm::plain(algos.unwrap_or(&[Algo::Dac, Algo::Sac]));
+    }
+    for name in names {
+        if name == NO_PRESET {
+            let Some(algos) = algos else {
+                bail!(
+                    "invalid --presets {NO_PRESET:?}: it stands for the defaults of the \
+                     algorithms of --algos, and no --algos is given; allowed: add --algos"
+                );
+            };
+            arms.extend(Arm::plain(algos));
+            continue;
+        }
+        let p = presets::find(name).map_err(|e| anyhow!("--presets: {e}, {NO_PRESET:?}"))?;
+        if let Some(algos) = algos
+            && !algos.contains(&p.algo)
+        {
+            bail!(
+                "invalid --presets {name:?}: it is a preset of algorithm {:?}, which is not in \
+                 --algos {}; allowed: add {:?} to --algos, or leave --algos out (each preset \
+                 implies its algorithm)",
+                p.algo.name(),
+                listed(),
+                p.algo.name()
+            );
+        }
+        arms.push(Arm {
+            algo: p.algo,
+            preset: Some(p.name.to_string()),
+        });
+    }
+    if let Some(algos) = algos
+        && let Some(a) = algos.iter().find(|&&a| !arms.iter().any(|x| x.algo == a))
+    {
+        bail!(
+            "invalid --algos {}: no preset of --presets is for {:?}; allowed: a preset of {:?}, \
+             or {NO_PRESET:?} in --presets for its defaults",
+            listed(),
+            a.name(),
+            a.name()
+        );
+    }
+    for (i, a) in arms.iter().enumerate() {
+        if arms[..i].contains(a) {
+            bail!(
+                "invalid --algos/--presets: {}{} is listed twice; allowed: each arm once",
+                a.algo.name(),
+                a.preset
+                    .as_ref()
+                    .map(|p| format!("+{p}"))
+                    .unwrap_or_default()
+            );
+        }
+    }
+    Ok(arms)
+}
+
 /// One cell of the grid.
 #[derive(Clone, Debug)]
 pub struct Cell {
@@ -76,8 +175,8 @@ pub struct Cell {
 /// The grid of a sweep.
 #[derive(Clone, Debug)]
 pub struct Sweep {
-    /// Algorithms.
-    pub algos: Vec<Algo>,
+    /// Arms: algorithms, with or without a preset ([`arms`]).
+    pub arms: Vec<Arm>,
     /// Tasks.
     pub tasks: Vec<String>,
     /// Seeds.
@@ -90,29 +189,35 @@ pub struct Sweep {
     pub out: PathBuf,
 }
 
-/// The run directory of one cell.
-pub fn cell_dir(out: &Path, algo: Algo, task: &str, seed: u64) -> PathBuf {
-    out.join(algo.name()).join(task).join(format!("seed{seed}"))
+/// The run directory of the cell with this config:
+/// `<out>/<label>/<task>/seed<seed>`, the label being the algorithm or
+/// `<algo>+<preset>` ([`RunConfig::label`]), so that cells of different
+/// presets never share a directory.
+pub fn cell_dir(out: &Path, config: &RunConfig) -> PathBuf {
+    out.join(config.label())
+        .join(&config.task)
+        .join(format!("seed{}", config.trainer.seed))
 }
 
 impl Sweep {
     /// Resolves every cell's config (all errors surface before any run starts).
     pub fn cells(&self) -> Result<Vec<Cell>> {
         let mut cells = Vec::new();
-        for &algo in &self.algos {
+        for arm in &self.arms {
             for task in &self.tasks {
                 for &seed in &self.seeds {
                     let mut o = vec![
-                        ("algo".to_string(), Value::String(algo.name().into())),
+                        ("algo".to_string(), Value::String(arm.algo.name().into())),
                         ("task".to_string(), Value::String(task.clone())),
                     ];
+                    if let Some(p) = &arm.preset {
+                        o.push(("preset".to_string(), Value::String(p.clone())));
+                    }
                     o.extend(self.overrides.iter().cloned());
                     o.push(("trainer.seed".into(), Value::Integer(seed as i64)));
                     let config = RunConfig::resolve(self.base.as_deref(), &o)?;
-                    cells.push(Cell {
-                        config,
-                        dir: cell_dir(&self.out, algo, task, seed),
-                    });
+                    let dir = cell_dir(&self.out, &config);
+                    cells.push(Cell { config, dir });
                 }
             }
         }
@@ -166,7 +271,7 @@ pub fn run(cells: &[Cell], workers: usize, quiet: bool) -> Result<Vec<Outcome>> 
                     let rd = RunDir::new(&c.dir);
                     let name = format!(
                         "{}/{}/seed{}",
-                        c.config.algo.name(),
+                        c.config.label(),
                         c.config.task,
                         c.config.trainer.seed
                     );
