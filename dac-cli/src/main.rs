@@ -38,7 +38,7 @@ enum Command {
     Eval(EvalArgs),
     /// Continue an interrupted run from its checkpoint.
     Resume(ResumeArgs),
-    /// Run a grid of algorithms x tasks x seeds on a local worker pool.
+    /// Run a grid of algorithms (or presets) x tasks x seeds on a local worker pool.
     Sweep(SweepArgs),
     /// RLiable statistics (IQM, mean, median, optimality gap, 95% CIs) over runs.
     Aggregate(AggregateArgs),
