@@ -110,6 +110,33 @@ impl<B: Backend> Model<B> {
         Ok(())
     }
 
+    /// [`Self::export`] plus a target copy of the parameters as
+    /// `{name}_target.{tensor}` (the critic's and TD3's actor's targets).
+    pub fn export_with_target(
+        &self,
+        backend: &B,
+        name: &str,
+        target: &B::Params,
+        tensors: &mut TensorMap,
+        meta: &mut AgentMeta,
+    ) {
+        self.export(backend, name, tensors, meta);
+        export_params(backend, target, &format!("{name}_target"), tensors);
+    }
+
+    /// Restores what [`Self::export_with_target`] wrote; returns the target.
+    pub fn import_with_target(
+        &mut self,
+        backend: &B,
+        name: &str,
+        tensors: &TensorMap,
+        meta: &AgentMeta,
+    ) -> Result<B::Params, StateError> {
+        self.import(backend, name, tensors, meta)?;
+        let spec = backend.spec(&self.params).clone();
+        import_params(backend, &spec, &format!("{name}_target"), tensors)
+    }
+
     /// The gradient in canonical layout.
     pub fn grads_to_host(&self, backend: &B) -> Vec<B::Scalar> {
         let mut out = vec![B::Scalar::zero(); backend.spec(&self.grads).num_params()];
@@ -515,8 +542,8 @@ impl<B: Backend> Critic<B> {
 
     /// Adds the critic (`critic.*`) and its target (`critic_target.*`) to a snapshot.
     pub fn export(&self, backend: &B, tensors: &mut TensorMap, meta: &mut AgentMeta) {
-        self.model.export(backend, "critic", tensors, meta);
-        export_params(backend, &self.target, "critic_target", tensors);
+        self.model
+            .export_with_target(backend, "critic", &self.target, tensors, meta);
     }
 
     /// Restores what [`Self::export`] wrote.
@@ -526,8 +553,9 @@ impl<B: Backend> Critic<B> {
         tensors: &TensorMap,
         meta: &AgentMeta,
     ) -> Result<(), StateError> {
-        self.model.import(backend, "critic", tensors, meta)?;
-        self.target = import_params(backend, &self.spec, "critic_target", tensors)?;
+        self.target = self
+            .model
+            .import_with_target(backend, "critic", tensors, meta)?;
         Ok(())
     }
 
@@ -652,8 +680,8 @@ impl<B: Backend> DetActor<B> {
 
     /// Adds the actor (`actor.*`) and its target (`actor_target.*`) to a snapshot.
     pub fn export(&self, backend: &B, tensors: &mut TensorMap, meta: &mut AgentMeta) {
-        self.model.export(backend, "actor", tensors, meta);
-        export_params(backend, &self.target, "actor_target", tensors);
+        self.model
+            .export_with_target(backend, "actor", &self.target, tensors, meta);
     }
 
     /// Restores what [`Self::export`] wrote.
@@ -663,8 +691,9 @@ impl<B: Backend> DetActor<B> {
         tensors: &TensorMap,
         meta: &AgentMeta,
     ) -> Result<(), StateError> {
-        self.model.import(backend, "actor", tensors, meta)?;
-        self.target = import_params(backend, &self.spec, "actor_target", tensors)?;
+        self.target = self
+            .model
+            .import_with_target(backend, "actor", tensors, meta)?;
         Ok(())
     }
 }
