@@ -29,8 +29,9 @@
 //! - `full`: the paper's protocol for the set (table2: 200 runs of 10^6
 //!   steps, weeks on 2 cores);
 //! - `two-hour`: a few tasks and seeds with fewer steps, sized by agent
-//!   steps (table2 and table3: 720,000 in all; dog: 360,000) to fit two
-//!   hours on 2 cores; only the table2 one has been timed;
+//!   steps and timed on 2 cores (table2: 720,000 agent steps of DAC and
+//!   SAC; table3: 400,000 of DAC, which costs twice SAC per step; dog:
+//!   360,000, not yet timed);
 //! - `tiny`: 2 tasks, 2 seeds, 4,000 steps (1,000 warm-up), evaluation every
 //!   1,000 with 2 episodes: a few minutes, to check the pipeline end to end.
 //!
@@ -97,7 +98,7 @@ fn preset(set: &str, name: &str) -> Option<Preset> {
                         "walker-walk",
                     ],
                     2,
-                    90_000,
+                    50_000,
                 ),
                 vec![("dac.common.critic_layer_norm", Value::Boolean(false))],
             ),
