@@ -106,7 +106,7 @@ impl Found {
 }
 
 /// Reads one run directory, or says why it cannot be aggregated.
-fn read_run(rd: &RunDir, include_incomplete: bool) -> Result<RunCurve, String> {
+pub fn read_run(rd: &RunDir, include_incomplete: bool) -> Result<RunCurve, String> {
     let c = rd
         .read_config()
         .map_err(|e| format!("config.toml: {e:#}"))?;

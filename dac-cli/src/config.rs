@@ -333,6 +333,19 @@ impl RunConfig {
         }
     }
 
+    /// A key of what the run computes: 12 hex digits of the 64-bit FNV-1a
+    /// hash of [`Self::to_toml`] with `threads` set to 1 (a resumed run may
+    /// change its threads, see `run::RESUMABLE_CHANGES`). Sweep files name
+    /// each cell's directory with it, so that a changed base config never
+    /// lands in the directory of an old result. FNV-1a, not std's hasher:
+    /// its value is fixed by its definition, so keys stay valid across Rust
+    /// releases and machines.
+    pub fn key(&self) -> String {
+        let mut c = self.clone();
+        c.threads = 1;
+        format!("{:012x}", fnv1a(c.to_toml().as_bytes()) >> 16)
+    }
+
     /// The resolved config as TOML (what `config.toml` in a run directory holds).
     pub fn to_toml(&self) -> String {
         toml::to_string(self).expect("a RunConfig serialises")
@@ -553,6 +566,14 @@ fn prefixed(mut e: ConfigError, prefix: &str) -> ConfigError {
     e
 }
 
+/// The 64-bit FNV-1a hash (offset basis 0xcbf29ce484222325, prime
+/// 0x100000001b3).
+pub fn fnv1a(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| {
+        (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+    })
+}
+
 /// Deep-merges `over` into `base` (tables merge key by key, other values
 /// replace; a table with a `kind` key, an enum variant such as
 /// `copy_schedule`, replaces as a whole).
@@ -609,6 +630,25 @@ mod tests {
 
     fn ov(s: &str) -> (String, Value) {
         parse_override(s).unwrap()
+    }
+
+    #[test]
+    fn fnv1a_matches_its_reference_values() {
+        // The published test vectors of FNV-1a 64.
+        assert_eq!(fnv1a(b""), 0xcbf29ce484222325);
+        assert_eq!(fnv1a(b"a"), 0xaf63dc4c8601ec8c);
+        assert_eq!(fnv1a(b"foobar"), 0x85944171f73967e8);
+    }
+
+    #[test]
+    fn the_key_ignores_threads_only() {
+        let a = RunConfig::resolve(None, &[]).unwrap();
+        let mut b = a.clone();
+        b.threads = 4;
+        assert_eq!(a.key(), b.key());
+        b.trainer.seed += 1;
+        assert_ne!(a.key(), b.key());
+        assert_eq!(a.key().len(), 12);
     }
 
     #[test]

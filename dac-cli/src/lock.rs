@@ -73,6 +73,23 @@ impl RunLock {
     }
 }
 
+/// Whether a live process holds the lock of `dir` (without taking it, and
+/// without creating a lock file where there is none). `dac sweep status`
+/// tells a running cell from an interrupted one with it; like the lock
+/// itself, it sees the holders of machines that share the file system's
+/// locks (local disks; NFSv4 and Lustre, which map `flock` to their own
+/// locks).
+pub fn is_held(dir: &Path) -> bool {
+    let Ok(file) = File::open(dir.join(LOCK_FILE)) else {
+        return false;
+    };
+    // SAFETY: flock on a file descriptor this function owns; no memory is
+    // passed to the kernel. A shared lock conflicts only with a writer's
+    // exclusive one, and is released when `file` closes.
+    let r = unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_SH | libc::LOCK_NB) };
+    r != 0 && std::io::Error::last_os_error().raw_os_error() == Some(libc::EWOULDBLOCK)
+}
+
 impl Drop for RunLock {
     fn drop(&mut self) {
         // Clear the PID so that a reader never names a process that has
@@ -115,7 +132,9 @@ mod tests {
         // the same process conflicts like another process would.
         let e = RunLock::acquire(&dir).unwrap_err().to_string();
         assert!(e.contains(&format!("PID {}", std::process::id())), "{e}");
+        assert!(is_held(&dir), "a held lock reads as free");
         drop(held);
+        assert!(!is_held(&dir), "a released lock reads as held");
         RunLock::acquire(&dir).unwrap();
         fs::remove_dir_all(&dir).unwrap();
     }

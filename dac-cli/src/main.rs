@@ -9,7 +9,10 @@ use dac_cli::aggregate::{self, Point};
 use dac_cli::config::{Algo, BackendKind, RunConfig, parse_override};
 use dac_cli::plot;
 use dac_cli::run::{self, Console};
+use dac_cli::stop;
 use dac_cli::sweep::{self, Outcome, Sweep};
+
+mod sweepfile_cmd;
 use dac_core::stats::Bootstrap;
 use toml::Value;
 
@@ -38,8 +41,10 @@ enum Command {
     Eval(EvalArgs),
     /// Continue an interrupted run from its checkpoint.
     Resume(ResumeArgs),
-    /// Run a grid of algorithms (or presets) x tasks x seeds on a local worker pool.
-    Sweep(SweepArgs),
+    /// Run a grid of algorithms (or presets) x tasks x seeds on a local worker
+    /// pool; or, with a sweep file, plan, run, submit to Slurm or check one
+    /// (`dac sweep plan|run|slurm|status FILE`, docs/cluster.md).
+    Sweep(SweepCmd),
     /// RLiable statistics (IQM, mean, median, optimality gap, 95% CIs) over runs.
     Aggregate(AggregateArgs),
     /// PNG learning curves and the aggregate chart from `dac aggregate`'s output.
@@ -229,12 +234,112 @@ struct ResumeArgs {
     plain: bool,
 }
 
+/// `dac sweep`: the flag grid, or a sweep file's subcommand.
+#[derive(Args)]
+#[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
+struct SweepCmd {
+    #[command(subcommand)]
+    file: Option<SweepFileCmd>,
+    #[command(flatten)]
+    grid: SweepArgs,
+}
+
+/// The subcommands of a sweep file (docs/cluster.md).
+#[derive(Subcommand)]
+enum SweepFileCmd {
+    /// Print the number of cells of a sweep file and a table of them.
+    Plan(SweepFileArgs),
+    /// Run cells of a sweep file: all (on --workers), one (--index), a list,
+    /// or a shard. Complete cells are skipped, interrupted ones resumed.
+    Run(SweepRunArgs),
+    /// Write an sbatch job-array script for a sweep file (and submit it).
+    Slurm(SweepSlurmArgs),
+    /// Complete / running / interrupted / missing cells, from the run
+    /// directories alone, and the indices to resubmit.
+    Status(SweepFileArgs),
+}
+
+#[derive(Args)]
+struct SweepFileArgs {
+    /// The sweep file (TOML; see docs/cluster.md).
+    file: PathBuf,
+    /// Root of the run directories, instead of the file's `out`.
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+#[derive(Args)]
+struct SweepRunArgs {
+    #[command(flatten)]
+    sweep: SweepFileArgs,
+    /// Cells to run: `I`, `A..B` (B excluded), `A-B` (B included) or a
+    /// comma list of these.
+    #[arg(long, conflicts_with = "shard")]
+    index: Option<String>,
+    /// Run the cells `c` with `c % n == i` (`--shard i/n`), e.g. one shard
+    /// per machine.
+    #[arg(long, value_name = "i/n")]
+    shard: Option<String>,
+    /// Cells trained at once.
+    #[arg(long, default_value_t = 1)]
+    workers: usize,
+    /// Backend threads of each cell started here (not part of a cell's key;
+    /// default: the sweep file's `threads`).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Refuse to run unless the plan's key is this (the Slurm script passes
+    /// the key of the plan it was written for, so an edited sweep file
+    /// cannot make its indices name other cells).
+    #[arg(long, value_name = "KEY")]
+    plan: Option<String>,
+}
+
+#[derive(Args)]
+struct SweepSlurmArgs {
+    #[command(flatten)]
+    sweep: SweepFileArgs,
+    /// sbatch --partition.
+    #[arg(long)]
+    partition: Option<String>,
+    /// sbatch --time, the limit of one array task (`HH:MM:SS`, `D-HH:MM`).
+    #[arg(long)]
+    time: Option<String>,
+    /// sbatch --cpus-per-task, also each cell's backend threads.
+    #[arg(long, default_value_t = 1)]
+    cpus_per_task: usize,
+    /// sbatch --mem per array task (`4G`).
+    #[arg(long)]
+    mem: Option<String>,
+    /// Array tasks running at once (the `%K` of --array).
+    #[arg(long)]
+    max_concurrent: Option<usize>,
+    /// Cells per array task, run one after the other.
+    #[arg(long, default_value_t = 1)]
+    cells_per_task: usize,
+    /// sbatch --account.
+    #[arg(long)]
+    account: Option<String>,
+    /// Another sbatch option, verbatim (repeatable), e.g. `--extra '--qos=long'`.
+    #[arg(long, value_name = "SBATCH LINE")]
+    extra: Vec<String>,
+    /// Only the array tasks holding these cells (the indices `dac sweep
+    /// status` prints to resubmit).
+    #[arg(long, value_name = "INDICES")]
+    only: Option<String>,
+    /// Where to write the script (default: {out}/slurm/sweep.sbatch).
+    #[arg(long)]
+    script: Option<PathBuf>,
+    /// Submit it with sbatch.
+    #[arg(long)]
+    submit: bool,
+}
+
 #[derive(Args)]
 struct SweepArgs {
     /// Root directory; runs go to {out}/{algo}/{task}/seed{seed}, or
     /// {out}/{algo}+{preset}/{task}/seed{seed} for a cell with a preset.
-    #[arg(long)]
-    out: PathBuf,
+    #[arg(long, required = true)]
+    out: Option<PathBuf>,
     /// Algorithms, comma-separated (default: dac,sac; with --presets, the
     /// presets' algorithms).
     #[arg(long, value_enum, value_delimiter = ',')]
@@ -265,8 +370,17 @@ struct SweepArgs {
 
 #[derive(Args)]
 struct AggregateArgs {
-    /// Root directory of the runs (searched recursively).
+    /// Root directory of the runs (searched recursively), or a sweep file
+    /// (its cells, grouped by --by; missing cells reported by index).
     root: PathBuf,
+    /// With a sweep file: the axes whose values name a group (comma list of
+    /// `arm`, `task`, `seed` or config keys such as `dac.target_kl`;
+    /// default: the arm and every config axis).
+    #[arg(long, value_delimiter = ',')]
+    by: Vec<String>,
+    /// With a sweep file: the root of its run directories, instead of its `out`.
+    #[arg(long)]
+    runs: Option<PathBuf>,
     /// Output folder (default: {root}/aggregate).
     #[arg(long)]
     out: Option<PathBuf>,
@@ -427,7 +541,7 @@ fn sweep_cmd(a: SweepArgs) -> Result<()> {
         seeds: parse_seeds(&a.seeds)?,
         base: hyper.base()?,
         overrides: hyper.overrides()?,
-        out: a.out,
+        out: a.out.expect("clap requires --out"),
     };
     let cells = s.cells()?;
     println!(
@@ -443,6 +557,12 @@ fn sweep_cmd(a: SweepArgs) -> Result<()> {
         return Ok(());
     }
     let outcomes = sweep::run(&cells, a.workers, false)?;
+    report_outcomes(&outcomes)
+}
+
+/// Prints the tally of a sweep and fails if any cell failed (or, with
+/// the requeue status, was stopped by a signal).
+fn report_outcomes(outcomes: &[Outcome]) -> Result<()> {
     let failed = outcomes
         .iter()
         .filter(|o| matches!(o, Outcome::Failed(_)))
@@ -451,12 +571,41 @@ fn sweep_cmd(a: SweepArgs) -> Result<()> {
         .iter()
         .filter(|o| matches!(o, Outcome::Skipped))
         .count();
-    println!(
-        "sweep finished: {} trained, {skipped} skipped (complete), {failed} failed",
-        outcomes.len() - skipped - failed
-    );
+    let stopped = outcomes
+        .iter()
+        .filter(|o| matches!(o, Outcome::Interrupted))
+        .count();
+    if stopped > 0 {
+        println!(
+            "sweep stopped by a signal: {} trained, {skipped} skipped (complete), {failed} failed, \
+             {stopped} stopped (run the same command again to resume them)",
+            outcomes.len() - skipped - failed - stopped
+        );
+    } else {
+        println!(
+            "sweep finished: {} trained, {skipped} skipped (complete), {failed} failed",
+            outcomes.len() - skipped - failed
+        );
+    }
     if failed > 0 {
         bail!("{failed} runs failed");
+    }
+    interrupted_error(&outcomes)
+}
+
+/// An [`stop::Interrupted`] error when any cell was stopped by a signal,
+/// so that the process exits with [`stop::EXIT_REQUEUE`].
+fn interrupted_error(outcomes: &[Outcome]) -> Result<()> {
+    let n = outcomes
+        .iter()
+        .filter(|o| matches!(o, Outcome::Interrupted))
+        .count();
+    if n > 0 {
+        return Err(
+            anyhow::Error::new(stop::Interrupted { step: 0 }).context(format!(
+                "{n} cells stopped by a signal (checkpointed where started)"
+            )),
+        );
     }
     Ok(())
 }
@@ -474,7 +623,20 @@ fn aggregate_cmd(a: AggregateArgs) -> Result<()> {
         include_incomplete: a.include_incomplete,
     };
     options.check()?;
-    let found = aggregate::find_runs(&a.root, a.include_incomplete)?;
+    let (found, default_out) = if a.root.is_file() {
+        sweepfile_cmd::find_cells(&a.root, a.runs.as_deref(), &a.by, a.include_incomplete)?
+    } else {
+        if !a.by.is_empty() || a.runs.is_some() {
+            bail!(
+                "--by and --runs need a sweep file as the root; {} is a folder",
+                a.root.display()
+            );
+        }
+        (
+            aggregate::find_runs(&a.root, a.include_incomplete)?,
+            a.root.join("aggregate"),
+        )
+    };
     if !found.excluded.is_empty() {
         println!("excluded {} run directories:", found.excluded.len());
         for x in &found.excluded {
@@ -498,7 +660,7 @@ fn aggregate_cmd(a: AggregateArgs) -> Result<()> {
             .join(", ")
     );
     let report = aggregate::aggregate(&found.runs, &options)?;
-    let out = a.out.unwrap_or_else(|| a.root.join("aggregate"));
+    let out = a.out.unwrap_or(default_out);
     aggregate::write(&report, &out)?;
     println!(
         "{:<6} {:<16} {:>9} {:>20}",
@@ -610,8 +772,20 @@ fn main() -> std::process::ExitCode {
     limit_candle_threads();
     let cli = Cli::parse();
     let verbose = cli.verbose || std::env::var("RUST_BACKTRACE").is_ok_and(|v| v == "full");
+    if matches!(
+        cli.command,
+        Command::Train(_) | Command::Resume(_) | Command::Sweep(_)
+    ) && let Err(e) = stop::install()
+    {
+        eprintln!("error: installing the SIGTERM/SIGUSR1 handlers: {e}");
+        return std::process::ExitCode::FAILURE;
+    }
     match run_command(cli.command) {
         Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) if stop::is_interrupted(&e) => {
+            eprintln!("{e:#}");
+            std::process::ExitCode::from(stop::EXIT_REQUEUE)
+        }
         Err(e) => {
             if verbose {
                 eprintln!("error: {e:?}");
@@ -636,7 +810,8 @@ fn run_command(command: Command) -> Result<()> {
             )?;
             Ok(())
         }
-        Command::Sweep(a) => sweep_cmd(a),
+        Command::Sweep(SweepCmd { file: None, grid }) => sweep_cmd(grid),
+        Command::Sweep(SweepCmd { file: Some(c), .. }) => sweepfile_cmd::run(c),
         Command::Aggregate(a) => aggregate_cmd(a),
         Command::Plot(a) => plot_cmd(a),
         Command::Tasks => {

@@ -580,6 +580,18 @@ impl Session {
         let mut last = self.trainer.step_count();
         let elapsed = |s: &Self| s.seconds_before + start.elapsed().as_secs_f64();
         while self.trainer.step_count() < total {
+            // The safe point: between agent steps. A stop request (SIGTERM,
+            // SIGUSR1; see crate::stop) checkpoints here and ends the
+            // session; mid-episode on an environment that cannot snapshot
+            // itself, the next steps are taken until one can.
+            if crate::stop::requested() {
+                let t = elapsed(&self);
+                if self.checkpoint(t)? {
+                    let step = self.trainer.step_count();
+                    self.logger.bar.abandon();
+                    return Err(crate::stop::Interrupted { step }.into());
+                }
+            }
             self.trainer.advance(&mut self.logger)?;
             let step = self.trainer.step_count();
             // Mid-episode too where the environment snapshots itself (every

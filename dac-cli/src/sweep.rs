@@ -234,6 +234,9 @@ pub enum Outcome {
     Done(Summary),
     /// Failed, with the error.
     Failed(String),
+    /// Stopped by SIGTERM or SIGUSR1 ([`crate::stop`]): checkpointed if it
+    /// had started, not started otherwise; the next sweep resumes it.
+    Interrupted,
 }
 
 /// Runs the cells on `workers` threads; returns each cell's outcome in order.
@@ -246,7 +249,9 @@ pub fn run(cells: &[Cell], workers: usize, quiet: bool) -> Result<Vec<Outcome>> 
         let rd = RunDir::new(&c.dir);
         if rd.config().exists() {
             let stored = rd.read_config()?;
-            if stored != c.config {
+            // Threads may differ (a cell first run on a cluster node with
+            // more cores): they change how a run is computed, not what.
+            if stored.key() != c.config.key() {
                 bail!(
                     "{} holds a run with another config than this sweep's; \
                      use another --out or delete it",
@@ -277,6 +282,8 @@ pub fn run(cells: &[Cell], workers: usize, quiet: bool) -> Result<Vec<Outcome>> 
                     );
                     let outcome = if rd.is_complete() {
                         Outcome::Skipped
+                    } else if crate::stop::requested() {
+                        Outcome::Interrupted
                     } else {
                         if !quiet {
                             println!("[{:>4}/{n}] start {name}", i + 1);
@@ -288,6 +295,7 @@ pub fn run(cells: &[Cell], workers: usize, quiet: bool) -> Result<Vec<Outcome>> 
                         };
                         match r {
                             Ok(s) => Outcome::Done(s),
+                            Err(e) if crate::stop::is_interrupted(&e) => Outcome::Interrupted,
                             Err(e) => Outcome::Failed(format!("{e:#}")),
                         }
                     };
@@ -304,6 +312,10 @@ pub fn run(cells: &[Cell], workers: usize, quiet: bool) -> Result<Vec<Outcome>> 
                                 s.steps_per_second
                             ),
                             Outcome::Failed(e) => println!("[{:>4}/{n}] FAIL  {name}: {e}", i + 1),
+                            Outcome::Interrupted => println!(
+                                "[{:>4}/{n}] stop  {name} (signal; checkpointed where started, resumes on the next run)",
+                                i + 1
+                            ),
                         }
                     }
                     outcomes.lock().expect("outcomes")[i] = Some(outcome);
