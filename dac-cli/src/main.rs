@@ -320,7 +320,7 @@ struct SweepSlurmArgs {
     #[arg(long)]
     account: Option<String>,
     /// Another sbatch option, verbatim (repeatable), e.g. `--extra '--qos=long'`.
-    #[arg(long, value_name = "SBATCH LINE")]
+    #[arg(long, value_name = "SBATCH LINE", allow_hyphen_values = true)]
     extra: Vec<String>,
     /// Only the array tasks holding these cells (the indices `dac sweep
     /// status` prints to resubmit).
