@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# Installs the system packages (MuJoCo 2.2.2, unzip, pip when absent) and
-# fetches the hash-pinned DMC model files. Idempotent and quick when done.
+# Installs the system packages (MuJoCo 2.2.2, unzip, Slurm and munge, pip
+# when absent) and fetches the hash-pinned DMC model files. Idempotent and quick when done.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 SUDO=""
@@ -8,6 +8,11 @@ if [ "$(id -u)" != "0" ]; then SUDO="sudo"; fi
 missing=()
 dpkg -s libmujoco-dev >/dev/null 2>&1 || missing+=(libmujoco-dev)
 command -v unzip >/dev/null 2>&1 || missing+=(unzip)
+# Slurm (Debian's slurm-wlm parts) and munge, for scripts/slurm-local.sh and
+# the one-node cluster of dac-cli/tests/slurm_local.rs.
+for p in slurmctld slurmd slurm-client munge; do
+  dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p")
+done
 if ! command -v pip >/dev/null 2>&1 && ! python3 -m pip --version >/dev/null 2>&1; then
   missing+=(python3-pip)
 fi

@@ -6,7 +6,8 @@
 #                                    slurm-client, munge) when missing, then
 #                                    start munged, slurmctld and slurmd unless
 #                                    they run; prints the SLURM_CONF to export
-#   scripts/slurm-local.sh stop      stop the daemons this script started
+#   scripts/slurm-local.sh stop      stop slurmctld and slurmd, and munged if
+#                                    this script started it
 #   scripts/slurm-local.sh status    whether they run
 #
 # Everything lives under $DAC_SLURM_DIR (default /tmp/dac-slurm): slurm.conf,
@@ -80,10 +81,12 @@ EOF
 start() {
   install
   # munge: the system's key (the package creates it), its default socket.
+  mkdir -p "$D"
   if ! pgrep -u munge -x munged >/dev/null 2>&1; then
     $SUDO mkdir -p /run/munge /var/log/munge /var/lib/munge
     $SUDO chown munge:munge /run/munge /var/log/munge /var/lib/munge
     $SUDO runuser -u munge -- /usr/sbin/munged
+    touch "$D/munged.started-here"
   fi
   export SLURM_CONF="$CONF"
   if ! alive "$D/slurmctld.pid"; then
@@ -118,7 +121,14 @@ stop() {
       kill -0 "$pid" 2>/dev/null && $SUDO kill -9 "$pid"
     fi
   done
-  echo "slurm-local: stopped slurmctld and slurmd (munged keeps running; it serves other users of munge too)"
+  # munged only if this script started it (a node's own munged serves others).
+  if [ -f "$D/munged.started-here" ]; then
+    if [ -f /run/munge/munged.pid ]; then $SUDO kill "$(cat /run/munge/munged.pid)" 2>/dev/null || true; fi
+    rm -f "$D/munged.started-here"
+    echo "slurm-local: stopped slurmctld, slurmd and munged"
+  else
+    echo "slurm-local: stopped slurmctld and slurmd (munged was running before; left running)"
+  fi
 }
 
 status() {
