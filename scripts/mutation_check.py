@@ -28,6 +28,7 @@ TEST_CMD = [
 ]
 
 DAC = "dac-core/src/agents/dac.rs"
+SAC = "dac-core/src/agents/sac.rs"
 LOSSES = "dac-core/src/losses.rs"
 TRAINER = "dac-core/src/trainer.rs"
 FAST = "dac-core/src/fast_f32.rs"
@@ -95,11 +96,28 @@ MUTATIONS = [
         "let f_sigma = B::Scalar::one();",
     )]),
     ("explore with pi_c", DAC, [(
-        "        self.optimistic\n"
-        "            .act(&self.core.backend, obs, &self.act_noise, f_sigma, action);",
-        "        self.core\n"
-        "            .actor\n"
-        "            .act(&self.core.backend, obs, &self.act_noise, f_sigma, action);",
+        "            &mut self.optimistic\n        };",
+        "            &mut self.core.actor\n        };",
+    )]),
+    ("-pi: explore with pi_o", DAC, [(
+        "            &mut self.core.actor\n        } else {",
+        "            &mut self.optimistic\n        } else {",
+    )]),
+    ("-pi: Q_lb in the single actor's loss", DAC, [(
+        "return self.core.actor_loss_grad_with(batch, self.beta_ub());",
+        "return self.core.actor_loss_grad(batch);",
+    )]),
+    ("+Det: soft TD target", DAC, [(
+        "core.deterministic_target = config.deterministic_conservative;",
+        "",
+    )]),
+    ("+KL: penalty left out of pi_c's loss", SAC, [(
+        "            penalty = a.weight * kl;",
+        "            penalty = a.weight * kl * B::Scalar::zero();",
+    )]),
+    ("+KL: wrong sign of d KL / d mean_c", LOSSES, [(
+        "grad_mean_c[n] = -weight * dm * inv_var_c / bt;",
+        "grad_mean_c[n] = weight * dm * inv_var_c / bt;",
     )]),
     ("evaluate with pi_o", DAC, [(
         "        c.actor\n"

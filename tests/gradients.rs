@@ -1,4 +1,4 @@
-//! Every loss of SAC, DAC, TD3 and RedQ differentiated by dac-core's chain rule through
+//! Every loss of SAC, DAC (and its ablations), TD3 and RedQ differentiated by dac-core's chain rule through
 //! the faer backend, against central finite differences in f64 on random
 //! inputs. Criterion: the largest deviation between the analytic and the
 //! numerical gradient, relative to the largest gradient entry, is < 1e-4.
@@ -185,6 +185,57 @@ fn optimistic_actor_loss_gradient_with_its_kl_term() {
             |p| {
                 dac.optimistic.model.load(&backend, p);
                 dac.optimistic_loss_grad(&batch).0
+            },
+        );
+    }
+}
+
+/// The ablations' pi_c losses: "+KL" (eq. 2 plus `min(tau, 20) KL(pi_o ||
+/// pi_c)`, differentiated in pi_c only) and "-pi" (the upper bound at a
+/// fixed beta_ub), through `Dac::conservative_loss_grad`.
+#[test]
+fn ablated_conservative_actor_loss_gradients() {
+    type Change = fn(&mut DacConfig);
+    let cases: [(&str, Change); 2] = [
+        ("+KL", |d| d.kl_on_conservative = true),
+        ("-pi", |d| {
+            d.single_actor = true;
+            d.init_optimism = 0.7;
+        }),
+    ];
+    let backend = B::new(1);
+    for (name, change) in cases {
+        let mut config = DacConfig {
+            common: small(true),
+            copy_schedule: CopySchedule::Never,
+            ..DacConfig::default()
+        };
+        change(&mut config);
+        let mut dac = Dac::new(B::new(1), config.check().unwrap(), OBS, ACT, 17);
+        // pi_o away from pi_c so the KL has a gradient; tau away from 1.
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(18);
+        let moved: Vec<f64> = dac
+            .optimistic
+            .model
+            .to_host(&backend)
+            .iter()
+            .map(|x| x + 0.05 * rng.sample::<f64, _>(StandardNormal))
+            .collect();
+        dac.optimistic.model.load(&backend, &moved);
+        dac.kl_weight.value = 2.5f64.ln();
+        dac.core.log_alpha.value = 0.3f64.ln();
+        let batch = random_batch(19);
+        fill_noise(20, &mut dac.core.noise);
+        let base = dac.core.actor.model.to_host(&backend);
+        dac.conservative_loss_grad(&batch);
+        let analytic = dac.core.actor.model.grads_to_host(&backend);
+        check(
+            &format!("conservative actor loss ({name})"),
+            &base,
+            &analytic,
+            |p| {
+                dac.core.actor.model.load(&backend, p);
+                dac.conservative_loss_grad(&batch).0
             },
         );
     }

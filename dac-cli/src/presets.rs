@@ -36,6 +36,26 @@ macro_rules! high_replay {
 /// Every preset.
 pub const PRESETS: &[Preset] = &[
     Preset {
+        name: "plus-kl",
+        algo: Algo::Dac,
+        paper: "+KL (Fig. 4, App. G.3): the KL penalty in pi_c's loss as well as pi_o's",
+        toml: "[dac]\nkl_on_conservative = true\n",
+    },
+    Preset {
+        name: "minus-pi",
+        algo: Algo::Dac,
+        paper: "-pi (Fig. 4): one actor explores (f_sigma std), serves TD and evaluation, \
+                learning Q_mu + beta_ub Q_sigma at a fixed beta_ub_0",
+        toml: "[dac]\nsingle_actor = true\n",
+    },
+    Preset {
+        name: "plus-det",
+        algo: Algo::Dac,
+        paper: "+Det (Fig. 4): deterministic conservative TD targets, a' = tanh(mu_c(s')), \
+                no entropy term",
+        toml: "[dac]\ndeterministic_conservative = true\n",
+    },
+    Preset {
         name: "minus-kl",
         algo: Algo::Dac,
         paper: "-KL (Fig. 4, App. G.3): no KL penalty in pi_o's loss",
@@ -226,7 +246,10 @@ mod tests {
     fn ablation_presets_change_their_component_only() {
         let base = dac_core::DacConfig::default();
         type Change = fn(&mut dac_core::DacConfig);
-        let cases: [(&str, Change); 7] = [
+        let cases: [(&str, Change); 10] = [
+            ("plus-kl", |d| d.kl_on_conservative = true),
+            ("minus-pi", |d| d.single_actor = true),
+            ("plus-det", |d| d.deterministic_conservative = true),
             ("minus-kl", |d| d.kl_penalty = false),
             ("minus-tau", |d| d.adjust_kl_weight = false),
             ("minus-beta", |d| d.adjust_optimism = false),

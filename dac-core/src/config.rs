@@ -254,6 +254,18 @@ pub struct DacConfig {
     /// The KL penalty in pi_o's loss (false: no penalty, "-KL"; the KL is
     /// still measured and still drives the adjusters).
     pub kl_penalty: bool,
+    /// "+KL" (Fig. 4): the KL penalty `min(tau, cap) KL(pi_o || pi_c)` in
+    /// pi_c's loss too, so both actors move towards each other.
+    pub kl_on_conservative: bool,
+    /// "-pi" (Fig. 4): one actor only. pi_c explores (std times
+    /// `std_multiplier`), serves the TD targets and evaluation, and learns
+    /// the upper bound `Q_mu + beta_ub Q_sigma` with beta_ub fixed at
+    /// `init_optimism`; pi_o, the KL and the adjusters are unused.
+    pub single_actor: bool,
+    /// "+Det" (Fig. 4): the conservative actor acts deterministically in
+    /// the TD target, `a' = tanh(mu_c(s'))` with no entropy term (a hard,
+    /// not soft, SARSA target); its own loss stays eq. 2.
+    pub deterministic_conservative: bool,
 }
 
 impl Default for DacConfig {
@@ -274,6 +286,9 @@ impl Default for DacConfig {
             adjust_optimism: true,
             adjust_kl_weight: true,
             kl_penalty: true,
+            kl_on_conservative: false,
+            single_actor: false,
+            deterministic_conservative: false,
         }
     }
 }
@@ -318,6 +333,14 @@ impl DacConfig {
                 return Err(err("copy_schedule.every", 0, "an integer >= 1"));
             }
             _ => {}
+        }
+        if self.single_actor && (self.kl_on_conservative || self.deterministic_conservative) {
+            return Err(err(
+                "single_actor",
+                true,
+                "false when kl_on_conservative or deterministic_conservative is true \
+                 (with one actor there is no KL and nothing else explores)",
+            ));
         }
         Ok(Checked(self))
     }

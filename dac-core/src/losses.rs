@@ -134,6 +134,37 @@ pub fn kl_penalty<T: Real>(
     total / bt
 }
 
+/// The "+KL" ablation's penalty on the conservative side: the same batch-mean
+/// KL(N_o || N_c) as [`kl_penalty`], differentiated in pi_c's `(m_c, log s_c)`
+/// instead: `d/dm_c = -(m_o - m_c)/s_c^2`,
+/// `d/dlog s_c = 1 - (s_o^2 + (m_o - m_c)^2)/s_c^2`, times `weight / batch`.
+#[allow(clippy::too_many_arguments)]
+pub fn kl_penalty_conservative<T: Real>(
+    mean_o: &[T],
+    log_std_o: &[T],
+    mean_c: &[T],
+    log_std_c: &[T],
+    dim: usize,
+    weight: T,
+    grad_mean_c: &mut [T],
+    grad_log_std_c: &mut [T],
+) -> T {
+    let batch = mean_o.len() / dim;
+    let bt = T::of(batch as f64);
+    let half = T::of(0.5);
+    let mut total = T::zero();
+    for n in 0..batch * dim {
+        let (lo, lc) = (log_std_o[n], log_std_c[n]);
+        let ratio = (T::of(2.0) * (lo - lc)).exp(); // s_o^2 / s_c^2
+        let dm = mean_o[n] - mean_c[n];
+        let inv_var_c = (-T::of(2.0) * lc).exp();
+        total += (lc - lo) + half * ratio + half * dm * dm * inv_var_c - half;
+        grad_mean_c[n] = -weight * dm * inv_var_c / bt;
+        grad_log_std_c[n] = weight * (T::one() - ratio - dm * dm * inv_var_c) / bt;
+    }
+    total / bt
+}
+
 /// Eq. 3 in its SAC form `alpha (H - H*)` with `alpha = exp(p)`: returns
 /// the loss and `d loss / d p`. A positive gradient (entropy above target)
 /// lowers alpha.
@@ -311,6 +342,42 @@ mod checks {
             p[i] += h;
             m[i] -= h;
             let f = (value(&mo, &p) - value(&mo, &m)) / (2.0 * h);
+            assert!((f - gl[i]).abs() < 1e-6 * f.abs().max(1.0), "log_std {i}");
+        }
+    }
+
+    #[test]
+    fn conservative_kl_gradient_matches_central_differences() {
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(19);
+        let mut r = |n| {
+            (0..n)
+                .map(|_| rng.sample::<f64, _>(StandardNormal))
+                .collect::<Vec<_>>()
+        };
+        let (mo, lo, mc, lc) = (r(6), r(6), r(6), r(6));
+        let (mut gm, mut gl) = (vec![0.0; 6], vec![0.0; 6]);
+        let kl = kl_penalty_conservative(&mo, &lo, &mc, &lc, 3, 2.5, &mut gm, &mut gl);
+        // The same KL as pi_o's side computes.
+        let (mut a, mut b, mut c) = (vec![0.0; 6], vec![0.0; 6], vec![0.0; 3]);
+        assert_eq!(
+            kl,
+            kl_penalty(&mo, &lo, &mc, &lc, 3, 1.0, &mut a, &mut b, &mut c)
+        );
+        let value = |mc: &[f64], lc: &[f64]| {
+            let (mut a, mut b) = (vec![0.0; 6], vec![0.0; 6]);
+            2.5 * kl_penalty_conservative(&mo, &lo, mc, lc, 3, 1.0, &mut a, &mut b)
+        };
+        for i in 0..6 {
+            let h = 1e-6;
+            let (mut p, mut m) = (mc.clone(), mc.clone());
+            p[i] += h;
+            m[i] -= h;
+            let f = (value(&p, &lc) - value(&m, &lc)) / (2.0 * h);
+            assert!((f - gm[i]).abs() < 1e-6 * f.abs().max(1.0), "mean {i}");
+            let (mut p, mut m) = (lc.clone(), lc.clone());
+            p[i] += h;
+            m[i] -= h;
+            let f = (value(&mc, &p) - value(&mc, &m)) / (2.0 * h);
             assert!((f - gl[i]).abs() < 1e-6 * f.abs().max(1.0), "log_std {i}");
         }
     }

@@ -1,7 +1,8 @@
 //! DAC's own behaviours, each on its own: the copy (Algorithm 1, line 6),
 //! the released code's re-initialisation, the two initialisations of pi_o,
 //! which actor explores and which evaluates, the order of the updates inside
-//! one gradient step, and when in an agent step the copy happens.
+//! one gradient step, when in an agent step the copy happens, and the
+//! Figure 4 ablations that change the update (+KL, -pi, +Det).
 //!
 //! f64 backend throughout, so the hand-built references can be compared
 //! tightly with what the agent computed.
@@ -356,6 +357,18 @@ fn td_loss(
     batch: &Batch,
     noise: &[f64],
 ) -> f64 {
+    let alpha = critic_of.core.alpha();
+    td_loss_with(critic_of, actor, batch, noise, alpha)
+}
+
+/// [`td_loss`] with the entropy term's temperature given (0: none).
+fn td_loss_with(
+    critic_of: &mut Agent64,
+    actor: &mut Actor<Faer<f64>>,
+    batch: &Batch,
+    noise: &[f64],
+    alpha: f64,
+) -> f64 {
     let b = Faer::<f64>::new(1);
     let c = critic_of.config().common.clone();
     actor.forward(&b, &batch.next_obs, noise, 1.0);
@@ -369,7 +382,7 @@ fn td_loss(
         &core.critic.q_target,
         c.num_critics,
         &actor.sample.log_prob,
-        core.alpha(),
+        alpha,
         c.discount,
         c.pessimism,
         &mut y,
@@ -577,4 +590,166 @@ fn copy_fires_at_its_step_before_that_steps_updates() {
         first.abs() <= lr * 1.000_001 && first.abs() > 0.5 * lr,
         "first update of the copy step: log(beta_ub + 1) = {first}, want one Adam step from 0"
     );
+}
+
+// The Figure 4 ablations that change the update (App. G.3): +KL, -pi, +Det.
+
+/// A trained DAC and a copy of it in the same state (parameters, Adam,
+/// adjusters, noise stream) with one ablation's switches set by `change`.
+fn trained_pair(change: fn(&mut DacConfig)) -> (Agent64, Agent64) {
+    let mut plain = agent(OptimisticInit::Independent, CopySchedule::Never, 11);
+    train(&mut plain, 10);
+    let mut c = config(OptimisticInit::Independent, CopySchedule::Never);
+    change(&mut c);
+    let mut ablated = Dac::new(Faer::<f64>::new(1), c.check().unwrap(), OBS, ACT, 12);
+    ablated.import_state(&plain.export_state()).unwrap();
+    (plain, ablated)
+}
+
+/// The first two noise draws of the next gradient step (TD target, pi_c).
+fn next_step_noise(dac: &Agent64) -> (Vec<f64>, Vec<f64>) {
+    let mut rng: Xoshiro256PlusPlus = dac.export_state().meta.rngs["noise"].clone();
+    let mut draw = || -> Vec<f64> {
+        (0..BATCH * ACT)
+            .map(|_| rng.sample::<f64, _>(StandardNormal))
+            .collect()
+    };
+    let first = draw();
+    (first, draw())
+}
+
+#[test]
+fn plus_kl_adds_the_kl_to_pi_cs_loss_and_nothing_else() {
+    let (mut plain, mut plus) = trained_pair(|d| d.kl_on_conservative = true);
+    let mut o = snapshot_actor(&plus, true);
+    let mut c = snapshot_actor(&plus, false);
+    let weight = plus.tau().min(plus.config().kl_weight_cap);
+    let batch = random_batch(21);
+    let kl = kl_per_dim(&mut o, &mut c, &batch.obs) * ACT as f64;
+    assert!(kl > 1e-3, "the actors must differ: KL {kl}");
+    let m0 = plain.update(&batch).clone();
+    let m1 = plus.update(&batch).clone();
+    // The critic step comes first and is untouched.
+    assert_eq!(m0.critic_loss, m1.critic_loss);
+    // pi_c's loss is eq. 2 plus min(tau, 20) KL(pi_o before, pi_c before).
+    let extra = m1.actor_loss - m0.actor_loss;
+    assert!(
+        (extra - weight * kl).abs() < 1e-12 * (weight * kl),
+        "pi_c's loss grew by {extra}, want min(tau, 20) KL = {}",
+        weight * kl
+    );
+    assert_eq!(m0.entropy, m1.entropy);
+    // So pi_c moved differently, and through it pi_o's KL anchor.
+    assert_ne!(pi_c(&plain), pi_c(&plus));
+    assert_ne!(m0.kl, m1.kl);
+}
+
+#[test]
+fn minus_pi_keeps_one_actor_at_a_fixed_optimism() {
+    let (_, mut single) = trained_pair(|d| {
+        d.single_actor = true;
+        d.init_optimism = 0.3;
+        d.copy_schedule = CopySchedule::Every { every: 1 };
+    });
+    // import_state brought the adjusters' trained values; -pi starts from
+    // beta_ub_0 as a fresh run would.
+    single.reset_adjusters();
+    let beta = single.beta_ub();
+    assert!((beta - 0.3).abs() < 1e-12);
+    let before_o = pi_o(&single);
+    let alpha = single.core.alpha();
+    let mut c_before = snapshot_actor(&single, false);
+    let batch = random_batch(22);
+    let (_, noise2) = next_step_noise(&single);
+    let m = single.update(&batch).clone();
+    assert_eq!((m.kl, m.tau, m.optimistic_loss), (None, None, None));
+    assert_eq!(m.beta_ub, Some(beta));
+    // pi_c's loss: alpha log pi_c - (Q_mu + beta_ub Q_sigma), through the
+    // critic just updated, a ~ pi_c before its step.
+    let b = Faer::<f64>::new(1);
+    let k = single.config().common.num_critics;
+    c_before.forward(&b, &batch.obs, &noise2, 1.0);
+    single
+        .core
+        .critic
+        .forward(&b, &batch.obs, &c_before.sample.action);
+    let mut g = vec![0.0; k * BATCH];
+    let q_ub = losses::bound_mean(&single.core.critic.q, k, BATCH, beta, 1.0, &mut g);
+    let mean_log_pi = c_before.sample.log_prob.iter().sum::<f64>() / BATCH as f64;
+    let want = alpha * mean_log_pi - q_ub;
+    assert!(
+        (m.actor_loss - want).abs() < 1e-12 * want.abs(),
+        "actor loss {} vs the fixed upper bound {want}",
+        m.actor_loss
+    );
+    // More steps and a copy step: pi_o and beta_ub never move.
+    train(&mut single, 5);
+    single.on_agent_step(10);
+    assert_eq!(pi_o(&single), before_o);
+    assert_eq!(single.beta_ub(), beta);
+    // pi_c explores with the scaled std; pi_o plays no part.
+    let obs = [0.05f32, -0.04, 0.03];
+    let (mu_c, std_c) = mean_std(&mut single.core.actor, &b, &obs);
+    let (mu_o, _) = mean_std(&mut single.optimistic, &b, &obs);
+    let n = 20_000;
+    let (mut sum, mut sum2) = ([0.0f64; ACT], [0.0f64; ACT]);
+    let mut a = [0.0f32; ACT];
+    for _ in 0..n {
+        single.explore(&obs, &mut a);
+        for i in 0..ACT {
+            let u = (a[i] as f64).atanh();
+            sum[i] += u;
+            sum2[i] += u * u;
+        }
+    }
+    let f_sigma = single.config().std_multiplier;
+    for i in 0..ACT {
+        let mean = sum[i] / n as f64;
+        let sd = (sum2[i] / n as f64 - mean * mean).sqrt();
+        let se = f_sigma * std_c[i] / (n as f64).sqrt();
+        assert!(
+            (mean - mu_c[i]).abs() < 5.0 * se,
+            "dim {i}: {mean} vs {}",
+            mu_c[i]
+        );
+        assert!((mu_o[i] - mu_c[i]).abs() > 50.0 * se, "actors alike");
+        assert!(
+            (sd / (f_sigma * std_c[i]) - 1.0).abs() < 0.04,
+            "dim {i}: sd {sd}"
+        );
+    }
+}
+
+#[test]
+fn plus_det_takes_a_hard_td_target_at_pi_cs_mean() {
+    let (mut plain, mut det) = trained_pair(|d| d.deterministic_conservative = true);
+    let mut before = agent(OptimisticInit::Independent, CopySchedule::Never, 99);
+    before.import_state(&det.export_state()).unwrap();
+    let batch = random_batch(23);
+    let m0 = plain.update(&batch).clone();
+    let m1 = det.update(&batch).clone();
+    // Eq. 1 with a' = tanh(mu_c(s')) (zero noise) and no entropy term.
+    let mut c = snapshot_actor(&before, false);
+    let zero = vec![0.0; BATCH * ACT];
+    let want = td_loss_with(&mut before, &mut c, &batch, &zero, 0.0);
+    assert!(
+        (m1.critic_loss - want).abs() < 1e-12 * want.abs(),
+        "critic loss {} vs the hard target {want}",
+        m1.critic_loss
+    );
+    let soft_at_mean = td_loss(&mut before, &mut c, &batch, &zero);
+    assert!(
+        (soft_at_mean - want).abs() > 1e-9,
+        "the entropy term must matter"
+    );
+    assert!(
+        (m0.critic_loss - want).abs() > 1e-9,
+        "the soft target differs"
+    );
+    // pi_o still explores, stochastically.
+    let obs = [0.1f32, 0.2, -0.1];
+    let (mut a1, mut a2) = ([0.0f32; ACT], [0.0f32; ACT]);
+    det.explore(&obs, &mut a1);
+    det.explore(&obs, &mut a2);
+    assert_ne!(a1, a2);
 }

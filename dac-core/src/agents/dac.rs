@@ -15,7 +15,7 @@ use rand::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 
 use super::nets::Actor;
-use super::sac::{SoftCore, fill_noise};
+use super::sac::{KlAnchor, SoftCore, fill_noise};
 use super::{Agent, UpdateMetrics, init_rng};
 use crate::backend::Backend;
 use crate::config::{Checked, CopySchedule, DacConfig, OptimisticInit, ResetInit};
@@ -59,13 +59,14 @@ impl<B: Backend> Dac<B> {
     ) -> Self {
         let config = config.into_inner();
         let mut init_rng = Xoshiro256PlusPlus::seed_from_u64(seed);
-        let core = SoftCore::new(
+        let mut core = SoftCore::new(
             backend,
             config.common.clone(),
             obs_dim,
             action_dim,
             &mut init_rng,
         );
+        core.deterministic_target = config.deterministic_conservative;
         let values = optimistic_init_values(&core, config.optimistic_init, &mut init_rng);
         let hyper = AdamHyper {
             lr: config.common.learning_rate,
@@ -141,20 +142,54 @@ impl<B: Backend> Dac<B> {
         self.reset_adjusters();
     }
 
+    /// The weight of the KL penalty, `min(tau, cap)`, or 0 without it.
+    fn kl_weight_value(&self) -> B::Scalar {
+        if self.config.kl_penalty {
+            B::Scalar::of(self.kl_weight.value.exp().min(self.config.kl_weight_cap))
+        } else {
+            B::Scalar::zero()
+        }
+    }
+
+    /// Eq. 2: pi_c's loss `mean(alpha log pi_c(a|s)) - mean(Q_lb(s, a))`,
+    /// `a ~ pi_c` from `self.core.noise`. The ablations change it: "+KL"
+    /// adds `min(tau, cap) KL(pi_o || pi_c)` with pi_o as it is (no gradient
+    /// into pi_o); "-pi" takes the upper bound `Q_mu + beta_ub Q_sigma` in
+    /// place of Q_lb. Writes pi_c's gradient; returns `(loss, entropy)`.
+    pub fn conservative_loss_grad(&mut self, batch: &Batch) -> (f64, f64) {
+        if self.config.single_actor {
+            return self.core.actor_loss_grad_with(batch, self.beta_ub());
+        }
+        if !self.config.kl_on_conservative {
+            return self.core.actor_loss_grad(batch);
+        }
+        let weight = self.kl_weight_value();
+        let b = &self.core.backend;
+        self.optimistic
+            .forward(b, &batch.obs, &self.core.noise, B::Scalar::one());
+        let o = &self.optimistic.sample;
+        let anchor = KlAnchor {
+            mean: &o.mean,
+            log_std: &o.log_std,
+            weight,
+            grad_mean: &mut self.kl_grad_mean,
+            grad_log_std: &mut self.kl_grad_log_std,
+        };
+        let pessimism = self.core.config.pessimism;
+        self.core
+            .actor_loss_grad_anchored(batch, pessimism, Some(anchor))
+    }
+
     /// Eq. 7: pi_o's loss `-mean(Q_ub(s, a)) + min(tau, cap) mean(KL)`,
     /// `a ~ TanhNormal(mu_o, f_sigma std_o)` from `self.core.noise`, with
     /// (mu_c, std_c) from pi_c (no gradient into pi_c) and the KL of eq. 8 on
     /// the unscaled std_o. Writes pi_o's gradient; returns `(loss, KL / |A|)`.
     pub fn optimistic_loss_grad(&mut self, batch: &Batch) -> (f64, f64) {
+        let weight = self.kl_weight_value();
+        let dim = self.optimistic.action_dim();
         let (core, c) = (&mut self.core, &self.config);
         let b = &core.backend;
         let k = core.critic.members();
-        let dim = self.optimistic.action_dim();
-        let weight = if c.kl_penalty {
-            B::Scalar::of(self.kl_weight.value.exp().min(c.kl_weight_cap))
-        } else {
-            B::Scalar::zero()
-        };
         let beta_ub = B::Scalar::of(self.optimism.value.exp() - 1.0);
         core.actor
             .forward(b, &batch.obs, &core.noise, B::Scalar::one());
@@ -207,6 +242,33 @@ impl<B: Backend> Dac<B> {
         if self.config.adjust_kl_weight {
             self.kl_weight.step(g_tau);
         }
+    }
+}
+
+impl<B: Backend> Dac<B> {
+    /// "-pi"'s metrics: SAC's, with the fixed beta_ub.
+    fn single_actor_metrics(
+        &mut self,
+        critic_loss: f64,
+        actor_loss: f64,
+        q_mean: f64,
+        q_spread: f64,
+        entropy: f64,
+    ) -> &UpdateMetrics {
+        let kl_per_dim = std::mem::take(&mut self.metrics.kl_per_dim);
+        self.metrics = UpdateMetrics {
+            critic_loss,
+            actor_loss,
+            q_mean,
+            q_spread,
+            entropy,
+            alpha: self.core.alpha(),
+            beta_ub: Some(self.beta_ub()),
+            kl_per_dim,
+            ..UpdateMetrics::default()
+        };
+        self.metrics.kl_per_dim.clear();
+        &self.metrics
     }
 }
 
@@ -269,12 +331,16 @@ impl<B: Backend> Agent for Dac<B> {
         Ok(())
     }
 
-    /// Algorithm 1, line 3: `a ~ f_sigma(pi_o(.|s))`.
+    /// Algorithm 1, line 3: `a ~ f_sigma(pi_o(.|s))` ("-pi": f_sigma(pi_c)).
     fn explore(&mut self, obs: &[f32], action: &mut [f32]) {
         fill_noise(&mut self.rng, &mut self.act_noise);
         let f_sigma = B::Scalar::of(self.config.std_multiplier);
-        self.optimistic
-            .act(&self.core.backend, obs, &self.act_noise, f_sigma, action);
+        let explorer = if self.config.single_actor {
+            &mut self.core.actor
+        } else {
+            &mut self.optimistic
+        };
+        explorer.act(&self.core.backend, obs, &self.act_noise, f_sigma, action);
     }
 
     /// Evaluation: pi_c's deterministic action tanh(mean).
@@ -295,8 +361,13 @@ impl<B: Backend> Agent for Dac<B> {
             .update_target(&self.core.backend, self.config.common.polyak);
         // Line 11 (eq. 2): conservative actor.
         fill_noise(&mut self.rng, &mut self.core.noise);
-        let (actor_loss, entropy) = self.core.actor_loss_grad(batch);
+        let (actor_loss, entropy) = self.conservative_loss_grad(batch);
         self.core.actor.model.step(&self.core.backend);
+        if self.config.single_actor {
+            // "-pi": no pi_o, no KL, no adjusters; line 13 (eq. 3) only.
+            self.core.temperature_step(entropy);
+            return self.single_actor_metrics(critic_loss, actor_loss, q_mean, q_spread, entropy);
+        }
         // Line 12 (eq. 7): optimistic actor.
         fill_noise(&mut self.rng, &mut self.core.noise);
         let (optimistic_loss, kl) = self.optimistic_loss_grad(batch);
@@ -337,8 +408,11 @@ impl<B: Backend> Agent for Dac<B> {
         self.init_rng = rng;
     }
 
-    /// Algorithm 1, lines 5-7: the copy schedule.
+    /// Algorithm 1, lines 5-7: the copy schedule (none with one actor).
     fn on_agent_step(&mut self, step: u64) {
+        if self.config.single_actor {
+            return;
+        }
         match &self.config.copy_schedule {
             CopySchedule::AtSteps { steps } if steps.contains(&step) => {
                 self.copy_conservative_to_optimistic()

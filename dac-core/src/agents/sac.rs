@@ -30,6 +30,21 @@ pub(crate) fn fill_noise<T: Real>(rng: &mut Xoshiro256PlusPlus, buf: &mut [T]) {
     }
 }
 
+/// A second actor's base Normal that pi_c's loss is pulled towards, with
+/// the penalty's weight and scratch for its gradient `[batch, action_dim]`.
+pub struct KlAnchor<'a, T> {
+    /// The anchor's means.
+    pub mean: &'a [T],
+    /// The anchor's log-stds (unscaled).
+    pub log_std: &'a [T],
+    /// The penalty weight.
+    pub weight: T,
+    /// Scratch for `d penalty / d mean_c`.
+    pub grad_mean: &'a mut [T],
+    /// Scratch for `d penalty / d log std_c`.
+    pub grad_log_std: &'a mut [T],
+}
+
 /// log(alpha_0) with a fresh Adam state.
 fn initial_log_alpha(config: &CommonConfig) -> ScalarAdam {
     let hyper = AdamHyper {
@@ -56,6 +71,9 @@ pub struct SoftCore<B: Backend> {
     pub target_entropy: f64,
     /// Noise for a batch `[batch, action_dim]`.
     pub noise: Vec<B::Scalar>,
+    /// TD targets from pi_c's mean action `tanh(mu_c(s'))` with no entropy
+    /// term (DAC's "+Det" ablation); false: `a' ~ pi_c`, the soft target.
+    pub deterministic_target: bool,
     y: Vec<B::Scalar>,
     subset_q: Vec<B::Scalar>,
     act_noise: Vec<B::Scalar>,
@@ -92,6 +110,7 @@ impl<B: Backend> SoftCore<B> {
             log_alpha: initial_log_alpha(&config),
             target_entropy: -config.target_entropy_per_dim * action_dim as f64,
             noise: vec![B::Scalar::zero(); b * action_dim],
+            deterministic_target: false,
             y: vec![B::Scalar::zero(); b],
             subset_q: Vec::new(),
             act_noise: vec![B::Scalar::zero(); action_dim],
@@ -159,9 +178,14 @@ impl<B: Backend> SoftCore<B> {
         subset: Option<&[usize]>,
     ) -> (f64, f64, f64) {
         let (b, c) = (&self.backend, &self.config);
-        let one = B::Scalar::one();
-        // a' ~ pi_c(.|s'), y = r + gamma mask (Q_lb,t(s', a') - alpha log pi_c(a'|s'))
-        self.actor.forward(b, &batch.next_obs, &self.noise, one);
+        // a' ~ pi_c(.|s'), y = r + gamma mask (Q_lb,t(s', a') - alpha log pi_c(a'|s'));
+        // deterministic: a' = tanh(mu_c(s')), y = r + gamma mask Q_lb,t(s', a').
+        let (scale, alpha) = if self.deterministic_target {
+            (B::Scalar::zero(), B::Scalar::zero())
+        } else {
+            (B::Scalar::one(), B::Scalar::of(self.log_alpha.value.exp()))
+        };
+        self.actor.forward(b, &batch.next_obs, &self.noise, scale);
         self.critic
             .forward_target(b, &batch.next_obs, &self.actor.sample.action);
         let (q_next, k) = match subset {
@@ -182,7 +206,7 @@ impl<B: Backend> SoftCore<B> {
             q_next,
             k,
             &self.actor.sample.log_prob,
-            B::Scalar::of(self.log_alpha.value.exp()),
+            alpha,
             B::Scalar::of(c.discount),
             B::Scalar::of(c.pessimism),
             &mut self.y,
@@ -202,6 +226,18 @@ impl<B: Backend> SoftCore<B> {
     /// [`Self::actor_loss_grad`] with the bound `Q_mu + beta Q_sigma` of
     /// the given `beta` (RedQ: 0, the mean of all members).
     pub fn actor_loss_grad_with(&mut self, batch: &Batch, beta: f64) -> (f64, f64) {
+        self.actor_loss_grad_anchored(batch, beta, None)
+    }
+
+    /// [`Self::actor_loss_grad_with`] plus, with an anchor, the penalty
+    /// `weight KL(N_anchor || N_c)` on pi_c's base Normal (DAC's "+KL"
+    /// ablation, the anchor being pi_o). The returned loss includes it.
+    pub fn actor_loss_grad_anchored(
+        &mut self,
+        batch: &Batch,
+        beta: f64,
+        anchor: Option<KlAnchor<'_, B::Scalar>>,
+    ) -> (f64, f64) {
         let b = &self.backend;
         let k = self.critic.members();
         let alpha = B::Scalar::of(self.log_alpha.value.exp());
@@ -228,15 +264,37 @@ impl<B: Backend> SoftCore<B> {
             .sum::<B::Scalar>()
             / n;
         self.grad_log_prob.fill(alpha / n);
+        let mut penalty = B::Scalar::zero();
+        let (mut grad_mean, mut grad_log_std) = (None, None);
+        if let Some(a) = anchor {
+            let s = &self.actor.sample;
+            let dim = self.actor.action_dim();
+            let kl = losses::kl_penalty_conservative(
+                a.mean,
+                a.log_std,
+                &s.mean,
+                &s.log_std,
+                dim,
+                a.weight,
+                a.grad_mean,
+                a.grad_log_std,
+            );
+            penalty = a.weight * kl;
+            (grad_mean, grad_log_std) = (Some(&*a.grad_mean), Some(&*a.grad_log_std));
+        }
         self.actor.backward(
             b,
             HeadGrads {
                 action: Some(&self.critic.action_grad),
                 log_prob: Some(&self.grad_log_prob),
-                ..HeadGrads::default()
+                mean: grad_mean,
+                log_std: grad_log_std,
             },
         );
-        ((alpha * mean_log_prob - bound).f64(), -mean_log_prob.f64())
+        (
+            (alpha * mean_log_prob - bound + penalty).f64(),
+            -mean_log_prob.f64(),
+        )
     }
 
     /// Adds the critic, the conservative actor (`actor.*`) and log(alpha)
