@@ -35,19 +35,23 @@
 //! - `tiny`: 2 tasks, 2 seeds, 4,000 steps (1,000 warm-up), evaluation every
 //!   1,000 with 2 episodes: a few minutes, to check the pipeline end to end.
 //!
+//! `--algos` and `--presets` replace the set's algorithms by any arms, as
+//! `dac sweep` takes them: `--presets none,sr-dac` runs plain DAC and SAC
+//! next to SR-DAC, each preset with its own replay ratio, resets and
+//! network; the preset's steps, warm-up and evaluation settings are those
+//! of the figure's preset.
+//!
 //! `--list` prints the runs and exits. Writes `<out>/<algo>/<task>/seed<seed>/`
 //! run directories, `<out>/aggregate/` (curves.csv, aggregate.csv,
 //! per_task.csv, scores.csv, summary.json and the PNGs) and
 //! `<out>/<figure>.png` (figure1a, figure1d or dog: normalised mean return
 //! over tasks x seeds with 95% stratified bootstrap bands).
 
-use std::path::PathBuf;
-use std::time::Instant;
+mod protocol;
 
-use dac_cli::aggregate::{self, Options};
 use dac_cli::config::Algo;
-use dac_cli::plot;
-use dac_cli::sweep::{self, Arm, DOG, Outcome, Sweep, TABLE2, TABLE3};
+use dac_cli::sweep::{self, DOG, TABLE2, TABLE3};
+use protocol::{Args, Protocol};
 use toml::Value;
 
 struct Preset {
@@ -146,119 +150,57 @@ fn preset(set: &str, name: &str) -> Option<Preset> {
     })
 }
 
-fn usage() -> ! {
-    eprintln!(
-        "usage: figure1a [--set table2|table3|dog] [--preset full|two-hour|tiny] [--out DIR] \
-         [--workers N] [--resamples N] [--list]"
-    );
-    std::process::exit(2)
-}
+const USAGE: &str = "figure1a [--set table2|table3|dog] [--preset full|two-hour|tiny] \
+     [--algos A,B] [--presets P,Q] [--override KEY=VALUE] [--out DIR] [--workers N] [--resamples N] [--list]";
 
 fn main() -> anyhow::Result<()> {
-    let (mut name, mut out, mut workers, mut resamples) =
-        ("two-hour".to_string(), None, 2usize, 50_000usize);
-    let (mut set, mut list) = ("table2".to_string(), false);
-    let mut args = std::env::args().skip(1);
-    while let Some(a) = args.next() {
-        let mut val = || args.next().unwrap_or_else(|| usage());
-        match a.as_str() {
-            "--preset" => name = val(),
-            "--set" => set = val(),
-            "--list" => list = true,
-            "--out" => out = Some(PathBuf::from(val())),
-            "--workers" => workers = val().parse().unwrap_or_else(|_| usage()),
-            "--resamples" => resamples = val().parse().unwrap_or_else(|_| usage()),
-            _ => usage(),
-        }
-    }
-    let p = preset(&set, &name).unwrap_or_else(|| usage());
-    let fig = figure(&set);
-    let out = out.unwrap_or_else(|| PathBuf::from(format!("runs/{fig}-{name}")));
-    let int = |x: u64| Value::Integer(x as i64);
-    let sweep = Sweep {
-        arms: Arm::plain(&p.algos),
-        tasks: p.tasks.iter().map(|t| t.to_string()).collect(),
-        seeds: (0..p.seeds).collect(),
-        base: None,
-        overrides: vec![
-            ("trainer.total_steps".into(), int(p.steps)),
-            ("trainer.initial_steps".into(), int(p.initial)),
-            ("trainer.replay_ratio".into(), int(3)),
-            ("trainer.eval_every".into(), int(p.eval_every)),
-            ("trainer.eval_episodes".into(), int(p.eval_episodes)),
-            ("checkpoint_every".into(), int(50_000)),
-            ("threads".into(), int(1)),
-        ]
-        .into_iter()
-        .chain(p.extra.iter().map(|(k, v)| (k.to_string(), v.clone())))
-        .collect(),
-        out: out.clone(),
-    };
-    let cells = sweep.cells()?;
-    let algos: Vec<String> = p.algos.iter().map(|a| format!("{a:?}")).collect();
-    println!(
-        "{fig} (set {set}) preset {name}: {} runs ({} tasks x {} seeds x {}), {} steps each, {workers} workers -> {}",
-        cells.len(),
-        p.tasks.len(),
-        p.seeds,
-        algos.join(", "),
-        p.steps,
-        out.display()
+    let args = Args::parse(
+        "two-hour",
+        &["--set", "--algos", "--presets", "--override"],
+        USAGE,
     );
-    if list {
-        for t in &p.tasks {
-            println!("  {t}");
-        }
-        for (k, v) in &sweep.overrides {
-            println!("  {k} = {v}");
-        }
-        return Ok(());
-    }
-    let start = Instant::now();
-    let outcomes = sweep::run(&cells, workers, false)?;
-    let failed: Vec<_> = outcomes
-        .iter()
-        .filter_map(|o| match o {
-            Outcome::Failed(e) => Some(e),
-            _ => None,
+    let set = args.get("--set").unwrap_or("table2");
+    let Some(p) = preset(set, &args.preset) else {
+        eprintln!(
+            "figure1a: unknown --set {set:?} or --preset {:?}; allowed sets: table2, table3, \
+             dog; presets: full, two-hour, tiny\nusage: {USAGE}",
+            args.preset
+        );
+        std::process::exit(2)
+    };
+    // --algos and --presets replace the set's algorithms by any arms, as
+    // `dac sweep` takes them (e.g. --presets none,sr-dac,minus-kl).
+    let algos = args
+        .get("--algos")
+        .map(|s| {
+            s.split(',')
+                .map(Algo::parse)
+                .collect::<anyhow::Result<Vec<_>>>()
         })
-        .collect();
-    if !failed.is_empty() {
-        anyhow::bail!("{} runs failed; first: {}", failed.len(), failed[0]);
+        .transpose()?;
+    let presets: Vec<String> = args
+        .get("--presets")
+        .map(|s| s.split(',').map(str::to_string).collect())
+        .unwrap_or_default();
+    let algos = algos.unwrap_or_else(|| p.algos.clone());
+    let arms = sweep::arms(Some(&algos), &presets)?;
+    Protocol {
+        figure: figure(set),
+        arms,
+        tasks: p.tasks.iter().map(|t| t.to_string()).collect(),
+        seeds: p.seeds,
+        steps: p.steps,
+        initial: p.initial,
+        // Table 1's replay ratio 3 is the default; a preset keeps its own.
+        replay_ratio: None,
+        eval_every: p.eval_every,
+        eval_episodes: p.eval_episodes,
+        checkpoint_every: 50_000,
+        extra: p
+            .extra
+            .iter()
+            .map(|(k, v)| (k.to_string(), v.clone()))
+            .collect(),
     }
-    println!("sweep took {:.0}s", start.elapsed().as_secs_f64());
-
-    let found = aggregate::find_runs(&out, false)?;
-    if let Some(x) = found.excluded.first() {
-        anyhow::bail!(
-            "{} runs unusable; first: {}: {}",
-            found.excluded.len(),
-            x.dir.display(),
-            x.reason
-        );
-    }
-    let mut options = Options::default();
-    options.bootstrap.resamples = resamples;
-    let report = aggregate::aggregate(&found.runs, &options)?;
-    let agg = out.join("aggregate");
-    aggregate::write(&report, &agg)?;
-    plot::all(&agg, &agg)?;
-    let picture = out.join(format!("{fig}.png"));
-    std::fs::copy(agg.join("curves_all_mean.png"), &picture)?;
-    for r in &report.aggregate {
-        println!(
-            "{:<4} {:<15} {:>7.4}  95% CI [{:.4}, {:.4}]",
-            r.algo, r.metric, r.value, r.ci_low, r.ci_high
-        );
-    }
-    for (algo, s) in &report.algos {
-        if let Some(m) = &s.max_average {
-            println!(
-                "{algo}: max average performance {:.4} (normalised) at step {}",
-                m.score, m.step
-            );
-        }
-    }
-    println!("wrote {} and {}", agg.display(), picture.display());
-    Ok(())
+    .run(&args)
 }

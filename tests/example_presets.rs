@@ -49,3 +49,154 @@ fn every_figure1a_set_and_preset_plans_its_cells() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("table3"), "{err}");
 }
+
+/// `figure4` and `figure1b` plan every preset with their arms; `figure1a`
+/// takes any arms through `--algos`/`--presets`.
+#[test]
+fn figure4_figure1b_and_figure1a_arms_plan_their_cells() {
+    for (name, arms, first_arm) in [
+        ("figure4", 11, "dac, dac+plus-kl"),
+        ("figure1b", 4, "sac+sr-sac"),
+    ] {
+        let bin = example(name);
+        assert!(bin.exists(), "{} not built", bin.display());
+        for preset in ["full", "two-hour", "tiny"] {
+            let out = Command::new(&bin)
+                .args(["--preset", preset, "--list"])
+                .output()
+                .unwrap();
+            let text = String::from_utf8_lossy(&out.stdout);
+            assert!(out.status.success(), "{name}/{preset}: {text}");
+            let first = text.lines().next().unwrap_or_default();
+            assert!(first.contains(&format!("x {arms} arms")), "{first}");
+            assert!(text.contains(&format!("arms: {first_arm}")), "{text}");
+            if preset == "full" {
+                assert!(first.contains("10 tasks x 10 seeds"), "{first}");
+            }
+        }
+        let out = Command::new(&bin)
+            .args(["--preset", "nope"])
+            .output()
+            .unwrap();
+        assert!(!out.status.success());
+        assert!(String::from_utf8_lossy(&out.stderr).contains("two-hour"));
+    }
+    let out = Command::new(example("figure1a"))
+        .args([
+            "--preset",
+            "tiny",
+            "--algos",
+            "dac",
+            "--presets",
+            "none,sr-dac,minus-pi",
+            "--list",
+        ])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.contains("arms: dac, dac+sr-dac, dac+minus-pi"),
+        "{text}"
+    );
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("dac-example-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+/// Tiny networks for the given algorithms' tables, as `--override` flags.
+fn tiny_networks(algos: &[&str]) -> Vec<String> {
+    let mut a = Vec::new();
+    for algo in algos {
+        for net in ["actor_hidden", "critic_hidden"] {
+            a.push("--override".to_string());
+            a.push(format!("{algo}.common.{net}=[16,16]"));
+        }
+    }
+    a
+}
+
+/// The docs' `figure1b --preset tiny`, end to end with 16-wide networks:
+/// every SR- arm trains at replay ratio 15 with its reset inside the run
+/// (SR-DAC with its two copies), and the aggregate and figure are written.
+#[test]
+fn figure1b_tiny_runs_the_high_replay_arms_with_their_resets() {
+    let dir = scratch("figure1b");
+    let out = Command::new(example("figure1b"))
+        .args(["--preset", "tiny", "--resamples", "200", "--out"])
+        .arg(&dir)
+        .args(tiny_networks(&["sac", "dac", "oac", "top"]))
+        .output()
+        .unwrap();
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(out.status.success(), "{text}");
+    for arm in ["sac+sr-sac", "dac+sr-dac", "oac+sr-oac", "top+sr-top"] {
+        let run = dir.join(arm).join("pendulum-swingup").join("seed0");
+        let config = std::fs::read_to_string(run.join("config.toml")).unwrap();
+        assert!(config.contains("replay_ratio = 15"), "{arm}: {config}");
+        assert!(config.contains("reset_steps = [600]"), "{arm}: {config}");
+        assert!(
+            config.contains("actor_hidden = [16, 16]"),
+            "{arm}: {config}"
+        );
+        let summary = std::fs::read_to_string(run.join("summary.json")).unwrap();
+        assert!(summary.contains("\"complete\": true"), "{arm}: {summary}");
+    }
+    let dac =
+        std::fs::read_to_string(dir.join("dac+sr-dac/pendulum-swingup/seed0/config.toml")).unwrap();
+    assert!(dac.contains("steps = [450, 800]"), "{dac}");
+    assert!(dir.join("figure1b.png").is_file());
+    let agg = std::fs::read_to_string(dir.join("aggregate/aggregate.csv")).unwrap();
+    assert!(
+        agg.contains("dac+sr-dac") && agg.contains("top+sr-top"),
+        "{agg}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The docs' `figure4 --preset tiny`, end to end with 16-wide networks:
+/// DAC and its ten ablations, each run with its own switch.
+#[test]
+fn figure4_tiny_runs_dac_and_its_ten_ablations() {
+    let dir = scratch("figure4");
+    let out = Command::new(example("figure4"))
+        .args(["--preset", "tiny", "--resamples", "200", "--out"])
+        .arg(&dir)
+        .args(tiny_networks(&["dac"]))
+        .output()
+        .unwrap();
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(out.status.success(), "{text}");
+    for (arm, switch) in [
+        ("dac", "single_actor = false"),
+        ("dac+plus-kl", "kl_on_conservative = true"),
+        ("dac+minus-pi", "single_actor = true"),
+        ("dac+plus-det", "deterministic_conservative = true"),
+        ("dac+minus-kl", "kl_penalty = false"),
+        ("dac+minus-tau", "adjust_kl_weight = false"),
+        ("dac+minus-beta", "adjust_optimism = false"),
+        ("dac+minus-tau-beta", "adjust_optimism = false"),
+        ("dac+minus-copy", "kind = \"never\""),
+        ("dac+minus-sigma", "std_multiplier = 1.0"),
+        ("dac+minus-ln", "critic_layer_norm = false"),
+    ] {
+        let run = dir.join(arm).join("pendulum-swingup").join("seed0");
+        let config = std::fs::read_to_string(run.join("config.toml")).unwrap();
+        assert!(config.contains(switch), "{arm}: {config}");
+        assert!(config.contains("replay_ratio = 3"), "{arm}: {config}");
+        let summary = std::fs::read_to_string(run.join("summary.json")).unwrap();
+        assert!(summary.contains("\"complete\": true"), "{arm}: {summary}");
+    }
+    assert!(dir.join("figure4.png").is_file());
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -183,7 +183,8 @@ pub struct Sweep {
     pub seeds: Vec<u64>,
     /// Base config text (TOML), applied before the overrides.
     pub base: Option<String>,
-    /// Overrides applied to every run (`key.path`, value).
+    /// Overrides applied to every run (`key.path`, value); one under an
+    /// algorithm's table (`dac.target_kl`) to that algorithm's runs only.
     pub overrides: Vec<(String, Value)>,
     /// Root directory of the sweep.
     pub out: PathBuf,
@@ -202,6 +203,22 @@ pub fn cell_dir(out: &Path, config: &RunConfig) -> PathBuf {
 impl Sweep {
     /// Resolves every cell's config (all errors surface before any run starts).
     pub fn cells(&self) -> Result<Vec<Cell>> {
+        for (key, _) in &self.overrides {
+            if let Some(algo) = override_algo(key)
+                && !self.arms.iter().any(|a| a.algo == algo)
+            {
+                bail!(
+                    "invalid override `{key}`: it is for {}, which no arm of the sweep runs; \
+                     allowed: keys of the tables of {}",
+                    algo.name(),
+                    self.arms
+                        .iter()
+                        .map(|a| format!("[{}]", a.algo.name()))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                );
+            }
+        }
         let mut cells = Vec::new();
         for arm in &self.arms {
             for task in &self.tasks {
@@ -213,7 +230,12 @@ impl Sweep {
                     if let Some(p) = &arm.preset {
                         o.push(("preset".to_string(), Value::String(p.clone())));
                     }
-                    o.extend(self.overrides.iter().cloned());
+                    o.extend(
+                        self.overrides
+                            .iter()
+                            .filter(|(k, _)| override_algo(k).is_none_or(|a| a == arm.algo))
+                            .cloned(),
+                    );
                     o.push(("trainer.seed".into(), Value::Integer(seed as i64)));
                     let config = RunConfig::resolve(self.base.as_deref(), &o)?;
                     let dir = cell_dir(&self.out, &config);
@@ -223,6 +245,12 @@ impl Sweep {
         }
         Ok(cells)
     }
+}
+
+/// The algorithm whose table an override key is under (`dac.target_kl`:
+/// DAC), so that a grid mixing algorithms applies it to that one only.
+fn override_algo(key: &str) -> Option<Algo> {
+    Algo::parse(key.split('.').next()?).ok()
 }
 
 /// What happened to one cell.
@@ -317,4 +345,36 @@ pub fn run(cells: &[Cell], workers: usize, quiet: bool) -> Result<Vec<Outcome>> 
         .into_iter()
         .map(|o| o.expect("every cell ran"))
         .collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sweep(algos: &[Algo], overrides: Vec<(String, Value)>) -> Sweep {
+        Sweep {
+            arms: Arm::plain(algos),
+            tasks: vec!["pendulum".into()],
+            seeds: vec![0],
+            base: None,
+            overrides,
+            out: PathBuf::from("unused"),
+        }
+    }
+
+    #[test]
+    fn an_algorithms_override_reaches_its_cells_only() {
+        let o = vec![
+            ("dac.target_kl".to_string(), Value::Float(0.1)),
+            ("trainer.total_steps".to_string(), Value::Integer(77_777)),
+        ];
+        let cells = sweep(&[Algo::Dac, Algo::Sac], o.clone()).cells().unwrap();
+        assert_eq!(cells.len(), 2);
+        assert_eq!(cells[0].config.dac.as_ref().unwrap().target_kl, 0.1);
+        assert!(cells[1].config.dac.is_none());
+        assert!(cells.iter().all(|c| c.config.trainer.total_steps == 77_777));
+        // For an algorithm no arm runs, it is refused rather than dropped.
+        let e = sweep(&[Algo::Sac], o).cells().unwrap_err().to_string();
+        assert!(e.contains("`dac.target_kl`") && e.contains("[sac]"), "{e}");
+    }
 }

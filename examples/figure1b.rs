@@ -1,0 +1,115 @@
+//! The paper's Figure 1b (and 6b): the high replay regime. SR-SAC, SR-DAC,
+//! SR-OAC and SR-TOP at 15 gradient steps per environment step with
+//! full-parameter resets at 50k and every 250k steps (SR-DAC also copies
+//! pi_o at 25k, 125k, 375k, 625k and 875k), 10^6 steps, the ten Table 2
+//! tasks, 10 seeds: the `sr-*` presets of docs/cli.md.
+//!
+//! ```text
+//! cargo run --release --example figure1b -- --preset two-hour --out runs/figure1b-2h
+//! cargo run --release --example figure1b -- --preset full --out runs/figure1b --workers 2
+//! cargo run --release --example figure1b -- --preset tiny --list
+//! ```
+//!
+//! Presets (docs/reproduction.md):
+//! - `full`: the paper's protocol, 400 runs of 10^6 steps;
+//! - `two-hour`: the four arms on cheetah-run, 2 seeds, 25k steps (5k
+//!   warm-up), evaluation every 2.5k with 5 episodes: 8 runs, sized to two
+//!   hours on 2 cores. So that the regime's mechanisms happen inside the
+//!   budget, the schedule is scaled down with the paper's proportions: one
+//!   reset at 12.5k (the paper's first at 50k), SR-DAC's copies at 6.25k and
+//!   18.75k (half-way to the first reset, then half-way to the end);
+//! - `tiny`: the four arms on pendulum-swingup, 1 seed, 1,000 steps with a
+//!   reset at 600, to check the pipeline.
+//!
+//! `--presets` replaces the arms (e.g. `--presets sr-sac,sr-dac,redq`).
+//! Writes `<out>/<algo>+<preset>/...` run directories, `<out>/aggregate/`
+//! and `<out>/figure1b.png`.
+
+mod protocol;
+
+use dac_cli::config::Algo;
+use dac_cli::presets;
+use dac_cli::sweep::{self, TABLE2};
+use protocol::{Args, Protocol};
+use toml::Value;
+
+const USAGE: &str = "figure1b [--preset full|two-hour|tiny] [--presets P,Q] [--override KEY=VALUE] [--out DIR] \
+     [--workers N] [--resamples N] [--list]";
+
+fn main() -> anyhow::Result<()> {
+    let args = Args::parse("two-hour", &["--presets", "--override"], USAGE);
+    let presets: Vec<String> = args
+        .get("--presets")
+        .unwrap_or("sr-sac,sr-dac,sr-oac,sr-top")
+        .split(',')
+        .map(str::to_string)
+        .collect();
+    // The algorithms the presets belong to, each once.
+    let mut algos = Vec::new();
+    for name in &presets {
+        let algo = presets::find(name)?.algo;
+        if !algos.contains(&algo) {
+            algos.push(algo);
+        }
+    }
+    let arms = sweep::arms(Some(&algos), &presets)?;
+    let int = |xs: &[i64]| Value::Array(xs.iter().map(|&x| Value::Integer(x)).collect());
+    let (tasks, seeds, steps, initial, eval_every, eval_episodes, schedule): (
+        Vec<&str>,
+        _,
+        _,
+        _,
+        _,
+        _,
+        Option<(Vec<i64>, Vec<i64>)>,
+    ) = match args.preset.as_str() {
+        "full" => (TABLE2.to_vec(), 10, 1_000_000, 10_000, 10_000, 5, None),
+        "two-hour" => (
+            vec!["cheetah-run"],
+            2,
+            25_000,
+            5_000,
+            2_500,
+            5,
+            Some((vec![12_500], vec![6_250, 18_750])),
+        ),
+        "tiny" => (
+            vec!["pendulum-swingup"],
+            1,
+            1_000,
+            300,
+            500,
+            1,
+            Some((vec![600], vec![450, 800])),
+        ),
+        other => {
+            eprintln!("figure1b: unknown --preset {other:?}; allowed: full, two-hour, tiny");
+            std::process::exit(2)
+        }
+    };
+    let mut extra = Vec::new();
+    if let Some((resets, copies)) = schedule {
+        extra.push(("trainer.reset_steps".to_string(), int(&resets)));
+        if arms.iter().any(|a| a.algo == Algo::Dac) {
+            let mut t = toml::Table::new();
+            t.insert("kind".into(), Value::String("at_steps".into()));
+            t.insert("steps".into(), int(&copies));
+            extra.push(("dac.copy_schedule".to_string(), Value::Table(t)));
+        }
+    }
+    Protocol {
+        figure: "figure1b",
+        arms,
+        tasks: tasks.iter().map(|t| t.to_string()).collect(),
+        seeds,
+        steps,
+        initial,
+        // Each sr- preset sets replay ratio 15 itself.
+        replay_ratio: None,
+        eval_every,
+        eval_episodes,
+        checkpoint_every: 5_000,
+        extra,
+    }
+    .run(&args)
+}

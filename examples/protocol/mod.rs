@@ -1,0 +1,226 @@
+//! The reproduction examples' shared driver (figure1a, figure1b, figure4):
+//! a grid of arms (algorithm, preset) x tasks x seeds with the protocol's
+//! trainer settings, run as a resumable sweep (one run directory per cell;
+//! rerun the same command after an interruption), aggregated with RLiable
+//! statistics (`dac aggregate`'s code) and drawn (`dac plot`'s code).
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use dac_cli::aggregate::{self, Options};
+use dac_cli::plot;
+use dac_cli::sweep::{self, Arm, Outcome, Sweep};
+use toml::Value;
+
+/// One figure's grid and settings.
+pub struct Protocol {
+    /// Names the output picture `<out>/<figure>.png`.
+    pub figure: &'static str,
+    /// The arms compared.
+    pub arms: Vec<Arm>,
+    /// DMC task names.
+    pub tasks: Vec<String>,
+    /// Seeds 0..seeds.
+    pub seeds: u64,
+    /// Agent steps per run.
+    pub steps: u64,
+    /// Uniform-random warm-up steps.
+    pub initial: u64,
+    /// Gradient steps per agent step (set only where the protocol fixes
+    /// it; a preset's own replay ratio is kept otherwise).
+    pub replay_ratio: Option<u64>,
+    /// Evaluation period and episodes.
+    pub eval_every: u64,
+    /// Episodes per evaluation.
+    pub eval_episodes: u64,
+    /// Agent steps between checkpoints (an interrupted run resumes from
+    /// its last one).
+    pub checkpoint_every: u64,
+    /// Further config overrides (`key = value`, as `--set`).
+    pub extra: Vec<(String, Value)>,
+}
+
+/// The command line every reproduction example shares.
+pub struct Args {
+    /// `--preset` (each example names its own).
+    pub preset: String,
+    /// `--out` (default `runs/<figure>-<preset>`).
+    pub out: Option<PathBuf>,
+    /// `--workers`: runs at a time (one core each).
+    pub workers: usize,
+    /// `--resamples`: bootstrap resamples.
+    pub resamples: usize,
+    /// `--list`: print the plan and exit.
+    pub list: bool,
+    /// Flags the example handles itself, `(flag, value)`.
+    pub other: Vec<(String, String)>,
+}
+
+impl Args {
+    /// Parses `--preset P --out DIR --workers N --resamples N --list` and
+    /// the example's own flags `own` (each taking one value); anything
+    /// else prints `usage` and exits with status 2.
+    pub fn parse(default_preset: &str, own: &[&str], usage: &str) -> Args {
+        let fail = || -> ! {
+            eprintln!("usage: {usage}");
+            std::process::exit(2)
+        };
+        let mut a = Args {
+            preset: default_preset.to_string(),
+            out: None,
+            workers: 2,
+            resamples: 50_000,
+            list: false,
+            other: Vec::new(),
+        };
+        let mut args = std::env::args().skip(1);
+        while let Some(flag) = args.next() {
+            if flag == "--list" {
+                a.list = true;
+                continue;
+            }
+            let val = args.next().unwrap_or_else(|| fail());
+            match flag.as_str() {
+                "--preset" => a.preset = val,
+                "--out" => a.out = Some(PathBuf::from(val)),
+                "--workers" => a.workers = val.parse().unwrap_or_else(|_| fail()),
+                "--resamples" => a.resamples = val.parse().unwrap_or_else(|_| fail()),
+                f if own.contains(&f) => a.other.push((flag, val)),
+                _ => fail(),
+            }
+        }
+        a
+    }
+
+    /// The value of one of the example's own flags.
+    pub fn get(&self, flag: &str) -> Option<&str> {
+        self.other
+            .iter()
+            .rev()
+            .find(|(f, _)| f == flag)
+            .map(|(_, v)| v.as_str())
+    }
+}
+
+impl Protocol {
+    /// The sweep of this protocol into `out`.
+    fn sweep(&self, out: PathBuf) -> Sweep {
+        let int = |x: u64| Value::Integer(x as i64);
+        let mut overrides = vec![
+            ("trainer.total_steps".to_string(), int(self.steps)),
+            ("trainer.initial_steps".to_string(), int(self.initial)),
+            ("trainer.eval_every".to_string(), int(self.eval_every)),
+            ("trainer.eval_episodes".to_string(), int(self.eval_episodes)),
+            ("checkpoint_every".to_string(), int(self.checkpoint_every)),
+            ("threads".to_string(), int(1)),
+        ];
+        if let Some(r) = self.replay_ratio {
+            overrides.push(("trainer.replay_ratio".to_string(), int(r)));
+        }
+        overrides.extend(self.extra.iter().cloned());
+        Sweep {
+            arms: self.arms.clone(),
+            tasks: self.tasks.clone(),
+            seeds: (0..self.seeds).collect(),
+            base: None,
+            overrides,
+            out,
+        }
+    }
+
+    /// Plans (and with `--list` only prints) the grid, runs it, aggregates
+    /// every run under the output directory and draws the figure.
+    /// `--override KEY=VALUE` flags (a `dac train --set`; one under an
+    /// algorithm's table reaches that algorithm's runs only) come last, over
+    /// the protocol's settings.
+    pub fn run(mut self, args: &Args) -> anyhow::Result<()> {
+        for (flag, kv) in &args.other {
+            if flag == "--override" {
+                self.extra.push(dac_cli::config::parse_override(kv)?);
+            }
+        }
+        let fig = self.figure;
+        let out = args
+            .out
+            .clone()
+            .unwrap_or_else(|| PathBuf::from(format!("runs/{fig}-{}", args.preset)));
+        let sweep = self.sweep(out.clone());
+        let cells = sweep.cells()?;
+        let arms: Vec<String> = self.arms.iter().map(arm_name).collect();
+        println!(
+            "{fig} preset {}: {} runs ({} tasks x {} seeds x {} arms), {} steps each, \
+             {} workers -> {}",
+            args.preset,
+            cells.len(),
+            self.tasks.len(),
+            self.seeds,
+            self.arms.len(),
+            self.steps,
+            args.workers,
+            out.display()
+        );
+        if args.list {
+            println!("  arms: {}", arms.join(", "));
+            println!("  tasks: {}", self.tasks.join(", "));
+            for (k, v) in &sweep.overrides {
+                println!("  {k} = {v}");
+            }
+            return Ok(());
+        }
+        let start = Instant::now();
+        let outcomes = sweep::run(&cells, args.workers, false)?;
+        let failed: Vec<_> = outcomes
+            .iter()
+            .filter_map(|o| match o {
+                Outcome::Failed(e) => Some(e),
+                _ => None,
+            })
+            .collect();
+        if !failed.is_empty() {
+            anyhow::bail!("{} runs failed; first: {}", failed.len(), failed[0]);
+        }
+        println!("sweep took {:.0}s", start.elapsed().as_secs_f64());
+
+        let found = aggregate::find_runs(&out, false)?;
+        if let Some(x) = found.excluded.first() {
+            anyhow::bail!(
+                "{} runs unusable; first: {}: {}",
+                found.excluded.len(),
+                x.dir.display(),
+                x.reason
+            );
+        }
+        let mut options = Options::default();
+        options.bootstrap.resamples = args.resamples;
+        let report = aggregate::aggregate(&found.runs, &options)?;
+        let agg = out.join("aggregate");
+        aggregate::write(&report, &agg)?;
+        plot::all(&agg, &agg)?;
+        let picture = out.join(format!("{fig}.png"));
+        std::fs::copy(agg.join("curves_all_mean.png"), &picture)?;
+        for r in &report.aggregate {
+            println!(
+                "{:<22} {:<15} {:>7.4}  95% CI [{:.4}, {:.4}]",
+                r.algo, r.metric, r.value, r.ci_low, r.ci_high
+            );
+        }
+        for (algo, s) in &report.algos {
+            if let Some(m) = &s.max_average {
+                println!(
+                    "{algo}: max average performance {:.4} (normalised) at step {}",
+                    m.score, m.step
+                );
+            }
+        }
+        println!("wrote {} and {}", agg.display(), picture.display());
+        Ok(())
+    }
+}
+
+/// An arm as its run directories name it: `dac`, `dac+minus-kl`.
+pub fn arm_name(arm: &Arm) -> String {
+    match &arm.preset {
+        Some(p) => format!("{}+{p}", arm.algo.name()),
+        None => arm.algo.name().to_string(),
+    }
+}
