@@ -33,6 +33,19 @@ use dac_cli::sweep::{self, TABLE2};
 use protocol::{Args, Protocol};
 use toml::Value;
 
+/// A preset's grid and schedule.
+struct Plan {
+    tasks: Vec<&'static str>,
+    seeds: u64,
+    steps: u64,
+    initial: u64,
+    eval_every: u64,
+    eval_episodes: u64,
+    /// Reset steps and SR-DAC's copy steps, where they differ from the
+    /// presets' (the paper's) lists.
+    schedule: Option<(Vec<i64>, Vec<i64>)>,
+}
+
 const USAGE: &str = "figure1b [--preset full|two-hour|tiny] [--presets P,Q] [--override KEY=VALUE] [--out DIR] \
      [--workers N] [--resamples N] [--list]";
 
@@ -54,41 +67,41 @@ fn main() -> anyhow::Result<()> {
     }
     let arms = sweep::arms(Some(&algos), &presets)?;
     let int = |xs: &[i64]| Value::Array(xs.iter().map(|&x| Value::Integer(x)).collect());
-    let (tasks, seeds, steps, initial, eval_every, eval_episodes, schedule): (
-        Vec<&str>,
-        _,
-        _,
-        _,
-        _,
-        _,
-        Option<(Vec<i64>, Vec<i64>)>,
-    ) = match args.preset.as_str() {
-        "full" => (TABLE2.to_vec(), 10, 1_000_000, 10_000, 10_000, 5, None),
-        "two-hour" => (
-            vec!["cheetah-run"],
-            2,
-            25_000,
-            5_000,
-            2_500,
-            5,
-            Some((vec![12_500], vec![6_250, 18_750])),
-        ),
-        "tiny" => (
-            vec!["pendulum-swingup"],
-            1,
-            1_000,
-            300,
-            500,
-            1,
-            Some((vec![600], vec![450, 800])),
-        ),
+    let p = match args.preset.as_str() {
+        "full" => Plan {
+            tasks: TABLE2.to_vec(),
+            seeds: 10,
+            steps: 1_000_000,
+            initial: 10_000,
+            eval_every: 10_000,
+            eval_episodes: 5,
+            schedule: None,
+        },
+        "two-hour" => Plan {
+            tasks: vec!["cheetah-run"],
+            seeds: 2,
+            steps: 25_000,
+            initial: 5_000,
+            eval_every: 2_500,
+            eval_episodes: 5,
+            schedule: Some((vec![12_500], vec![6_250, 18_750])),
+        },
+        "tiny" => Plan {
+            tasks: vec!["pendulum-swingup"],
+            seeds: 1,
+            steps: 1_000,
+            initial: 300,
+            eval_every: 500,
+            eval_episodes: 1,
+            schedule: Some((vec![600], vec![450, 800])),
+        },
         other => {
             eprintln!("figure1b: unknown --preset {other:?}; allowed: full, two-hour, tiny");
             std::process::exit(2)
         }
     };
     let mut extra = Vec::new();
-    if let Some((resets, copies)) = schedule {
+    if let Some((resets, copies)) = p.schedule {
         extra.push(("trainer.reset_steps".to_string(), int(&resets)));
         if arms.iter().any(|a| a.algo == Algo::Dac) {
             let mut t = toml::Table::new();
@@ -100,14 +113,14 @@ fn main() -> anyhow::Result<()> {
     Protocol {
         figure: "figure1b",
         arms,
-        tasks: tasks.iter().map(|t| t.to_string()).collect(),
-        seeds,
-        steps,
-        initial,
+        tasks: p.tasks.iter().map(|t| t.to_string()).collect(),
+        seeds: p.seeds,
+        steps: p.steps,
+        initial: p.initial,
         // Each sr- preset sets replay ratio 15 itself.
         replay_ratio: None,
-        eval_every,
-        eval_episodes,
+        eval_every: p.eval_every,
+        eval_episodes: p.eval_episodes,
         checkpoint_every: 5_000,
         extra,
     }
