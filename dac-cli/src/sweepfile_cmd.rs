@@ -52,19 +52,24 @@ fn plan(a: &SweepFileArgs) -> Result<()> {
         .iter()
         .map(|(k, v)| v.iter().map(String::len).max().unwrap_or(0).max(k.len()))
         .collect();
-    let mut head = format!("{:>5}", "index");
+    let mut table = format!("{:>5}", "index");
     for ((k, _), w) in axes.iter().zip(&widths) {
-        head += &format!("  {k:<w$}");
+        table += &format!("  {k:<w$}");
     }
-    println!("{head}  run directory");
+    table += "  run directory\n";
     for c in &cells {
-        let mut line = format!("{:>5}", c.index);
+        table += &format!("{:>5}", c.index);
         for ((_, v), w) in c.coords.iter().zip(&widths) {
-            line += &format!("  {v:<w$}");
+            table += &format!("  {v:<w$}");
         }
-        println!("{line}  {}", c.cell.dir.display());
+        table += &format!("  {}\n", c.cell.dir.display());
     }
-    Ok(())
+    // A long table is often piped into `head` or `grep -m`: a closed pipe
+    // ends the listing, it is not an error.
+    match std::io::Write::write_all(&mut std::io::stdout().lock(), table.as_bytes()) {
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+        r => Ok(r?),
+    }
 }
 
 /// `i/n` of `--shard`.

@@ -336,3 +336,56 @@ fn slurm_writes_an_array_script_and_submit_needs_sbatch() {
     assert!(e.contains("no longer has the plan"), "{e}");
     fs::remove_dir_all(&d).unwrap();
 }
+
+#[test]
+fn the_example_sweep_files_have_the_papers_grids() {
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    for (file, head) in [
+        ("figure4.toml", "1100 cells (11 arm x 10 task x 10 seed)"),
+        (
+            "figure5-kl.toml",
+            "400 cells (1 arm x 4 dac.target_kl x 10 task x 10 seed)",
+        ),
+        (
+            "figure5-sigma.toml",
+            "500 cells (1 arm x 5 dac.std_multiplier x 10 task x 10 seed)",
+        ),
+        (
+            "figure5-copy.toml",
+            "500 cells (1 arm x 5 dac.copy_schedule x 10 task x 10 seed)",
+        ),
+    ] {
+        let plan = ok(dac()
+            .current_dir(&repo)
+            .args(["sweep", "plan"])
+            .arg(Path::new("examples/sweeps").join(file))
+            .output()
+            .unwrap());
+        assert!(
+            plan.starts_with(head),
+            "{file}: {}",
+            plan.lines().next().unwrap()
+        );
+    }
+    // The Figure 4 arms are DAC's defaults and the ten ablation presets.
+    let plan = ok(dac()
+        .current_dir(&repo)
+        .args(["sweep", "plan", "examples/sweeps/figure4.toml"])
+        .output()
+        .unwrap());
+    for arm in [
+        "dac ",
+        "dac+plus-kl",
+        "dac+minus-pi",
+        "dac+minus-kl",
+        "dac+plus-det",
+        "dac+minus-tau ",
+        "dac+minus-beta",
+        "dac+minus-tau-beta",
+        "dac+minus-copy",
+        "dac+minus-sigma",
+        "dac+minus-ln",
+    ] {
+        assert!(plan.contains(arm), "no arm {arm:?}");
+    }
+}

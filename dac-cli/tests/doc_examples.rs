@@ -254,3 +254,134 @@ fn examples_are_found_with_continuations_quotes_and_comments() {
         ]
     );
 }
+
+/// The tiny copy of a sweep file of the repository: the same axes cut to
+/// their first values (two arms, one task, one seed) and small budgets in
+/// `[base]`, written to the same relative path under `cwd`.
+fn tiny_sweep_file(cwd: &Path, file: &str) {
+    let to = cwd.join(file);
+    if to.exists() {
+        return;
+    }
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let text = fs::read_to_string(repo.join(file)).unwrap();
+    let mut t: toml::Table = toml::from_str(&text).unwrap();
+    let base = t
+        .entry("base")
+        .or_insert_with(|| toml::Value::Table(Default::default()))
+        .as_table_mut()
+        .unwrap();
+    let tiny: toml::Table = toml::from_str(
+        "metrics_every = 50\n[trainer]\ntotal_steps = 200\ninitial_steps = 100\n\
+         eval_every = 100\neval_episodes = 1\nreplay_ratio = 1\n\
+         [agent.common]\nactor_hidden = [16, 16]\ncritic_hidden = [16, 16]\nbatch_size = 16\n",
+    )
+    .unwrap();
+    for (k, v) in tiny {
+        match (base.get_mut(&k), v) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(v)) => b.extend(v),
+            (_, v) => {
+                base.insert(k, v);
+            }
+        }
+    }
+    fn cut(t: &mut toml::Table) {
+        for (k, v) in t.iter_mut() {
+            match v {
+                toml::Value::Table(inner) => cut(inner),
+                toml::Value::Array(a) => a.truncate(if k == "preset" { 2 } else { 1 }),
+                _ => {}
+            }
+        }
+    }
+    let axes = t.get_mut("axes").unwrap().as_table_mut().unwrap();
+    cut(axes);
+    axes.insert("task".into(), toml::Value::from("cartpole-swingup"));
+    axes.insert("seed".into(), toml::Value::from(1));
+    fs::create_dir_all(to.parent().unwrap()).unwrap();
+    fs::write(&to, toml::to_string(&t).unwrap()).unwrap();
+}
+
+/// The tiny version of a docs/cluster.md example (a sweep-file command).
+fn tiny_cluster(cwd: &Path, example: &[String]) -> Vec<String> {
+    let mut w = example[1..].to_vec();
+    let file = w.iter().find(|x| x.ends_with(".toml")).unwrap().clone();
+    tiny_sweep_file(cwd, &file);
+    set_value(&mut w, "--index", "0");
+    set_value(&mut w, "--only", "0");
+    // No scheduler here: the script is written, not submitted
+    // (dac-cli/tests/slurm_local.rs submits one to a real Slurm).
+    w.retain(|x| x != "--submit");
+    if w[0] == "aggregate" {
+        // Aggregate what a sweep of the file has trained.
+        let out = toml::from_str::<toml::Table>(&fs::read_to_string(cwd.join(&file)).unwrap())
+            .unwrap()["out"]
+            .as_str()
+            .unwrap()
+            .to_string();
+        ok(dac()
+            .current_dir(cwd)
+            .args(["sweep", "run", &file])
+            .output()
+            .unwrap());
+        set_value(&mut w, "--runs", &out);
+        w.extend(["--resamples", "200", "--curve-resamples", "50"].map(String::from));
+    }
+    w
+}
+
+#[test]
+fn every_example_of_docs_cluster_md_runs() {
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let md = fs::read_to_string(repo.join("docs/cluster.md")).unwrap();
+    let all = examples(&md);
+    let kinds: Vec<String> = all
+        .iter()
+        .map(|w| {
+            if w[1] == "sweep" {
+                format!("sweep {}", w[2])
+            } else {
+                w[1].clone()
+            }
+        })
+        .collect();
+    for k in [
+        "sweep plan",
+        "sweep run",
+        "sweep status",
+        "sweep slurm",
+        "aggregate",
+    ] {
+        assert!(
+            kinds.iter().any(|x| x == k),
+            "no `dac {k}` example in docs/cluster.md: {kinds:?}"
+        );
+    }
+    let cwd = scratch("doc-cluster");
+    for example in &all {
+        // The sweep file as written must resolve, every cell of it.
+        let file = example.iter().find(|x| x.ends_with(".toml")).unwrap();
+        let plan = dac()
+            .current_dir(&repo)
+            .args(["sweep", "plan", file])
+            .output()
+            .unwrap();
+        assert!(
+            plan.status.success(),
+            "docs/cluster.md example `{}`: {file} is refused:\n{}",
+            example.join(" "),
+            String::from_utf8_lossy(&plan.stderr)
+        );
+        let args = tiny_cluster(&cwd, example);
+        let out = dac().current_dir(&cwd).args(&args).output().unwrap();
+        assert!(
+            out.status.success(),
+            "docs/cluster.md example `{}` failed (tiny version: dac {}):\n{}{}",
+            example.join(" "),
+            args.join(" "),
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    fs::remove_dir_all(&cwd).unwrap();
+}
