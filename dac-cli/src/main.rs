@@ -44,7 +44,7 @@ enum Command {
     /// Run a grid of algorithms (or presets) x tasks x seeds on a local worker
     /// pool; or, with a sweep file, plan, run, submit to Slurm or check one
     /// (`dac sweep plan|run|slurm|status FILE`, docs/cluster.md).
-    Sweep(SweepCmd),
+    Sweep(Box<SweepCmd>),
     /// RLiable statistics (IQM, mean, median, optimality gap, 95% CIs) over runs.
     Aggregate(AggregateArgs),
     /// PNG learning curves and the aggregate chart from `dac aggregate`'s output.
@@ -590,7 +590,7 @@ fn report_outcomes(outcomes: &[Outcome]) -> Result<()> {
     if failed > 0 {
         bail!("{failed} runs failed");
     }
-    interrupted_error(&outcomes)
+    interrupted_error(outcomes)
 }
 
 /// An [`stop::Interrupted`] error when any cell was stopped by a signal,
@@ -810,8 +810,10 @@ fn run_command(command: Command) -> Result<()> {
             )?;
             Ok(())
         }
-        Command::Sweep(SweepCmd { file: None, grid }) => sweep_cmd(grid),
-        Command::Sweep(SweepCmd { file: Some(c), .. }) => sweepfile_cmd::run(c),
+        Command::Sweep(c) => match *c {
+            SweepCmd { file: None, grid } => sweep_cmd(grid),
+            SweepCmd { file: Some(f), .. } => sweepfile_cmd::run(f),
+        },
         Command::Aggregate(a) => aggregate_cmd(a),
         Command::Plot(a) => plot_cmd(a),
         Command::Tasks => {
