@@ -494,7 +494,8 @@ mod tests {
         SweepFile::parse(text, Path::new("s.toml"), None)
     }
 
-    const GRID: &str = "out = \"r\"\n[base]\ntrainer.total_steps = 100\n[axes]\n\
+    const GRID: &str = "out = \"r\"\n[base]\ntrainer.total_steps = 100\n\
+        trainer.initial_steps = 50\n[axes]\n\
         algo = [\"dac\", \"sac\"]\ntask = [\"pendulum\", \"cheetah-run\"]\nseed = 2\n";
 
     #[test]
@@ -529,7 +530,8 @@ mod tests {
             dac.target_kl = [0.1, 1.0]\n\"dac.std_multiplier\" = [1.0, 1.5]\n";
         let s = parse(text).unwrap();
         assert_eq!(s.len(), 4);
-        let c = s.cell(1).unwrap();
+        // Config axes in key order, the later one varying faster.
+        let c = s.cell(2).unwrap();
         let dac = c.cell.config.dac.as_ref().unwrap();
         assert_eq!((dac.target_kl, dac.std_multiplier), (0.1, 1.5));
         let d = c.cell.dir.to_string_lossy().to_string();
@@ -560,8 +562,10 @@ mod tests {
         assert!(x.contains("nope"), "{x}");
         let x = e("out = \"r\"\nbogus = 1\n[axes]\ntask = \"pendulum\"\nseed = 1\n");
         assert!(x.contains("bogus"), "{x}");
-        let s =
-            parse("out = \"r\"\n[axes]\ntask = \"pendulum\"\nseed = 1\ndac.nope = [1]\n").unwrap();
+        let s = parse(
+            "out = \"r\"\n[axes]\nalgo = \"dac\"\ntask = \"pendulum\"\nseed = 1\ndac.nope = [1]\n",
+        )
+        .unwrap();
         let x = format!("{:#}", s.cells().unwrap_err());
         assert!(x.contains("cell 0") && x.contains("nope"), "{x}");
         assert!(format!("{:#}", s.cell(1).unwrap_err()).contains("0..1"));
