@@ -601,11 +601,8 @@ fn interrupted_error(outcomes: &[Outcome]) -> Result<()> {
         .filter(|o| matches!(o, Outcome::Interrupted))
         .count();
     if n > 0 {
-        return Err(
-            anyhow::Error::new(stop::Interrupted { step: 0 }).context(format!(
-                "{n} cells stopped by a signal (checkpointed where started)"
-            )),
-        );
+        return Err(anyhow::Error::new(stop::Interrupted { step: None })
+            .context(format!("{n} cells stopped by a signal")));
     }
     Ok(())
 }

@@ -589,7 +589,7 @@ impl Session {
                 if self.checkpoint(t)? {
                     let step = self.trainer.step_count();
                     self.logger.bar.abandon();
-                    return Err(crate::stop::Interrupted { step }.into());
+                    return Err(crate::stop::Interrupted { step: Some(step) }.into());
                 }
             }
             self.trainer.advance(&mut self.logger)?;

@@ -9,12 +9,13 @@
 //! gets SIGUSR1 two minutes before the time limit) and `--requeue`. Its trap
 //! forwards SIGUSR1 and SIGTERM (what `scontrol requeue`, `scancel` and
 //! preemption send) to the running `dac`, which checkpoints at its next
-//! safe point and exits with [`crate::stop::EXIT_REQUEUE`]. On that status
-//! the script runs `scontrol requeue` on its own job (the scheduler has
-//! already requeued a job it preempts or that `scontrol requeue` named,
-//! and then this second request fails harmlessly); the requeued task runs
-//! the same cells again: complete ones are skipped, the interrupted one
-//! resumes from its checkpoint.
+//! safe point and exits with [`crate::stop::EXIT_REQUEUE`]. After SIGUSR1
+//! the script then runs `scontrol requeue` on its own job; after SIGTERM it
+//! does not, as the scheduler is already requeueing the job (preemption,
+//! `scontrol requeue`) or ending it (`scancel`), and a second requeue
+//! request, measured on Slurm 22.05, stops the requeued run a few seconds
+//! after it starts. The requeued task runs the same cells again: complete
+//! ones are skipped, the interrupted one resumes from its checkpoint.
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -164,9 +165,13 @@ pub fn script(sweep: &SweepFile, cells: &[PlanCell], o: &Options) -> Result<Stri
 const BODY: &str = r#"
 # SIGUSR1 (--signal, before the time limit) and SIGTERM (scontrol requeue,
 # scancel, preemption) go to the running dac, which checkpoints at its next
-# safe point and exits with $REQUEUE.
+# safe point and exits with $REQUEUE. Only after SIGUSR1 does the script
+# requeue itself: on SIGTERM the scheduler is already requeueing the job
+# (preemption, scontrol requeue) or ending it (scancel), and a second
+# requeue request would stop the next run too.
 pid=""
-forward() { if [ -n "$pid" ]; then kill -"$1" "$pid" 2>/dev/null; fi; }
+got=""
+forward() { got=$1; if [ -n "$pid" ]; then kill -"$1" "$pid" 2>/dev/null; fi; }
 trap 'forward USR1' USR1
 trap 'forward TERM' TERM
 status=0
@@ -187,9 +192,13 @@ for ((i = first; i < first + PER_TASK && i < ${#DIRS[@]}; i++)); do
   done
   pid=""
   if [ "$rc" -eq "$REQUEUE" ]; then
-    echo "$(date -u +%FT%TZ) cell $i: checkpointed on a signal; requeueing job $SLURM_JOB_ID" >>"$log"
-    scontrol requeue "$SLURM_JOB_ID" >>"$log" 2>&1 ||
-      echo "(scontrol requeue refused: the scheduler is requeueing or ending the job itself)" >>"$log"
+    if [ "$got" = USR1 ]; then
+      echo "$(date -u +%FT%TZ) cell $i: checkpointed on SIGUSR1; requeueing job $SLURM_JOB_ID" >>"$log"
+      scontrol requeue "$SLURM_JOB_ID" >>"$log" 2>&1 ||
+        echo "(scontrol requeue refused)" >>"$log"
+    else
+      echo "$(date -u +%FT%TZ) cell $i: checkpointed on SIG${got:-TERM}; the scheduler requeues or ends the job" >>"$log"
+    fi
     exit "$REQUEUE"
   fi
   echo "$(date -u +%FT%TZ) cell $i: exit status $rc" >>"$log"

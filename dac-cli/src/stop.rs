@@ -59,17 +59,23 @@ pub fn request() {
 /// resume it (`dac resume`, or the same `dac sweep run` again).
 #[derive(Debug)]
 pub struct Interrupted {
-    /// The agent step the checkpoint holds.
-    pub step: u64,
+    /// The agent step the checkpoint holds (`None`: several runs, each
+    /// checkpointed where it was).
+    pub step: Option<u64>,
 }
 
 impl std::fmt::Display for Interrupted {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(
-            f,
-            "stopped by a signal at step {} after writing the checkpoint; resume to continue",
-            self.step
-        )
+        match self.step {
+            Some(s) => write!(
+                f,
+                "stopped by a signal at step {s} after writing the checkpoint; resume to continue"
+            ),
+            None => write!(
+                f,
+                "stopped by a signal; every started run wrote its checkpoint; run again to continue"
+            ),
+        }
     }
 }
 

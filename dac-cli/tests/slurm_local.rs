@@ -268,7 +268,8 @@ fn a_sweep_runs_as_a_slurm_array_survives_a_requeue_and_equals_the_local_run() {
             // The script, not the scheduler, requeued this one.
             let log = logs(&cells[i]);
             assert!(
-                log.contains("requeueing job") && !log.contains("requeue refused"),
+                log.contains("checkpointed on SIGUSR1; requeueing job")
+                    && !log.contains("requeue refused"),
                 "cell {i}: the batch script did not requeue itself:\n{log}"
             );
         }
@@ -294,7 +295,7 @@ fn a_sweep_runs_as_a_slurm_array_survives_a_requeue_and_equals_the_local_run() {
     assert!(status.contains("complete          8: 0-7"), "{status}");
     for &(i, _) in &done {
         let log = logs(&cells[i]);
-        assert!(log.contains("checkpointed on a signal"), "cell {i}:\n{log}");
+        assert!(log.contains("checkpointed on SIG"), "cell {i}:\n{log}");
         assert!(log.contains("restart 1"), "cell {i}:\n{log}");
         let s = summary(&cells[i]).unwrap();
         assert_eq!(s["resumes"].as_u64(), Some(1), "cell {i}: {s}");
