@@ -82,11 +82,14 @@ start() {
   install
   # munge: the system's key (the package creates it), its default socket.
   mkdir -p "$D"
-  if ! pgrep -u munge -x munged >/dev/null 2>&1; then
+  # Asked by encoding a credential, not by the process list: a killed
+  # munged can linger there as a zombie where nothing reaps it.
+  if ! munge -n </dev/null >/dev/null 2>&1; then
     $SUDO mkdir -p /run/munge /var/log/munge /var/lib/munge
     $SUDO chown munge:munge /run/munge /var/log/munge /var/lib/munge
     $SUDO runuser -u munge -- /usr/sbin/munged
     touch "$D/munged.started-here"
+    for _ in $(seq 1 50); do munge -n </dev/null >/dev/null 2>&1 && break; sleep 0.1; done
   fi
   export SLURM_CONF="$CONF"
   if ! alive "$D/slurmctld.pid"; then
@@ -123,7 +126,11 @@ stop() {
   done
   # munged only if this script started it (a node's own munged serves others).
   if [ -f "$D/munged.started-here" ]; then
-    if [ -f /run/munge/munged.pid ]; then $SUDO kill "$(cat /run/munge/munged.pid)" 2>/dev/null || true; fi
+    if [ -f /run/munge/munged.pid ]; then
+      pid=$(cat /run/munge/munged.pid)
+      $SUDO kill "$pid" 2>/dev/null || true
+      for _ in $(seq 1 30); do munge -n </dev/null >/dev/null 2>&1 || break; sleep 0.2; done
+    fi
     rm -f "$D/munged.started-here"
     echo "slurm-local: stopped slurmctld, slurmd and munged"
   else

@@ -59,6 +59,10 @@ impl Cluster {
         let st = text(&run(30, "bash", &[script().to_str().unwrap(), "status"]));
         let running = st.contains("slurmctld: running") && st.contains("slurmd: running");
         let out = run(600, "bash", &[script().to_str().unwrap(), "start"]);
+        if !out.status.success() && !running {
+            // Leave nothing behind of a half-started cluster.
+            let _ = run(60, "bash", &[script().to_str().unwrap(), "stop"]);
+        }
         assert!(
             out.status.success(),
             "scripts/slurm-local.sh start failed (status {:?}; 124 is its 600 s limit):\n{}",
@@ -213,17 +217,18 @@ fn a_sweep_runs_as_a_slurm_array_survives_a_requeue_and_equals_the_local_run() {
         );
         let i = target.unwrap();
         let task = format!("{job}_{i}");
-        // scancel --batch can wait long for its answer (past the requeue
-        // it causes): it runs in the background, and the requeue is checked
-        // by its effects.
+        // scancel --batch retries while the job is in transition, and so
+        // would signal the requeued run again once it starts: it runs in
+        // the background, is ended as soon as the requeue is seen, and the
+        // requeue is checked by its effects.
         let mut signal = None;
         if how == "scontrol requeue" {
             let r = run(30, "scontrol", &["requeue", &task]);
             assert!(r.status.success(), "{how} {task}: {}", text(&r));
         } else {
             signal = Some(
-                Command::new("timeout")
-                    .args(["60", "scancel", "--signal=USR1", "--batch", &task])
+                Command::new("scancel")
+                    .args(["--signal=USR1", "--batch", &task])
                     .env("SLURM_CONF", slurm_conf())
                     .spawn()
                     .unwrap(),
@@ -244,6 +249,17 @@ fn a_sweep_runs_as_a_slurm_array_survives_a_requeue_and_equals_the_local_run() {
                 )
             },
         );
+        if let Some(mut c) = signal {
+            let _ = c.kill();
+            let _ = c.wait();
+            // The script, not the scheduler, requeued this one.
+            let log = logs(&cells[i]);
+            assert!(
+                log.contains("checkpointed on SIGUSR1; requeueing job")
+                    && !log.contains("requeue refused"),
+                "cell {i}: the batch script did not requeue itself:\n{log}"
+            );
+        }
         let mid = summary(&cells[i]).unwrap();
         let stopped = mid["steps"].as_u64().unwrap();
         assert!(
@@ -262,17 +278,6 @@ fn a_sweep_runs_as_a_slurm_array_survives_a_requeue_and_equals_the_local_run() {
             "scontrol update StartTime=now: {}",
             text(&r)
         );
-        if let Some(mut c) = signal {
-            let _ = c.kill();
-            let _ = c.wait();
-            // The script, not the scheduler, requeued this one.
-            let log = logs(&cells[i]);
-            assert!(
-                log.contains("checkpointed on SIGUSR1; requeueing job")
-                    && !log.contains("requeue refused"),
-                "cell {i}: the batch script did not requeue itself:\n{log}"
-            );
-        }
         done.push((i, stopped));
     }
     wait(
