@@ -86,8 +86,15 @@ fn signal(pid: u32, sig: i32) {
 }
 
 /// Starts `args`, waits until `dir` has trained past its warm-up (its
-/// metrics log has a line), sends `sig`, and returns the exit status.
-fn interrupt(cwd: &Path, args: &[&str], dir: &Path, sig: i32) -> std::process::ExitStatus {
+/// metrics log has a line), runs `while_running`, sends `sig`, and returns
+/// the exit status.
+fn interrupt(
+    cwd: &Path,
+    args: &[&str],
+    dir: &Path,
+    sig: i32,
+    while_running: impl FnOnce(),
+) -> std::process::ExitStatus {
     let mut child = sweep(cwd, args)
         .stdout(Stdio::null())
         .stderr(Stdio::null())
@@ -97,6 +104,7 @@ fn interrupt(cwd: &Path, args: &[&str], dir: &Path, sig: i32) -> std::process::E
     wait_for("the cell to start learning", || {
         fs::metadata(&metrics).is_ok_and(|m| m.len() > 0)
     });
+    while_running();
     signal(child.id(), sig);
     child.wait().unwrap()
 }
@@ -112,6 +120,10 @@ fn sigusr1_checkpoints_exits_75_and_the_rerun_ends_bit_identical() {
         &["run", f, "--out", "a", "--index", "2"],
         &cell,
         libc::SIGUSR1,
+        || {
+            let st = ok(sweep(&d, &["status", f, "--out", "a"]).output().unwrap());
+            assert!(st.contains("running           1: 2"), "{st}");
+        },
     );
     assert_eq!(status.code(), Some(75), "the requeue status after SIGUSR1");
     let s = summary(&cell);
@@ -152,6 +164,7 @@ fn sigterm_stops_a_worker_pool_and_the_next_sweep_resumes_it_exactly() {
         &["run", f, "--out", "a", "--workers", "2"],
         &first,
         libc::SIGTERM,
+        || {},
     );
     assert_eq!(status.code(), Some(75), "the requeue status after SIGTERM");
     let st = ok(sweep(&d, &["status", f, "--out", "a"]).output().unwrap());
