@@ -76,9 +76,9 @@ impl RunLock {
 /// Whether a live process holds the lock of `dir` (without taking it, and
 /// without creating a lock file where there is none). `dac sweep status`
 /// tells a running cell from an interrupted one with it; like the lock
-/// itself, it sees the holders of machines that share the file system's
-/// locks (local disks; NFSv4 and Lustre, which map `flock` to their own
-/// locks).
+/// itself, it sees holders on other machines only where the shared file
+/// system passes `flock` locks between clients (Linux NFS clients; Lustre
+/// mounted with `-o flock`).
 pub fn is_held(dir: &Path) -> bool {
     let Ok(file) = File::open(dir.join(LOCK_FILE)) else {
         return false;
