@@ -30,7 +30,7 @@
 //!   steps, weeks on 2 cores);
 //! - `two-hour`: a few tasks and seeds with fewer steps, sized by agent
 //!   steps and timed on 2 cores (table2: 720,000 agent steps of DAC and
-//!   SAC; table3: 300,000 of DAC, which costs twice SAC per step; dog:
+//!   SAC; table3: 200,000 of DAC, which costs twice SAC per step; dog:
 //!   360,000, not yet timed);
 //! - `tiny`: 2 tasks, 2 seeds, 4,000 steps (1,000 warm-up), evaluation every
 //!   1,000 with 2 episodes: a few minutes, to check the pipeline end to end.
@@ -94,11 +94,7 @@ fn preset(set: &str, name: &str) -> Option<Preset> {
                 vec![Algo::Dac],
                 TABLE3.to_vec(),
                 1_000_000,
-                (
-                    vec!["cartpole-balance", "finger-spin", "walker-walk"],
-                    2,
-                    50_000,
-                ),
+                (vec!["cartpole-balance", "walker-walk"], 2, 50_000),
                 vec![("dac.common.critic_layer_norm", Value::Boolean(false))],
             ),
             "dog" => (
@@ -197,5 +193,6 @@ fn main() -> anyhow::Result<()> {
             .map(|(k, v)| (k.to_string(), v.clone()))
             .collect(),
     }
-    .run(&args)
+    .run(&args)?;
+    Ok(())
 }

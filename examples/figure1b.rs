@@ -124,5 +124,6 @@ fn main() -> anyhow::Result<()> {
         checkpoint_every: 5_000,
         extra,
     }
-    .run(&args)
+    .run(&args)?;
+    Ok(())
 }

@@ -89,5 +89,6 @@ fn main() -> anyhow::Result<()> {
         checkpoint_every: 10_000,
         extra,
     }
-    .run(&args)
+    .run(&args)?;
+    Ok(())
 }

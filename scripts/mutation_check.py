@@ -4,7 +4,7 @@
 Applies each mutation below to dac-core's sources, one at a time, runs the
 fast test subset (dac-core's unit tests and dac-core/tests/dac_behaviour.rs,
 release mode), and requires at least one test to fail. The sources are
-restored after each mutation, also on Ctrl-C or an error. Prints which tests
+restored after each mutation, also on Ctrl-C, SIGTERM or an error. Prints which tests
 caught each mutation and exits non-zero if any mutation survived, if a
 mutation no longer applies (its text is not in the source exactly once), or
 if the unmutated baseline is red.
@@ -17,6 +17,7 @@ Usage: scripts/mutation-check.sh [--check] [NAME_SUBSTRING ...]  (default: all)
 
 import os
 import re
+import signal
 import subprocess
 import sys
 import time
@@ -191,6 +192,9 @@ def check_only(todo):
 
 
 def main():
+    # SIGTERM (pkill, a CI timeout) unwinds like Ctrl-C, through the
+    # `finally` that restores the source.
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     args = sys.argv[1:]
     check = "--check" in args
     wanted = [a for a in args if a != "--check"]

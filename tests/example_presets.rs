@@ -200,3 +200,53 @@ fn figure4_tiny_runs_dac_and_its_ten_ablations() {
     assert!(dir.join("figure4.png").is_file());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The docs' `figure3 --preset tiny`, end to end with 16-wide networks:
+/// DAC on the three cheetah-run versions, and the dynamics figure drawn
+/// from their metrics with one series per version.
+#[test]
+fn figure3_tiny_trains_three_cheetah_versions_and_draws_their_dynamics() {
+    let bin = example("figure3");
+    let listed = Command::new(&bin)
+        .args(["--preset", "full", "--list"])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&listed.stdout);
+    assert!(
+        text.contains("30 runs (3 tasks x 10 seeds x 1 arms)"),
+        "{text}"
+    );
+    let dir = scratch("figure3");
+    let out = Command::new(&bin)
+        .args([
+            "--preset",
+            "tiny",
+            "--resamples",
+            "200",
+            "--scale",
+            "5",
+            "--out",
+        ])
+        .arg(&dir)
+        .args(tiny_networks(&["dac"]))
+        .args(["--override", "metrics_every=100"])
+        .output()
+        .unwrap();
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(out.status.success(), "{text}");
+    assert!(dir.join("figure3.png").is_file() && dir.join("figure3-returns.png").is_file());
+    let csv = std::fs::read_to_string(dir.join("dynamics.csv")).unwrap();
+    for task in [
+        "dac,cheetah-run,beta_ub",
+        "dac,cheetah-run@reward_scale=5,tau",
+        "dac,cheetah-run@reward_noise=0.5,kl",
+        "dac,cheetah-run,q_ratio",
+    ] {
+        assert!(csv.contains(task), "no {task} rows in dynamics.csv");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

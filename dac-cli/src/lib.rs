@@ -9,6 +9,7 @@
 pub mod aggregate;
 pub mod checkpoint;
 pub mod config;
+pub mod dynamics;
 pub mod lock;
 pub mod plot;
 pub mod presets;

@@ -303,6 +303,12 @@ struct PlotArgs {
     /// Output folder of the PNGs (default: the aggregate folder).
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Draw DAC's training dynamics instead (the paper's Figure 3: beta_ub,
+    /// tau, KL / |A| against its target, Q_sigma / Q_mu) from the
+    /// metrics.jsonl of every run under DIR (a run or a sweep root), averaged
+    /// over seeds: writes dynamics.png and dynamics.csv (default into DIR).
+    #[arg(long)]
+    dynamics: bool,
 }
 
 fn console(plain: bool) -> Console {
@@ -535,6 +541,19 @@ fn aggregate_cmd(a: AggregateArgs) -> Result<()> {
 }
 
 fn plot_cmd(a: PlotArgs) -> Result<()> {
+    if a.dynamics {
+        let out = a.out.unwrap_or_else(|| a.dir.clone());
+        let d = dac_cli::dynamics::collect(&a.dir)?;
+        std::fs::create_dir_all(&out)?;
+        dac_cli::dynamics::write_csv(&d, &out.join("dynamics.csv"))?;
+        dac_cli::plot::dynamics_png(&d, &out.join("dynamics.png"))?;
+        println!(
+            "wrote {} and {}",
+            out.join("dynamics.png").display(),
+            out.join("dynamics.csv").display()
+        );
+        return Ok(());
+    }
     let dir = if a.dir.join("curves.csv").exists() {
         a.dir.clone()
     } else {

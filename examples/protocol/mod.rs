@@ -132,8 +132,9 @@ impl Protocol {
     /// every run under the output directory and draws the figure.
     /// `--override KEY=VALUE` flags (a `dac train --set`; one under an
     /// algorithm's table reaches that algorithm's runs only) come last, over
-    /// the protocol's settings.
-    pub fn run(mut self, args: &Args) -> anyhow::Result<()> {
+    /// the protocol's settings. Returns the output directory (`None` after
+    /// `--list`).
+    pub fn run(mut self, args: &Args) -> anyhow::Result<Option<PathBuf>> {
         for (flag, kv) in &args.other {
             if flag == "--override" {
                 self.extra.push(dac_cli::config::parse_override(kv)?);
@@ -165,7 +166,7 @@ impl Protocol {
             for (k, v) in &sweep.overrides {
                 println!("  {k} = {v}");
             }
-            return Ok(());
+            return Ok(None);
         }
         let start = Instant::now();
         let outcomes = sweep::run(&cells, args.workers, false)?;
@@ -213,7 +214,7 @@ impl Protocol {
             }
         }
         println!("wrote {} and {}", agg.display(), picture.display());
-        Ok(())
+        Ok(Some(out))
     }
 }
 
