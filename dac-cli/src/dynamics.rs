@@ -147,7 +147,7 @@ pub fn collect(root: &Path) -> Result<Dynamics> {
             if per_seed.len() < runs.len() {
                 continue; // not logged by this algorithm
             }
-            for (&step, _) in per_seed[0] {
+            for &step in per_seed[0].keys() {
                 let xs: Vec<f64> = per_seed
                     .iter()
                     .filter_map(|s| s.get(&step).copied())
