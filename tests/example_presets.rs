@@ -250,3 +250,45 @@ fn figure3_tiny_trains_three_cheetah_versions_and_draws_their_dynamics() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The docs' `figure2`, with fewer steps: the three panels and the grid's
+/// numbers are written, every density and Q_sigma is finite and
+/// non-negative, and a second run of the same seed writes the same bytes.
+#[test]
+fn figure2_draws_the_pendulum_panels_deterministically() {
+    let bin = example("figure2");
+    let run = |dir: &PathBuf| {
+        let out = Command::new(&bin)
+            .args(["--steps", "1200", "--out"])
+            .arg(dir)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8_lossy(&out.stdout).to_string()
+    };
+    let (a, b) = (scratch("figure2-a"), scratch("figure2-b"));
+    let text = run(&a);
+    assert!(
+        text.contains("mean Q_sigma at the samples' cells"),
+        "{text}"
+    );
+    run(&b);
+    let png = std::fs::read(a.join("figure2.png")).unwrap();
+    let width = u32::from_be_bytes(png[16..20].try_into().unwrap());
+    assert_eq!(width, 3 * 560, "three panels");
+    assert_eq!(png, std::fs::read(b.join("figure2.png")).unwrap());
+    let csv = std::fs::read_to_string(a.join("figure2.csv")).unwrap();
+    assert_eq!(csv, std::fs::read_to_string(b.join("figure2.csv")).unwrap());
+    let rows: Vec<&str> = csv.lines().skip(1).collect();
+    assert_eq!(rows.len(), 120 * 100);
+    for r in rows {
+        let v: Vec<f64> = r.split(',').map(|x| x.parse().unwrap()).collect();
+        assert!(v[2..].iter().all(|x| x.is_finite() && *x >= 0.0), "{r}");
+    }
+    let _ = std::fs::remove_dir_all(&a);
+    let _ = std::fs::remove_dir_all(&b);
+}
