@@ -395,9 +395,12 @@ pub struct HeatPanel {
     pub nx: usize,
     /// Values, row-major from the lowest y.
     pub values: Vec<f64>,
-    /// Point clouds: label, RGB colour, points.
-    pub dots: Vec<(String, (u8, u8, u8), Vec<(f64, f64)>)>,
+    /// Point clouds drawn on top.
+    pub dots: Vec<Dots>,
 }
+
+/// A labelled point cloud of one RGB colour.
+pub type Dots = (String, (u8, u8, u8), Vec<(f64, f64)>);
 
 /// A dark-to-bright map for a value in [0, 1] (viridis-like anchors).
 fn heat(t: f64) -> RGBColor {
