@@ -155,8 +155,8 @@ fn main() -> anyhow::Result<()> {
     dac.optimistic.forward(&b, &obs, &zero, 1.0);
     let (c, o) = (&dac.core.actor.sample, &dac.optimistic.sample);
     let (mut pc, mut po) = (Vec::with_capacity(n), Vec::with_capacity(n));
-    for j in 0..n {
-        let a = act[j] as f64;
+    for (j, &a) in act.iter().enumerate() {
+        let a = a as f64;
         pc.push(density(a, c.mean[j] as f64, c.std[j] as f64));
         po.push(density(a, o.mean[j] as f64, f_sigma * o.std[j] as f64));
     }
@@ -166,9 +166,9 @@ fn main() -> anyhow::Result<()> {
     std::fs::create_dir_all(&out)?;
     let mut csv = std::io::BufWriter::new(std::fs::File::create(out.join("figure2.csv"))?);
     writeln!(csv, "theta,action,q_sigma,pi_c_density,pi_o_density")?;
-    for j in 0..n {
+    for (j, a) in act.iter().enumerate() {
         let th = thetas[j % NX];
-        writeln!(csv, "{th},{},{},{},{}", act[j], sigma[j], pc[j], po[j])?;
+        writeln!(csv, "{th},{a},{},{},{}", sigma[j], pc[j], po[j])?;
     }
     csv.flush()?;
     let black = ("pi_c samples".to_string(), (0, 0, 0), cons.clone());
