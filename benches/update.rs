@@ -56,6 +56,8 @@ fn update_flops(obs: usize, act: usize, algo: Algo) -> u64 {
         hidden: HIDDEN.to_vec(),
         output: 1,
         layer_norm: algo == Algo::Dac,
+        residual: false,
+        output_bias: true,
     };
     let actor = MlpSpec {
         ensemble: 1,
@@ -63,6 +65,8 @@ fn update_flops(obs: usize, act: usize, algo: Algo) -> u64 {
         hidden: HIDDEN.to_vec(),
         output: if algo == Algo::Td3 { act } else { 2 * act },
         layer_norm: false,
+        residual: false,
+        output_bias: true,
     };
     let ((c, c1), (a, a1)) = (pass(&critic), pass(&actor));
     let with_weights = |f: u64, f1: u64| 2 * f - f1;

@@ -753,6 +753,8 @@ fn optimism_barrier_gradient() {
             hidden: vec![],
             output: 1,
             layer_norm: false,
+            residual: false,
+            output_bias: true,
         },
         actor_spec: MlpSpec {
             ensemble: 1,
@@ -760,6 +762,8 @@ fn optimism_barrier_gradient() {
             hidden: vec![],
             output: 1,
             layer_norm: false,
+            residual: false,
+            output_bias: true,
         },
         log_alpha: 0.0,
         log_shifted_beta: (1e-4f64).ln(), // beta_ub = -0.9999

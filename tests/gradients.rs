@@ -314,6 +314,8 @@ fn backend_layout_round_trips() {
         hidden: vec![4],
         output: 1,
         layer_norm: true,
+        residual: false,
+        output_bias: true,
     };
     let v: Vec<f64> = (0..spec.num_params()).map(|i| i as f64 * 0.01).collect();
     let p = b.params_from_host(&spec, &v);

@@ -22,6 +22,14 @@ use crate::tanh_normal::{self, TanhNormalBatch};
 ///
 /// Each hidden layer is `Dense -> [LayerNorm] -> ReLU`; the output layer is a
 /// plain `Dense`.
+///
+/// With `residual` the hidden layers form a BroNet (Nauman et al., 2024):
+/// `h = ReLU(LN(Dense(x)))`, then per block `h <- h + LN(Dense(ReLU(LN(Dense(h)))))`,
+/// then the output `Dense(h)`. Build one with [`MlpSpec::bronet`]: its
+/// hidden list is `1 + 2 * blocks` equal widths with LayerNorm, hidden layer
+/// `2b + 1` is block `b`'s first Dense and `2b + 2` its second (no ReLU,
+/// followed by the identity skip). The canonical layout is the LN-MLP's, so
+/// checkpoints, initialisation and the optimisers need nothing new.
 #[derive(Clone, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct MlpSpec {
     /// Number of members (1 for an actor, k for the critic ensemble).
@@ -35,6 +43,18 @@ pub struct MlpSpec {
     /// LayerNorm (learnable scale and shift, epsilon [`LAYER_NORM_EPS`])
     /// before each hidden activation.
     pub layer_norm: bool,
+    /// BroNet's residual blocks over the hidden layers (see above).
+    #[serde(default)]
+    pub residual: bool,
+    /// Whether the output layer has a trainable bias. Without, the bias
+    /// tensor stays in the layout but is held at zero: its gradient is
+    /// always written as zero (BRO's shift head, `use_bias=False`).
+    #[serde(default = "yes")]
+    pub output_bias: bool,
+}
+
+fn yes() -> bool {
+    true
 }
 
 /// LayerNorm's epsilon, as in the reference code (flax default 1e-6).
@@ -63,6 +83,52 @@ impl TensorInfo {
 }
 
 impl MlpSpec {
+    /// A BroNet of `blocks` residual blocks of width `width` between a
+    /// `width`-wide input layer and a `output`-wide head.
+    pub fn bronet(
+        ensemble: usize,
+        input: usize,
+        width: usize,
+        blocks: usize,
+        output: usize,
+    ) -> Self {
+        Self {
+            ensemble,
+            input,
+            hidden: vec![width; 1 + 2 * blocks],
+            output,
+            layer_norm: true,
+            residual: true,
+            output_bias: true,
+        }
+    }
+
+    /// Whether hidden layer `l` ends a residual block: no ReLU, and the
+    /// residual stream (hidden layer `l - 2`'s output) is added to it.
+    #[inline]
+    pub fn is_block_end(&self, l: usize) -> bool {
+        self.residual && l >= 2 && l % 2 == 0
+    }
+
+    /// Checks what the backends assume of a shape, naming what is wrong.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.ensemble == 0 {
+            return Err("MlpSpec: ensemble must be >= 1".into());
+        }
+        if self.residual {
+            let h = &self.hidden;
+            let ok = self.layer_norm && h.len() % 2 == 1 && h.iter().all(|&w| w == h[0] && w > 0);
+            if !ok {
+                return Err(format!(
+                    "MlpSpec: a residual (BroNet) spec needs layer_norm and 1 + 2 * blocks \
+                     equal hidden widths, got hidden = {h:?}, layer_norm = {}",
+                    self.layer_norm
+                ));
+            }
+        }
+        Ok(())
+    }
+
     /// Widths of every layer boundary: input, hidden..., output.
     pub fn widths(&self) -> Vec<usize> {
         let mut w = Vec::with_capacity(self.hidden.len() + 2);

@@ -71,6 +71,37 @@ fn hidden_sizes(field: &str, h: &[usize]) -> Result<(), ConfigError> {
     }
 }
 
+/// A BroNet's shape (Nauman et al., 2024; see [`crate::MlpSpec::bronet`]):
+/// a `width`-wide input layer, `blocks` residual blocks, then the head.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BroNetShape {
+    /// Width of every hidden layer (BRO: critic 512, actors 256).
+    pub width: usize,
+    /// Residual blocks (BRO: critic 2, actors 1).
+    pub blocks: usize,
+}
+
+impl BroNetShape {
+    /// BRO's critic: width 512, 2 blocks.
+    pub const CRITIC: BroNetShape = BroNetShape {
+        width: 512,
+        blocks: 2,
+    };
+    /// BRO's actors: width 256, 1 block.
+    pub const ACTOR: BroNetShape = BroNetShape {
+        width: 256,
+        blocks: 1,
+    };
+
+    fn validate(&self, field: &str) -> Result<(), ConfigError> {
+        if self.width == 0 {
+            return Err(err(&format!("{field}.width"), 0, "an integer >= 1"));
+        }
+        Ok(())
+    }
+}
+
 /// What SAC and DAC share: critic ensemble, conservative actor, temperature.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -101,6 +132,18 @@ pub struct CommonConfig {
     /// Pessimism beta_lb, paper convention: Q_lb = Q_mu + beta_lb * Q_sigma.
     /// The default -1.0 is, for two critics, the minimum of the two.
     pub pessimism: f64,
+    /// Each critic member as a BroNet of this shape instead of the MLP of
+    /// `critic_hidden` (which, and `critic_layer_norm`, are then unused).
+    /// None (default): the MLP.
+    pub critic_bronet: Option<BroNetShape>,
+    /// The Tanh-Normal actors as BroNets of this shape instead of the MLP
+    /// of `actor_hidden` (SAC, DAC, RedQ, OAC, BRO; not TD3 and ND-TOP).
+    pub actor_bronet: Option<BroNetShape>,
+    /// Decoupled weight decay of every network's optimiser: 0 (default) is
+    /// Adam, > 0 AdamW with that decay (BRO: 1e-4), on every parameter.
+    pub weight_decay: f64,
+    /// Adam beta1 of log(alpha) (0.9; BRO: 0.5).
+    pub temperature_beta1: f64,
 }
 
 impl Default for CommonConfig {
@@ -118,11 +161,25 @@ impl Default for CommonConfig {
             target_entropy_per_dim: 0.5,
             polyak: 0.005,
             pessimism: -1.0,
+            critic_bronet: None,
+            actor_bronet: None,
+            weight_decay: 0.0,
+            temperature_beta1: 0.9,
         }
     }
 }
 
 impl CommonConfig {
+    /// The networks' optimiser: Adam at `learning_rate`, AdamW when
+    /// `weight_decay > 0`.
+    pub fn network_adam(&self) -> crate::optim::AdamHyper {
+        crate::optim::AdamHyper {
+            lr: self.learning_rate,
+            weight_decay: self.weight_decay,
+            ..crate::optim::AdamHyper::NETWORK
+        }
+    }
+
     fn validate(&self, prefix: &str) -> Result<(), ConfigError> {
         let f = |name: &str| format!("{prefix}{name}");
         hidden_sizes(&f("actor_hidden"), &self.actor_hidden)?;
@@ -153,6 +210,26 @@ impl CommonConfig {
                 &f("pessimism"),
                 self.pessimism,
                 "a finite number (-1.0 = min of two critics)",
+            ));
+        }
+        if let Some(b) = &self.critic_bronet {
+            b.validate(&f("critic_bronet"))?;
+        }
+        if let Some(b) = &self.actor_bronet {
+            b.validate(&f("actor_bronet"))?;
+        }
+        if !(self.weight_decay.is_finite() && self.weight_decay >= 0.0) {
+            return Err(err(
+                &f("weight_decay"),
+                self.weight_decay,
+                "a finite number >= 0 (0 = Adam, > 0 = AdamW)",
+            ));
+        }
+        if !(0.0..1.0).contains(&self.temperature_beta1) {
+            return Err(err(
+                &f("temperature_beta1"),
+                self.temperature_beta1,
+                "a number in [0, 1)",
             ));
         }
         Ok(())
@@ -409,6 +486,13 @@ impl Td3Config {
     /// Validates every field.
     pub fn check(self) -> Result<Checked<Td3Config>, ConfigError> {
         self.common.validate("")?;
+        if let Some(b) = self.common.actor_bronet {
+            return Err(err(
+                "actor_bronet",
+                format!("{b:?}"),
+                "none (TD3's deterministic actor is an MLP; use actor_hidden)",
+            ));
+        }
         if self.policy_delay == 0 {
             return Err(err("policy_delay", 0, "an integer >= 1"));
         }

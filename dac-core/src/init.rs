@@ -169,6 +169,8 @@ mod tests {
             hidden: vec![8],
             output: 6,
             layer_norm: true,
+            residual: false,
+            output_bias: true,
         };
         let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(2);
         let p: Vec<f64> = init_mlp(

@@ -19,6 +19,7 @@
 pub mod agents;
 pub mod backend;
 pub mod bandit;
+pub mod bounded;
 pub mod config;
 pub mod env;
 pub mod envs;
@@ -26,6 +27,7 @@ mod fast_f32;
 pub mod init;
 pub mod losses;
 pub mod optim;
+pub mod quantile;
 pub mod real;
 pub mod replay;
 pub mod state;

@@ -1,12 +1,18 @@
-//! Adam, written once on host slices: backends that keep parameters on the
-//! host call [`adam_update`]; the scalar adjusters (alpha, beta_ub, tau) use
-//! [`ScalarAdam`].
+//! Adam (and AdamW), written once on host slices: backends that keep
+//! parameters on the host call [`adam_update`]; the scalar adjusters (alpha,
+//! beta_ub, tau) use [`ScalarAdam`].
+//!
+//! AdamW is Adam with decoupled weight decay (Loshchilov & Hutter, 2019), as
+//! optax's `adamw`: `p <- p - lr * (m_hat / (sqrt(v_hat) + eps) + wd * p)`,
+//! on every parameter (no mask), `p` the value before the step. With
+//! `weight_decay = 0` the update is Adam's, bit for bit (a separate loop).
 
 use serde::{Deserialize, Serialize};
 
 use crate::real::Real;
 
-/// Adam's hyperparameters (no weight decay, no gradient clipping).
+/// Adam's hyperparameters (no gradient clipping); AdamW when
+/// `weight_decay > 0`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct AdamHyper {
     /// Learning rate.
@@ -17,6 +23,9 @@ pub struct AdamHyper {
     pub beta2: f64,
     /// Denominator epsilon.
     pub eps: f64,
+    /// Decoupled weight decay (0: plain Adam; BRO's AdamW: 1e-4).
+    #[serde(default)]
+    pub weight_decay: f64,
 }
 
 impl AdamHyper {
@@ -26,6 +35,7 @@ impl AdamHyper {
         beta1: 0.9,
         beta2: 0.999,
         eps: 1e-8,
+        weight_decay: 0.0,
     };
 
     /// Bias-corrected step size and epsilon for step `t >= 1`, so that
@@ -55,6 +65,19 @@ pub fn adam_update<T: Real>(
     let (b1, b2) = (T::of(hyper.beta1), T::of(hyper.beta2));
     let (c1, c2) = (T::one() - b1, T::one() - b2);
     let (step, eps_hat) = (T::of(step), T::of(eps_hat));
+    if hyper.weight_decay != 0.0 {
+        let decay = T::of(hyper.lr * hyper.weight_decay);
+        for i in 0..n {
+            let g = grads[i];
+            let mi = b1 * m[i] + c1 * g;
+            let vi = b2 * v[i] + c2 * g * g;
+            m[i] = mi;
+            v[i] = vi;
+            let p = params[i];
+            params[i] = p - (step * mi / (vi.sqrt() + eps_hat) + decay * p);
+        }
+        return;
+    }
     for i in 0..n {
         let g = grads[i];
         let mi = b1 * m[i] + c1 * g;
@@ -135,6 +158,36 @@ mod tests {
         for i in 0..2 {
             assert!((p[i] - p_ref[i]).abs() < 1e-12, "{} vs {}", p[i], p_ref[i]);
         }
+    }
+
+    #[test]
+    fn adamw_matches_optax_decoupled_update() {
+        let h = AdamHyper {
+            weight_decay: 1e-4,
+            lr: 1e-2,
+            ..AdamHyper::NETWORK
+        };
+        let mut p = [1.0f64, -2.0];
+        let g = [0.5, -0.25];
+        let (mut m, mut v) = ([0.0; 2], [0.0; 2]);
+        let (mut p_ref, mut m_ref, mut v_ref) = (p, [0.0f64; 2], [0.0f64; 2]);
+        for t in 1..=5u64 {
+            adam_update(&mut p, &g, &mut m, &mut v, &h, t);
+            for i in 0..2 {
+                m_ref[i] = h.beta1 * m_ref[i] + (1.0 - h.beta1) * g[i];
+                v_ref[i] = h.beta2 * v_ref[i] + (1.0 - h.beta2) * g[i] * g[i];
+                let mh = m_ref[i] / (1.0 - h.beta1.powi(t as i32));
+                let vh = v_ref[i] / (1.0 - h.beta2.powi(t as i32));
+                p_ref[i] -= h.lr * (mh / (vh.sqrt() + h.eps) + h.weight_decay * p_ref[i]);
+            }
+        }
+        for i in 0..2 {
+            assert!((p[i] - p_ref[i]).abs() < 1e-12, "{} vs {}", p[i], p_ref[i]);
+        }
+        // A zero gradient still shrinks every parameter by lr * wd.
+        let mut q = [3.0f64];
+        adam_update(&mut q, &[0.0], &mut [0.0], &mut [0.0], &h, 1);
+        assert!((q[0] - 3.0 * (1.0 - 1e-6)).abs() < 1e-15, "{}", q[0]);
     }
 
     #[test]

@@ -22,6 +22,8 @@ fn critic() -> MlpSpec {
         hidden: vec![256, 256],
         output: 1,
         layer_norm: true,
+        residual: false,
+        output_bias: true,
     }
 }
 
@@ -32,6 +34,8 @@ fn actor() -> MlpSpec {
         hidden: vec![256, 256],
         output: 12,
         layer_norm: false,
+        residual: false,
+        output_bias: true,
     }
 }
 

@@ -242,3 +242,106 @@ pub(crate) fn add_assign<T: Real>(dst: &mut [T], src: &[T]) {
         *d += s;
     }
 }
+
+/// BroNet's block end: bias and LayerNorm without activation, plus the
+/// residual stream. Reads the GEMM output from `z` and overwrites it with
+/// the normalised `xhat`; writes `1 / sqrt(var + eps)` per row into `rstd`
+/// and `xhat * scale + shift + skip` into `out`.
+#[allow(clippy::too_many_arguments)]
+#[inline]
+pub(crate) fn bias_ln_add<T: Real>(
+    z: &mut [T],
+    rstd: &mut [T],
+    out: &mut [T],
+    bias: &[T],
+    scale: &[T],
+    shift: &[T],
+    skip: &[T],
+    eps: T,
+) {
+    let w = bias.len();
+    let (scale, shift) = (&scale[..w], &shift[..w]);
+    let inv_w = T::one() / T::of(w as f64);
+    for (((zr, or), sr), rs) in z
+        .chunks_exact_mut(w)
+        .zip(out.chunks_exact_mut(w))
+        .zip(skip.chunks_exact(w))
+        .zip(rstd.iter_mut())
+    {
+        for (d, &b) in zr.iter_mut().zip(bias) {
+            *d += b;
+        }
+        let mean = sum(zr) * inv_w;
+        let var = centered_sq_sum(zr, mean) * inv_w;
+        let r = T::one() / (var + eps).sqrt();
+        *rs = r;
+        for ((((d, o), &k), &g), &s) in zr
+            .iter_mut()
+            .zip(or.iter_mut())
+            .zip(sr)
+            .zip(scale)
+            .zip(shift)
+        {
+            let xh = (*d - mean) * r;
+            *d = xh;
+            *o = xh * g + s + k;
+        }
+    }
+}
+
+/// LayerNorm backward (no activation) in place over rows of width
+/// `w = scale.len()`: `g` holds dL/d(LN output) on entry and dL/d(pre-norm)
+/// on exit. When `dparams` is given, adds dL/d(scale) and dL/d(shift).
+#[inline]
+pub(crate) fn ln_backward<T: Real>(
+    g: &mut [T],
+    xhat: &[T],
+    rstd: &[T],
+    scale: &[T],
+    mut dparams: Option<(&mut [T], &mut [T])>,
+) {
+    let w = scale.len();
+    let inv_w = T::one() / T::of(w as f64);
+    for ((gr, xr), &r) in g.chunks_exact_mut(w).zip(xhat.chunks_exact(w)).zip(rstd) {
+        if let Some((dscale, dshift)) = dparams.as_mut() {
+            let (dscale, dshift) = (&mut dscale[..w], &mut dshift[..w]);
+            for (((&d, &xh), ds), dt) in gr
+                .iter()
+                .zip(xr)
+                .zip(dscale.iter_mut())
+                .zip(dshift.iter_mut())
+            {
+                *ds += d * xh;
+                *dt += d;
+            }
+        }
+        let (mut s1, mut s2) = ([T::zero(); LANES], [T::zero(); LANES]);
+        let mut gc = gr.chunks_exact_mut(LANES);
+        let mut xc = xr.chunks_exact(LANES);
+        let mut sc = scale.chunks_exact(LANES);
+        for ((g, x), s) in (&mut gc).zip(&mut xc).zip(&mut sc) {
+            for j in 0..LANES {
+                let d = g[j] * s[j];
+                g[j] = d;
+                s1[j] += d;
+                s2[j] += d * x[j];
+            }
+        }
+        let (mut t1, mut t2) = (T::zero(), T::zero());
+        for ((g, &x), &s) in gc
+            .into_remainder()
+            .iter_mut()
+            .zip(xc.remainder())
+            .zip(sc.remainder())
+        {
+            let d = *g * s;
+            *g = d;
+            t1 += d;
+            t2 += d * x;
+        }
+        let (m1, m2) = ((reduce(s1) + t1) * inv_w, (reduce(s2) + t2) * inv_w);
+        for (d, &xh) in gr.iter_mut().zip(xr) {
+            *d = r * (*d - m1 - xh * m2);
+        }
+    }
+}

@@ -18,6 +18,7 @@
 //!   results are bitwise identical for every thread count.
 #![warn(missing_docs)]
 
+mod bronet;
 mod kernels;
 mod pool;
 
@@ -126,7 +127,9 @@ struct Layout {
 
 impl Layout {
     fn new(spec: &MlpSpec) -> Self {
-        assert!(spec.ensemble >= 1, "MlpSpec: ensemble must be >= 1");
+        if let Err(e) = spec.validate() {
+            panic!("{e}");
+        }
         let w = spec.widths();
         let mut off = 0;
         let mut layers = Vec::with_capacity(spec.layers());
@@ -232,6 +235,8 @@ struct MemberTape<T> {
     /// Backward ping-pong buffers `[batch, max_hidden]`.
     ga: Vec<T>,
     gb: Vec<T>,
+    /// BroNet only: the skip's share of the gradient at a residual add.
+    gc: Vec<T>,
     /// This member's input gradient (members `1..`; member 0 writes straight
     /// into the caller's buffer).
     gin: Vec<T>,
@@ -262,6 +267,14 @@ impl<T: FaerScalar> FaerTape<T> {
             }
             m.ga.resize(batch * lay.max_hidden, z);
             m.gb.resize(batch * lay.max_hidden, z);
+            m.gc.resize(
+                if spec.residual {
+                    batch * lay.max_hidden
+                } else {
+                    0
+                },
+                z,
+            );
             m.gin.resize(if e == 0 { 0 } else { batch * spec.input }, z);
         }
         self.batch = batch;
@@ -387,7 +400,12 @@ fn member_backward<T: FaerScalar>(
         };
         let x = if l == 0 { input } else { &act[l - 1][..] };
         if let Some(g) = grads.as_deref_mut() {
-            kernels::col_sum(du, &mut g[lo.bias..lo.bias + fo]);
+            let gb = &mut g[lo.bias..lo.bias + fo];
+            if l + 1 < nl || lay.spec.output_bias {
+                kernels::col_sum(du, gb);
+            } else {
+                gb.fill(T::zero());
+            }
             gemm(
                 rm_mut(&mut g[lo.weight..], fi, fo),
                 Accum::Replace,
@@ -532,7 +550,11 @@ impl<T: FaerScalar> Backend for Faer<T> {
                 )
             };
             let pm = &p[e * lay.per_member..(e + 1) * lay.per_member];
-            member_forward(lay, pm, input, batch, mt, out);
+            if lay.spec.residual {
+                bronet::member_forward(lay, pm, input, batch, mt, out);
+            } else {
+                member_forward(lay, pm, input, batch, mt, out);
+            }
         };
         self.for_members(k, k * batch * lay.macs_per_row, &f);
         &tape.output
@@ -605,7 +627,11 @@ impl<T: FaerScalar> Backend for Faer<T> {
             };
             let pm = &p[e * pm_len..(e + 1) * pm_len];
             let go = &grad_output[e * out_len..(e + 1) * out_len];
-            member_backward(lay, pm, input, batch, mt, go, g, gi);
+            if lay.spec.residual {
+                bronet::member_backward(lay, pm, input, batch, mt, go, g, gi);
+            } else {
+                member_backward(lay, pm, input, batch, mt, go, g, gi);
+            }
             if has_gin && e > 0 {
                 mt.gin = own;
             }

@@ -85,6 +85,8 @@ fn candle_op_costs() {
             hidden: vec![256, 256],
             output: 1,
             layer_norm: ln,
+            residual: false,
+            output_bias: true,
         };
         let vals: Vec<f32> = (0..spec.num_params())
             .map(|k| ((k as f32) * 0.37).sin() * 0.1)

@@ -8,11 +8,14 @@
 //!   respect to every parameter and every input coordinate: element-wise
 //!   `|analytic - fd| / max(|analytic|, |fd|, 1e-6) < 1e-4`, plus a random
 //!   directional derivative;
+//! * the same for BroNets ([`MlpSpec::bronet`]: residual blocks with
+//!   LayerNorm, no blocks, width >= 16, an ensemble), and a head whose bias
+//!   is held at zero gets a zero bias gradient and otherwise the same ones;
 //! * skipping a gradient leaves the other unchanged, and gradients
 //!   overwrite their buffers;
 //! * the canonical layout round trips exactly, and parameters of one
 //!   backend load into another unchanged;
-//! * Adam is exactly `dac_core::optim::adam_update`, Polyak exactly
+//! * Adam and AdamW are exactly `dac_core::optim::adam_update`, Polyak exactly
 //!   `polyak_update`, and zeroing zeroes.
 //!
 //! Cross-backend parity of forward passes, gradients and whole agents is in
@@ -219,6 +222,26 @@ pub fn layout_round_trip<B: Backend<Scalar = f64>>(be: &B) {
 
 /// Adam, Polyak and zeroing against dac-core's host formulas, bit for bit.
 pub fn updates_match_host_formulas<B: Backend<Scalar = f64>>(be: &B) {
+    updates_match_with(
+        be,
+        &AdamHyper {
+            lr: 1e-2,
+            ..AdamHyper::NETWORK
+        },
+    );
+    // AdamW (a decay large enough to matter in 5 steps).
+    updates_match_with(
+        be,
+        &AdamHyper {
+            lr: 1e-2,
+            weight_decay: 0.5,
+            ..AdamHyper::NETWORK
+        },
+    );
+}
+
+fn updates_match_with<B: Backend<Scalar = f64>>(be: &B, hyper: &AdamHyper) {
+    let hyper = *hyper;
     let s = spec(2, 3, &[4], 2, true);
     let n = s.num_params();
     let mut rng = Rng::new(5);
@@ -229,10 +252,6 @@ pub fn updates_match_host_formulas<B: Backend<Scalar = f64>>(be: &B) {
     let mut tgt_host = vec![0.0; n];
     be.params_to_host(&tgt, &mut tgt_host);
     let (mut ph, mut mh, mut vh) = (theta.clone(), vec![0.0; n], vec![0.0; n]);
-    let hyper = AdamHyper {
-        lr: 1e-2,
-        ..AdamHyper::NETWORK
-    };
     for t in 1..=5 {
         let g: Vec<f64> = rng.vec(n, 1.0);
         let gp = be.params_from_host(&s, &g);
@@ -261,6 +280,37 @@ pub fn updates_match_host_formulas<B: Backend<Scalar = f64>>(be: &B) {
     assert!(out.iter().all(|&x| x == 0.0));
 }
 
+/// A head whose bias is held at zero (`output_bias = false`): the same
+/// gradients as with a bias, except the head bias's, which is zero.
+pub fn held_output_bias<B: Backend<Scalar = f64>>(be: &B) {
+    let with = MlpSpec::bronet(2, 5, 6, 1, 3);
+    let without = MlpSpec {
+        output_bias: false,
+        ..with.clone()
+    };
+    let mut pb = Problem::new(with.clone(), 4, 31);
+    let bias = with
+        .tensors()
+        .into_iter()
+        .find(|t| t.name == format!("layer{}.bias", with.layers() - 1))
+        .unwrap();
+    for x in &mut pb.theta[bias.offset..bias.offset + bias.len()] {
+        *x = 0.0;
+    }
+    let (g_with, gx_with) = pb.analytic(be);
+    pb.spec = without;
+    let (g_without, gx_without) = pb.analytic(be);
+    assert_eq!(gx_with, gx_without, "input gradient");
+    for (i, (a, b)) in g_with.iter().zip(&g_without).enumerate() {
+        if (bias.offset..bias.offset + bias.len()).contains(&i) {
+            assert_eq!(*b, 0.0, "held bias gradient");
+            assert!(*a != 0.0, "the bias gradient with a bias is not zero");
+        } else {
+            assert_eq!(a, b, "gradient {i}");
+        }
+    }
+}
+
 /// Loads each backend's parameters into the other through the canonical
 /// layout: identical forward outputs on the same input (f64, to round-off).
 pub fn forward_agrees<A, B>(a: &A, b: &B)
@@ -268,7 +318,16 @@ where
     A: Backend<Scalar = f64>,
     B: Backend<Scalar = f64>,
 {
-    let pb = Problem::new(spec(2, 5, &[7, 9], 3, true), 4, 21);
+    forward_agrees_on(a, b, spec(2, 5, &[7, 9], 3, true));
+}
+
+/// [`forward_agrees`] for a given shape.
+pub fn forward_agrees_on<A, B>(a: &A, b: &B, s: MlpSpec)
+where
+    A: Backend<Scalar = f64>,
+    B: Backend<Scalar = f64>,
+{
+    let pb = Problem::new(s, 4, 21);
     let (pa, pbk) = (
         a.params_from_host(&pb.spec, &pb.theta),
         b.params_from_host(&pb.spec, &pb.theta),
@@ -313,6 +372,30 @@ macro_rules! conformance {
             #[test]
             fn no_hidden_layer() {
                 assert_grads(&$backend, spec(2, 5, &[], 3, false), 3, 8);
+            }
+            #[test]
+            fn bronet_two_blocks_ensemble() {
+                assert_grads(&$backend, MlpSpec::bronet(2, 5, 8, 2, 3), 3, 41);
+            }
+            #[test]
+            fn bronet_no_block_batch_one() {
+                assert_grads(&$backend, MlpSpec::bronet(1, 4, 6, 0, 2), 1, 42);
+            }
+            #[test]
+            fn bronet_wide_one_block() {
+                assert_grads(&$backend, MlpSpec::bronet(2, 5, 20, 1, 1), 5, 43);
+            }
+            #[test]
+            fn bronet_held_output_bias() {
+                held_output_bias(&$backend);
+            }
+            #[test]
+            fn bronet_forward_agrees_with_faer() {
+                forward_agrees_on(
+                    &dac_nn::Faer::<f64>::new(1),
+                    &$backend,
+                    MlpSpec::bronet(2, 5, 7, 2, 3),
+                );
             }
             #[test]
             fn checker_rejects_a_wrong_gradient() {

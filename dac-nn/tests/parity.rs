@@ -1,7 +1,9 @@
 //! faer vs candle from the same initial parameters, batches and noise.
 //!
 //! * One MLP pass at the design's sizes (critic ensemble k = 2, 23 -> 256
-//!   -> 256 -> 1 with LayerNorm; actor 17 -> 256 -> 256 -> 12), batch 256:
+//!   -> 256 -> 1 with LayerNorm; actor 17 -> 256 -> 256 -> 12; BRO's
+//!   BroNet critic k = 2, 23 -> 512 x 2 blocks -> 100 and actor 17 -> 256 x
+//!   1 block -> 12), batch 256:
 //!   forward outputs, parameter gradients and input gradients.
 //! * 100 DAC, SAC, TD3 and RedQ (10 critics) updates (`Agent::update`) of agents built with the
 //!   same seed (so the same initial parameters and the same noise stream:
@@ -75,6 +77,9 @@ fn pass_parity<A: Backend, B: Backend>(a: &A, b: &B, tol: f64) {
     for (s, seed) in [
         (spec(2, 23, &[256, 256], 1, true), 1),
         (spec(1, 17, &[256, 256], 12, false), 2),
+        // BRO's critic (cheetah sizes, 100 quantiles) and actor.
+        (MlpSpec::bronet(2, 23, 512, 2, 100), 3),
+        (MlpSpec::bronet(1, 17, 256, 1, 12), 4),
     ] {
         let (pa, pb) = (pass(a, &s, 256, seed), pass(b, &s, 256, seed));
         for (what, x, y) in [

@@ -67,10 +67,7 @@ impl<B: Backend> Dac<B> {
             &mut init_rng,
         );
         let values = optimistic_init_values(&core, config.optimistic_init, &mut init_rng);
-        let hyper = AdamHyper {
-            lr: config.common.learning_rate,
-            ..AdamHyper::NETWORK
-        };
+        let hyper = config.common.network_adam();
         let optimistic = Actor::new(&core.backend, core.actor.spec.clone(), &values, hyper);
         let b = config.common.batch_size * action_dim;
         let mut dac = Self {

@@ -4,6 +4,7 @@
 //! nothing after warm-up.
 
 use crate::backend::{Backend, MlpSpec};
+use crate::config::CommonConfig;
 use crate::init::{OutputInit, RELU_GAIN, init_mlp};
 use crate::losses;
 use crate::optim::AdamHyper;
@@ -219,6 +220,17 @@ impl<B: Backend> Actor<B> {
             hidden: hidden.to_vec(),
             output: 2 * action_dim,
             layer_norm: false,
+            residual: false,
+            output_bias: true,
+        }
+    }
+
+    /// The actor's shape under `config`: the MLP of `actor_hidden`, or a
+    /// BroNet of `actor_bronet`.
+    pub fn spec_for(config: &CommonConfig, obs_dim: usize, action_dim: usize) -> MlpSpec {
+        match config.actor_bronet {
+            Some(b) => MlpSpec::bronet(1, obs_dim, b.width, b.blocks, 2 * action_dim),
+            None => Self::spec(obs_dim, action_dim, &config.actor_hidden),
         }
     }
 
@@ -369,6 +381,33 @@ impl<B: Backend> Critic<B> {
             hidden: hidden.to_vec(),
             output: 1,
             layer_norm,
+            residual: false,
+            output_bias: true,
+        }
+    }
+
+    /// The ensemble's shape under `config` with `outputs` outputs per
+    /// member (1, or BRO's quantiles): the MLP of `critic_hidden`, or a
+    /// BroNet of `critic_bronet`.
+    pub fn spec_for(
+        config: &CommonConfig,
+        obs_dim: usize,
+        action_dim: usize,
+        outputs: usize,
+    ) -> MlpSpec {
+        let (k, input) = (config.num_critics, obs_dim + action_dim);
+        match config.critic_bronet {
+            Some(b) => MlpSpec::bronet(k, input, b.width, b.blocks, outputs),
+            None => MlpSpec {
+                output: outputs,
+                ..Self::spec(
+                    obs_dim,
+                    action_dim,
+                    &config.critic_hidden,
+                    k,
+                    config.critic_layer_norm,
+                )
+            },
         }
     }
 
@@ -594,6 +633,8 @@ impl<B: Backend> DetActor<B> {
             hidden: hidden.to_vec(),
             output: action_dim,
             layer_norm: false,
+            residual: false,
+            output_bias: true,
         }
     }
 

@@ -34,6 +34,7 @@ pub(crate) fn fill_noise<T: Real>(rng: &mut Xoshiro256PlusPlus, buf: &mut [T]) {
 fn initial_log_alpha(config: &CommonConfig) -> ScalarAdam {
     let hyper = AdamHyper {
         lr: config.temperature_learning_rate,
+        beta1: config.temperature_beta1,
         ..AdamHyper::NETWORK
     };
     ScalarAdam::new(config.init_temperature.ln(), hyper)
@@ -71,20 +72,24 @@ impl<B: Backend> SoftCore<B> {
         action_dim: usize,
         rng: &mut Xoshiro256PlusPlus,
     ) -> Self {
-        let hyper = AdamHyper {
-            lr: config.learning_rate,
-            ..AdamHyper::NETWORK
-        };
-        let cspec = Critic::<B>::spec(
-            obs_dim,
-            action_dim,
-            &config.critic_hidden,
-            config.num_critics,
-            config.critic_layer_norm,
-        );
+        Self::with_critic_outputs(backend, config, obs_dim, action_dim, 1, rng)
+    }
+
+    /// [`Self::new`] with `outputs` critic outputs per member (BRO's
+    /// quantiles; 1 for a scalar Q).
+    pub fn with_critic_outputs(
+        backend: B,
+        config: CommonConfig,
+        obs_dim: usize,
+        action_dim: usize,
+        outputs: usize,
+        rng: &mut Xoshiro256PlusPlus,
+    ) -> Self {
+        let hyper = config.network_adam();
+        let cspec = Critic::<B>::spec_for(&config, obs_dim, action_dim, outputs);
         let cvals = Critic::<B>::init_values(&cspec, rng);
         let critic = Critic::new(&backend, cspec, obs_dim, &cvals, hyper);
-        let aspec = Actor::<B>::spec(obs_dim, action_dim, &config.actor_hidden);
+        let aspec = Actor::<B>::spec_for(&config, obs_dim, action_dim);
         let avals = Actor::<B>::init_values(&aspec, rng);
         let actor = Actor::new(&backend, aspec, &avals, hyper);
         let b = config.batch_size;

@@ -20,7 +20,7 @@ use crate::backend::Backend;
 use crate::bandit::Bandit;
 use crate::config::{Checked, ResetInit, TargetUpdate, Td3Config, Td3Objective};
 use crate::losses;
-use crate::optim::AdamHyper;
+
 use crate::real::{Float, One, Real, Zero};
 use crate::replay::Batch;
 use crate::state::{AgentState, StateError};
@@ -65,17 +65,8 @@ impl<B: Backend> Td3<B> {
     ) -> Self {
         let config = config.into_inner();
         let c = &config.common;
-        let hyper = AdamHyper {
-            lr: c.learning_rate,
-            ..AdamHyper::NETWORK
-        };
-        let cspec = Critic::<B>::spec(
-            obs_dim,
-            action_dim,
-            &c.critic_hidden,
-            c.num_critics,
-            c.critic_layer_norm,
-        );
+        let hyper = c.network_adam();
+        let cspec = Critic::<B>::spec_for(c, obs_dim, action_dim, 1);
         let aspec = DetActor::<B>::spec(obs_dim, action_dim, &c.actor_hidden);
         let mut rng = init_rng(seed, ResetInit::Initial, 0);
         let cvals = Critic::<B>::init_values(&cspec, &mut rng);

@@ -79,6 +79,8 @@ impl<T: CandleScalar> InplaceOp2 for Moment<T> {
 pub(crate) struct AdamApply<T> {
     pub step: T,
     pub eps_hat: T,
+    /// `lr * weight_decay` (0: Adam, the original loop).
+    pub decay: T,
 }
 
 impl<T: CandleScalar> InplaceOp3 for AdamApply<T> {
@@ -100,7 +102,14 @@ impl<T: CandleScalar> InplaceOp3 for AdamApply<T> {
         if p.len() != m.len() || p.len() != v.len() {
             bail!("{}: length mismatch", self.name());
         }
-        let (step, eps) = (self.step, self.eps_hat);
+        let (step, eps, decay) = (self.step, self.eps_hat, self.decay);
+        if decay != T::zero() {
+            for ((p, &m), &v) in p.iter_mut().zip(m).zip(v) {
+                let x = *p;
+                *p = x - (step * m / (v.sqrt() + eps) + decay * x);
+            }
+            return Ok(());
+        }
         for ((p, &m), &v) in p.iter_mut().zip(m).zip(v) {
             *p -= step * m / (v.sqrt() + eps);
         }

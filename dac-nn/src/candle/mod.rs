@@ -190,7 +190,9 @@ struct Layout {
 
 impl Layout {
     fn new(spec: &MlpSpec) -> Self {
-        assert!(spec.ensemble >= 1, "MlpSpec: ensemble must be >= 1");
+        if let Err(e) = spec.validate() {
+            panic!("{e}");
+        }
         let infos = spec.tensors();
         let find = |name: String| {
             infos
@@ -285,6 +287,8 @@ impl<T: CandleScalar> Candle<T> {
         tape.xhat.clear();
         tape.rstd.clear();
         let mut h = x.broadcast_as((e, batch, lay.spec.input))?;
+        // BroNet: the residual stream two layers back, for the skip.
+        let (mut prev, mut prev2): (Option<Tensor>, Option<Tensor>) = (None, None);
         for (l, li) in lay.layers.iter().enumerate() {
             let fo = li.fan_out;
             let z = h
@@ -303,10 +307,14 @@ impl<T: CandleScalar> Candle<T> {
                         .sqrt()?
                         .recip()?;
                     let xhat = c.broadcast_mul(&rstd)?;
-                    let a = xhat
+                    let y = xhat
                         .broadcast_mul(&params[s].reshape((e, 1, fo))?)?
-                        .broadcast_add(&params[t].reshape((e, 1, fo))?)?
-                        .relu()?;
+                        .broadcast_add(&params[t].reshape((e, 1, fo))?)?;
+                    let a = if lay.spec.is_block_end(l) {
+                        (y + prev2.as_ref().expect("a block's input"))?
+                    } else {
+                        y.relu()?
+                    };
                     if save {
                         tape.xhat.push(xhat);
                         tape.rstd.push(rstd);
@@ -317,6 +325,9 @@ impl<T: CandleScalar> Candle<T> {
             };
             if save {
                 tape.acts.push(h.clone());
+            }
+            if lay.spec.residual {
+                prev2 = prev.replace(h.clone());
             }
         }
         unreachable!("an MLP has an output layer")
@@ -386,6 +397,84 @@ impl<T: CandleScalar> Candle<T> {
             };
         }
         unreachable!("an MLP has an output layer")
+    }
+
+    /// The hand-written VJP of a BroNet ([`MlpSpec::bronet`]): at each
+    /// residual add the gradient goes to the skip and into the branch
+    /// (LN, Dense, ReLU + LN, Dense), the two summed at the block's input.
+    #[allow(clippy::type_complexity)]
+    fn manual_backward_bronet(
+        &self,
+        params: &[Tensor],
+        tape: &CandleTape<T>,
+        gout: Tensor,
+        want_params: bool,
+        want_input: bool,
+    ) -> candle_core::Result<(Vec<Option<Tensor>>, Option<Tensor>)> {
+        let lay = &*tape.layout;
+        let e = lay.spec.ensemble;
+        let batch = tape.batch;
+        let x = tape
+            .input
+            .as_ref()
+            .expect("mlp_backward before mlp_forward");
+        let layers = &lay.layers;
+        let nl = layers.len();
+        let mut grads: Vec<Option<Tensor>> = vec![None; params.len()];
+        // Weight and bias gradients of layer `l` from its input `xl`.
+        let mut dense = |l: usize, xl: &Tensor, du: &Tensor| -> candle_core::Result<()> {
+            if want_params {
+                let li = &layers[l];
+                grads[li.bias] = Some(du.sum(1)?);
+                grads[li.weight] = Some(xl.transpose(1, 2)?.matmul(du)?);
+            }
+            Ok(())
+        };
+        let dx = |l: usize, du: &Tensor| -> candle_core::Result<Tensor> {
+            du.matmul(&params[layers[l].weight].detach().transpose(1, 2)?)
+        };
+        // LayerNorm backward of hidden layer `l` from dL/d(its LN output).
+        let mut ln_grads: Vec<(usize, Tensor)> = Vec::new();
+        let mut ln = |l: usize, dy: Tensor| -> candle_core::Result<Tensor> {
+            let (s, t) = layers[l].ln.expect("a BroNet has LayerNorm everywhere");
+            let fo = layers[l].fan_out;
+            let (xhat, rstd) = (&tape.xhat[l], &tape.rstd[l]);
+            if want_params {
+                ln_grads.push((s, (&dy * xhat)?.sum(1)?));
+                ln_grads.push((t, dy.sum(1)?));
+            }
+            let dxh = dy.broadcast_mul(&params[s].detach().reshape((e, 1, fo))?)?;
+            let m1 = dxh.mean_keepdim(2)?;
+            let m2 = (&dxh * xhat)?.mean_keepdim(2)?;
+            dxh.broadcast_sub(&m1)?
+                .sub(&xhat.broadcast_mul(&m2)?)?
+                .broadcast_mul(rstd)
+        };
+        let relu = |g: Tensor, l: usize| -> candle_core::Result<Tensor> {
+            g * tape.acts[l].gt(0.0)?.to_dtype(T::DTYPE)?
+        };
+        dense(nl - 1, &tape.acts[nl - 2], &gout)?;
+        let mut g = dx(nl - 1, &gout)?;
+        let mut l = nl - 2;
+        while l >= 2 {
+            let du = ln(l, g.clone())?;
+            dense(l, &tape.acts[l - 1], &du)?;
+            let du1 = ln(l - 1, relu(dx(l, &du)?, l - 1)?)?;
+            dense(l - 1, &tape.acts[l - 2], &du1)?;
+            g = (dx(l - 1, &du1)? + g)?;
+            l -= 2;
+        }
+        let du0 = ln(0, relu(g, 0)?)?;
+        dense(0, &x.broadcast_as((e, batch, layers[0].fan_in))?, &du0)?;
+        let gin = if want_input {
+            Some(dx(0, &du0)?.sum(0)?)
+        } else {
+            None
+        };
+        for (i, t) in ln_grads {
+            grads[i] = Some(t);
+        }
+        Ok((grads, gin))
     }
 
     /// `t <- new` for a parameter-like tensor: in place for variables (so
@@ -543,6 +632,13 @@ impl<T: CandleScalar> Backend for Candle<T> {
             &self.device,
         ));
         let (grads, gin): (Vec<Option<Tensor>>, Option<Tensor>) = match tape.vjp {
+            Vjp::Manual if spec.residual => ok(self.manual_backward_bronet(
+                &params.tensors,
+                tape,
+                gout,
+                param_grads.is_some(),
+                input_grad.is_some(),
+            )),
             Vjp::Manual => ok(self.manual_backward(
                 &params.tensors,
                 tape,
@@ -562,6 +658,11 @@ impl<T: CandleScalar> Backend for Candle<T> {
                 (grads, store.get(x).cloned())
             }
         };
+        let mut grads = grads;
+        if !spec.output_bias {
+            // The head's bias is held at zero (see `MlpSpec::output_bias`).
+            grads[lay.layers[lay.layers.len() - 1].bias] = None;
+        }
         if let Some(pg) = param_grads {
             assert_eq!(
                 pg.layout.spec, *spec,
@@ -626,7 +727,11 @@ impl<T: CandleScalar> Backend for Candle<T> {
                 ok(params.tensors[i].inplace_op3(
                     &m.tensors[i],
                     &v.tensors[i],
-                    &kernels::AdamApply { step, eps_hat },
+                    &kernels::AdamApply {
+                        step,
+                        eps_hat,
+                        decay: T::of(hyper.lr * hyper.weight_decay),
+                    },
                 ));
             } else {
                 // The same arithmetic in candle ops (adam_update's order).
@@ -638,7 +743,13 @@ impl<T: CandleScalar> Backend for Candle<T> {
                         .add(&ok(ok(g.affine(f(c2), 0.0)).mul(g))));
                 let upd =
                     ok(ok(mi.affine(f(step), 0.0)).div(&ok(ok(vi.sqrt()).affine(1.0, f(eps_hat)))));
-                let p = ok(params.tensors[i].sub(&upd));
+                let p = if hyper.weight_decay != 0.0 {
+                    let decay = hyper.lr * hyper.weight_decay;
+                    let x = &params.tensors[i];
+                    ok(x.sub(&ok(upd.add(&ok(x.affine(decay, 0.0))))))
+                } else {
+                    ok(params.tensors[i].sub(&upd))
+                };
                 Self::assign(&mut m.tensors[i], mi);
                 Self::assign(&mut v.tensors[i], vi);
                 Self::assign(&mut params.tensors[i], p);
@@ -687,6 +798,8 @@ mod tests {
             hidden: vec![4],
             output: 2,
             layer_norm: true,
+            residual: false,
+            output_bias: true,
         };
         let n = spec.num_params();
         let vals: Vec<f32> = (0..n).map(|i| (i as f32 * 0.37).sin()).collect();

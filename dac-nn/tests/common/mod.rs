@@ -39,6 +39,8 @@ pub fn spec(
         hidden: hidden.to_vec(),
         output,
         layer_norm,
+        residual: false,
+        output_bias: true,
     }
 }
 

@@ -1,0 +1,253 @@
+//! BRO's distributional critic on host slices (Nauman et al., 2024, after
+//! QR-DQN): each critic member predicts `N` quantiles of the return at the
+//! midpoint fractions `tau_i = (2i + 1) / (2N)`, and learns them with the
+//! quantile Huber loss. Facts: `shared/spec/bro-facts.md` section 2.
+//!
+//! Quantile arrays are `[k, batch, N]` row-major (member, row, quantile),
+//! as the backend's ensemble output; targets are `[batch, N]`.
+
+use crate::real::Real;
+
+/// The quantile fractions `tau_i = (2i + 1) / (2N)`, `i = 0..N-1`, into `out`.
+pub fn midpoint_fractions<T: Real>(out: &mut [T]) {
+    let n = out.len() as f64;
+    for (i, t) in out.iter_mut().enumerate() {
+        *t = T::of((2 * i + 1) as f64 / (2.0 * n));
+    }
+}
+
+/// The member statistics of quantile `j` of row `b`: mean and population
+/// std over the `k` members (for two members `(z1 + z2) / 2` and
+/// `|z1 - z2| / 2`).
+#[inline]
+fn member_stats<T: Real>(z: &[T], k: usize, batch: usize, n: usize, b: usize, j: usize) -> (T, T) {
+    let kt = T::of(k as f64);
+    let mut mean = T::zero();
+    for i in 0..k {
+        mean += z[(i * batch + b) * n + j];
+    }
+    mean /= kt;
+    let mut var = T::zero();
+    for i in 0..k {
+        let d = z[(i * batch + b) * n + j] - mean;
+        var += d * d;
+    }
+    (mean, (var / kt).sqrt())
+}
+
+/// BRO's TD target per quantile from the target critic's `z_next`
+/// `[k, batch, N]` at `(s', a')`:
+/// `y_bj = r_b + gamma m_b (zbar_bj - alpha log pi(a'_b|s'_b))` with
+/// `zbar_bj = mean_i z_ibj + beta * std_i z_ibj`, quantile by quantile, in
+/// the library's convention `Q_mu + beta Q_sigma` (BRO's pessimism `p` is
+/// `beta = -p`; BRO: 0, the members' mean, no min, no sorting). Writes `y`
+/// `[batch, N]`.
+#[allow(clippy::too_many_arguments)]
+pub fn quantile_td_target<T: Real>(
+    reward: &[f32],
+    mask: &[f32],
+    z_next: &[T],
+    k: usize,
+    log_prob_next: &[T],
+    alpha: T,
+    discount: T,
+    beta: T,
+    y: &mut [T],
+) {
+    let batch = reward.len();
+    let n = y.len() / batch;
+    for b in 0..batch {
+        let scale = discount * T::of_f32(mask[b]);
+        let r = T::of_f32(reward[b]);
+        let ent = alpha * log_prob_next[b];
+        for j in 0..n {
+            let (mean, std) = member_stats(z_next, k, batch, n, b, j);
+            y[b * n + j] = r + scale * (mean + beta * std - ent);
+        }
+    }
+}
+
+/// The quantile Huber loss summed over the `k` members, each member's
+/// `(1 / (B N)) sum_b sum_i sum_j |tau_i - 1{d_bij < 0}| H_kappa(d_bij) / kappa`
+/// with `d_bij = y_bj - q_bi` (sum over the predicted index `i`, mean over
+/// the target index `j` and the batch, as QR-DQN and BRO's code). Writes
+/// `d loss / d q` into `grad_q` `[k, batch, N]` and returns the loss.
+pub fn quantile_huber_loss<T: Real>(
+    q: &[T],
+    y: &[T],
+    taus: &[T],
+    k: usize,
+    kappa: T,
+    grad_q: &mut [T],
+) -> T {
+    let n = taus.len();
+    let batch = y.len() / n;
+    let inv = T::one() / (T::of((batch * n) as f64) * kappa);
+    let half = T::of(0.5);
+    let zero = T::zero();
+    let mut total = T::zero();
+    for m in 0..k {
+        for b in 0..batch {
+            let yb = &y[b * n..(b + 1) * n];
+            let row = (m * batch + b) * n;
+            for i in 0..n {
+                let qi = q[row + i];
+                let tau = taus[i];
+                let (mut loss, mut grad) = (zero, zero);
+                for &yj in yb {
+                    let d = yj - qi;
+                    let w = if d < zero { T::one() - tau } else { tau };
+                    let a = d.abs();
+                    let (h, clip) = if a <= kappa {
+                        (half * d * d, d)
+                    } else {
+                        (
+                            kappa * (a - half * kappa),
+                            if d < zero { -kappa } else { kappa },
+                        )
+                    };
+                    loss += w * h;
+                    grad += w * clip;
+                }
+                total += loss;
+                // d d_bij / d q_bi = -1.
+                grad_q[row + i] = -grad * inv;
+            }
+        }
+    }
+    total * inv
+}
+
+/// The actors' objective on quantile critics: the batch mean of
+/// `(1 / N) sum_j (mean_i q_ibj + beta * std_i q_ibj)` (BRO: `beta = 0`
+/// for pi_c, the optimism `beta_o` for pi_o's `Q_ub`; the spread taken
+/// per quantile, then averaged). Writes `scale * d bound / d q` into
+/// `grad_q` `[k, batch, N]`.
+pub fn quantile_bound_mean<T: Real>(
+    q: &[T],
+    k: usize,
+    batch: usize,
+    beta: T,
+    scale: T,
+    grad_q: &mut [T],
+) -> T {
+    let n = q.len() / (k * batch);
+    let kt = T::of(k as f64);
+    let norm = T::one() / T::of((batch * n) as f64);
+    let mut total = T::zero();
+    for b in 0..batch {
+        for j in 0..n {
+            let (mean, std) = member_stats(q, k, batch, n, b, j);
+            total += mean + beta * std;
+            for i in 0..k {
+                let at = (i * batch + b) * n + j;
+                // d std / d q_i = (q_i - mean) / (k std); zero where members agree.
+                let dstd = if std > T::zero() {
+                    (q[at] - mean) / (kt * std)
+                } else {
+                    T::zero()
+                };
+                grad_q[at] = scale * (T::one() / kt + beta * dstd) * norm;
+            }
+        }
+    }
+    total * norm
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn fd(f: impl Fn(f64) -> f64) -> f64 {
+        let h = 1e-6;
+        (f(h) - f(-h)) / (2.0 * h)
+    }
+
+    #[test]
+    fn fractions_are_midpoints() {
+        let mut t = [0.0f64; 100];
+        midpoint_fractions(&mut t);
+        assert!((t[0] - 0.005).abs() < 1e-15 && (t[99] - 0.995).abs() < 1e-15);
+        assert!((t[1] - 0.015).abs() < 1e-15);
+    }
+
+    #[test]
+    fn huber_loss_gradient_matches_finite_differences() {
+        // Two members, batch 3, 5 quantiles; TD errors on both sides of kappa.
+        let (k, batch, n) = (2, 3, 5);
+        let q: Vec<f64> = (0..k * batch * n)
+            .map(|i| ((i * 7 % 11) as f64 - 5.0) * 0.37)
+            .collect();
+        let y: Vec<f64> = (0..batch * n)
+            .map(|i| ((i * 5 % 9) as f64 - 4.0) * 0.61)
+            .collect();
+        let mut taus = vec![0.0; n];
+        midpoint_fractions(&mut taus);
+        let mut g = vec![0.0; q.len()];
+        let loss = quantile_huber_loss(&q, &y, &taus, k, 1.0, &mut g);
+        assert!(loss > 0.0);
+        let mut scratch = vec![0.0; q.len()];
+        for i in 0..q.len() {
+            let num = fd(|h| {
+                let mut p = q.clone();
+                p[i] += h;
+                quantile_huber_loss(&p, &y, &taus, k, 1.0, &mut scratch)
+            });
+            assert!((num - g[i]).abs() < 1e-7, "{i}: {num} vs {}", g[i]);
+        }
+        // The stated closed form for one element, and the reductions: the
+        // sum over members (each member's loss alone adds up).
+        let d: Vec<f64> = (0..n).map(|j| y[j] - q[0]).collect();
+        let want: f64 = -d
+            .iter()
+            .map(|&d| (taus[0] - if d < 0.0 { 1.0 } else { 0.0 }).abs() * d.clamp(-1.0, 1.0))
+            .sum::<f64>()
+            / (batch * n) as f64;
+        assert!((g[0] - want).abs() < 1e-15);
+        let l0 = quantile_huber_loss(&q[..batch * n], &y, &taus, 1, 1.0, &mut scratch);
+        let l1 = quantile_huber_loss(&q[batch * n..], &y, &taus, 1, 1.0, &mut scratch);
+        assert!((l0 + l1 - loss).abs() < 1e-12);
+    }
+
+    #[test]
+    fn target_averages_members_per_quantile() {
+        let (k, batch, n) = (2, 1, 3);
+        let z = [1.0f64, 2.0, 3.0, 3.0, 0.0, 5.0];
+        let mut y = vec![0.0; batch * n];
+        quantile_td_target(&[1.0], &[1.0], &z, k, &[0.5], 0.2, 0.9, 0.0, &mut y);
+        for j in 0..n {
+            let zbar = (z[j] + z[n + j]) / 2.0;
+            assert!((y[j] - (1.0 + 0.9 * (zbar - 0.1))).abs() < 1e-15);
+        }
+        // Pessimism 1 (beta -1) subtracts |z1 - z2| / 2 quantile by quantile.
+        quantile_td_target(&[1.0], &[0.0], &z, k, &[0.5], 0.2, 0.9, -1.0, &mut y);
+        assert_eq!(y, vec![1.0; 3], "mask 0: the reward alone");
+        quantile_td_target(&[0.0], &[1.0], &z, k, &[0.0], 0.2, 1.0, -1.0, &mut y);
+        assert_eq!(y, vec![1.0, 0.0, 3.0]);
+    }
+
+    #[test]
+    fn bound_gradient_matches_finite_differences() {
+        let (k, batch, n) = (2, 2, 4);
+        let q: Vec<f64> = (0..k * batch * n)
+            .map(|i| ((i * 3 % 7) as f64) * 0.3)
+            .collect();
+        for beta in [0.0, 0.8] {
+            let mut g = vec![0.0; q.len()];
+            quantile_bound_mean(&q, k, batch, beta, -1.0, &mut g);
+            let mut scratch = vec![0.0; q.len()];
+            for i in 0..q.len() {
+                let num = fd(|h| {
+                    let mut p = q.clone();
+                    p[i] += h;
+                    -quantile_bound_mean(&p, k, batch, beta, 1.0, &mut scratch)
+                });
+                assert!(
+                    (num - g[i]).abs() < 1e-7,
+                    "beta {beta}, {i}: {num} vs {}",
+                    g[i]
+                );
+            }
+        }
+    }
+}
