@@ -3,7 +3,7 @@
 //!
 //! ```toml
 //! task = "cheetah-run"
-//! algo = "dac"            # or "sac", "td3", "redq", "oac"
+//! algo = "dac"            # or "sac", "td3", "redq", "oac", "top", "bro"
 //! backend = "faer"        # or "candle"
 //! threads = 1
 //! action_repeat = 2       # default: 2 on DMC tasks, 1 on pendulum
@@ -34,7 +34,7 @@ use std::path::Path;
 
 use anyhow::{Context, Result, anyhow, bail};
 use dac_core::config::{
-    CommonConfig, DacConfig, OacConfig, RedqConfig, SacConfig, Td3Config, TrainerConfig,
+    BroConfig, CommonConfig, DacConfig, OacConfig, RedqConfig, SacConfig, Td3Config, TrainerConfig,
 };
 use dac_core::{Checked, ConfigError};
 use serde::{Deserialize, Serialize};
@@ -58,20 +58,23 @@ pub enum Algo {
     Oac,
     /// ND-TOP: TD3 with a per-episode bandit over beta (Moskovitz et al., 2021).
     Top,
+    /// BRO: Bigger, Regularized, Optimistic (Nauman et al., 2024).
+    Bro,
 }
 
 impl Algo {
     /// Every algorithm.
-    pub const ALL: [Algo; 6] = [
+    pub const ALL: [Algo; 7] = [
         Algo::Dac,
         Algo::Sac,
         Algo::Td3,
         Algo::Redq,
         Algo::Oac,
         Algo::Top,
+        Algo::Bro,
     ];
 
-    /// `dac`, `sac`, `td3`, `redq`, `oac`, `top`: also the name of its config table.
+    /// `dac`, `sac`, `td3`, `redq`, `oac`, `top`, `bro`: also the name of its config table.
     pub fn name(self) -> &'static str {
         match self {
             Algo::Dac => "dac",
@@ -80,6 +83,7 @@ impl Algo {
             Algo::Redq => "redq",
             Algo::Oac => "oac",
             Algo::Top => "top",
+            Algo::Bro => "bro",
         }
     }
 
@@ -172,6 +176,9 @@ pub struct RunConfig {
     /// `algo = "top"`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub top: Option<Td3Config>,
+    /// BRO's hyperparameters (present when `algo = "bro"`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bro: Option<BroConfig>,
 }
 
 /// The same fields with every one optional: parses a user's file directly,
@@ -196,6 +203,7 @@ struct PartialRunConfig {
     redq: Option<RedqConfig>,
     oac: Option<OacConfig>,
     top: Option<Td3Config>,
+    bro: Option<BroConfig>,
 }
 
 impl RunConfig {
@@ -219,6 +227,7 @@ impl RunConfig {
             redq: (algo == Algo::Redq).then(RedqConfig::default),
             oac: (algo == Algo::Oac).then(OacConfig::default),
             top: (algo == Algo::Top).then(Td3Config::nd_top),
+            bro: (algo == Algo::Bro).then(BroConfig::default),
         }
     }
 
@@ -312,7 +321,33 @@ impl RunConfig {
             .try_into()
             .map_err(|e: toml::de::Error| anyhow!("invalid config: {}", e.message()))?;
         config.check()?;
+        config.refuse_unused_widths(overrides)?;
         Ok(config)
+    }
+
+    /// An MLP width override (`--hidden`, `--set ...critic_hidden=`) on a
+    /// network that is a BroNet would change nothing: refused, naming the
+    /// field that sets the BroNet's shape.
+    fn refuse_unused_widths(&self, overrides: &[(String, Value)]) -> Result<()> {
+        let c = self.common();
+        for (net, bronet) in [
+            ("critic", c.critic_bronet.is_some()),
+            ("actor", c.actor_bronet.is_some()),
+        ] {
+            let hidden = format!("common.{net}_hidden");
+            let given = overrides
+                .iter()
+                .any(|(k, _)| k.ends_with(&hidden) && k.split('.').count() == 3);
+            if bronet && given {
+                bail!(
+                    "invalid config: `{}.{hidden}` has no effect: this config's {net} is a \
+                     BroNet; allowed: its shape, e.g. --set agent.common.{net}_bronet={{ width = \
+                     64, blocks = 1 }}",
+                    self.algo.name()
+                );
+            }
+        }
+        Ok(())
     }
 
     /// Reads and resolves a TOML file.
@@ -397,7 +432,8 @@ impl RunConfig {
     fn agent_check(&self) -> Result<AgentConfig, ConfigError> {
         let common_keys = common_keys();
         let fix = |e: ConfigError, algo: &str| {
-            if common_keys.contains(&e.field) {
+            let head = e.field.split('.').next().unwrap_or_default().to_string();
+            if common_keys.contains(&head) {
                 prefixed(e, &format!("{algo}.common."))
             } else {
                 prefixed(e, &format!("{algo}."))
@@ -446,6 +482,13 @@ impl RunConfig {
                 .check()
                 .map(AgentConfig::Td3)
                 .map_err(|e| fix(e, "top")),
+            Algo::Bro => self
+                .bro
+                .clone()
+                .unwrap_or_default()
+                .check()
+                .map(AgentConfig::Bro)
+                .map_err(|e| fix(e, "bro")),
         }
     }
 
@@ -471,6 +514,7 @@ impl RunConfig {
             Algo::Redq => self.redq.clone().unwrap_or_default().common,
             Algo::Oac => self.oac.clone().unwrap_or_default().common,
             Algo::Top => self.top.clone().unwrap_or_else(Td3Config::nd_top).common,
+            Algo::Bro => self.bro.clone().unwrap_or_default().common,
         }
     }
 }
@@ -539,10 +583,13 @@ pub enum AgentConfig {
     Redq(Checked<RedqConfig>),
     /// OAC.
     Oac(Checked<OacConfig>),
+    /// BRO.
+    Bro(Checked<BroConfig>),
 }
 
 fn common_keys() -> Vec<String> {
-    match Value::try_from(CommonConfig::default()) {
+    // BRO's defaults set every optional field, so every key appears.
+    match Value::try_from(BroConfig::default().common) {
         Ok(Value::Table(t)) => t.keys().cloned().collect(),
         _ => Vec::new(),
     }

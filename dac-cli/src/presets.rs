@@ -33,6 +33,18 @@ macro_rules! high_replay {
     };
 }
 
+/// How BRO's released script runs: action repeat 1 (1M env steps = 1M
+/// agent steps), 2,500 uniform-random steps, evaluation every 25,000 steps
+/// (5 episodes), resets drawing fresh parameters (bro-facts A2's
+/// recommendation; `reset_init = "initial"` restores the released code's
+/// re-run of the initialisation). Ends inside `[trainer]`.
+macro_rules! bro_run {
+    () => {
+        "action_repeat = 1\n[trainer]\ninitial_steps = 2500\neval_every = 25000\n\
+         reset_init = \"fresh\"\n"
+    };
+}
+
 /// Every preset.
 pub const PRESETS: &[Preset] = &[
     Preset {
@@ -138,6 +150,32 @@ pub const PRESETS: &[Preset] = &[
                [dac]\ninit_optimism = -0.5\noptimistic_init = \"independent\"\n\
                copy_schedule = { kind = \"reinit_every\", every = 25000 }\n\
                [dac.common]\nactor_hidden = [256, 256, 256]\ncritic_hidden = [256, 256, 256]\n",
+    },
+    Preset {
+        name: "bro",
+        algo: Algo::Bro,
+        paper: "BRO (Nauman et al., 2024; released train_parallel.py): replay ratio 10, \
+                batch 128, 2,500 random steps, action repeat 1, resets before env steps \
+                15,001, 50,001, 250,001, 500,001, 750,001, evaluation every 25k",
+        toml: concat!(
+            bro_run!(),
+            "replay_ratio = 10\n",
+            "reset_steps = [15001, 50001, 250001, 500001, 750001]\n"
+        ),
+    },
+    Preset {
+        name: "bro-fast",
+        algo: Algo::Bro,
+        paper: "BRO (Fast): BRO at replay ratio 2 with a single reset, before env step 15,001",
+        toml: concat!(bro_run!(), "replay_ratio = 2\n", "reset_steps = [15001]\n"),
+    },
+    Preset {
+        name: "dac-bronet",
+        algo: Algo::Dac,
+        paper: "DAC with BRO's critic: each member a BroNet of width 512 with 2 residual \
+                blocks, and AdamW (weight decay 1e-4) on every network; the rest DAC's \
+                Table 1",
+        toml: "[dac.common]\ncritic_bronet = { width = 512, blocks = 2 }\nweight_decay = 1e-4\n",
     },
 ];
 
@@ -265,6 +303,42 @@ mod tests {
         assert_eq!(d.copy_schedule, released.copy_schedule);
         assert_eq!(d.optimistic_init, OptimisticInit::Independent);
         assert_eq!(d.common.actor_hidden, vec![256; 3]);
+    }
+
+    #[test]
+    fn bro_presets_run_as_the_released_script() {
+        use dac_core::config::{BRO_FAST_RESET_STEPS, BRO_RESET_STEPS, BroNetShape};
+        for (name, rr, resets) in [
+            ("bro", 10, BRO_RESET_STEPS.to_vec()),
+            ("bro-fast", 2, BRO_FAST_RESET_STEPS.to_vec()),
+        ] {
+            let c = preset(name);
+            assert_eq!(c.algo, Algo::Bro);
+            assert_eq!(c.action_repeat, 1, "{name}");
+            let t = &c.trainer;
+            assert_eq!((t.replay_ratio, t.initial_steps), (rr, 2500), "{name}");
+            assert_eq!((t.eval_every, t.eval_episodes), (25_000, 5), "{name}");
+            assert_eq!(t.reset_steps, resets, "{name}");
+            assert_eq!(t.reset_init, ResetInit::Fresh);
+            let b = c.bro.unwrap();
+            assert_eq!(
+                b,
+                dac_core::BroConfig::default(),
+                "{name}: BRO's own defaults"
+            );
+            assert_eq!(b.common.batch_size, 128);
+        }
+        let d = preset("dac-bronet");
+        let want = dac_core::DacConfig {
+            common: dac_core::config::CommonConfig {
+                critic_bronet: Some(BroNetShape::CRITIC),
+                weight_decay: 1e-4,
+                ..dac_core::config::CommonConfig::default()
+            },
+            ..dac_core::DacConfig::default()
+        };
+        assert_eq!(d.dac.unwrap(), want);
+        assert_eq!(d.trainer, dac_core::TrainerConfig::default());
     }
 
     #[test]

@@ -21,8 +21,8 @@ use std::time::Instant;
 use anyhow::{Context, Result, anyhow, bail};
 use dac_core::envs::Pendulum;
 use dac_core::{
-    ActionRepeat, Agent, Backend, Dac, Env, EvalRecord, Oac, Observer, Redq, Sac, StateError, Td3,
-    Trainer, UpdateMetrics,
+    ActionRepeat, Agent, Backend, Bro, Dac, Env, EvalRecord, Oac, Observer, Redq, Sac, StateError,
+    Td3, Trainer, UpdateMetrics,
 };
 use dac_nn::Faer;
 use indicatif::{ProgressBar, ProgressState, ProgressStyle};
@@ -87,21 +87,40 @@ fn mlp_parameters(input: usize, hidden: &[usize], output: usize, layer_norm: boo
     dense + norm
 }
 
+/// Parameters of a BroNet (`dac_core::MlpSpec::bronet`): input layer,
+/// `blocks` residual blocks of two LayerNorm'd dense layers, head.
+fn bronet_parameters(input: usize, shape: dac_core::config::BroNetShape, output: usize) -> u128 {
+    let (w, b) = (shape.width as u128, shape.blocks as u128);
+    let layer = |fan_in: u128| fan_in * w + 3 * w;
+    layer(input as u128) + 2 * b * layer(w) + w * output as u128 + output as u128
+}
+
 /// A lower bound of the bytes the agent's networks take: per trained
 /// parameter the value, its gradient and two Adam moments in f32, plus the
 /// target critics.
 pub fn network_bytes(config: &RunConfig, obs_dim: usize, action_dim: usize) -> u128 {
     let c = config.common();
-    let actor = mlp_parameters(obs_dim, &c.actor_hidden, 2 * action_dim, false);
-    let critic = c.num_critics as u128
-        * mlp_parameters(
+    let actor = match c.actor_bronet {
+        Some(b) => bronet_parameters(obs_dim, b, 2 * action_dim),
+        None => mlp_parameters(obs_dim, &c.actor_hidden, 2 * action_dim, false),
+    };
+    let outputs = config.bro.as_ref().map_or(1, |b| b.quantiles);
+    let member = match c.critic_bronet {
+        Some(b) => bronet_parameters(obs_dim + action_dim, b, outputs),
+        None => mlp_parameters(
             obs_dim + action_dim,
             &c.critic_hidden,
-            1,
+            outputs,
             c.critic_layer_norm,
-        );
-    // DAC trains a second (optimistic) actor.
-    let actors = if config.dac.is_some() { 2 } else { 1 };
+        ),
+    };
+    let critic = c.num_critics as u128 * member;
+    // DAC and BRO train a second (optimistic) actor (BRO's about as large).
+    let actors = if config.dac.is_some() || config.bro.is_some() {
+        2
+    } else {
+        1
+    };
     16 * (actors * actor + critic) + 4 * critic
 }
 
@@ -151,6 +170,7 @@ pub fn agent_on<B: Backend + 'static>(
         AgentConfig::Td3(c) => Box::new(Td3::new(backend, c, obs_dim, action_dim, seed)),
         AgentConfig::Redq(c) => Box::new(Redq::new(backend, c, obs_dim, action_dim, seed)),
         AgentConfig::Oac(c) => Box::new(Oac::new(backend, c, obs_dim, action_dim, seed)),
+        AgentConfig::Bro(c) => Box::new(Bro::new(backend, c, obs_dim, action_dim, seed)),
     })
 }
 

@@ -657,6 +657,127 @@ impl RedqConfig {
     }
 }
 
+/// BRO (Nauman et al., 2024, "Bigger, Regularized, Optimistic"): SAC with
+/// BroNet critics and actors, quantile critics whose target and pi_c
+/// objective average the two members, AdamW, and an optimistic mean-shift
+/// actor with bounded adjusters. Defaults: the authors' released code
+/// (`shared/spec/bro-facts.md` section 5).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BroConfig {
+    /// Shared hyperparameters. BRO: critic BroNet 512 x 2 blocks, actor
+    /// BroNet 256 x 1, AdamW 1e-4, batch 128, temperature Adam beta1 0.5,
+    /// `pessimism` 0 (the members' mean in the target and pi_c's objective;
+    /// BRO's pessimism p is `pessimism = -p`).
+    pub common: CommonConfig,
+    /// Quantiles N per critic member (100, midpoint fractions).
+    pub quantiles: usize,
+    /// The quantile Huber loss's kappa (1.0).
+    pub kappa: f64,
+    /// The optimistic actor's std as a multiple of pi_c's (0.75).
+    pub std_multiplier: f64,
+    /// Target KL per action dimension k* (0.05).
+    pub target_kl: f64,
+    /// Initial optimism beta_o (1.0).
+    pub init_optimism: f64,
+    /// Initial KL weight (BRO's "regularizer", 0.25).
+    pub init_kl_weight: f64,
+    /// Log bounds of both adjusters: value in (e^lo, e^hi) ((-10, 7.5)).
+    pub adjuster_log_bounds: (f64, f64),
+    /// Adam learning rate of the adjusters (3e-5).
+    pub adjustment_learning_rate: f64,
+    /// Adam beta1 of the adjusters (0.5).
+    pub adjustment_beta1: f64,
+    /// The optimistic shift network's shape (BroNet 256 x 1 block).
+    pub optimistic_bronet: BroNetShape,
+    /// Orthogonal gain of the shift head (0.01).
+    pub shift_gain: f64,
+}
+
+impl Default for BroConfig {
+    fn default() -> Self {
+        Self {
+            common: CommonConfig {
+                critic_bronet: Some(BroNetShape::CRITIC),
+                actor_bronet: Some(BroNetShape::ACTOR),
+                weight_decay: 1e-4,
+                batch_size: 128,
+                temperature_beta1: 0.5,
+                pessimism: 0.0,
+                ..CommonConfig::default()
+            },
+            quantiles: 100,
+            kappa: 1.0,
+            std_multiplier: 0.75,
+            target_kl: 0.05,
+            init_optimism: 1.0,
+            init_kl_weight: 0.25,
+            adjuster_log_bounds: (-10.0, 7.5),
+            adjustment_learning_rate: 3e-5,
+            adjustment_beta1: 0.5,
+            optimistic_bronet: BroNetShape::ACTOR,
+            shift_gain: 0.01,
+        }
+    }
+}
+
+impl BroConfig {
+    /// Validates every field.
+    pub fn check(self) -> Result<Checked<BroConfig>, ConfigError> {
+        self.common.validate("")?;
+        if self.quantiles == 0 {
+            return Err(err("quantiles", 0, "an integer >= 1"));
+        }
+        positive("kappa", self.kappa)?;
+        positive("std_multiplier", self.std_multiplier)?;
+        positive("target_kl", self.target_kl)?;
+        positive("adjustment_learning_rate", self.adjustment_learning_rate)?;
+        if !(0.0..1.0).contains(&self.adjustment_beta1) {
+            return Err(err(
+                "adjustment_beta1",
+                self.adjustment_beta1,
+                "a number in [0, 1)",
+            ));
+        }
+        let (lo, hi) = self.adjuster_log_bounds;
+        if !(lo.is_finite() && hi.is_finite() && lo < hi) {
+            return Err(err(
+                "adjuster_log_bounds",
+                format!("({lo}, {hi})"),
+                "two finite numbers lo < hi",
+            ));
+        }
+        let inside = |v: f64| v.is_finite() && v > lo.exp() && v < hi.exp();
+        for (field, v) in [
+            ("init_optimism", self.init_optimism),
+            ("init_kl_weight", self.init_kl_weight),
+        ] {
+            if !inside(v) {
+                return Err(err(
+                    field,
+                    v,
+                    &format!(
+                        "a number in (e^lo, e^hi) = ({:e}, {:e})",
+                        lo.exp(),
+                        hi.exp()
+                    ),
+                ));
+            }
+        }
+        self.optimistic_bronet.validate("optimistic_bronet")?;
+        positive("shift_gain", self.shift_gain)?;
+        Ok(Checked(self))
+    }
+}
+
+/// BRO's full-parameter reset list at replay ratios other than 2, in agent
+/// steps (= env steps at action repeat 1): before the updates of env step
+/// 15,001, 50,001, ... (the released code's `i in reset_list`).
+pub const BRO_RESET_STEPS: [u64; 5] = [15_001, 50_001, 250_001, 500_001, 750_001];
+
+/// BRO (Fast)'s reset list (replay ratio 2): one reset, at env step 15,001.
+pub const BRO_FAST_RESET_STEPS: [u64; 1] = [15_001];
+
 /// The paper's full-parameter reset steps of the high replay regime
 /// (App. E: at 50,000 and every 250,000 agent steps after).
 pub const PAPER_RESET_STEPS: [u64; 4] = [50_000, 250_000, 500_000, 750_000];

@@ -35,10 +35,11 @@ pub mod stats;
 pub mod tanh_normal;
 pub mod trainer;
 
-pub use agents::{Agent, Dac, Oac, Redq, Sac, Td3, UpdateMetrics};
+pub use agents::{Agent, Bro, Dac, Oac, Redq, Sac, Td3, UpdateMetrics};
 pub use backend::{Backend, MlpSpec};
 pub use config::{
-    Checked, ConfigError, DacConfig, OacConfig, RedqConfig, SacConfig, Td3Config, TrainerConfig,
+    BroConfig, Checked, ConfigError, DacConfig, OacConfig, RedqConfig, SacConfig, Td3Config,
+    TrainerConfig,
 };
 pub use env::{ActionRepeat, ActionSpec, Env, EnvError, EnvSnapshot, ObservationSpec, StepOutcome};
 pub use real::Real;

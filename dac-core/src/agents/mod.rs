@@ -1,15 +1,18 @@
 //! The agents: DAC (the paper's Algorithm 1) and its baselines SAC, TD3,
-//! RedQ and OAC,
+//! RedQ and OAC, and BRO (DAC's optimism with a scaled, regularised critic),
 //! and the [`Agent`] interface the trainer drives.
 
+pub mod bro;
 pub mod dac;
 mod for_env;
 pub mod nets;
 pub mod oac;
 pub mod redq;
 pub mod sac;
+pub mod shift_actor;
 pub mod td3;
 
+pub use bro::Bro;
 pub use dac::Dac;
 pub use oac::Oac;
 pub use redq::Redq;
