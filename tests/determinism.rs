@@ -211,3 +211,37 @@ fn oac_same_seed_is_bitwise_identical() {
         )
     });
 }
+
+/// BRO at small sizes (BroNets of width 16, 10 quantiles), its AdamW on.
+pub fn small_bro() -> dac_core::BroConfig {
+    use dac_core::config::BroNetShape;
+    let d = dac_core::BroConfig::default();
+    let shape = BroNetShape {
+        width: 16,
+        blocks: 1,
+    };
+    dac_core::BroConfig {
+        common: CommonConfig {
+            critic_bronet: Some(shape),
+            actor_bronet: Some(shape),
+            batch_size: 32,
+            ..d.common
+        },
+        quantiles: 10,
+        optimistic_bronet: shape,
+        ..d
+    }
+}
+
+#[test]
+fn bro_same_seed_is_bitwise_identical() {
+    assert_deterministic("BRO", |seed| {
+        dac_core::Bro::new(
+            Faer::<f32>::new(1),
+            small_bro().check().unwrap(),
+            3,
+            1,
+            seed,
+        )
+    });
+}

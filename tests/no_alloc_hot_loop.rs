@@ -1,5 +1,6 @@
 //! The training hot loop allocates nothing after warm-up: a DAC, SAC, TD3,
-//! RedQ and OAC gradient step and exploration step, and whole trainer steps (act, env step, store, sample,
+//! RedQ, OAC and BRO gradient step and exploration step (and DAC with a
+//! BroNet critic and AdamW), and whole trainer steps (act, env step, store, sample,
 //! update), counted by a global allocator. A `harness = false` test: the
 //! counter is process-wide, and libtest's own threads allocate while they
 //! report, so the checks run one after the other in `main`.
@@ -7,12 +8,13 @@
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
+use dac_core::config::{BroConfig, BroNetShape};
 use dac_core::config::{
     CommonConfig, DacConfig, OacConfig, RedqConfig, SacConfig, Td3Config, TrainerConfig,
 };
 use dac_core::envs::Pendulum;
 use dac_core::replay::Batch;
-use dac_core::{Agent, Dac, Oac, Redq, Sac, Td3, Trainer};
+use dac_core::{Agent, Bro, Dac, Oac, Redq, Sac, Td3, Trainer};
 use dac_nn::Faer;
 
 struct Counting;
@@ -118,9 +120,54 @@ fn updates_allocate_nothing_after_warm_up() {
         1,
         0,
     );
+    // BRO at small sizes on two threads (its two critic members in parallel).
+    let shape = BroNetShape {
+        width: 32,
+        blocks: 2,
+    };
+    let d = BroConfig::default();
+    let mut bro = Bro::new(
+        Faer::<f32>::new(2).with_min_parallel_macs(0),
+        BroConfig {
+            common: CommonConfig {
+                critic_bronet: Some(shape),
+                actor_bronet: Some(shape),
+                batch_size: 64,
+                ..d.common
+            },
+            quantiles: 20,
+            optimistic_bronet: shape,
+            ..d
+        }
+        .check()
+        .unwrap(),
+        3,
+        1,
+        0,
+    );
+    let mut dac_bronet = Dac::new(
+        Faer::<f32>::new(1),
+        DacConfig {
+            common: CommonConfig {
+                critic_bronet: Some(shape),
+                weight_decay: 1e-4,
+                ..common()
+            },
+            ..DacConfig::default()
+        }
+        .check()
+        .unwrap(),
+        3,
+        1,
+        0,
+    );
     let b = batch();
     let mut action = [0.0f32];
     for _ in 0..3 {
+        bro.update(&b);
+        bro.explore(&b.obs[..3], &mut action);
+        bro.act(&b.obs[..3], &mut action);
+        dac_bronet.update(&b);
         dac.update(&b);
         sac.update(&b);
         td3.update(&b);
@@ -135,6 +182,10 @@ fn updates_allocate_nothing_after_warm_up() {
     }
     let n = allocations(|| {
         for _ in 0..10 {
+            bro.update(&b);
+            bro.explore(&b.obs[..3], &mut action);
+            bro.act(&b.obs[..3], &mut action);
+            dac_bronet.update(&b);
             dac.update(&b);
             sac.update(&b);
             td3.update(&b);

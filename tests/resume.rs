@@ -186,6 +186,46 @@ fn oac_resumed_run_across_a_reset_equals_uninterrupted_run() {
     assert_resumes_exactly("OAC", make, &[300, 700]);
 }
 
+/// BRO resumed before and after a reset, drawing fresh parameters and
+/// restoring the initial ones: critic, target, pi_c, the shift network,
+/// every AdamW state, alpha, beta_o, tau and the noise stream come back.
+#[test]
+fn bro_resumed_run_across_a_reset_equals_uninterrupted_run() {
+    use dac_core::config::BroNetShape;
+    let bro = || {
+        let d = dac_core::BroConfig::default();
+        let shape = BroNetShape {
+            width: 16,
+            blocks: 1,
+        };
+        let config = dac_core::BroConfig {
+            common: CommonConfig {
+                critic_bronet: Some(shape),
+                actor_bronet: Some(shape),
+                batch_size: 32,
+                ..d.common
+            },
+            quantiles: 10,
+            optimistic_bronet: shape,
+            ..d
+        };
+        dac_core::Bro::new(Faer::<f32>::new(1), config.check().unwrap(), 3, 1, 5)
+    };
+    for init in [ResetInit::Initial, ResetInit::Fresh] {
+        let make = || trainer_with_resets(bro(), vec![700], init);
+        assert_resumes_exactly(&format!("BRO, {init:?}"), make, &[300, 700]);
+    }
+    let mut with = trainer_with_resets(bro(), vec![700], ResetInit::Fresh);
+    with.run(&mut ()).unwrap();
+    let mut without = trainer(bro());
+    without.run(&mut ()).unwrap();
+    assert_ne!(
+        fingerprint(&with).0,
+        fingerprint(&without).0,
+        "the reset happened"
+    );
+}
+
 /// ND-TOP resumed across a reset and across bandit updates (pendulum
 /// episodes end every 200 steps): weights, window, last return, arm and
 /// the bandit's RNG come back too.
