@@ -318,3 +318,67 @@ fn top_solves_pendulum_on_three_seeds_with_a_learning_bandit() {
         );
     }
 }
+
+/// BRO (BroNets of width 64 with one block, 25 quantiles, AdamW 1e-4,
+/// batch 128, the released adjusters), and its mechanism: pi_o explored
+/// away from pi_c (its KL to pi_c, measured every gradient step, stayed
+/// positive and its shift network moved from its initial values), and the
+/// adjusters moved from their initial values (1.0, 0.25) in the direction
+/// the KL against its target k* = 0.05 dictates.
+#[test]
+#[cfg_attr(debug_assertions, ignore = "trains agents: run with --release")]
+fn bro_solves_pendulum_on_three_seeds_exploring_with_its_shift() {
+    use dac_core::Bro;
+    use dac_core::config::{BroConfig, BroNetShape};
+    let shape = BroNetShape {
+        width: 64,
+        blocks: 1,
+    };
+    for seed in 0..3 {
+        let d = BroConfig::default();
+        let config = BroConfig {
+            common: CommonConfig {
+                critic_bronet: Some(shape),
+                actor_bronet: Some(shape),
+                ..d.common
+            },
+            quantiles: 25,
+            optimistic_bronet: shape,
+            ..d
+        }
+        .check()
+        .unwrap();
+        let agent = Bro::new(Faer::<f32>::new(1), config, 3, 1, seed);
+        let start = agent.optimistic.model.to_host(&agent.core.backend);
+        let (curve, trace, agent) = learn_traced(agent, seed);
+        assert_solves("BRO", &curve, seed);
+        let rows = &trace.0;
+        assert_eq!(
+            rows.len() as u64,
+            BUDGET - 1_000,
+            "one trace row per update"
+        );
+        assert!(
+            rows.iter().all(|r| r.1 > 0.0),
+            "BRO seed {seed}: pi_o equals pi_c"
+        );
+        assert_ne!(agent.optimistic.model.to_host(&agent.core.backend), start);
+        let k_star = agent.config().target_kl;
+        let below = rows.iter().filter(|r| r.1 < k_star).count() as f64 / rows.len() as f64;
+        let (_, kl, beta, tau) = *rows.last().unwrap();
+        eprintln!(
+            "BRO seed {seed}: final KL/|A| {kl:.4}, {:.0}% of updates below k*, beta_o {beta:.4}, tau {tau:.4}",
+            100.0 * below
+        );
+        // Both adjusters are driven by the same (KL / |A| - k*), with opposite
+        // signs: they moved, and in opposite directions.
+        assert!(
+            beta.ln().abs() > 1e-4 && (tau / 0.25).ln().abs() > 1e-4,
+            "seed {seed}: adjusters idle"
+        );
+        assert!(
+            (beta - 1.0) * (tau - 0.25) < 0.0,
+            "seed {seed}: beta {beta} tau {tau}"
+        );
+    }
+}
