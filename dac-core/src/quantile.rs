@@ -158,7 +158,7 @@ pub fn quantile_bound_mean<T: Real>(
 mod tests {
     use super::*;
 
-    fn fd(f: impl Fn(f64) -> f64) -> f64 {
+    fn fd(mut f: impl FnMut(f64) -> f64) -> f64 {
         let h = 1e-6;
         (f(h) - f(-h)) / (2.0 * h)
     }
