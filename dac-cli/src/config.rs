@@ -208,7 +208,7 @@ struct PartialRunConfig {
 
 impl RunConfig {
     /// Defaults for a task and algorithm: Table 1, action repeat 2 on DMC
-    /// tasks and 1 on pendulum.
+    /// tasks (1 for BRO, as its released code) and 1 on pendulum.
     pub fn defaults(task: &str, algo: Algo) -> Self {
         Self {
             task: task.to_string(),
@@ -216,7 +216,12 @@ impl RunConfig {
             preset: None,
             backend: BackendKind::Faer,
             threads: 1,
-            action_repeat: if task == "pendulum" { 1 } else { 2 },
+            // BRO runs DMC at its native control step (bro-facts A8).
+            action_repeat: if task == "pendulum" || algo == Algo::Bro {
+                1
+            } else {
+                2
+            },
             metrics_every: 1000,
             checkpoint_every: 50_000,
             keep_checkpoint: false,

@@ -70,7 +70,7 @@ struct HyperArgs {
     /// Episodes per evaluation (trainer.eval_episodes).
     #[arg(long)]
     eval_episodes: Option<u64>,
-    /// Action repeat (default 2 on DMC tasks, 1 on pendulum).
+    /// Action repeat (default 2 on DMC tasks, 1 for BRO and on pendulum).
     #[arg(long)]
     action_repeat: Option<u64>,
     /// Hidden widths of actors and critics, comma-separated (repeating the

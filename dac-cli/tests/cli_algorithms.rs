@@ -100,6 +100,7 @@ fn bad_presets_are_refused_with_the_allowed_values() {
 #[test]
 fn every_algorithm_trains_from_the_cli() {
     for algo in ["dac", "sac", "td3", "redq", "oac", "top"] {
+        // BRO (BroNets, not --hidden): bro_and_its_presets_train_on_a_dmc_task.
         let dir = scratch(&format!("algo-{algo}"));
         let d = dir.display().to_string();
         let out = dac(&[
@@ -136,4 +137,93 @@ fn every_algorithm_trains_from_the_cli() {
     let out = dac(&["train", "--task", "pendulum", "--algo", "ddpg"]);
     assert!(!out.status.success());
     assert!(text(&out).contains("td3"), "{}", text(&out));
+}
+
+/// `dac train --algo bro` and the presets `bro`, `bro-fast` and
+/// `dac-bronet` (docs/cli.md) on a DMC task, with tiny BroNets and a reset
+/// inside the run: the preset's replay ratio and action repeat reach the
+/// run (its update count), and `--hidden` on a BroNet is refused.
+#[test]
+fn bro_and_its_presets_train_on_a_dmc_task() {
+    let shape = "{ width = 16, blocks = 1 }";
+    let critic = format!("agent.common.critic_bronet={shape}");
+    let actor = format!("agent.common.actor_bronet={shape}");
+    let shift = format!("agent.optimistic_bronet={shape}");
+    // (flags, algo, updates: 300 learning steps times the replay ratio)
+    let cases: [(&[&str], &str, u64); 4] = [
+        (&["--algo", "bro"], "bro", 3 * 300),
+        (&["--preset", "bro"], "bro", 10 * 300),
+        (&["--preset", "bro-fast"], "bro", 2 * 300),
+        (&["--preset", "dac-bronet"], "dac", 3 * 300),
+    ];
+    for (flags, algo, updates) in cases {
+        let dir = scratch(&format!("bro-{}", flags[1]));
+        let d = dir.display().to_string();
+        let mut args = vec![
+            "train",
+            "--task",
+            "cartpole-swingup",
+            "--steps",
+            "400",
+            "--initial-steps",
+            "100",
+            "--eval-every",
+            "400",
+            "--eval-episodes",
+            "1",
+            "--batch-size",
+            "16",
+            "--set",
+            &critic,
+            "--set",
+            "trainer.reset_steps=[300]",
+            "--plain",
+            "--run-dir",
+            &d,
+        ];
+        args.extend_from_slice(flags);
+        if algo == "bro" {
+            args.extend([
+                "--set",
+                &actor,
+                "--set",
+                &shift,
+                "--set",
+                "agent.quantiles=5",
+            ]);
+        }
+        let out = dac(&args);
+        assert!(out.status.success(), "{flags:?}: {}", text(&out));
+        let config = fs::read_to_string(dir.join("config.toml")).unwrap();
+        if flags[1] != "dac-bronet" {
+            assert!(config.contains("action_repeat = 1"), "{config}");
+            assert!(config.contains("weight_decay = 0.0001"), "{config}");
+        }
+        let summary = fs::read_to_string(dir.join("summary.json")).unwrap();
+        assert!(
+            summary.contains(&format!("\"algo\": \"{algo}\"")),
+            "{summary}"
+        );
+        assert!(
+            summary.contains(&format!("\"updates\": {updates}")),
+            "{flags:?}: {summary}"
+        );
+        let _ = fs::remove_dir_all(&dir);
+    }
+    let out = dac(&[
+        "train",
+        "--task",
+        "pendulum",
+        "--preset",
+        "bro",
+        "--hidden",
+        "16,16",
+        "--dry-run",
+    ]);
+    assert!(!out.status.success());
+    let t = text(&out);
+    assert!(
+        t.contains("`bro.common.critic_hidden` has no effect") && t.contains("critic_bronet"),
+        "{t}"
+    );
 }

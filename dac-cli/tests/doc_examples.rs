@@ -106,6 +106,29 @@ const BUDGET: [&str; 14] = [
     "50",
 ];
 
+/// BroNets (BRO, and DAC's `dac-bronet` critic) take their shape from
+/// `*_bronet`, not `--hidden` (which is refused for them): the budget's
+/// `--hidden` becomes tiny BroNet shapes.
+fn bronet_tiny(w: &mut Vec<String>) {
+    let bro = value_of(w, "--algo") == Some("bro")
+        || matches!(value_of(w, "--preset"), Some("bro" | "bro-fast"));
+    let critic_only = value_of(w, "--preset") == Some("dac-bronet");
+    if !(bro || critic_only) {
+        return;
+    }
+    if let Some(i) = w.iter().rposition(|x| x == "--hidden") {
+        w.drain(i..i + 2);
+    }
+    let shape = "{ width = 16, blocks = 1 }";
+    let mut set = |kv: String| w.extend(["--set".to_string(), kv]);
+    set(format!("agent.common.critic_bronet={shape}"));
+    if bro {
+        set(format!("agent.common.actor_bronet={shape}"));
+        set(format!("agent.optimistic_bronet={shape}"));
+        set("agent.quantiles=5".into());
+    }
+}
+
 /// Leaves at `dir` a run of the same task and algorithm (pendulum DAC when
 /// none is there) killed after its first checkpoint.
 fn interrupted(cwd: &Path, dir: &str) {
@@ -159,6 +182,7 @@ fn tiny(cwd: &Path, example: &[String]) -> Vec<String> {
     match w[0].as_str() {
         "train" => {
             w.extend(BUDGET.map(String::from));
+            bronet_tiny(&mut w);
             w.extend(["--steps", "400", "--plain"].map(String::from));
         }
         "sweep" => {
