@@ -1,4 +1,6 @@
-//! One DAC, SAC, TD3 and RedQ (10 critics, every actor step) gradient step (batch 256, hidden (256, 256)) at
+//! One DAC, SAC, TD3 and RedQ (10 critics, every actor step) gradient step (batch 256, hidden (256, 256)),
+//! one BRO step (batch 128, BroNet critics 512 x 2 blocks with 100 quantiles, BroNet actors 256 x 1,
+//! AdamW) and one DAC step with BRO's critic and AdamW (preset `dac-bronet`, batch 256) at
 //! cheetah-run sizes (obs 17, action 6) and humanoid sizes (obs 67, action
 //! 21) on one and two threads, next to faer's own 256x256x256 GEMM, all
 //! reported as FLOP/s ("elem/s" in criterion's output is FLOP/s) so that
@@ -7,9 +9,11 @@
 //! (see docs/backends.md).
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
-use dac_core::config::{CommonConfig, DacConfig, RedqConfig, SacConfig, Td3Config};
+use dac_core::config::{
+    BroConfig, BroNetShape, CommonConfig, DacConfig, RedqConfig, SacConfig, Td3Config,
+};
 use dac_core::replay::Batch;
-use dac_core::{Agent, Backend, Dac, MlpSpec, Redq, Sac, Td3};
+use dac_core::{Agent, Backend, Bro, Dac, MlpSpec, Redq, Sac, Td3};
 use dac_nn::{Candle, Faer, Vjp};
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, Par};
@@ -22,9 +26,85 @@ const SIZES: [(&str, usize, usize); 2] = [("cheetah", 17, 6), ("humanoid", 67, 2
 
 /// FLOPs of one forward pass (2 per multiply-add) and of its first layer.
 fn pass(spec: &MlpSpec) -> (u64, u64) {
-    let total = 2 * spec.forward_macs(BATCH) as u64;
-    let first = 2 * (spec.ensemble * BATCH * spec.input * spec.widths()[1]) as u64;
+    pass_at(spec, BATCH)
+}
+
+/// [`pass`] at batch `batch`.
+fn pass_at(spec: &MlpSpec, batch: usize) -> (u64, u64) {
+    let total = 2 * spec.forward_macs(batch) as u64;
+    let first = 2 * (spec.ensemble * batch * spec.input * spec.widths()[1]) as u64;
     (total, first)
+}
+
+/// BRO's batch (bro-facts section 5).
+const BRO_BATCH: usize = 128;
+
+/// Matmul FLOPs of one BRO update in bro-facts section 7's convention
+/// (4.82 GFLOP at cheetah sizes, 4.95 at humanoid's): a VJP into the
+/// weights costs dW on every layer plus dX on every layer but the first;
+/// through the fixed critic to the action, dX on every layer with the first
+/// layer's restricted to its action columns.
+fn bro_update_flops(obs: usize, act: usize) -> u64 {
+    let c = BroConfig::default();
+    let critic = MlpSpec::bronet(2, obs + act, 512, 2, c.quantiles);
+    let actor = MlpSpec::bronet(1, obs, 256, 1, 2 * act);
+    let shift = MlpSpec::bronet(1, obs + act, 256, 1, act);
+    let b = BRO_BATCH;
+    let ((q, q1), (a, a1), (o, o1)) = (pass_at(&critic, b), pass_at(&actor, b), pass_at(&shift, b));
+    let q_to_action = q - q1 + 2 * (2 * b * act * 512) as u64;
+    let into = |f: u64, f1: u64| 2 * f - f1;
+    // Critic: pi_c(s'), target Q(s', a'), Q(s, a), its dW and dX.
+    let critic_step = a + q + q + into(q, q1);
+    // pi_c: pi_c(s), Q(s, a), dQ/da, pi_c's dW and dX.
+    let actor_step = a + q + q_to_action + into(a, a1);
+    // pi_o: pi_c(s), shift(s, mu_c), Q(s, a), dQ/da, the shift's dW and dX.
+    let optimistic_step = a + o + q + q_to_action + into(o, o1);
+    critic_step + actor_step + optimistic_step
+}
+
+/// BRO with the released defaults at full size.
+fn bro_agent<B: Backend>(backend: B, obs: usize, act: usize) -> Box<dyn Agent> {
+    Box::new(Bro::new(
+        backend,
+        BroConfig::default().check().unwrap(),
+        obs,
+        act,
+        0,
+    ))
+}
+
+/// DAC with BRO's critic (512 x 2 blocks, scalar head) and AdamW: the
+/// preset `dac-bronet`.
+fn dac_bronet_agent<B: Backend>(backend: B, obs: usize, act: usize) -> Box<dyn Agent> {
+    let config = DacConfig {
+        common: CommonConfig {
+            critic_bronet: Some(BroNetShape::CRITIC),
+            weight_decay: 1e-4,
+            ..common()
+        },
+        ..DacConfig::default()
+    };
+    Box::new(Dac::new(backend, config.check().unwrap(), obs, act, 0))
+}
+
+/// DAC's update FLOPs (the convention of [`update_flops`]) with a BroNet critic.
+fn dac_bronet_update_flops(obs: usize, act: usize) -> u64 {
+    let critic = MlpSpec::bronet(2, obs + act, 512, 2, 1);
+    let actor = MlpSpec {
+        ensemble: 1,
+        input: obs,
+        hidden: HIDDEN.to_vec(),
+        output: 2 * act,
+        layer_norm: false,
+        residual: false,
+        output_bias: true,
+    };
+    let ((c, c1), (a, a1)) = (pass(&critic), pass(&actor));
+    let with_weights = |f: u64, f1: u64| 2 * f - f1;
+    let critic_step = a + c + c + with_weights(c, c1);
+    let actor_step = a + c + c + with_weights(a, a1);
+    let optimistic_step = a + a + c + c + with_weights(a, a1);
+    critic_step + actor_step + optimistic_step
 }
 
 /// The algorithms benchmarked.
@@ -84,8 +164,12 @@ fn update_flops(obs: usize, act: usize, algo: Algo) -> u64 {
 }
 
 fn random_batch(obs: usize, act: usize) -> Batch {
+    random_batch_of(BATCH, obs, act)
+}
+
+fn random_batch_of(size: usize, obs: usize, act: usize) -> Batch {
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(0);
-    let mut b = Batch::new(BATCH, obs, act);
+    let mut b = Batch::new(size, obs, act);
     for x in b.obs.iter_mut().chain(b.next_obs.iter_mut()) {
         *x = rng.random_range(-1.0..1.0);
     }
@@ -175,6 +259,43 @@ fn updates(c: &mut Criterion) {
     }
 }
 
+/// BRO's update (batch 128) and DAC's with BRO's critic (batch 256), on
+/// one and two threads. Two threads split the two critic members (faer's
+/// split is over ensemble members), not the layers.
+fn bro_updates(c: &mut Criterion) {
+    type Make = fn(Faer<f32>, usize, usize) -> Box<dyn Agent>;
+    let cases: [(&str, Make, fn(usize, usize) -> u64, usize); 2] = [
+        ("bro", bro_agent::<Faer<f32>>, bro_update_flops, BRO_BATCH),
+        (
+            "dac_bronet",
+            dac_bronet_agent::<Faer<f32>>,
+            dac_bronet_update_flops,
+            BATCH,
+        ),
+    ];
+    for (name, obs, act) in SIZES {
+        for (algo, make, flops_of, batch_size) in cases {
+            let flops = flops_of(obs, act);
+            println!(
+                "{algo} update at {name} sizes: {:.3} GFLOP",
+                flops as f64 * 1e-9
+            );
+            let mut group = c.benchmark_group(format!("{algo}_update_{name}"));
+            group.throughput(Throughput::Elements(flops));
+            for threads in [1, 2] {
+                let mut agent = make(Faer::<f32>::new(threads), obs, act);
+                let batch = random_batch_of(batch_size, obs, act);
+                group.bench_function(BenchmarkId::new("threads", threads), |b| {
+                    b.iter(|| {
+                        agent.update(&batch);
+                    })
+                });
+            }
+            group.finish();
+        }
+    }
+}
+
 /// The same updates on the candle CPU backend: its default (hand-written
 /// VJP, fused in-place Adam/Polyak), candle's autograd VJP, and the
 /// parameter updates as plain candle ops. candle's matmuls use
@@ -233,6 +354,6 @@ fn gemm(c: &mut Criterion) {
 criterion_group! {
     name = benches;
     config = Criterion::default().without_plots().sample_size(30);
-    targets = gemm, updates, candle_updates
+    targets = gemm, updates, bro_updates, candle_updates
 }
 criterion_main!(benches);
