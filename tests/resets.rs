@@ -11,7 +11,9 @@ use dac_core::config::{
 use dac_core::envs::Pendulum;
 use dac_core::replay::Batch;
 use dac_core::state::TensorMap;
-use dac_core::{Agent, AgentState, Dac, Oac, Redq, Sac, StateError, Td3, Trainer, UpdateMetrics};
+use dac_core::{
+    Agent, AgentState, Bro, Dac, Oac, Redq, Sac, StateError, Td3, Trainer, UpdateMetrics,
+};
 use dac_nn::Faer;
 
 mod common;
@@ -93,6 +95,28 @@ fn top(seed: u64) -> Box<dyn Agent> {
     Box::new(Td3::new(Faer::<f32>::new(1), c, OBS, ACT, seed))
 }
 
+fn bro(seed: u64) -> Box<dyn Agent> {
+    let shape = dac_core::config::BroNetShape {
+        width: 16,
+        blocks: 1,
+    };
+    let d = dac_core::BroConfig::default();
+    let c = dac_core::BroConfig {
+        common: CommonConfig {
+            critic_bronet: Some(shape),
+            actor_bronet: Some(shape),
+            batch_size: 32,
+            ..d.common
+        },
+        quantiles: 5,
+        optimistic_bronet: shape,
+        ..d
+    }
+    .check()
+    .unwrap();
+    Box::new(Bro::new(Faer::<f32>::new(1), c, OBS, ACT, seed))
+}
+
 /// Builds an agent from a seed.
 type Maker = Box<dyn Fn(u64) -> Box<dyn Agent>>;
 
@@ -112,6 +136,7 @@ fn makers() -> Vec<(&'static str, Maker)> {
         ("redq", Box::new(redq)),
         ("oac", Box::new(oac)),
         ("top", Box::new(top)),
+        ("bro", Box::new(bro)),
     ]
 }
 
