@@ -31,9 +31,28 @@ DAC = "dac-core/src/agents/dac.rs"
 LOSSES = "dac-core/src/losses.rs"
 TRAINER = "dac-core/src/trainer.rs"
 FAST = "dac-core/src/fast_f32.rs"
+QUANTILE = "dac-core/src/quantile.rs"
+BOUNDED = "dac-core/src/bounded.rs"
+OPTIM = "dac-core/src/optim.rs"
 
 # (name, file, [(original text, mutated text), ...])
 MUTATIONS = [
+    ("BRO: quantile loss averaged over the batch only", QUANTILE, [(
+        "let inv = T::one() / (T::of((batch * n) as f64) * kappa);",
+        "let inv = T::one() / (T::of(batch as f64) * kappa);",
+    )]),
+    ("BRO: pessimistic (min-like) quantile target", QUANTILE, [(
+        "y[b * n + j] = r + scale * (mean + beta * std - ent);",
+        "y[b * n + j] = r + scale * (mean - std - ent);",
+    )]),
+    ("BRO: wrong sign in the optimism adjuster", BOUNDED, [(
+        "    derivative(p, lo, hi) * (kl_per_dim - target)\n",
+        "    -derivative(p, lo, hi) * (kl_per_dim - target)\n",
+    )]),
+    ("AdamW without its decay", OPTIM, [(
+        "params[i] = p - (step * mi / (vi.sqrt() + eps_hat) + decay * p);",
+        "params[i] = p - (step * mi / (vi.sqrt() + eps_hat));",
+    )]),
     ("flip the KL direction (KL(N_c || N_o))", LOSSES, [(
         "let term = (lc - lo) + half * ratio + half * dm * dm * inv_var_c - half;",
         "let term = (lo - lc) + half / ratio + half * dm * dm * (-T::of(2.0) * lo).exp() - half;",
