@@ -264,7 +264,8 @@ fn updates(c: &mut Criterion) {
 /// split is over ensemble members), not the layers.
 fn bro_updates(c: &mut Criterion) {
     type Make = fn(Faer<f32>, usize, usize) -> Box<dyn Agent>;
-    let cases: [(&str, Make, fn(usize, usize) -> u64, usize); 2] = [
+    type Flops = fn(usize, usize) -> u64;
+    let cases: [(&str, Make, Flops, usize); 2] = [
         ("bro", bro_agent::<Faer<f32>>, bro_update_flops, BRO_BATCH),
         (
             "dac_bronet",

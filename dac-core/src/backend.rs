@@ -107,7 +107,7 @@ impl MlpSpec {
     /// residual stream (hidden layer `l - 2`'s output) is added to it.
     #[inline]
     pub fn is_block_end(&self, l: usize) -> bool {
-        self.residual && l >= 2 && l % 2 == 0
+        self.residual && l >= 2 && l.is_multiple_of(2)
     }
 
     /// Checks what the backends assume of a shape, naming what is wrong.

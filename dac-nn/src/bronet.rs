@@ -194,7 +194,7 @@ pub(crate) fn member_backward<T: FaerScalar>(
         &p[s0..s0 + w],
         ln_grads(grads.as_deref_mut(), lo),
     );
-    if let Some(g) = grads.as_deref_mut() {
+    if let Some(g) = grads {
         dense_grads(g, lo, input, du, batch, true);
     }
     if let Some(gi) = gin {
