@@ -245,3 +245,17 @@ fn bro_same_seed_is_bitwise_identical() {
         )
     });
 }
+
+/// BRO's two critic members on two threads (every pass forced onto the
+/// workers) give the one-thread run bit for bit.
+#[test]
+fn bro_two_threads_equal_one_thread_bit_for_bit() {
+    let make = |threads: usize| {
+        let backend = Faer::<f32>::new(threads).with_min_parallel_macs(0);
+        dac_core::Bro::new(backend, small_bro().check().unwrap(), 3, 1, 9)
+    };
+    let one = run_bits(make(1), 9);
+    let agent = make(2);
+    let two = run_bits(agent, 9);
+    assert!(one == two, "BRO: two threads differ from one");
+}
