@@ -1,6 +1,7 @@
 //! After warm-up, forward + backward (with and without weight gradients) +
-//! Adam + Polyak + the Tanh-Normal head allocate nothing, on 1 and 2
-//! threads. A counting global allocator sees every thread (the backend's
+//! Adam (and AdamW) + Polyak + the Tanh-Normal head allocate nothing, on 1
+//! and 2 threads, for the MLPs and for BroNets (BRO's critic ensemble and
+//! actor shapes, the critic with 100 quantiles). A counting global allocator sees every thread (the backend's
 //! workers included). Runs without the libtest harness so that no other
 //! test thread allocates concurrently.
 
@@ -77,6 +78,14 @@ impl Net {
         }
     }
 
+    /// Adam for the MLPs, AdamW (BRO's decay) for the BroNets.
+    fn hyper(&self) -> AdamHyper {
+        AdamHyper {
+            weight_decay: if self.spec.residual { 1e-4 } else { 0.0 },
+            ..AdamHyper::NETWORK
+        }
+    }
+
     fn step(&mut self, be: &Faer<f32>, batch: usize, t: u64) -> f32 {
         let n_in = batch * self.spec.input;
         let n_out = self.spec.ensemble * batch * self.spec.output;
@@ -103,14 +112,8 @@ impl Net {
             Some(&mut self.g),
             None,
         );
-        be.adam_step(
-            &mut self.p,
-            &self.g,
-            &mut self.m,
-            &mut self.v,
-            &AdamHyper::NETWORK,
-            t,
-        );
+        let hyper = self.hyper();
+        be.adam_step(&mut self.p, &self.g, &mut self.m, &mut self.v, &hyper, t);
         be.polyak(&self.p, &mut self.target, 0.005);
         s
     }
@@ -122,6 +125,8 @@ fn run(threads: usize) {
     let mut rng = Rng::new(1);
     let mut critic = Net::new(&be, critic(), batch, &mut rng);
     let mut actor = Net::new(&be, actor(), batch, &mut rng);
+    let mut bro_critic = Net::new(&be, MlpSpec::bronet(2, 23, 64, 2, 100), batch, &mut rng);
+    let mut bro_actor = Net::new(&be, MlpSpec::bronet(1, 17, 32, 1, 12), batch, &mut rng);
     let dim = actor.spec.output / 2;
     let noise: Vec<f32> = rng.vec(batch * dim, 1.0);
     let mut sample = TanhNormalBatch::<f32>::default();
@@ -132,6 +137,7 @@ fn run(threads: usize) {
     let mut body = |t: u64, acting: bool| {
         let b = if acting { 1 } else { batch };
         let mut s = critic.step(&be, b, t) + actor.step(&be, b, t);
+        s += bro_critic.step(&be, b, t) + bro_actor.step(&be, b, t);
         let head = be.mlp_forward(
             &actor.p,
             &actor.x[..b * actor.spec.input],
