@@ -4,7 +4,7 @@
 Applies each mutation below to dac-core's sources, one at a time, runs the
 fast test subset (dac-core's unit tests and dac-core/tests/dac_behaviour.rs,
 release mode), and requires at least one test to fail. The sources are
-restored after each mutation, also on Ctrl-C or an error. Prints which tests
+restored after each mutation, also on Ctrl-C, SIGTERM or an error. Prints which tests
 caught each mutation and exits non-zero if any mutation survived, if a
 mutation no longer applies (its text is not in the source exactly once), or
 if the unmutated baseline is red.
@@ -17,6 +17,7 @@ Usage: scripts/mutation-check.sh [--check] [NAME_SUBSTRING ...]  (default: all)
 
 import os
 import re
+import signal
 import subprocess
 import sys
 import time
@@ -32,9 +33,28 @@ SAC = "dac-core/src/agents/sac.rs"
 LOSSES = "dac-core/src/losses.rs"
 TRAINER = "dac-core/src/trainer.rs"
 FAST = "dac-core/src/fast_f32.rs"
+QUANTILE = "dac-core/src/quantile.rs"
+BOUNDED = "dac-core/src/bounded.rs"
+OPTIM = "dac-core/src/optim.rs"
 
 # (name, file, [(original text, mutated text), ...])
 MUTATIONS = [
+    ("BRO: quantile loss averaged over the batch only", QUANTILE, [(
+        "let inv = T::one() / (T::of((batch * n) as f64) * kappa);",
+        "let inv = T::one() / (T::of(batch as f64) * kappa);",
+    )]),
+    ("BRO: pessimistic (min-like) quantile target", QUANTILE, [(
+        "y[b * n + j] = r + scale * (mean + beta * std - ent);",
+        "y[b * n + j] = r + scale * (mean - std - ent);",
+    )]),
+    ("BRO: wrong sign in the optimism adjuster", BOUNDED, [(
+        "    derivative(p, lo, hi) * (kl_per_dim - target)\n",
+        "    -derivative(p, lo, hi) * (kl_per_dim - target)\n",
+    )]),
+    ("AdamW without its decay", OPTIM, [(
+        "params[i] = p - (step * mi / (vi.sqrt() + eps_hat) + decay * p);",
+        "params[i] = p - (step * mi / (vi.sqrt() + eps_hat));",
+    )]),
     ("flip the KL direction (KL(N_c || N_o))", LOSSES, [(
         "let term = (lc - lo) + half * ratio + half * dm * dm * inv_var_c - half;",
         "let term = (lo - lc) + half / ratio + half * dm * dm * (-T::of(2.0) * lo).exp() - half;",
@@ -191,6 +211,9 @@ def check_only(todo):
 
 
 def main():
+    # SIGTERM (pkill, a CI timeout) unwinds like Ctrl-C, through the
+    # `finally` that restores the source.
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     args = sys.argv[1:]
     check = "--check" in args
     wanted = [a for a in args if a != "--check"]

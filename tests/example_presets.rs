@@ -200,3 +200,95 @@ fn figure4_tiny_runs_dac_and_its_ten_ablations() {
     assert!(dir.join("figure4.png").is_file());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The docs' `figure3 --preset tiny`, end to end with 16-wide networks:
+/// DAC on the three cheetah-run versions, and the dynamics figure drawn
+/// from their metrics with one series per version.
+#[test]
+fn figure3_tiny_trains_three_cheetah_versions_and_draws_their_dynamics() {
+    let bin = example("figure3");
+    let listed = Command::new(&bin)
+        .args(["--preset", "full", "--list"])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&listed.stdout);
+    assert!(
+        text.contains("30 runs (3 tasks x 10 seeds x 1 arms)"),
+        "{text}"
+    );
+    let dir = scratch("figure3");
+    let out = Command::new(&bin)
+        .args([
+            "--preset",
+            "tiny",
+            "--resamples",
+            "200",
+            "--scale",
+            "5",
+            "--out",
+        ])
+        .arg(&dir)
+        .args(tiny_networks(&["dac"]))
+        .args(["--override", "metrics_every=100"])
+        .output()
+        .unwrap();
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(out.status.success(), "{text}");
+    assert!(dir.join("figure3.png").is_file() && dir.join("figure3-returns.png").is_file());
+    let csv = std::fs::read_to_string(dir.join("dynamics.csv")).unwrap();
+    for task in [
+        "dac,cheetah-run,beta_ub",
+        "dac,cheetah-run@reward_scale=5,tau",
+        "dac,cheetah-run@reward_noise=0.5,kl",
+        "dac,cheetah-run,q_ratio",
+    ] {
+        assert!(csv.contains(task), "no {task} rows in dynamics.csv");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The docs' `figure2`, with fewer steps: the three panels and the grid's
+/// numbers are written, every density and Q_sigma is finite and
+/// non-negative, and a second run of the same seed writes the same bytes.
+#[test]
+fn figure2_draws_the_pendulum_panels_deterministically() {
+    let bin = example("figure2");
+    let run = |dir: &PathBuf| {
+        let out = Command::new(&bin)
+            .args(["--steps", "1200", "--out"])
+            .arg(dir)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8_lossy(&out.stdout).to_string()
+    };
+    let (a, b) = (scratch("figure2-a"), scratch("figure2-b"));
+    let text = run(&a);
+    assert!(
+        text.contains("mean Q_sigma at the samples' cells"),
+        "{text}"
+    );
+    run(&b);
+    let png = std::fs::read(a.join("figure2.png")).unwrap();
+    let width = u32::from_be_bytes(png[16..20].try_into().unwrap());
+    assert_eq!(width, 3 * 560, "three panels");
+    assert_eq!(png, std::fs::read(b.join("figure2.png")).unwrap());
+    let csv = std::fs::read_to_string(a.join("figure2.csv")).unwrap();
+    assert_eq!(csv, std::fs::read_to_string(b.join("figure2.csv")).unwrap());
+    let rows: Vec<&str> = csv.lines().skip(1).collect();
+    assert_eq!(rows.len(), 120 * 100);
+    for r in rows {
+        let v: Vec<f64> = r.split(',').map(|x| x.parse().unwrap()).collect();
+        assert!(v[2..].iter().all(|x| x.is_finite() && *x >= 0.0), "{r}");
+    }
+    let _ = std::fs::remove_dir_all(&a);
+    let _ = std::fs::remove_dir_all(&b);
+}
