@@ -29,9 +29,10 @@
 //! - `full`: the paper's protocol for the set (table2: 200 runs of 10^6
 //!   steps, weeks on 2 cores);
 //! - `two-hour`: a few tasks and seeds with fewer steps, sized by agent
-//!   steps and timed on 2 cores (table2: 720,000 agent steps of DAC and
-//!   SAC; table3: 200,000 of DAC, which costs twice SAC per step; dog:
-//!   360,000, not yet timed);
+//!   steps to fit two hours on 2 cores (table2: 720,000 agent steps of DAC
+//!   and SAC, 78 min measured; table3: 200,000 of DAC, which costs twice
+//!   SAC per step, about 45 min idle from its measured CPU time; dog:
+//!   360,000, not yet run);
 //! - `tiny`: 2 tasks, 2 seeds, 4,000 steps (1,000 warm-up), evaluation every
 //!   1,000 with 2 episodes: a few minutes, to check the pipeline end to end.
 //!
