@@ -94,6 +94,18 @@ pub fn critic_loss<T: Real>(q: &[T], y: &[T], k: usize, grad_q: &mut [T]) -> T {
     loss / bt
 }
 
+/// One element of eq. 8, KL(N(m_o, s_o) || N(m_c, s_c)), with the pieces its
+/// gradients need: `(term, m_o - m_c, 1 / s_c^2, s_o^2 / s_c^2)`.
+#[inline]
+fn kl_element<T: Real>(mo: T, lo: T, mc: T, lc: T) -> (T, T, T, T) {
+    let half = T::of(0.5);
+    let ratio = (T::of(2.0) * (lo - lc)).exp(); // s_o^2 / s_c^2
+    let dm = mo - mc;
+    let inv_var_c = (-T::of(2.0) * lc).exp();
+    let term = (lc - lo) + half * ratio + half * dm * dm * inv_var_c - half;
+    (term, dm, inv_var_c, ratio)
+}
+
 /// Eq. 8's closed-form KL between the optimistic and conservative base
 /// Normals, per state `sum_i [log(s_c/s_o) + (s_o^2 + (m_o - m_c)^2)/(2 s_c^2) - 1/2]`
 /// (the released code's orientation, KL(N_o || N_c)), with unscaled stds.
@@ -114,17 +126,13 @@ pub fn kl_penalty<T: Real>(
 ) -> T {
     let batch = mean_o.len() / dim;
     let bt = T::of(batch as f64);
-    let half = T::of(0.5);
     per_dim.iter_mut().for_each(|x| *x = T::zero());
     let mut total = T::zero();
     for j in 0..batch {
         for (i, acc) in per_dim.iter_mut().enumerate().take(dim) {
             let n = j * dim + i;
-            let (lo, lc) = (log_std_o[n], log_std_c[n]);
-            let ratio = (T::of(2.0) * (lo - lc)).exp(); // s_o^2 / s_c^2
-            let dm = mean_o[n] - mean_c[n];
-            let inv_var_c = (-T::of(2.0) * lc).exp();
-            let term = (lc - lo) + half * ratio + half * dm * dm * inv_var_c - half;
+            let (term, dm, inv_var_c, ratio) =
+                kl_element(mean_o[n], log_std_o[n], mean_c[n], log_std_c[n]);
             total += term;
             *acc += term / bt;
             grad_mean[n] = weight * dm * inv_var_c / bt;
@@ -151,14 +159,11 @@ pub fn kl_penalty_conservative<T: Real>(
 ) -> T {
     let batch = mean_o.len() / dim;
     let bt = T::of(batch as f64);
-    let half = T::of(0.5);
     let mut total = T::zero();
     for n in 0..batch * dim {
-        let (lo, lc) = (log_std_o[n], log_std_c[n]);
-        let ratio = (T::of(2.0) * (lo - lc)).exp(); // s_o^2 / s_c^2
-        let dm = mean_o[n] - mean_c[n];
-        let inv_var_c = (-T::of(2.0) * lc).exp();
-        total += (lc - lo) + half * ratio + half * dm * dm * inv_var_c - half;
+        let (term, dm, inv_var_c, ratio) =
+            kl_element(mean_o[n], log_std_o[n], mean_c[n], log_std_c[n]);
+        total += term;
         grad_mean_c[n] = -weight * dm * inv_var_c / bt;
         grad_log_std_c[n] = weight * (T::one() - ratio - dm * dm * inv_var_c) / bt;
     }
