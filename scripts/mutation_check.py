@@ -28,6 +28,18 @@ TEST_CMD = [
     "--lib", "--test", "dac_behaviour",
 ]
 
+# dac-nn's mutations run dac-nn's own tests (thread splits, gradients).
+NN_TEST_CMD = [
+    "cargo", "test", "--release", "--no-fail-fast", "-p", "dac-nn",
+    "--lib", "--test", "properties", "--test", "gradcheck",
+]
+
+
+def test_cmd(path):
+    """The test subset that guards `path`."""
+    return NN_TEST_CMD if path.startswith("dac-nn/") else TEST_CMD
+
+
 DAC = "dac-core/src/agents/dac.rs"
 SAC = "dac-core/src/agents/sac.rs"
 LOSSES = "dac-core/src/losses.rs"
@@ -36,9 +48,22 @@ FAST = "dac-core/src/fast_f32.rs"
 QUANTILE = "dac-core/src/quantile.rs"
 BOUNDED = "dac-core/src/bounded.rs"
 OPTIM = "dac-core/src/optim.rs"
+NN = "dac-nn/src/lib.rs"
 
 # (name, file, [(original text, mutated text), ...])
 MUTATIONS = [
+    ("threads: every thread takes the first weight-gradient rows", NN, [(
+        "rm(x, batch, fi).subcols(i.start, i.len()).transpose(),",
+        "rm(x, batch, fi).subcols(0, i.len()).transpose(),",
+    )]),
+    ("threads: LayerNorm chunk partials not cleared", NN, [(
+        "                        part.fill(T::zero());\n",
+        "",
+    )]),
+    ("threads: one thread's rows of dx skipped", NN, [(
+        "        let dx = unsafe { next.rows_mut(fi, r.clone()) };\n        gemm(rm_mut(dx, n, fi), Accum::Replace, du_own, w.transpose());",
+        "        let dx = unsafe { next.rows_mut(fi, r.clone()) };\n        if team.id == 0 { gemm(rm_mut(dx, n, fi), Accum::Replace, du_own, w.transpose()); }",
+    )]),
     ("BRO: quantile loss averaged over the batch only", QUANTILE, [(
         "let inv = T::one() / (T::of((batch * n) as f64) * kappa);",
         "let inv = T::one() / (T::of(batch as f64) * kappa);",
@@ -164,9 +189,9 @@ MUTATIONS = [
 ]
 
 
-def run_tests():
-    """Runs the subset; returns (returncode, failed test names)."""
-    proc = subprocess.run(TEST_CMD, cwd=ROOT, capture_output=True, text=True)
+def run_tests(cmd=TEST_CMD):
+    """Runs a subset; returns (returncode, failed test names)."""
+    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
     out = proc.stdout + proc.stderr
     failed = sorted(set(re.findall(r"^test (\S+) \.\.\. FAILED", out, re.M)))
     if proc.returncode != 0 and not failed:
@@ -222,16 +247,17 @@ def main():
         raise SystemExit(f"no mutation matches {wanted}")
     if check:
         return check_only(todo)
-    print(f"baseline: {' '.join(TEST_CMD)}", flush=True)
-    code, failed = run_tests()
-    if code != 0:
-        raise SystemExit(f"baseline is red, fix it first: {failed}")
+    for cmd in sorted({tuple(test_cmd(m[1])) for m in todo}):
+        print(f"baseline: {' '.join(cmd)}", flush=True)
+        code, failed = run_tests(list(cmd))
+        if code != 0:
+            raise SystemExit(f"baseline is red, fix it first: {failed}")
     survivors, start = [], time.time()
     for name, path, edits in todo:
         t0 = time.time()
         full, original = apply(path, edits)
         try:
-            code, failed = run_tests()
+            code, failed = run_tests(test_cmd(path))
         finally:
             with open(full, "w") as f:
                 f.write(original)
@@ -243,7 +269,8 @@ def main():
         if not caught:
             survivors.append(name)
     # Leave the tree built from the real sources.
-    subprocess.run(TEST_CMD + ["--no-run"], cwd=ROOT, capture_output=True)
+    for cmd in sorted({tuple(test_cmd(m[1])) for m in todo}):
+        subprocess.run(list(cmd) + ["--no-run"], cwd=ROOT, capture_output=True)
     print(f"{len(todo) - len(survivors)}/{len(todo)} mutations caught "
           f"in {time.time() - start:.0f} s")
     if survivors:

@@ -76,9 +76,9 @@ fn dac_same_seed_is_bitwise_identical_after_1000_updates() {
     assert_ne!(p1, p3, "a different seed must give a different run");
 }
 
-/// The faer backend parallelises over ensemble members, each member's
-/// passes sequential on one thread, so the arithmetic of every member is
-/// the same on one or two threads and the runs agree bit for bit.
+/// The faer backend splits a pass over ensemble members or over row chunks
+/// of the batch with every element computed in the same order (dac-nn's
+/// docs), so the runs on one and two threads agree bit for bit.
 #[test]
 fn dac_two_threads_equal_one_thread_bit_for_bit() {
     let (p1, e1, passes1) = dac_run(7, 1);

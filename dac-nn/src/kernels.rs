@@ -215,21 +215,52 @@ pub(crate) fn ln_relu_backward<T: Real>(
 /// time so each column has independent partial sums.
 #[inline]
 pub(crate) fn col_sum<T: Real>(x: &[T], out: &mut [T]) {
+    col_sum_cols(x, out.len(), 0, out);
+}
+
+/// Column sums of columns `c0..c0 + out.len()` of the row-major `x` of
+/// width `stride`: one thread's share of [`col_sum`], adding each column's
+/// rows in the same order.
+#[inline]
+pub(crate) fn col_sum_cols<T: Real>(x: &[T], stride: usize, c0: usize, out: &mut [T]) {
     let w = out.len();
     out.fill(T::zero());
-    let quads = x.chunks_exact(4 * w);
-    let rest = quads.remainder();
-    for q in quads {
-        let (r0, q) = q.split_at(w);
-        let (r1, q) = q.split_at(w);
-        let (r2, r3) = q.split_at(w);
+    if w == 0 {
+        return;
+    }
+    let rows = x.len() / stride;
+    let row = |r: usize| &x[r * stride + c0..r * stride + c0 + w];
+    let mut r = 0;
+    while r + 4 <= rows {
+        let (r0, r1, r2, r3) = (row(r), row(r + 1), row(r + 2), row(r + 3));
         for ((((o, &a), &b), &c), &d) in out.iter_mut().zip(r0).zip(r1).zip(r2).zip(r3) {
             *o += (a + b) + (c + d);
         }
+        r += 4;
     }
-    for r in rest.chunks_exact(w) {
-        for (o, &a) in out.iter_mut().zip(r) {
+    while r < rows {
+        for (o, &a) in out.iter_mut().zip(row(r)) {
             *o += a;
+        }
+        r += 1;
+    }
+}
+
+/// LayerNorm parameter gradients from per-chunk partials
+/// `part = [chunks, 2, w]` (scale, then shift), columns `c0..c0 + gs.len()`,
+/// summed in chunk order.
+#[inline]
+pub(crate) fn sum_chunks<T: Real>(part: &[T], w: usize, c0: usize, gs: &mut [T], gt: &mut [T]) {
+    let n = gs.len();
+    gs.fill(T::zero());
+    gt.fill(T::zero());
+    for chunk in part.chunks_exact(2 * w) {
+        let (ps, pt) = chunk.split_at(w);
+        for (g, &v) in gs.iter_mut().zip(&ps[c0..c0 + n]) {
+            *g += v;
+        }
+        for (g, &v) in gt.iter_mut().zip(&pt[c0..c0 + n]) {
+            *g += v;
         }
     }
 }

@@ -10,12 +10,20 @@
 //! * a [`FaerTape`] holds every activation and scratch buffer, sized on first
 //!   use for a batch size: after warm-up a forward pass, its VJP, Adam and
 //!   Polyak allocate nothing;
-//! * the members of an ensemble are one call; with `threads >= 2` they run
-//!   in parallel on the backend's own threads (member `i` on thread
-//!   `i % threads`), each GEMM sequential (`Par::Seq`). Small problems (batch
-//!   1 acting) stay on the calling thread. The split is only over members and
-//!   the member-sum of the input gradient is taken in a fixed order, so
-//!   results are bitwise identical for every thread count.
+//! * the members of an ensemble are one call; with `threads >= 2` a pass
+//!   runs on the backend's own threads (see `pool`): one member per thread
+//!   when the members divide evenly among the threads, otherwise every
+//!   member in turn by all threads, each taking whole chunks of the batch's
+//!   rows for the row-local steps (the GEMMs `x W` and `du W^T`, bias,
+//!   LayerNorm, ReLU) and a share of the reductions over rows (rows of
+//!   `x^T du`, bias and LayerNorm columns), with one spinning barrier per
+//!   layer of a backward pass. Adam and Polyak split the parameter vector.
+//!   Each output element is computed by the same arithmetic in the same
+//!   order whatever the split (LayerNorm gradients are summed per fixed row
+//!   chunk, then across chunks in order), so results are bitwise identical
+//!   for every thread count (`tests/properties.rs`, `tests/determinism.rs`).
+//!   Small problems (batch 1 acting) stay on the calling thread. BroNet
+//!   passes are split over members only.
 #![warn(missing_docs)]
 
 mod bronet;
@@ -29,6 +37,7 @@ pub mod candle;
 pub use candle::{Candle, CandleParams, CandleScalar, CandleTape, Vjp};
 
 use std::marker::PhantomData;
+use std::ops::Range;
 use std::sync::Arc;
 
 use dac_core::backend::LAYER_NORM_EPS;
@@ -37,7 +46,7 @@ use dac_core::{Backend, MlpSpec, Real};
 use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par};
 
-use pool::Pool;
+use pool::{Pool, ROW_CHUNKS, Team, chunk_rows};
 
 /// Scalars the faer backend computes in (`f32` and `f64`).
 pub trait FaerScalar: Real + faer::traits::RealField {}
@@ -46,6 +55,10 @@ impl<T: Real + faer::traits::RealField> FaerScalar for T {}
 /// Work (multiply-adds over all members) below which a pass stays on the
 /// calling thread even when the backend has several.
 const PARALLEL_MIN_MACS: usize = 1 << 18;
+
+/// Length from which Adam and Polyak split a parameter vector among the
+/// threads.
+const PARALLEL_MIN_ELEMENTS: usize = 1 << 15;
 
 /// The faer CPU backend. `T` is `f32` for training, `f64` for gradient checks.
 pub struct Faer<T = f32> {
@@ -221,6 +234,8 @@ pub struct FaerTape<T> {
     input: Vec<T>,
     /// Output `[ensemble, batch, output]`.
     output: Vec<T>,
+    /// A raw view of `output` (see [`MemberTape::views`]).
+    output_view: RowBuf<T>,
     members: Vec<MemberTape<T>>,
 }
 
@@ -240,6 +255,132 @@ struct MemberTape<T> {
     /// This member's input gradient (members `1..`; member 0 writes straight
     /// into the caller's buffer).
     gin: Vec<T>,
+    /// Per hidden layer with LayerNorm: the scale and shift gradients of
+    /// each row chunk, `[ROW_CHUNKS, 2, width]`, summed across chunks in
+    /// order (so every thread count adds in the same order).
+    ln_part: Vec<Vec<T>>,
+    /// Raw views of the buffers above for passes the threads share, taken
+    /// when the buffers were last sized (they do not move until then).
+    views: MemberViews<T>,
+}
+
+/// Raw views of one member's tape buffers (see [`RowBuf`]).
+#[derive(Debug)]
+struct MemberViews<T> {
+    act: Vec<RowBuf<T>>,
+    xhat: Vec<RowBuf<T>>,
+    rstd: Vec<RowBuf<T>>,
+    ln_part: Vec<RowBuf<T>>,
+    ga: RowBuf<T>,
+    gb: RowBuf<T>,
+    gin: RowBuf<T>,
+}
+
+impl<T> Default for MemberViews<T> {
+    fn default() -> Self {
+        Self {
+            act: Vec::new(),
+            xhat: Vec::new(),
+            rstd: Vec::new(),
+            ln_part: Vec::new(),
+            ga: RowBuf::EMPTY,
+            gb: RowBuf::EMPTY,
+            gin: RowBuf::EMPTY,
+        }
+    }
+}
+
+/// Points `views` at `bufs`, reusing its storage.
+fn refill<T>(views: &mut Vec<RowBuf<T>>, bufs: &mut [Vec<T>]) {
+    views.clear();
+    views.extend(bufs.iter_mut().map(|b| RowBuf::of(b)));
+}
+
+/// A `[rows, width]` row-major buffer that the threads of one pass share:
+/// each writes only its own rows, and reads all rows only after a barrier
+/// that follows the last write.
+struct RowBuf<T> {
+    ptr: *mut T,
+    len: usize,
+}
+
+impl<T> Clone for RowBuf<T> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+impl<T> Copy for RowBuf<T> {}
+// SAFETY: see the type's contract; the passes keep it.
+unsafe impl<T: Send> Sync for RowBuf<T> {}
+unsafe impl<T: Send> Send for RowBuf<T> {}
+impl<T> std::fmt::Debug for RowBuf<T> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "RowBuf({})", self.len)
+    }
+}
+
+impl<T> RowBuf<T> {
+    const EMPTY: Self = Self {
+        ptr: std::ptr::NonNull::dangling().as_ptr(),
+        len: 0,
+    };
+
+    /// Elements `start..start + len` as a buffer of their own.
+    #[inline(always)]
+    fn sub(self, start: usize, len: usize) -> Self {
+        assert!(start + len <= self.len, "RowBuf sub");
+        // SAFETY: in bounds of the same allocation.
+        Self {
+            ptr: unsafe { self.ptr.add(start) },
+            len,
+        }
+    }
+
+    fn of(v: &mut [T]) -> Self {
+        Self {
+            ptr: v.as_mut_ptr(),
+            len: v.len(),
+        }
+    }
+
+    /// Elements `r`.
+    ///
+    /// # Safety
+    /// No thread writes them while the slice lives.
+    #[inline(always)]
+    unsafe fn range<'a>(self, r: Range<usize>) -> &'a [T] {
+        assert!(r.start <= r.end && r.end <= self.len, "RowBuf range");
+        unsafe { std::slice::from_raw_parts(self.ptr.add(r.start), r.end - r.start) }
+    }
+
+    /// Elements `r`, mutably.
+    ///
+    /// # Safety
+    /// No other thread touches them while the slice lives.
+    #[inline(always)]
+    #[allow(clippy::mut_from_ref)]
+    unsafe fn range_mut<'a>(self, r: Range<usize>) -> &'a mut [T] {
+        assert!(r.start <= r.end && r.end <= self.len, "RowBuf range");
+        unsafe { std::slice::from_raw_parts_mut(self.ptr.add(r.start), r.end - r.start) }
+    }
+
+    /// Rows `r` of width `w`.
+    ///
+    /// # Safety
+    /// As [`Self::range`].
+    #[inline(always)]
+    unsafe fn rows<'a>(self, w: usize, r: Range<usize>) -> &'a [T] {
+        unsafe { self.range(r.start * w..r.end * w) }
+    }
+
+    /// Rows `r` of width `w`, mutably.
+    ///
+    /// # Safety
+    /// As [`Self::range_mut`].
+    #[inline(always)]
+    unsafe fn rows_mut<'a>(self, w: usize, r: Range<usize>) -> &'a mut [T] {
+        unsafe { self.range_mut(r.start * w..r.end * w) }
+    }
 }
 
 impl<T: FaerScalar> FaerTape<T> {
@@ -276,7 +417,22 @@ impl<T: FaerScalar> FaerTape<T> {
                 z,
             );
             m.gin.resize(if e == 0 { 0 } else { batch * spec.input }, z);
+            m.ln_part.resize_with(nln, Vec::new);
+            for (part, &h) in m.ln_part.iter_mut().zip(hidden) {
+                part.resize(ROW_CHUNKS * 2 * h, z);
+            }
+            // Refilled in place: a batch change (acting vs training) must not
+            // allocate once both sizes have been seen.
+            let v = &mut m.views;
+            refill(&mut v.act, &mut m.act);
+            refill(&mut v.xhat, &mut m.xhat);
+            refill(&mut v.rstd, &mut m.rstd);
+            refill(&mut v.ln_part, &mut m.ln_part);
+            v.ga = RowBuf::of(&mut m.ga);
+            v.gb = RowBuf::of(&mut m.gb);
+            v.gin = RowBuf::of(&mut m.gin);
         }
+        self.output_view = RowBuf::of(&mut self.output);
         self.batch = batch;
     }
 }
@@ -323,143 +479,194 @@ fn rm_mut<T>(s: &mut [T], rows: usize, cols: usize) -> MatMut<'_, T> {
     MatMut::from_row_major_slice_mut(&mut s[..rows * cols], rows, cols)
 }
 
-/// Forward pass of one member.
+/// Forward pass of one member over this thread's rows of the batch (every
+/// operation is row-local, so the threads need no barrier).
 fn member_forward<T: FaerScalar>(
     lay: &Layout,
     p: &[T],
     input: &[T],
     batch: usize,
-    mt: &mut MemberTape<T>,
-    out: &mut [T],
+    mv: &MemberViews<T>,
+    out: RowBuf<T>,
+    team: Team<'_>,
 ) {
+    let r = team.rows(batch);
+    let n = r.len();
+    if n == 0 {
+        return;
+    }
     let nl = lay.layers.len();
     let eps = T::of(LAYER_NORM_EPS);
     for (l, lo) in lay.layers.iter().enumerate() {
         let (fi, fo) = (lo.fan_in, lo.fan_out);
         let w = rm(&p[lo.weight..], fi, fo);
         let bias = &p[lo.bias..lo.bias + fo];
-        let (done, rest) = mt.act.split_at_mut(l);
-        let x = if l == 0 { input } else { &done[l - 1][..] };
-        let x = rm(x, batch, fi);
+        // SAFETY (all views below): this thread alone writes rows `r` of
+        // this member's buffers during the pass, and reads only those.
+        let x = if l == 0 {
+            &input[r.start * fi..r.end * fi]
+        } else {
+            unsafe { mv.act[l - 1].rows(fi, r.clone()) }
+        };
+        let x = rm(x, n, fi);
         if l + 1 == nl {
-            gemm(rm_mut(out, batch, fo), Accum::Replace, x, w);
-            kernels::add_bias(out, bias);
+            let o = unsafe { out.rows_mut(fo, r.clone()) };
+            gemm(rm_mut(o, n, fo), Accum::Replace, x, w);
+            kernels::add_bias(o, bias);
         } else if let Some((s, t)) = lo.ln {
-            let z = &mut mt.xhat[l];
-            gemm(rm_mut(z, batch, fo), Accum::Replace, x, w);
+            let z = unsafe { mv.xhat[l].rows_mut(fo, r.clone()) };
+            gemm(rm_mut(z, n, fo), Accum::Replace, x, w);
             kernels::bias_ln_relu(
                 z,
-                &mut mt.rstd[l],
-                &mut rest[0],
+                unsafe { mv.rstd[l].rows_mut(1, r.clone()) },
+                unsafe { mv.act[l].rows_mut(fo, r.clone()) },
                 bias,
                 &p[s..s + fo],
                 &p[t..t + fo],
                 eps,
             );
         } else {
-            let a = &mut rest[0];
-            gemm(rm_mut(a, batch, fo), Accum::Replace, x, w);
+            let a = unsafe { mv.act[l].rows_mut(fo, r.clone()) };
+            gemm(rm_mut(a, n, fo), Accum::Replace, x, w);
             kernels::bias_relu(a, bias);
         }
     }
 }
 
 #[allow(clippy::too_many_arguments)]
-/// VJP of one member. `grads` is this member's parameter-gradient block,
-/// `gin` its input gradient `[batch, input]`.
+/// VJP of one member, shared by the team: each thread takes its rows of
+/// every row-local step (`dx = du W^T`, the ReLU and LayerNorm backward) and
+/// its share of the reductions over rows (weight-gradient rows, bias and
+/// LayerNorm columns), with one barrier per layer between the two. `grads`
+/// is this member's parameter-gradient block, `gin` its input gradient
+/// `[batch, input]`.
 fn member_backward<T: FaerScalar>(
     lay: &Layout,
     p: &[T],
     input: &[T],
     batch: usize,
-    mt: &mut MemberTape<T>,
+    mv: &MemberViews<T>,
     gout: &[T],
-    mut grads: Option<&mut [T]>,
-    gin: Option<&mut [T]>,
+    grads: Option<RowBuf<T>>,
+    gin: Option<RowBuf<T>>,
+    team: Team<'_>,
 ) {
     let nl = lay.layers.len();
-    let MemberTape {
-        act,
-        xhat,
-        rstd,
-        ga,
-        gb,
-        ..
-    } = mt;
+    let r = team.rows(batch);
+    let n = r.len();
     // `cur` holds dL/d(pre-activation) of layer l (for the output layer, the
     // incoming gradient itself); `next` receives dL/d(input of layer l).
-    let (mut cur, mut next): (&mut Vec<T>, &mut Vec<T>) = (ga, gb);
-    let mut gin = gin;
+    let (mut cur, mut next) = (mv.ga, mv.gb);
     for l in (0..nl).rev() {
         let lo = &lay.layers[l];
         let (fi, fo) = (lo.fan_in, lo.fan_out);
+        // SAFETY (all views below): rows of `cur` were written by their
+        // threads before the barrier that ended the previous layer; this
+        // layer writes only this thread's rows of `next` and its own share
+        // of the gradient block.
         let du: &[T] = if l + 1 == nl {
             &gout[..batch * fo]
         } else {
-            &cur[..batch * fo]
+            unsafe { cur.range(0..batch * fo) }
         };
-        let x = if l == 0 { input } else { &act[l - 1][..] };
-        if let Some(g) = grads.as_deref_mut() {
-            let gb = &mut g[lo.bias..lo.bias + fo];
+        let x = if l == 0 {
+            input
+        } else {
+            unsafe { mv.act[l - 1].range(0..batch * fi) }
+        };
+        if let Some(g) = grads {
+            let c = team.part(fo);
+            let gb = unsafe { g.range_mut(lo.bias + c.start..lo.bias + c.end) };
             if l + 1 < nl || lay.spec.output_bias {
-                kernels::col_sum(du, gb);
+                kernels::col_sum_cols(du, fo, c.start, gb);
             } else {
                 gb.fill(T::zero());
             }
+            let i = team.part(fi);
             gemm(
-                rm_mut(&mut g[lo.weight..], fi, fo),
+                rm_mut(
+                    unsafe { g.range_mut(lo.weight + i.start * fo..lo.weight + i.end * fo) },
+                    i.len(),
+                    fo,
+                ),
                 Accum::Replace,
-                rm(x, batch, fi).transpose(),
+                rm(x, batch, fi).subcols(i.start, i.len()).transpose(),
                 rm(du, batch, fo),
             );
+            if let (Some((s, t)), true) = (lo.ln, l + 1 < nl) {
+                // This layer's LayerNorm gradients: the chunk partials the
+                // previous layer's step left, summed in chunk order.
+                let part = unsafe { mv.ln_part[l].range(0..ROW_CHUNKS * 2 * fo) };
+                let gs = unsafe { g.range_mut(s + c.start..s + c.end) };
+                let gt = unsafe { g.range_mut(t + c.start..t + c.end) };
+                kernels::sum_chunks(part, fo, c.start, gs, gt);
+            }
         }
         let w = rm(&p[lo.weight..], fi, fo);
+        let du_own = rm(&du[r.start * fo..r.end * fo], n, fo);
         if l == 0 {
-            if let Some(gi) = gin.take() {
-                gemm(
-                    rm_mut(gi, batch, fi),
-                    Accum::Replace,
-                    rm(du, batch, fo),
-                    w.transpose(),
-                );
+            if let Some(gi) = gin {
+                let gi = unsafe { gi.rows_mut(fi, r.clone()) };
+                gemm(rm_mut(gi, n, fi), Accum::Replace, du_own, w.transpose());
             }
             break;
         }
-        let dx = &mut next[..batch * fi];
-        gemm(
-            rm_mut(dx, batch, fi),
-            Accum::Replace,
-            rm(du, batch, fo),
-            w.transpose(),
-        );
+        let dx = unsafe { next.rows_mut(fi, r.clone()) };
+        gemm(rm_mut(dx, n, fi), Accum::Replace, du_own, w.transpose());
         // Through layer l-1's activation (and LayerNorm) to its pre-activation.
         let prev = &lay.layers[l - 1];
-        let a = &act[l - 1][..];
         match prev.ln {
-            Some((s, t)) => {
-                let dparams = grads.as_deref_mut().map(|g| {
-                    let (gs, gt) = g[s..t + fi].split_at_mut(fi);
-                    gs.fill(T::zero());
-                    gt.fill(T::zero());
-                    (gs, gt)
-                });
-                kernels::ln_relu_backward(
-                    dx,
-                    a,
-                    &xhat[l - 1],
-                    &rstd[l - 1],
-                    &p[s..s + fi],
-                    dparams,
-                );
+            Some((s, _)) => {
+                for ch in team.chunks() {
+                    let rc = chunk_rows(batch, ch);
+                    let local = (rc.start - r.start) * fi..(rc.end - r.start) * fi;
+                    let dparams = grads.map(|_| {
+                        let part =
+                            unsafe { mv.ln_part[l - 1].range_mut(ch * 2 * fi..(ch + 1) * 2 * fi) };
+                        part.fill(T::zero());
+                        part.split_at_mut(fi)
+                    });
+                    kernels::ln_relu_backward(
+                        &mut dx[local],
+                        unsafe { mv.act[l - 1].rows(fi, rc.clone()) },
+                        unsafe { mv.xhat[l - 1].rows(fi, rc.clone()) },
+                        unsafe { mv.rstd[l - 1].rows(1, rc.clone()) },
+                        &p[s..s + fi],
+                        dparams,
+                    );
+                }
             }
-            None => kernels::relu_backward(dx, a),
+            None => kernels::relu_backward(dx, unsafe { mv.act[l - 1].rows(fi, r.clone()) }),
         }
         std::mem::swap(&mut cur, &mut next);
+        team.sync();
     }
 }
 
 impl<T: FaerScalar> Faer<T> {
-    /// Runs `f(member)` for every member, in parallel when worth it.
+    /// Runs `f(member, team)` for every member: sequentially on the caller
+    /// for small passes or one thread; with several threads, one member per
+    /// thread when the members divide evenly among them (no barrier at all),
+    /// otherwise every member in turn by the whole team (rows split).
+    fn spread(&self, members: usize, macs: usize, f: &(dyn Fn(usize, Team<'_>) + Sync)) {
+        let threads = self.pool.threads();
+        if threads == 1 || macs < self.min_parallel_macs {
+            for e in 0..members {
+                f(e, Team::SOLO);
+            }
+        } else if members.is_multiple_of(threads) {
+            self.pool.run(members, &|e| f(e, Team::SOLO));
+        } else {
+            self.pool.run_team(&|team| {
+                for e in 0..members {
+                    f(e, team);
+                }
+            });
+        }
+    }
+
+    /// BroNet's passes: members in parallel when worth it, each member on one
+    /// thread.
     fn for_members(&self, members: usize, macs: usize, f: &(dyn Fn(usize) + Sync)) {
         if members > 1 && self.pool.threads() > 1 && macs >= self.min_parallel_macs {
             self.pool.run(members, f);
@@ -468,6 +675,25 @@ impl<T: FaerScalar> Faer<T> {
                 f(e);
             }
         }
+    }
+
+    /// Runs `f(range)` over `0..n` split among the threads (ranges aligned
+    /// to 16 elements) when `n` is large enough to pay for it.
+    fn for_ranges(&self, n: usize, f: &(dyn Fn(Range<usize>) + Sync)) {
+        if self.pool.threads() == 1 || n < PARALLEL_MIN_ELEMENTS {
+            f(0..n);
+            return;
+        }
+        self.pool.run_team(&|team| {
+            let edge = |i: usize| {
+                if i == team.size {
+                    n
+                } else {
+                    (i * n / team.size) & !15
+                }
+            };
+            f(edge(team.id)..edge(team.id + 1));
+        });
     }
 }
 
@@ -513,6 +739,7 @@ impl<T: FaerScalar> Backend for Faer<T> {
             batch: 0,
             input: Vec::new(),
             output: Vec::new(),
+            output_view: RowBuf::EMPTY,
             members: (0..spec.ensemble).map(|_| MemberTape::default()).collect(),
         }
     }
@@ -535,28 +762,35 @@ impl<T: FaerScalar> Backend for Faer<T> {
         tape.input.copy_from_slice(input);
         let k = spec.ensemble;
         let out_len = batch * spec.output;
-        let members = SyncPtr(tape.members.as_mut_ptr());
-        let out = SyncPtr(tape.output.as_mut_ptr());
         let input = &tape.input[..];
         let p = &params.data[..];
-        let f = |e: usize| {
-            debug_assert!(e < k);
-            // SAFETY: task `e` is the only one touching member `e`'s tape and
-            // output rows; both outlive the call.
-            let (mt, out) = unsafe {
-                (
-                    &mut *members.get().add(e),
-                    std::slice::from_raw_parts_mut(out.get().add(e * out_len), out_len),
-                )
-            };
-            let pm = &p[e * lay.per_member..(e + 1) * lay.per_member];
-            if lay.spec.residual {
+        let macs = k * batch * lay.macs_per_row;
+        if lay.spec.residual {
+            let members = SyncPtr(tape.members.as_mut_ptr());
+            let out = SyncPtr(tape.output.as_mut_ptr());
+            let f = |e: usize| {
+                debug_assert!(e < k);
+                // SAFETY: task `e` is the only one touching member `e`'s tape
+                // and output rows; both outlive the call.
+                let (mt, out) = unsafe {
+                    (
+                        &mut *members.get().add(e),
+                        std::slice::from_raw_parts_mut(out.get().add(e * out_len), out_len),
+                    )
+                };
+                let pm = &p[e * lay.per_member..(e + 1) * lay.per_member];
                 bronet::member_forward(lay, pm, input, batch, mt, out);
-            } else {
-                member_forward(lay, pm, input, batch, mt, out);
-            }
-        };
-        self.for_members(k, k * batch * lay.macs_per_row, &f);
+            };
+            self.for_members(k, macs, &f);
+        } else {
+            let members = &tape.members;
+            let out = tape.output_view;
+            self.spread(k, macs, &|e, team| {
+                let pm = &p[e * lay.per_member..(e + 1) * lay.per_member];
+                let oe = out.sub(e * out_len, out_len);
+                member_forward(lay, pm, input, batch, &members[e].views, oe, team);
+            });
+        }
         &tape.output
     }
 
@@ -588,60 +822,56 @@ impl<T: FaerScalar> Backend for Faer<T> {
                 g.layout.spec, *spec,
                 "mlp_backward: param_grads spec mismatch"
             );
-            SyncPtr(g.data.as_mut_ptr())
+            RowBuf::of(&mut g.data)
         });
         let has_gin = input_grad.is_some();
-        let gin0 = input_grad.map(|g| {
-            assert_eq!(
-                g.len(),
-                batch * spec.input,
-                "mlp_backward: input_grad length"
-            );
-            SyncPtr(g.as_mut_ptr())
-        });
         let in_len = batch * spec.input;
-        let members = SyncPtr(tape.members.as_mut_ptr());
+        let gin0 = input_grad.map(|g| {
+            assert_eq!(g.len(), in_len, "mlp_backward: input_grad length");
+            RowBuf::of(g)
+        });
         let input = &tape.input[..];
         let p = &params.data[..];
         let pm_len = lay.per_member;
-        let f = |e: usize| {
-            // SAFETY: task `e` alone touches member `e`'s tape, its gradient
-            // block and (member 0) the caller's input gradient.
-            let mt = unsafe { &mut *members.get().add(e) };
-            let g = grads.map(|g| unsafe {
-                std::slice::from_raw_parts_mut(g.get().add(e * pm_len), pm_len)
-            });
-            // Members 1.. write into their own buffer, taken out of the tape
-            // for the call (an empty Vec does not allocate).
-            let mut own = if has_gin && e > 0 {
-                std::mem::take(&mut mt.gin)
-            } else {
-                Vec::new()
-            };
-            let gi: Option<&mut [T]> = if !has_gin {
-                None
-            } else if e == 0 {
-                gin0.map(|g| unsafe { std::slice::from_raw_parts_mut(g.get(), in_len) })
-            } else {
-                Some(&mut own[..])
-            };
-            let pm = &p[e * pm_len..(e + 1) * pm_len];
-            let go = &grad_output[e * out_len..(e + 1) * out_len];
-            if lay.spec.residual {
-                bronet::member_backward(lay, pm, input, batch, mt, go, g, gi);
-            } else {
-                member_backward(lay, pm, input, batch, mt, go, g, gi);
-            }
-            if has_gin && e > 0 {
-                mt.gin = own;
-            }
-        };
         // Without weight gradients roughly one GEMM per layer, with two.
         let macs = k * batch * lay.macs_per_row * if grads.is_some() { 2 } else { 1 };
-        self.for_members(k, macs, &f);
-        if let Some(g) = gin0 {
-            // SAFETY: the tasks are done; this is the caller's exclusive slice.
-            let gi = unsafe { std::slice::from_raw_parts_mut(g.get(), in_len) };
+        let member_grads = |e: usize| {
+            grads.map(|g| g.sub(e * pm_len, pm_len))
+        };
+        if lay.spec.residual {
+            let members = SyncPtr(tape.members.as_mut_ptr());
+            let f = |e: usize| {
+                // SAFETY: task `e` alone touches member `e`'s tape, its
+                // gradient block and (member 0) the caller's input gradient.
+                let mt = unsafe { &mut *members.get().add(e) };
+                let g = member_grads(e).map(|g| unsafe { g.range_mut(0..pm_len) });
+                let gi: Option<&mut [T]> = match (gin0, e) {
+                    (None, _) => None,
+                    (Some(g), 0) => Some(unsafe { g.range_mut(0..in_len) }),
+                    (Some(_), _) => Some(unsafe { mt.views.gin.range_mut(0..in_len) }),
+                };
+                let go = &grad_output[e * out_len..(e + 1) * out_len];
+                let pm = &p[e * pm_len..(e + 1) * pm_len];
+                bronet::member_backward(lay, pm, input, batch, mt, go, g, gi);
+            };
+            self.for_members(k, macs, &f);
+        } else {
+            let members = &tape.members;
+            self.spread(k, macs, &|e, team| {
+                let gi = match (gin0, e) {
+                    (None, _) => None,
+                    (Some(g), 0) => Some(g),
+                    (Some(_), _) => Some(members[e].views.gin),
+                };
+                let go = &grad_output[e * out_len..(e + 1) * out_len];
+                let pm = &p[e * pm_len..(e + 1) * pm_len];
+                let mv = &members[e].views;
+                member_backward(lay, pm, input, batch, mv, go, member_grads(e), gi, team);
+            });
+        }
+        if has_gin {
+            // SAFETY: the passes are done; this is the caller's exclusive slice.
+            let gi = unsafe { gin0.expect("input gradient").range_mut(0..in_len) };
             for m in &tape.members[1..] {
                 kernels::add_assign(gi, &m.gin);
             }
@@ -662,26 +892,73 @@ impl<T: FaerScalar> Backend for Faer<T> {
             grads.data.len() == n && m.data.len() == n && v.data.len() == n,
             "adam_step: shapes"
         );
-        adam_update(
-            &mut params.data,
-            &grads.data,
-            &mut m.data,
-            &mut v.data,
-            hyper,
-            t,
+        let (pb, mb, vb) = (
+            RowBuf::of(&mut params.data),
+            RowBuf::of(&mut m.data),
+            RowBuf::of(&mut v.data),
         );
+        let g = &grads.data[..];
+        // Element-wise, so any split gives the sequential result bit for bit.
+        self.for_ranges(n, &|r| {
+            // SAFETY: each thread updates its own disjoint range.
+            let (p, m, v) = unsafe {
+                (
+                    pb.range_mut(r.clone()),
+                    mb.range_mut(r.clone()),
+                    vb.range_mut(r.clone()),
+                )
+            };
+            adam_update(p, &g[r], m, v, hyper, t);
+        });
     }
 
     fn polyak(&self, source: &FaerParams<T>, target: &mut FaerParams<T>, rate: T) {
         assert_eq!(source.data.len(), target.data.len(), "polyak: shapes");
         if rate == T::one() {
             target.data.copy_from_slice(&source.data);
-        } else {
-            polyak_update(&source.data, &mut target.data, rate);
+            return;
         }
+        let tb = RowBuf::of(&mut target.data);
+        let src = &source.data[..];
+        self.for_ranges(src.len(), &|r| {
+            // SAFETY: each thread blends its own disjoint range.
+            polyak_update(&src[r.clone()], unsafe { tb.range_mut(r) }, rate);
+        });
     }
 
     fn fill_zero(&self, params: &mut FaerParams<T>) {
         params.data.fill(T::zero());
+    }
+}
+
+/// What the faer backend's parallel regions cost on this machine, for
+/// `benches/threads.rs` and docs/performance.md (issue 15).
+pub mod probe {
+    /// Synchronisation costs of the backend's thread pool.
+    #[derive(Clone, Copy, Debug)]
+    pub struct SyncCosts {
+        /// Threads in the pool (the caller included).
+        pub threads: usize,
+        /// An empty fork-join with the workers spinning (a pass dispatched
+        /// while training runs), nanoseconds.
+        pub fork_join_ns: f64,
+        /// One barrier inside a shared pass (one per layer of a backward
+        /// pass split by rows), nanoseconds.
+        pub barrier_ns: f64,
+        /// An empty fork-join after the workers parked (the first pass after
+        /// a pause longer than the spin time), nanoseconds.
+        pub wake_after_idle_ns: f64,
+    }
+
+    /// Measures [`SyncCosts`] over `iters` repetitions on a fresh pool of
+    /// `threads >= 2` threads.
+    pub fn sync_costs(threads: usize, iters: usize) -> SyncCosts {
+        assert!(threads >= 2, "sync_costs: threads must be >= 2");
+        super::pool::probe_costs(threads, iters.max(1))
+    }
+
+    /// How long idle workers spin before they park.
+    pub fn spin_time() -> std::time::Duration {
+        super::pool::SPIN_FOR
     }
 }

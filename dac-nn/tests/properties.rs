@@ -170,8 +170,10 @@ fn results_are_bitwise_reproducible() {
     }
 }
 
-/// The parallel scheme splits only over members (and sums the member input
-/// gradients in a fixed order), so any thread count is bitwise identical.
+/// Whether a pass is split over members (the critic on two threads) or over
+/// row chunks (the actor; three members on two threads; anything on three),
+/// every element is computed in the same order, so any thread count is
+/// bitwise identical.
 #[test]
 fn thread_count_does_not_change_results() {
     let one = Faer::<f32>::new(1);
@@ -184,7 +186,11 @@ fn thread_count_does_not_change_results() {
         (actor(), 32),
     ] {
         let a = pass(&one, &s, batch, 5);
+        let before = two.parallel_passes();
         assert_eq!(a, pass(&two, &s, batch, 5), "{s:?}");
+        // The split really ran: for one member (the actor) only the row
+        // split can use the second thread.
+        assert!(two.parallel_passes() > before, "{s:?} stayed on one thread");
         assert_eq!(a, pass(&three, &s, batch, 5), "{s:?}");
     }
     // Default threshold too (the critic at batch 256 is above it).
