@@ -35,9 +35,20 @@ NN_TEST_CMD = [
 ]
 
 
+# dac-cli's mutations run the CLI's unit tests and the sweep-file tests.
+CLI_TEST_CMD = [
+    "cargo", "test", "--release", "--no-fail-fast", "-p", "dac-cli",
+    "--lib", "--test", "cli_sweepfile",
+]
+
+
 def test_cmd(path):
     """The test subset that guards `path`."""
-    return NN_TEST_CMD if path.startswith("dac-nn/") else TEST_CMD
+    if path.startswith("dac-nn/"):
+        return NN_TEST_CMD
+    if path.startswith("dac-cli/"):
+        return CLI_TEST_CMD
+    return TEST_CMD
 
 
 DAC = "dac-core/src/agents/dac.rs"
@@ -49,9 +60,14 @@ QUANTILE = "dac-core/src/quantile.rs"
 BOUNDED = "dac-core/src/bounded.rs"
 OPTIM = "dac-core/src/optim.rs"
 NN = "dac-nn/src/lib.rs"
+SWEEP = "dac-cli/src/sweep.rs"
 
 # (name, file, [(original text, mutated text), ...])
 MUTATIONS = [
+    ("threads: sweep workers do not share the cores", SWEEP, [(
+        "    crate::config::share_cores(workers.min(cells.len().max(1)));\n",
+        "",
+    )]),
     ("threads: every thread takes the first weight-gradient rows", NN, [(
         "rm(x, batch, fi).subcols(i.start, i.len()).transpose(),",
         "rm(x, batch, fi).subcols(0, i.len()).transpose(),",

@@ -5,7 +5,7 @@
 //! task = "cheetah-run"
 //! algo = "dac"            # or "sac", "td3", "redq", "oac", "top", "bro"
 //! backend = "faer"        # or "candle"
-//! threads = 1
+//! threads = "auto"      # or a count; auto: the cores this process may use
 //! action_repeat = 2       # default: 2 on DMC tasks, 1 on pendulum
 //! metrics_every = 1000    # gradient steps between metrics.jsonl lines
 //! checkpoint_every = 50000 # agent steps between checkpoints (0: never)
@@ -31,6 +31,7 @@
 //! with the field and the allowed range.
 
 use std::path::Path;
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 use anyhow::{Context, Result, anyhow, bail};
 use dac_core::config::{
@@ -110,6 +111,84 @@ impl Algo {
     }
 }
 
+/// The backend's threads: a count, or `auto`, the cores this process may
+/// run on ([`available_cores`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Threads {
+    /// As many as [`available_cores`].
+    Auto,
+    /// Exactly this many (>= 1).
+    Count(usize),
+}
+
+impl Threads {
+    /// The thread count to build the backend with: `auto` is this process's
+    /// cores divided among the runs it trains at once ([`share_cores`]).
+    pub fn resolve(self) -> usize {
+        match self {
+            Threads::Auto => (available_cores() / CONCURRENT_RUNS.load(Ordering::Relaxed)).max(1),
+            Threads::Count(n) => n,
+        }
+    }
+}
+
+/// Runs this process trains at once (`dac sweep --workers`), which divide
+/// the cores that `threads = "auto"` gives each run.
+static CONCURRENT_RUNS: AtomicUsize = AtomicUsize::new(1);
+
+/// Declares that `runs` runs train at once in this process from now on, so
+/// that `auto` threads give each `cores / runs` (at least 1) and `runs`
+/// runs on a `runs`-core node never oversubscribe it.
+pub fn share_cores(runs: usize) {
+    CONCURRENT_RUNS.store(runs.max(1), Ordering::Relaxed);
+}
+
+impl std::fmt::Display for Threads {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Threads::Auto => write!(f, "auto ({})", self.resolve()),
+            Threads::Count(n) => write!(f, "{n}"),
+        }
+    }
+}
+
+/// The cores this process may run on: its CPU affinity mask and, on Linux,
+/// its cgroup's CPU quota (what `std::thread::available_parallelism`
+/// reads); 1 if neither can be read.
+pub fn available_cores() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+impl Serialize for Threads {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        match self {
+            Threads::Auto => s.serialize_str("auto"),
+            Threads::Count(n) => s.serialize_u64(*n as u64),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for Threads {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        #[derive(Deserialize)]
+        #[serde(untagged)]
+        enum Raw {
+            Count(u64),
+            Name(String),
+        }
+        const ALLOWED: &str = "an integer >= 1 or \"auto\"";
+        match Raw::deserialize(d)
+            .map_err(|_| serde::de::Error::custom(format!("threads: expected {ALLOWED}")))?
+        {
+            Raw::Count(n) => Ok(Threads::Count(n as usize)),
+            Raw::Name(s) if s == "auto" => Ok(Threads::Auto),
+            Raw::Name(s) => Err(serde::de::Error::custom(format!(
+                "threads: got {s:?}, expected {ALLOWED}"
+            ))),
+        }
+    }
+}
+
 /// The tensor backend of a run.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "snake_case")]
@@ -145,7 +224,7 @@ pub struct RunConfig {
     /// Tensor backend.
     pub backend: BackendKind,
     /// Threads of the backend.
-    pub threads: usize,
+    pub threads: Threads,
     /// Action repeat of the environments.
     pub action_repeat: usize,
     /// Gradient steps between lines of `metrics.jsonl`.
@@ -191,7 +270,7 @@ struct PartialRunConfig {
     algo: Option<Algo>,
     preset: Option<String>,
     backend: Option<BackendKind>,
-    threads: Option<usize>,
+    threads: Option<Threads>,
     action_repeat: Option<usize>,
     metrics_every: Option<u64>,
     checkpoint_every: Option<u64>,
@@ -215,7 +294,7 @@ impl RunConfig {
             algo,
             preset: None,
             backend: BackendKind::Faer,
-            threads: 1,
+            threads: Threads::Auto,
             // BRO runs DMC at its native control step (bro-facts A8).
             action_repeat: if task == "pendulum" || algo == Algo::Bro {
                 1
@@ -382,7 +461,7 @@ impl RunConfig {
     /// releases and machines.
     pub fn key(&self) -> String {
         let mut c = self.clone();
-        c.threads = 1;
+        c.threads = Threads::Count(1);
         format!("{:012x}", fnv1a(c.to_toml().as_bytes()) >> 16)
     }
 
@@ -416,8 +495,8 @@ impl RunConfig {
             };
             return Err(err("task", format!("{:?}", self.task), &allowed));
         }
-        if self.threads == 0 {
-            return Err(err("threads", "0".into(), "an integer >= 1"));
+        if self.threads == Threads::Count(0) {
+            return Err(err("threads", "0".into(), "an integer >= 1 or \"auto\""));
         }
         if self.action_repeat == 0 {
             return Err(err("action_repeat", "0".into(), "an integer >= 1"));
@@ -693,10 +772,39 @@ mod tests {
     }
 
     #[test]
+    fn threads_take_a_count_or_auto_and_refuse_the_rest() {
+        let c = RunConfig::resolve(None, &[]).unwrap();
+        assert_eq!(c.threads, Threads::Auto, "auto is the default");
+        assert!(c.to_toml().contains("threads = \"auto\""));
+        let ov = |v: &str| vec![parse_override(&format!("threads={v}")).unwrap()];
+        let c = RunConfig::resolve(None, &ov("3")).unwrap();
+        assert_eq!(c.threads, Threads::Count(3));
+        assert_eq!(c.threads.resolve(), 3);
+        let c = RunConfig::resolve(None, &ov("\"auto\"")).unwrap();
+        assert_eq!(c.threads, Threads::Auto);
+        let e = format!("{:#}", RunConfig::resolve(None, &ov("\"many\"")).unwrap_err());
+        assert!(e.contains("threads") && e.contains("\"auto\""), "{e}");
+        let e = format!("{:#}", RunConfig::resolve(None, &ov("0")).unwrap_err());
+        assert!(e.contains("threads") && e.contains(">= 1"), "{e}");
+    }
+
+    #[test]
+    fn auto_threads_divide_the_cores_among_concurrent_runs() {
+        let cores = available_cores();
+        assert_eq!(Threads::Auto.resolve(), cores);
+        share_cores(cores * 2);
+        assert_eq!(Threads::Auto.resolve(), 1, "never below one thread");
+        share_cores(2);
+        assert_eq!(Threads::Auto.resolve(), (cores / 2).max(1));
+        assert_eq!(Threads::Count(5).resolve(), 5, "a count is kept");
+        share_cores(1);
+    }
+
+    #[test]
     fn the_key_ignores_threads_only() {
         let a = RunConfig::resolve(None, &[]).unwrap();
         let mut b = a.clone();
-        b.threads = 4;
+        b.threads = Threads::Count(4);
         assert_eq!(a.key(), b.key());
         b.trainer.seed += 1;
         assert_ne!(a.key(), b.key());

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use anyhow::{Result, bail};
 use clap::{Args, Parser, Subcommand};
 use dac_cli::aggregate::{self, Point};
-use dac_cli::config::{Algo, BackendKind, RunConfig, parse_override};
+use dac_cli::config::{Algo, BackendKind, RunConfig, Threads, parse_override};
 use dac_cli::plot;
 use dac_cli::run::{self, Console};
 use dac_cli::stop;
@@ -85,9 +85,10 @@ struct HyperArgs {
     /// Minibatch size.
     #[arg(long)]
     batch_size: Option<u64>,
-    /// Threads of the backend.
-    #[arg(long)]
-    threads: Option<u64>,
+    /// Threads of the backend: a count, or `auto` (default: the cores this
+    /// process may run on, from its affinity mask and cgroup quota).
+    #[arg(long, value_parser = parse_threads, value_name = "N|auto")]
+    threads: Option<Threads>,
     /// Tensor backend.
     #[arg(long, value_enum)]
     backend: Option<BackendKind>,
@@ -123,6 +124,17 @@ fn parse_widths(s: &str) -> Result<Widths, String> {
         .map(Widths)
 }
 
+/// `--threads`: a count >= 1 or `auto`.
+fn parse_threads(s: &str) -> std::result::Result<Threads, String> {
+    match s {
+        "auto" => Ok(Threads::Auto),
+        _ => match s.parse::<usize>() {
+            Ok(n) if n >= 1 => Ok(Threads::Count(n)),
+            _ => Err(format!("got {s:?}; allowed: an integer >= 1 or auto")),
+        },
+    }
+}
+
 fn int(x: u64) -> Value {
     Value::Integer(x as i64)
 }
@@ -142,7 +154,13 @@ impl HyperArgs {
         put("trainer.eval_every", self.eval_every.map(int));
         put("trainer.eval_episodes", self.eval_episodes.map(int));
         put("action_repeat", self.action_repeat.map(int));
-        put("threads", self.threads.map(int));
+        put(
+            "threads",
+            self.threads.map(|t| match t {
+                Threads::Auto => Value::String("auto".into()),
+                Threads::Count(n) => int(n as u64),
+            }),
+        );
         put("checkpoint_every", self.checkpoint_every.map(int));
         put("metrics_every", self.metrics_every.map(int));
         put(

@@ -180,7 +180,7 @@ pub fn make_agent(config: &RunConfig, obs_dim: usize, action_dim: usize) -> Resu
     check_memory(config, obs_dim, action_dim)?;
     match config.backend {
         BackendKind::Faer => agent_on(
-            Faer::<f32>::new(config.threads),
+            Faer::<f32>::new(config.threads.resolve()),
             config,
             obs_dim,
             action_dim,
@@ -288,6 +288,9 @@ pub struct Summary {
     pub train_seconds: f64,
     /// Agent steps per second over `train_seconds`.
     pub steps_per_second: f64,
+    /// Backend threads of the last session (`threads = "auto"` resolved).
+    #[serde(default)]
+    pub threads: usize,
     /// Times the run was resumed from a checkpoint.
     pub resumes: u64,
 }
@@ -559,6 +562,7 @@ impl Session {
             } else {
                 0.0
             },
+            threads: self.config.threads.resolve(),
             resumes: self.resumes,
         }
     }

@@ -288,6 +288,8 @@ pub fn run(cells: &[Cell], workers: usize, quiet: bool) -> Result<Vec<Outcome>> 
             }
         }
     }
+    // `threads = "auto"` cells share the cores among the workers.
+    crate::config::share_cores(workers.min(cells.len().max(1)));
     let queue: Mutex<VecDeque<usize>> = Mutex::new((0..cells.len()).collect());
     let outcomes: Mutex<Vec<Option<Outcome>>> =
         Mutex::new((0..cells.len()).map(|_| None).collect());

@@ -115,7 +115,7 @@ fn run_cells(a: &SweepRunArgs) -> Result<()> {
         .map(|&i| {
             let mut c = cells[i].cell.clone();
             if let Some(t) = a.threads {
-                c.config.threads = t;
+                c.config.threads = dac_cli::config::Threads::Count(t);
             }
             c
         })

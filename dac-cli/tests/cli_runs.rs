@@ -70,10 +70,11 @@ fn resume_steps_extends_a_finished_run_exactly_and_refuses_changed_configs() {
     // A changed hyperparameter is refused, naming it.
     let cfg = fs::read_to_string(ext.join("config.toml")).unwrap();
     assert!(cfg.contains("replay_ratio = 2"), "{cfg}");
+    assert!(cfg.contains("threads = \"auto\""), "{cfg}");
     fs::write(
         ext.join("config.toml"),
         cfg.replace("replay_ratio = 2", "replay_ratio = 3")
-            .replace("threads = 1", "threads = 2"),
+            .replace("threads = \"auto\"", "threads = 2"),
     )
     .unwrap();
     let e = fails(

@@ -181,8 +181,14 @@ fn sigterm_stops_a_worker_pool_and_the_next_sweep_resumes_it_exactly() {
         .output()
         .unwrap());
     assert!(summary(&first)["resumes"].as_u64().unwrap() >= 1);
+    // `threads = "auto"` (the default): two workers share the cores, one
+    // worker gets them all.
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get()) as u64;
     for i in 0..4 {
-        assert_same_outputs(&cell_dir(&d, &file, "a", i), &cell_dir(&d, &file, "b", i));
+        let (a, b) = (cell_dir(&d, &file, "a", i), cell_dir(&d, &file, "b", i));
+        assert_eq!(summary(&a)["threads"].as_u64(), Some((cores / 2).max(1)));
+        assert_eq!(summary(&b)["threads"].as_u64(), Some(cores));
+        assert_same_outputs(&a, &b);
     }
     // A complete grid is skipped, not retrained.
     let again = ok(sweep(&d, &["run", f, "--out", "b"]).output().unwrap());
