@@ -28,7 +28,7 @@ use std::time::{Duration, Instant};
 /// it parks: longer than the sequential stretches of an update (losses,
 /// the Tanh-Normal, an environment step), short enough that a paused
 /// trainer frees the core within a few milliseconds.
-pub(crate) const SPIN_FOR: Duration = Duration::from_millis(3);
+pub(crate) const SPIN_FOR: Duration = Duration::from_millis(50);
 
 /// Spin iterations between two clock reads.
 const SPINS_PER_CHECK: u32 = 256;
