@@ -85,7 +85,10 @@ fn cpu_model() -> String {
 fn main() {
     let quick = std::env::args().any(|a| a == "--quick");
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let counts: Vec<usize> = [1, 2, 4, 8].into_iter().filter(|&t| t <= cores.max(2)).collect();
+    let counts: Vec<usize> = [1, 2, 4, 8]
+        .into_iter()
+        .filter(|&t| t <= cores.max(2))
+        .collect();
     println!("cpu: {} ({cores} usable cores)", cpu_model());
     println!(
         "workers spin {:?} before they park",

@@ -782,7 +782,10 @@ mod tests {
         assert_eq!(c.threads.resolve(), 3);
         let c = RunConfig::resolve(None, &ov("\"auto\"")).unwrap();
         assert_eq!(c.threads, Threads::Auto);
-        let e = format!("{:#}", RunConfig::resolve(None, &ov("\"many\"")).unwrap_err());
+        let e = format!(
+            "{:#}",
+            RunConfig::resolve(None, &ov("\"many\"")).unwrap_err()
+        );
         assert!(e.contains("threads") && e.contains("\"auto\""), "{e}");
         let e = format!("{:#}", RunConfig::resolve(None, &ov("0")).unwrap_err());
         assert!(e.contains("threads") && e.contains(">= 1"), "{e}");

@@ -835,9 +835,7 @@ impl<T: FaerScalar> Backend for Faer<T> {
         let pm_len = lay.per_member;
         // Without weight gradients roughly one GEMM per layer, with two.
         let macs = k * batch * lay.macs_per_row * if grads.is_some() { 2 } else { 1 };
-        let member_grads = |e: usize| {
-            grads.map(|g| g.sub(e * pm_len, pm_len))
-        };
+        let member_grads = |e: usize| grads.map(|g| g.sub(e * pm_len, pm_len));
         if lay.spec.residual {
             let members = SyncPtr(tape.members.as_mut_ptr());
             let f = |e: usize| {

@@ -386,6 +386,50 @@ pub(crate) fn chunk_rows(batch: usize, c: usize) -> std::ops::Range<usize> {
     (c * batch / ROW_CHUNKS)..((c + 1) * batch / ROW_CHUNKS)
 }
 
+/// Synchronisation costs of the pool on this machine (`dac_nn::probe`).
+pub(crate) fn probe_costs(threads: usize, iters: usize) -> crate::probe::SyncCosts {
+    use std::hint::black_box;
+    let pool = Pool::new(threads);
+    let per = |d: Duration, n: usize| d.as_secs_f64() * 1e9 / n as f64;
+    // Warm the workers up (first spawn, first park).
+    for _ in 0..100 {
+        pool.run(threads, &|i| {
+            black_box(i);
+        });
+    }
+    let t = Instant::now();
+    for _ in 0..iters {
+        pool.run(threads, &|i| {
+            black_box(i);
+        });
+    }
+    let fork_join_ns = per(t.elapsed(), iters);
+    let t = Instant::now();
+    pool.run_team(&|team| {
+        for _ in 0..iters {
+            team.sync();
+        }
+    });
+    let barrier_ns = per(t.elapsed(), iters);
+    // Wake-up after idle: let the workers park, then time one empty job.
+    let wakes = 20.min(iters).max(1);
+    let mut total = Duration::ZERO;
+    for _ in 0..wakes {
+        std::thread::sleep(SPIN_FOR * 2);
+        let t = Instant::now();
+        pool.run(threads, &|i| {
+            black_box(i);
+        });
+        total += t.elapsed();
+    }
+    crate::probe::SyncCosts {
+        threads,
+        fork_join_ns,
+        barrier_ns,
+        wake_after_idle_ns: per(total, wakes),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -464,49 +508,5 @@ mod tests {
             n.fetch_add(1, Ordering::SeqCst);
         });
         assert_eq!(n.load(Ordering::SeqCst), 4);
-    }
-}
-
-/// Synchronisation costs of the pool on this machine (`dac_nn::probe`).
-pub(crate) fn probe_costs(threads: usize, iters: usize) -> crate::probe::SyncCosts {
-    use std::hint::black_box;
-    let pool = Pool::new(threads);
-    let per = |d: Duration, n: usize| d.as_secs_f64() * 1e9 / n as f64;
-    // Warm the workers up (first spawn, first park).
-    for _ in 0..100 {
-        pool.run(threads, &|i| {
-            black_box(i);
-        });
-    }
-    let t = Instant::now();
-    for _ in 0..iters {
-        pool.run(threads, &|i| {
-            black_box(i);
-        });
-    }
-    let fork_join_ns = per(t.elapsed(), iters);
-    let t = Instant::now();
-    pool.run_team(&|team| {
-        for _ in 0..iters {
-            team.sync();
-        }
-    });
-    let barrier_ns = per(t.elapsed(), iters);
-    // Wake-up after idle: let the workers park, then time one empty job.
-    let wakes = 20.min(iters).max(1);
-    let mut total = Duration::ZERO;
-    for _ in 0..wakes {
-        std::thread::sleep(SPIN_FOR * 2);
-        let t = Instant::now();
-        pool.run(threads, &|i| {
-            black_box(i);
-        });
-        total += t.elapsed();
-    }
-    crate::probe::SyncCosts {
-        threads,
-        fork_join_ns,
-        barrier_ns,
-        wake_after_idle_ns: per(total, wakes),
     }
 }
