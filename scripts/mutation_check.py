@@ -61,6 +61,7 @@ BOUNDED = "dac-core/src/bounded.rs"
 OPTIM = "dac-core/src/optim.rs"
 NN = "dac-nn/src/lib.rs"
 SWEEP = "dac-cli/src/sweep.rs"
+BRONET = "dac-nn/src/bronet.rs"
 
 # (name, file, [(original text, mutated text), ...])
 MUTATIONS = [
@@ -69,6 +70,10 @@ MUTATIONS = [
         "",
     )]),
     ("threads: every thread takes the first weight-gradient rows", NN, [(
+        "rm(x, batch, fi).subcols(i.start, i.len()).transpose(),",
+        "rm(x, batch, fi).subcols(0, i.len()).transpose(),",
+    )]),
+    ("threads: BroNet's weight-gradient rows not offset per thread", BRONET, [(
         "rm(x, batch, fi).subcols(i.start, i.len()).transpose(),",
         "rm(x, batch, fi).subcols(0, i.len()).transpose(),",
     )]),

@@ -1,6 +1,9 @@
 //! BroNet's forward pass and hand-derived VJP for one ensemble member on the
 //! faer backend (see [`dac_core::MlpSpec::bronet`]). Kept apart from the
-//! plain MLP so that path is untouched.
+//! plain MLP so that path is untouched. Like the MLP's, the passes are
+//! shared by a [`Team`]: each thread takes its row chunks of every
+//! row-local step and its share of the reductions over rows, with a barrier
+//! between the two (two per residual block, one for the input layer).
 //!
 //! Forward: `h_0 = ReLU(LN(x W_0 + b_0))`; block `b` (hidden layers
 //! `l = 2b + 1, 2b + 2`): `r = ReLU(LN(h W_l + b_l))`,
@@ -13,191 +16,256 @@
 use dac_core::backend::LAYER_NORM_EPS;
 use faer::Accum;
 
-use super::{FaerScalar, LayerOffsets, Layout, MemberTape, gemm, kernels, rm, rm_mut};
+use super::pool::{ROW_CHUNKS, Team, chunk_rows};
+use super::{FaerScalar, LayerOffsets, Layout, MemberViews, RowBuf, gemm, kernels, rm, rm_mut};
 
-/// Forward pass of one member.
+/// Forward pass of one member over this thread's rows (row-local: no
+/// barrier).
 pub(crate) fn member_forward<T: FaerScalar>(
     lay: &Layout,
     p: &[T],
     input: &[T],
     batch: usize,
-    mt: &mut MemberTape<T>,
-    out: &mut [T],
+    mv: &MemberViews<T>,
+    out: RowBuf<T>,
+    team: Team<'_>,
 ) {
+    let r = team.rows(batch);
+    let n = r.len();
+    if n == 0 {
+        return;
+    }
     let nl = lay.layers.len();
     let eps = T::of(LAYER_NORM_EPS);
     for (l, lo) in lay.layers.iter().enumerate() {
         let (fi, fo) = (lo.fan_in, lo.fan_out);
         let w = rm(&p[lo.weight..], fi, fo);
         let bias = &p[lo.bias..lo.bias + fo];
-        let (done, rest) = mt.act.split_at_mut(l);
-        let x = if l == 0 { input } else { &done[l - 1][..] };
-        let x = rm(x, batch, fi);
+        // SAFETY (all views): this thread alone touches rows `r` of this
+        // member's buffers during the pass.
+        let x = if l == 0 {
+            &input[r.start * fi..r.end * fi]
+        } else {
+            unsafe { mv.act[l - 1].rows(fi, r.clone()) }
+        };
+        let x = rm(x, n, fi);
         if l + 1 == nl {
-            gemm(rm_mut(out, batch, fo), Accum::Replace, x, w);
-            kernels::add_bias(out, bias);
+            let o = unsafe { out.rows_mut(fo, r.clone()) };
+            gemm(rm_mut(o, n, fo), Accum::Replace, x, w);
+            kernels::add_bias(o, bias);
             continue;
         }
         let (s, t) = lo.ln.expect("a BroNet has LayerNorm on every hidden layer");
-        let z = &mut mt.xhat[l];
-        gemm(rm_mut(z, batch, fo), Accum::Replace, x, w);
+        let z = unsafe { mv.xhat[l].rows_mut(fo, r.clone()) };
+        gemm(rm_mut(z, n, fo), Accum::Replace, x, w);
         let (scale, shift) = (&p[s..s + fo], &p[t..t + fo]);
+        let rstd = unsafe { mv.rstd[l].rows_mut(1, r.clone()) };
+        let a = unsafe { mv.act[l].rows_mut(fo, r.clone()) };
         if lay.spec.is_block_end(l) {
-            let skip = &done[l - 2][..];
-            kernels::bias_ln_add(
-                z,
-                &mut mt.rstd[l],
-                &mut rest[0],
-                bias,
-                scale,
-                shift,
-                skip,
-                eps,
-            );
+            let skip = unsafe { mv.act[l - 2].rows(fo, r.clone()) };
+            kernels::bias_ln_add(z, rstd, a, bias, scale, shift, skip, eps);
         } else {
-            kernels::bias_ln_relu(z, &mut mt.rstd[l], &mut rest[0], bias, scale, shift, eps);
+            kernels::bias_ln_relu(z, rstd, a, bias, scale, shift, eps);
         }
     }
 }
 
-/// Writes layer `lo`'s weight and bias gradients (`x^T du`, `sum_rows du`)
-/// into `g`; the bias gradient is zero when the bias is held at zero.
-fn dense_grads<T: FaerScalar>(
-    g: &mut [T],
+/// This thread's share of layer `lo`'s gradients: rows of `x^T du` and
+/// columns of the bias gradient (zero when the bias is held at zero) and,
+/// for a LayerNorm layer, columns of its scale and shift gradients from the
+/// chunk partials `part`. `x` and `du` are complete (after a barrier).
+#[allow(clippy::too_many_arguments)]
+fn layer_grads<T: FaerScalar>(
+    g: RowBuf<T>,
     lo: &LayerOffsets,
     x: &[T],
     du: &[T],
     batch: usize,
     bias_trainable: bool,
+    part: Option<RowBuf<T>>,
+    team: Team<'_>,
 ) {
     let (fi, fo) = (lo.fan_in, lo.fan_out);
-    let gb = &mut g[lo.bias..lo.bias + fo];
+    let c = team.part(fo);
+    // SAFETY: this thread's own columns and rows of the gradient block.
+    let gb = unsafe { g.range_mut(lo.bias + c.start..lo.bias + c.end) };
     if bias_trainable {
-        kernels::col_sum(du, gb);
+        kernels::col_sum_cols(du, fo, c.start, gb);
     } else {
         gb.fill(T::zero());
     }
+    let i = team.part(fi);
     gemm(
-        rm_mut(&mut g[lo.weight..], fi, fo),
+        rm_mut(
+            unsafe { g.range_mut(lo.weight + i.start * fo..lo.weight + i.end * fo) },
+            i.len(),
+            fo,
+        ),
         Accum::Replace,
-        rm(x, batch, fi).transpose(),
+        rm(x, batch, fi).subcols(i.start, i.len()).transpose(),
         rm(du, batch, fo),
     );
+    if let (Some(part), Some((s, t))) = (part, lo.ln) {
+        let part = unsafe { part.range(0..ROW_CHUNKS * 2 * fo) };
+        let gs = unsafe { g.range_mut(s + c.start..s + c.end) };
+        let gt = unsafe { g.range_mut(t + c.start..t + c.end) };
+        kernels::sum_chunks(part, fo, c.start, gs, gt);
+    }
 }
 
-/// The zeroed LayerNorm parameter gradients of `lo` inside `g`.
-fn ln_grads<'g, T: FaerScalar>(
-    g: Option<&'g mut [T]>,
-    lo: &LayerOffsets,
-) -> Option<(&'g mut [T], &'g mut [T])> {
-    let (s, t) = lo.ln.expect("LayerNorm");
-    let fo = lo.fan_out;
-    g.map(|g| {
-        let (gs, gt) = g[s..t + fo].split_at_mut(fo);
-        gs.fill(T::zero());
-        gt.fill(T::zero());
-        (gs, gt)
-    })
-}
-
-/// `dx = du W^T` for layer `lo`.
-fn input_grad<T: FaerScalar>(p: &[T], lo: &LayerOffsets, du: &[T], dx: &mut [T], batch: usize) {
+/// `dx = du W^T` for layer `lo` on `n` rows.
+fn input_grad<T: FaerScalar>(p: &[T], lo: &LayerOffsets, du: &[T], dx: &mut [T], n: usize) {
     let (fi, fo) = (lo.fan_in, lo.fan_out);
     gemm(
-        rm_mut(dx, batch, fi),
+        rm_mut(dx, n, fi),
         Accum::Replace,
-        rm(du, batch, fo),
+        rm(du, n, fo),
         rm(&p[lo.weight..], fi, fo).transpose(),
     );
 }
 
+/// The LayerNorm (`relu`: with the ReLU after it) VJP of hidden layer `l`
+/// on this thread's rows of `g` (starting at row `r0`), chunk by chunk,
+/// leaving each chunk's scale and shift gradients in the layer's partials
+/// when `with_params`.
 #[allow(clippy::too_many_arguments)]
-/// VJP of one member. `grads` is this member's parameter-gradient block,
-/// `gin` its input gradient `[batch, input]`.
+fn ln_vjp_rows<T: FaerScalar>(
+    g: &mut [T],
+    r0: usize,
+    mv: &MemberViews<T>,
+    p: &[T],
+    lo: &LayerOffsets,
+    l: usize,
+    batch: usize,
+    relu: bool,
+    with_params: bool,
+    team: Team<'_>,
+) {
+    let w = lo.fan_out;
+    let s = lo.ln.expect("LayerNorm").0;
+    let scale = &p[s..s + w];
+    for ch in team.chunks() {
+        let rc = chunk_rows(batch, ch);
+        let local = (rc.start - r0) * w..(rc.end - r0) * w;
+        // SAFETY: this thread's own chunk of the partials and rows.
+        let dparams = with_params.then(|| {
+            let part = unsafe { mv.ln_part[l].range_mut(ch * 2 * w..(ch + 1) * 2 * w) };
+            part.fill(T::zero());
+            part.split_at_mut(w)
+        });
+        let (xhat, rstd) = unsafe {
+            (
+                mv.xhat[l].rows(w, rc.clone()),
+                mv.rstd[l].rows(1, rc.clone()),
+            )
+        };
+        if relu {
+            let act = unsafe { mv.act[l].rows(w, rc.clone()) };
+            kernels::ln_relu_backward(&mut g[local], act, xhat, rstd, scale, dparams);
+        } else {
+            kernels::ln_backward(&mut g[local], xhat, rstd, scale, dparams);
+        }
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+/// VJP of one member, shared by the team. `grads` is this member's
+/// parameter-gradient block, `gin` its input gradient `[batch, input]`.
 pub(crate) fn member_backward<T: FaerScalar>(
     lay: &Layout,
     p: &[T],
     input: &[T],
     batch: usize,
-    mt: &mut MemberTape<T>,
+    mv: &MemberViews<T>,
     gout: &[T],
-    mut grads: Option<&mut [T]>,
-    gin: Option<&mut [T]>,
+    grads: Option<RowBuf<T>>,
+    gin: Option<RowBuf<T>>,
+    team: Team<'_>,
 ) {
     let nl = lay.layers.len();
-    let MemberTape {
-        act,
-        xhat,
-        rstd,
-        ga,
-        gb,
-        gc,
-        ..
-    } = mt;
     let layers = &lay.layers;
-    // Head: dL/d h_N into `ga`.
+    let r = team.rows(batch);
+    let n = r.len();
+    let with_params = grads.is_some();
     let head = &layers[nl - 1];
     let w = head.fan_in;
-    let n = batch * w;
+    let all = |b: RowBuf<T>| unsafe { b.range(0..batch * w) };
+    // SAFETY (all views below): rows `r` of ga, gb and gc are this thread's
+    // alone; a buffer is read whole only between the barrier after its last
+    // write and the barrier before its next one.
+    let (ga, gb, gc) = unsafe {
+        (
+            mv.ga.rows_mut(w, r.clone()),
+            mv.gb.rows_mut(w, r.clone()),
+            mv.gc.rows_mut(w, r.clone()),
+        )
+    };
+    // Head: dL/d h_N into `ga`.
     let du = &gout[..batch * head.fan_out];
-    if let Some(g) = grads.as_deref_mut() {
-        dense_grads(g, head, &act[nl - 2], du, batch, lay.spec.output_bias);
+    if let Some(g) = grads {
+        let x = unsafe { mv.act[nl - 2].range(0..batch * w) };
+        layer_grads(g, head, x, du, batch, lay.spec.output_bias, None, team);
     }
-    input_grad(p, head, du, &mut ga[..n], batch);
+    let du_own = &du[r.start * head.fan_out..r.end * head.fan_out];
+    input_grad(p, head, du_own, ga, n);
     // Blocks, last first: `ga` holds dL/d(residual stream after the block).
     let mut l = nl - 2;
     while l >= 2 {
         let (second, first) = (&layers[l], &layers[l - 1]);
-        let skip = &mut gc[..n];
-        skip.copy_from_slice(&ga[..n]);
+        gc.copy_from_slice(ga);
         // Second Dense's LayerNorm, then its Dense.
-        let du = &mut ga[..n];
-        let sc = second.ln.expect("LayerNorm").0;
-        kernels::ln_backward(
-            du,
-            &xhat[l],
-            &rstd[l],
-            &p[sc..sc + w],
-            ln_grads(grads.as_deref_mut(), second),
+        ln_vjp_rows(
+            ga,
+            r.start,
+            mv,
+            p,
+            second,
+            l,
+            batch,
+            false,
+            with_params,
+            team,
         );
-        if let Some(g) = grads.as_deref_mut() {
-            dense_grads(g, second, &act[l - 1], du, batch, true);
+        team.sync();
+        if let Some(g) = grads {
+            let x = unsafe { mv.act[l - 1].range(0..batch * w) };
+            let part = Some(mv.ln_part[l]);
+            layer_grads(g, second, x, all(mv.ga), batch, true, part, team);
         }
-        let dr = &mut gb[..n];
-        input_grad(p, second, du, dr, batch);
+        input_grad(p, second, ga, gb, n);
         // First Dense's ReLU and LayerNorm, then its Dense.
-        let fc = first.ln.expect("LayerNorm").0;
-        kernels::ln_relu_backward(
-            dr,
-            &act[l - 1],
-            &xhat[l - 1],
-            &rstd[l - 1],
-            &p[fc..fc + w],
-            ln_grads(grads.as_deref_mut(), first),
+        ln_vjp_rows(
+            gb,
+            r.start,
+            mv,
+            p,
+            first,
+            l - 1,
+            batch,
+            true,
+            with_params,
+            team,
         );
-        if let Some(g) = grads.as_deref_mut() {
-            dense_grads(g, first, &act[l - 2], dr, batch, true);
+        team.sync();
+        if let Some(g) = grads {
+            let x = unsafe { mv.act[l - 2].range(0..batch * w) };
+            let part = Some(mv.ln_part[l - 1]);
+            layer_grads(g, first, x, all(mv.gb), batch, true, part, team);
         }
-        input_grad(p, first, dr, &mut ga[..n], batch);
-        kernels::add_assign(&mut ga[..n], &gc[..n]);
+        input_grad(p, first, gb, ga, n);
+        kernels::add_assign(ga, gc);
         l -= 2;
     }
     // Input layer: ReLU and LayerNorm, then its Dense.
     let lo = &layers[0];
-    let du = &mut ga[..n];
-    let s0 = lo.ln.expect("LayerNorm").0;
-    kernels::ln_relu_backward(
-        du,
-        &act[0],
-        &xhat[0],
-        &rstd[0],
-        &p[s0..s0 + w],
-        ln_grads(grads.as_deref_mut(), lo),
-    );
+    ln_vjp_rows(ga, r.start, mv, p, lo, 0, batch, true, with_params, team);
+    team.sync();
     if let Some(g) = grads {
-        dense_grads(g, lo, input, du, batch, true);
+        let part = Some(mv.ln_part[0]);
+        layer_grads(g, lo, input, all(mv.ga), batch, true, part, team);
     }
     if let Some(gi) = gin {
-        input_grad(p, lo, du, gi, batch);
+        let gi = unsafe { gi.rows_mut(lo.fan_in, r.clone()) };
+        input_grad(p, lo, ga, gi, n);
     }
 }

@@ -211,16 +211,10 @@ pub(crate) fn ln_relu_backward<T: Real>(
     }
 }
 
-/// `out = sum over rows of x` (rows of width `out.len()`), four rows at a
-/// time so each column has independent partial sums.
-#[inline]
-pub(crate) fn col_sum<T: Real>(x: &[T], out: &mut [T]) {
-    col_sum_cols(x, out.len(), 0, out);
-}
-
 /// Column sums of columns `c0..c0 + out.len()` of the row-major `x` of
-/// width `stride`: one thread's share of [`col_sum`], adding each column's
-/// rows in the same order.
+/// width `stride` (one thread's share of a bias gradient), four rows at a
+/// time so each column has independent partial sums, in the same order for
+/// every share.
 #[inline]
 pub(crate) fn col_sum_cols<T: Real>(x: &[T], stride: usize, c0: usize, out: &mut [T]) {
     let w = out.len();

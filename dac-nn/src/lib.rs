@@ -22,8 +22,8 @@
 //!   order whatever the split (LayerNorm gradients are summed per fixed row
 //!   chunk, then across chunks in order), so results are bitwise identical
 //!   for every thread count (`tests/properties.rs`, `tests/determinism.rs`).
-//!   Small problems (batch 1 acting) stay on the calling thread. BroNet
-//!   passes are split over members only.
+//!   Small problems (batch 1 acting) stay on the calling thread. BroNet's
+//!   passes are split the same way.
 #![warn(missing_docs)]
 
 mod bronet;
@@ -273,6 +273,7 @@ struct MemberViews<T> {
     ln_part: Vec<RowBuf<T>>,
     ga: RowBuf<T>,
     gb: RowBuf<T>,
+    gc: RowBuf<T>,
     gin: RowBuf<T>,
 }
 
@@ -285,6 +286,7 @@ impl<T> Default for MemberViews<T> {
             ln_part: Vec::new(),
             ga: RowBuf::EMPTY,
             gb: RowBuf::EMPTY,
+            gc: RowBuf::EMPTY,
             gin: RowBuf::EMPTY,
         }
     }
@@ -430,29 +432,11 @@ impl<T: FaerScalar> FaerTape<T> {
             refill(&mut v.ln_part, &mut m.ln_part);
             v.ga = RowBuf::of(&mut m.ga);
             v.gb = RowBuf::of(&mut m.gb);
+            v.gc = RowBuf::of(&mut m.gc);
             v.gin = RowBuf::of(&mut m.gin);
         }
         self.output_view = RowBuf::of(&mut self.output);
         self.batch = batch;
-    }
-}
-
-/// A raw pointer that may cross to the worker threads; each task touches a
-/// disjoint range. Accessed through [`SyncPtr::get`] so closures capture the
-/// wrapper (which is `Sync`), not the raw field.
-struct SyncPtr<P>(*mut P);
-impl<P> Clone for SyncPtr<P> {
-    fn clone(&self) -> Self {
-        *self
-    }
-}
-impl<P> Copy for SyncPtr<P> {}
-unsafe impl<P> Sync for SyncPtr<P> {}
-unsafe impl<P> Send for SyncPtr<P> {}
-impl<P> SyncPtr<P> {
-    #[inline(always)]
-    fn get(self) -> *mut P {
-        self.0
     }
 }
 
@@ -665,18 +649,6 @@ impl<T: FaerScalar> Faer<T> {
         }
     }
 
-    /// BroNet's passes: members in parallel when worth it, each member on one
-    /// thread.
-    fn for_members(&self, members: usize, macs: usize, f: &(dyn Fn(usize) + Sync)) {
-        if members > 1 && self.pool.threads() > 1 && macs >= self.min_parallel_macs {
-            self.pool.run(members, f);
-        } else {
-            for e in 0..members {
-                f(e);
-            }
-        }
-    }
-
     /// Runs `f(range)` over `0..n` split among the threads (ranges aligned
     /// to 16 elements) when `n` is large enough to pay for it.
     fn for_ranges(&self, n: usize, f: &(dyn Fn(Range<usize>) + Sync)) {
@@ -765,32 +737,19 @@ impl<T: FaerScalar> Backend for Faer<T> {
         let input = &tape.input[..];
         let p = &params.data[..];
         let macs = k * batch * lay.macs_per_row;
-        if lay.spec.residual {
-            let members = SyncPtr(tape.members.as_mut_ptr());
-            let out = SyncPtr(tape.output.as_mut_ptr());
-            let f = |e: usize| {
-                debug_assert!(e < k);
-                // SAFETY: task `e` is the only one touching member `e`'s tape
-                // and output rows; both outlive the call.
-                let (mt, out) = unsafe {
-                    (
-                        &mut *members.get().add(e),
-                        std::slice::from_raw_parts_mut(out.get().add(e * out_len), out_len),
-                    )
-                };
-                let pm = &p[e * lay.per_member..(e + 1) * lay.per_member];
-                bronet::member_forward(lay, pm, input, batch, mt, out);
-            };
-            self.for_members(k, macs, &f);
-        } else {
-            let members = &tape.members;
-            let out = tape.output_view;
-            self.spread(k, macs, &|e, team| {
-                let pm = &p[e * lay.per_member..(e + 1) * lay.per_member];
-                let oe = out.sub(e * out_len, out_len);
-                member_forward(lay, pm, input, batch, &members[e].views, oe, team);
-            });
-        }
+        let members = &tape.members;
+        let out = tape.output_view;
+        let residual = lay.spec.residual;
+        self.spread(k, macs, &|e, team| {
+            let pm = &p[e * lay.per_member..(e + 1) * lay.per_member];
+            let oe = out.sub(e * out_len, out_len);
+            let mv = &members[e].views;
+            if residual {
+                bronet::member_forward(lay, pm, input, batch, mv, oe, team);
+            } else {
+                member_forward(lay, pm, input, batch, mv, oe, team);
+            }
+        });
         &tape.output
     }
 
@@ -836,37 +795,24 @@ impl<T: FaerScalar> Backend for Faer<T> {
         // Without weight gradients roughly one GEMM per layer, with two.
         let macs = k * batch * lay.macs_per_row * if grads.is_some() { 2 } else { 1 };
         let member_grads = |e: usize| grads.map(|g| g.sub(e * pm_len, pm_len));
-        if lay.spec.residual {
-            let members = SyncPtr(tape.members.as_mut_ptr());
-            let f = |e: usize| {
-                // SAFETY: task `e` alone touches member `e`'s tape, its
-                // gradient block and (member 0) the caller's input gradient.
-                let mt = unsafe { &mut *members.get().add(e) };
-                let g = member_grads(e).map(|g| unsafe { g.range_mut(0..pm_len) });
-                let gi: Option<&mut [T]> = match (gin0, e) {
-                    (None, _) => None,
-                    (Some(g), 0) => Some(unsafe { g.range_mut(0..in_len) }),
-                    (Some(_), _) => Some(unsafe { mt.views.gin.range_mut(0..in_len) }),
-                };
-                let go = &grad_output[e * out_len..(e + 1) * out_len];
-                let pm = &p[e * pm_len..(e + 1) * pm_len];
-                bronet::member_backward(lay, pm, input, batch, mt, go, g, gi);
+        let members = &tape.members;
+        let residual = lay.spec.residual;
+        self.spread(k, macs, &|e, team| {
+            let gi = match (gin0, e) {
+                (None, _) => None,
+                (Some(g), 0) => Some(g),
+                (Some(_), _) => Some(members[e].views.gin),
             };
-            self.for_members(k, macs, &f);
-        } else {
-            let members = &tape.members;
-            self.spread(k, macs, &|e, team| {
-                let gi = match (gin0, e) {
-                    (None, _) => None,
-                    (Some(g), 0) => Some(g),
-                    (Some(_), _) => Some(members[e].views.gin),
-                };
-                let go = &grad_output[e * out_len..(e + 1) * out_len];
-                let pm = &p[e * pm_len..(e + 1) * pm_len];
-                let mv = &members[e].views;
-                member_backward(lay, pm, input, batch, mv, go, member_grads(e), gi, team);
-            });
-        }
+            let go = &grad_output[e * out_len..(e + 1) * out_len];
+            let pm = &p[e * pm_len..(e + 1) * pm_len];
+            let mv = &members[e].views;
+            let g = member_grads(e);
+            if residual {
+                bronet::member_backward(lay, pm, input, batch, mv, go, g, gi, team);
+            } else {
+                member_backward(lay, pm, input, batch, mv, go, g, gi, team);
+            }
+        });
         if has_gin {
             // SAFETY: the passes are done; this is the caller's exclusive slice.
             let gi = unsafe { gin0.expect("input gradient").range_mut(0..in_len) };

@@ -184,6 +184,10 @@ fn thread_count_does_not_change_results() {
         (critic(), 1),
         (spec(3, 5, &[7, 9], 3, true), 5),
         (actor(), 32),
+        // BroNet: one member (row split), two members (one per thread on
+        // two, row split on three).
+        (MlpSpec::bronet(1, 5, 8, 2, 3), 37),
+        (MlpSpec::bronet(2, 7, 16, 1, 4), 64),
     ] {
         let a = pass(&one, &s, batch, 5);
         let before = two.parallel_passes();
