@@ -306,10 +306,13 @@ fn a_sweep_runs_as_a_slurm_array_survives_a_requeue_and_equals_the_local_run() {
         assert_eq!(s["resumes"].as_u64(), Some(1), "cell {i}: {s}");
     }
 
-    // The same sweep locally, on a worker pool: the same bytes.
+    // The same sweep locally, on a worker pool: the same bytes (with the
+    // threads the Slurm script passes, `--cpus-per-task` 1, so that
+    // config.toml is the same too).
     ok(dac()
         .current_dir(&d)
         .args(["sweep", "run", f, "--out", "local", "--workers", "2"])
+        .args(["--threads", "1"])
         .output()
         .unwrap());
     let local = dirs(&d, f, "local");
