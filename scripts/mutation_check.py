@@ -3,7 +3,8 @@
 
 Applies each mutation below to dac-core's sources, one at a time, runs the
 fast test subset (dac-core's unit tests and dac-core/tests/dac_behaviour.rs,
-release mode), and requires at least one test to fail. The sources are
+release mode; a mutation may name its own test command as a fourth element,
+as the renderer's do), and requires at least one test to fail. The sources are
 restored after each mutation, also on Ctrl-C, SIGTERM or an error. Prints which tests
 caught each mutation and exits non-zero if any mutation survived, if a
 mutation no longer applies (its text is not in the source exactly once), or
@@ -36,8 +37,12 @@ FAST = "dac-core/src/fast_f32.rs"
 QUANTILE = "dac-core/src/quantile.rs"
 BOUNDED = "dac-core/src/bounded.rs"
 OPTIM = "dac-core/src/optim.rs"
+RENDER = "dac-env/src/render.rs"
+GL = "dac-env/src/gl.rs"
+RENDER_TESTS = ["cargo", "test", "--release", "--no-fail-fast", "-p", "dac-env",
+                "--test", "render"]
 
-# (name, file, [(original text, mutated text), ...])
+# (name, file, [(original text, mutated text), ...][, test command])
 MUTATIONS = [
     ("BRO: quantile loss averaged over the batch only", QUANTILE, [(
         "let inv = T::one() / (T::of((batch * n) as f64) * kappa);",
@@ -161,12 +166,33 @@ MUTATIONS = [
         "if ax > 40.0 { 40.0 } else { ax }",
         "ax.min(40.0)",
     )]),
+    ("render: GL rows not flipped (bottom row first)", RENDER, [(
+        "let src = (self.height - 1 - y) * row;",
+        "let src = y * row;",
+    )], RENDER_TESTS),
+    ("render: only the static geoms drawn", RENDER, [(
+        "                mr::MJ_CAT_ALL,",
+        "                1,",
+    )], RENDER_TESTS),
+    ("render: free camera for every camera", RENDER, [(
+        "cam.type_ = mr::MJ_CAMERA_FIXED;",
+        "cam.type_ = mr::MJ_CAMERA_FREE;",
+    )], RENDER_TESTS),
+    ("gl: missing-library error without the package", GL, [(
+        "                kind.packages(),",
+        "                \"the GL packages\",",
+    )], RENDER_TESTS),
 ]
 
 
-def run_tests():
+def command(mutation):
+    """The test command that must go red for `mutation`."""
+    return mutation[3] if len(mutation) > 3 else TEST_CMD
+
+
+def run_tests(cmd=TEST_CMD):
     """Runs the subset; returns (returncode, failed test names)."""
-    proc = subprocess.run(TEST_CMD, cwd=ROOT, capture_output=True, text=True)
+    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
     out = proc.stdout + proc.stderr
     failed = sorted(set(re.findall(r"^test (\S+) \.\.\. FAILED", out, re.M)))
     if proc.returncode != 0 and not failed:
@@ -202,7 +228,7 @@ def mutated_text(path, edits):
 
 def check_only(todo):
     """Verifies each mutation in memory: no file is written."""
-    for name, path, edits in todo:
+    for name, path, edits, *_ in todo:
         original, mutated = mutated_text(path, edits)
         if mutated == original:
             raise SystemExit(f"mutation changes nothing: {name}")
@@ -222,16 +248,22 @@ def main():
         raise SystemExit(f"no mutation matches {wanted}")
     if check:
         return check_only(todo)
-    print(f"baseline: {' '.join(TEST_CMD)}", flush=True)
-    code, failed = run_tests()
-    if code != 0:
-        raise SystemExit(f"baseline is red, fix it first: {failed}")
+    commands = []
+    for m in todo:
+        if command(m) not in commands:
+            commands.append(command(m))
+    for cmd in commands:
+        print(f"baseline: {' '.join(cmd)}", flush=True)
+        code, failed = run_tests(cmd)
+        if code != 0:
+            raise SystemExit(f"baseline is red, fix it first: {failed}")
     survivors, start = [], time.time()
-    for name, path, edits in todo:
+    for m in todo:
+        name, path, edits = m[:3]
         t0 = time.time()
         full, original = apply(path, edits)
         try:
-            code, failed = run_tests()
+            code, failed = run_tests(command(m))
         finally:
             with open(full, "w") as f:
                 f.write(original)
@@ -243,7 +275,8 @@ def main():
         if not caught:
             survivors.append(name)
     # Leave the tree built from the real sources.
-    subprocess.run(TEST_CMD + ["--no-run"], cwd=ROOT, capture_output=True)
+    for cmd in commands:
+        subprocess.run(cmd + ["--no-run"], cwd=ROOT, capture_output=True)
     print(f"{len(todo) - len(survivors)}/{len(todo)} mutations caught "
           f"in {time.time() - start:.0f} s")
     if survivors:

@@ -67,6 +67,8 @@ pub enum ObjKind {
     Actuator,
     /// A light (`mjOBJ_LIGHT`).
     Light,
+    /// A camera (`mjOBJ_CAMERA`).
+    Camera,
 }
 
 impl ObjKind {
@@ -79,6 +81,7 @@ impl ObjKind {
             ObjKind::Sensor => mj::mjOBJ_SENSOR,
             ObjKind::Actuator => mj::mjOBJ_ACTUATOR,
             ObjKind::Light => mj::mjOBJ_LIGHT,
+            ObjKind::Camera => mj::mjOBJ_CAMERA,
         }) as c_int
     }
 
@@ -91,6 +94,7 @@ impl ObjKind {
             ObjKind::Sensor => "sensor",
             ObjKind::Actuator => "actuator",
             ObjKind::Light => "light",
+            ObjKind::Camera => "camera",
         }
     }
 }
@@ -316,6 +320,41 @@ impl Sim {
     fn data_mut(&mut self) -> &mut mj::mjData {
         // SAFETY: `d` is valid and exclusively owned.
         unsafe { self.d.as_mut() }
+    }
+
+    /// The compiled model, for the renderer's MuJoCo calls.
+    pub(crate) fn raw_model(&self) -> *const mj::mjModel {
+        self.m.as_ptr()
+    }
+
+    /// The simulation data, for the renderer's MuJoCo calls.
+    pub(crate) fn raw_data(&mut self) -> *mut mj::mjData {
+        self.d.as_ptr()
+    }
+
+    /// Number of cameras defined in the model (`ncam`).
+    pub fn ncam(&self) -> usize {
+        n(self.model().ncam)
+    }
+
+    /// The names of the model's cameras, by id (an unnamed camera is `""`).
+    pub fn camera_names(&self) -> Vec<String> {
+        let m = self.model();
+        // SAFETY: MuJoCo allocated `ncam` name addresses and `nnames` bytes
+        // of NUL-separated names when compiling.
+        let adr = unsafe { slice_or_empty(m.name_camadr, n(m.ncam)) };
+        let names = unsafe { slice_or_empty(m.names, n(m.nnames)) };
+        adr.iter()
+            .map(|&a| {
+                let start = n(a).min(names.len());
+                let bytes: Vec<u8> = names[start..]
+                    .iter()
+                    .take_while(|&&c| c != 0)
+                    .map(|&c| c as u8)
+                    .collect();
+                String::from_utf8_lossy(&bytes).into_owned()
+            })
+            .collect()
     }
 
     /// The model's name (its file name).

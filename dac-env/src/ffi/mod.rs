@@ -29,6 +29,7 @@
 //! detection itself reads the `mjData.warning[i].number` counters.
 
 pub mod bindings;
+pub mod render;
 
 use std::cell::{Cell, RefCell};
 use std::ffi::{CStr, c_char};
