@@ -4,8 +4,8 @@
 //! [`checkpoint`]) and their one-writer lock ([`lock`]), sweeps over algorithms x tasks x seeds ([`sweep`]),
 //! sweep files of any axes, run locally or as Slurm job arrays
 //! ([`sweepfile`], [`slurm`]), stopping on a scheduler's signal ([`stop`]),
-//! RLiable statistics over run directories ([`aggregate`]) and PNG plots
-//! ([`plot`]). `docs/cli.md` describes the commands.
+//! RLiable statistics over run directories ([`aggregate`]), PNG plots
+//! ([`plot`]) and episode videos ([`render`]). `docs/cli.md` describes the commands.
 #![warn(missing_docs)]
 
 pub mod aggregate;
@@ -15,6 +15,7 @@ pub mod dynamics;
 pub mod lock;
 pub mod plot;
 pub mod presets;
+pub mod render;
 pub mod run;
 pub mod slurm;
 pub mod stop;

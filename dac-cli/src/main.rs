@@ -41,6 +41,8 @@ enum Command {
     Eval(EvalArgs),
     /// Continue an interrupted run from its checkpoint.
     Resume(ResumeArgs),
+    /// Play a run's evaluation policy and write the episodes as a GIF or MP4.
+    Render(RenderArgs),
     /// Run a grid of algorithms (or presets) x tasks x seeds on a local worker
     /// pool; or, with a sweep file, plan, run, submit to Slurm or check one
     /// (`dac sweep plan|run|slurm|status FILE`, docs/cluster.md).
@@ -216,6 +218,37 @@ struct EvalArgs {
     /// Evaluate on another backend (checkpoints are backend-independent).
     #[arg(long, value_enum)]
     backend: Option<BackendKind>,
+}
+
+#[derive(Args)]
+struct RenderArgs {
+    /// Run directory holding agent.safetensors (or a checkpoint).
+    run_dir: PathBuf,
+    /// Play this agent or checkpoint file instead of the run's own.
+    #[arg(long)]
+    checkpoint: Option<PathBuf>,
+    /// Episodes to play, one after another.
+    #[arg(long, default_value_t = 1)]
+    episodes: usize,
+    /// Camera: a name or id of the model's cameras, or `free` (-1). Default:
+    /// camera 0, the first in the model file (cheetah: side).
+    #[arg(long, allow_hyphen_values = true)]
+    camera: Option<String>,
+    /// Frame width in pixels.
+    #[arg(long, default_value_t = 320)]
+    width: usize,
+    /// Frame height in pixels.
+    #[arg(long, default_value_t = 240)]
+    height: usize,
+    /// Output: FILE.gif, or FILE.mp4 (needs ffmpeg). Default: RUN_DIR/episode.gif.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Seed of the first episode's initial state (episode i uses seed + i).
+    #[arg(long, default_value_t = 12345)]
+    seed: u64,
+    /// End each episode after this many agent steps (default: its end).
+    #[arg(long)]
+    max_steps: Option<usize>,
 }
 
 #[derive(Args)]
@@ -481,6 +514,31 @@ fn train(a: TrainArgs) -> Result<()> {
         }
     };
     run::train(&dir, config, console(a.plain))?;
+    Ok(())
+}
+
+fn render_cmd(a: RenderArgs) -> Result<()> {
+    let options = dac_cli::render::RenderOptions {
+        checkpoint: a.checkpoint,
+        episodes: a.episodes,
+        camera: a.camera,
+        width: a.width,
+        height: a.height,
+        out: a.out,
+        seed: a.seed,
+        max_steps: a.max_steps,
+    };
+    let r = dac_cli::render::render_run(&a.run_dir, &options)?;
+    let returns: Vec<String> = r.returns.iter().map(|x| format!("{x:.2}")).collect();
+    println!(
+        "wrote {}: {} frames of {}x{}, {:.3} s each; return {}",
+        r.path.display(),
+        r.frames,
+        a.width,
+        a.height,
+        r.frame_seconds,
+        returns.join(", ")
+    );
     Ok(())
 }
 
@@ -817,6 +875,7 @@ fn run_command(command: Command) -> Result<()> {
     match command {
         Command::Train(a) => train(a),
         Command::Eval(a) => eval(a),
+        Command::Render(a) => render_cmd(a),
         Command::Resume(a) => {
             run::resume(
                 &a.run_dir,

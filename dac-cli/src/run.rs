@@ -54,7 +54,7 @@ pub fn make_env(task: &str, seed: u64, repeat: usize) -> Result<RunEnv> {
 /// Why the DMC models cannot load when the suite folder exists but its
 /// `common/` folder (included by every task's XML) does not: MuJoCo's own
 /// error then names the task file, which is there.
-fn missing_common() -> Option<String> {
+pub(crate) fn missing_common() -> Option<String> {
     let suite = dac_env::assets::suite_dir();
     let common = suite.join("common");
     let complete = ["materials.xml", "skybox.xml", "visual.xml"]
@@ -932,6 +932,42 @@ fn check_unchanged(path: &Path, stored: &str, config: &RunConfig) -> Result<()> 
     Ok(())
 }
 
+/// The agent a run directory saved, with the run's config: `file` when
+/// given, else its `agent.safetensors`, else (an unfinished run) its
+/// checkpoint. Also returns the file read, for messages.
+pub fn saved_agent(
+    dir: &Path,
+    file: Option<&Path>,
+) -> Result<(RunConfig, dac_core::state::AgentState, PathBuf)> {
+    let rd = RunDir::new(dir);
+    let config = rd
+        .read_config()
+        .with_context(|| format!("{} is not a run directory", dir.display()))?;
+    let file = match file {
+        Some(f) => f.to_path_buf(),
+        None if rd.agent().exists() => rd.agent(),
+        None if rd.checkpoint().exists() => rd.checkpoint(),
+        None => bail!(
+            "{} has neither agent.safetensors nor a checkpoint",
+            dir.display()
+        ),
+    };
+    let (state, _) = checkpoint::load_agent(&file)?;
+    Ok((config, state, file))
+}
+
+/// Loads a [`saved_agent`] into a freshly built agent of its config.
+pub fn import_agent(
+    agent: &mut dyn Agent,
+    state: &dac_core::state::AgentState,
+    file: &Path,
+    task: &str,
+) -> Result<()> {
+    agent
+        .import_state(state)
+        .map_err(|e| anyhow!("{} does not fit {task}: {e}", file.display()))
+}
+
 /// Evaluates the saved agent of a run directory (its `agent.safetensors`, or
 /// its checkpoint when unfinished) for `episodes` episodes on its task (or
 /// `task`, of the same sizes), seeded by `seed`.
@@ -942,21 +978,7 @@ pub fn evaluate(
     task: Option<&str>,
     backend: Option<BackendKind>,
 ) -> Result<EvalRecord> {
-    let rd = RunDir::new(dir);
-    let mut config = rd
-        .read_config()
-        .with_context(|| format!("{} is not a run directory", dir.display()))?;
-    let file = if rd.agent().exists() {
-        rd.agent()
-    } else if rd.checkpoint().exists() {
-        rd.checkpoint()
-    } else {
-        bail!(
-            "{} has neither agent.safetensors nor a checkpoint",
-            dir.display()
-        );
-    };
-    let (state, _) = checkpoint::load_agent(&file)?;
+    let (mut config, state, file) = saved_agent(dir, None)?;
     if let Some(t) = task {
         config.task = t.to_string();
     }
@@ -969,10 +991,7 @@ pub fn evaluate(
     config.trainer.initial_steps = 0;
     config.check()?;
     let mut trainer = make_trainer(&config)?;
-    trainer
-        .agent
-        .import_state(&state)
-        .map_err(|e| anyhow!("{} does not fit {}: {e}", file.display(), config.task))?;
+    import_agent(&mut trainer.agent, &state, &file, &config.task)?;
     Ok(trainer.evaluate()?)
 }
 

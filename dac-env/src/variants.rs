@@ -151,6 +151,11 @@ impl<E: Env> RewardVariant<E> {
         &self.inner
     }
 
+    /// The wrapped environment, mutably.
+    pub fn inner_mut(&mut self) -> &mut E {
+        &mut self.inner
+    }
+
     /// The variant applied.
     pub fn variant(&self) -> Variant {
         self.variant
