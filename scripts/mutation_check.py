@@ -39,6 +39,9 @@ BOUNDED = "dac-core/src/bounded.rs"
 OPTIM = "dac-core/src/optim.rs"
 RENDER = "dac-env/src/render.rs"
 GL = "dac-env/src/gl.rs"
+CLI_RENDER = "dac-cli/src/render.rs"
+CLI_RENDER_TESTS = ["cargo", "test", "--release", "--no-fail-fast", "-p", "dac-cli",
+                    "--test", "cli_render"]
 RENDER_TESTS = ["cargo", "test", "--release", "--no-fail-fast", "-p", "dac-env",
                 "--test", "render"]
 
@@ -178,6 +181,14 @@ MUTATIONS = [
         "cam.type_ = mr::MJ_CAMERA_FIXED;",
         "cam.type_ = mr::MJ_CAMERA_FREE;",
     )], RENDER_TESTS),
+    ("dac render: frame time without the action repeat", CLI_RENDER, [(
+        "let frame_seconds = control_dt * config.action_repeat as f64;",
+        "let frame_seconds = control_dt;",
+    )], CLI_RENDER_TESTS),
+    ("dac render: GIF keeps the changed pixels instead", CLI_RENDER, [(
+        ".map(|(&i, &was)| if i == was { KEEP } else { i })",
+        ".map(|(&i, &was)| if i == was { i } else { KEEP })",
+    )], CLI_RENDER_TESTS),
     ("gl: missing-library error without the package", GL, [(
         "                kind.packages(),",
         "                \"the GL packages\",",

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# Installs the system packages (MuJoCo 2.2.2, unzip, Slurm and munge, pip
-# when absent) and fetches the hash-pinned DMC model files. Idempotent and quick when done.
+# Installs the system packages (MuJoCo 2.2.2, unzip, Slurm and munge, Mesa's
+# headless OpenGL for `dac render`, pip when absent) and fetches the hash-pinned DMC model files. Idempotent and quick when done.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 SUDO=""
@@ -11,6 +11,12 @@ command -v unzip >/dev/null 2>&1 || missing+=(unzip)
 # Slurm (Debian's slurm-wlm parts) and munge, for scripts/slurm-local.sh and
 # the one-node cluster of dac-cli/tests/slurm_local.rs.
 for p in slurmctld slurmd slurm-client munge; do
+  dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p")
+done
+# Headless OpenGL for MuJoCo's renderer (dac-env/src/gl.rs loads them at run
+# time): EGL through glvnd with Mesa's EGL and its llvmpipe software
+# rasteriser, and OSMesa as the fallback.
+for p in libegl1 libegl-mesa0 libgl1-mesa-dri libosmesa6; do
   dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p")
 done
 if ! command -v pip >/dev/null 2>&1 && ! python3 -m pip --version >/dev/null 2>&1; then

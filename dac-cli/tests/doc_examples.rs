@@ -201,6 +201,27 @@ fn tiny(cwd: &Path, example: &[String]) -> Vec<String> {
             w.push("--plain".into());
         }
         "eval" => set_value(&mut w, "--episodes", "1"),
+        "render" => {
+            // A tiny trained run of the task the path names, when no
+            // earlier example made it.
+            let dir = cwd.join(&w[1]);
+            if !dir.join("config.toml").exists() {
+                let task = if w[1].contains("cheetah") {
+                    "cheetah-run"
+                } else {
+                    "walker-walk"
+                };
+                ok(dac()
+                    .current_dir(cwd)
+                    .args(["train", "--task", task])
+                    .args(BUDGET)
+                    .args(["--steps", "400", "--plain", "--run-dir", &w[1]])
+                    .output()
+                    .unwrap());
+            }
+            set_value(&mut w, "--episodes", "1");
+            w.extend(["--max-steps", "3", "--width", "32", "--height", "24"].map(String::from));
+        }
         "aggregate" => {
             set_value(&mut w, "--resamples", "200");
             w.extend(["--curve-resamples", "50"].map(String::from));
@@ -220,6 +241,7 @@ fn every_example_of_docs_cli_md_runs() {
         "train",
         "resume",
         "eval",
+        "render",
         "sweep",
         "aggregate",
         "plot",
