@@ -90,7 +90,7 @@ fn find_ffmpeg() -> Option<PathBuf> {
 /// A video being written: frames go to a temporary file renamed over the
 /// target once complete, so a failed render leaves no truncated video.
 enum Sink {
-    Gif(GifSink),
+    Gif(Box<GifSink>),
     Mp4 { child: Child, stdin: ChildStdin },
 }
 
@@ -102,7 +102,7 @@ impl Sink {
                     File::create(tmp).with_context(|| format!("creating {}", tmp.display()))?,
                 );
                 let delay = (frame_seconds * 100.0).round().clamp(1.0, u16::MAX as f64) as u16;
-                Ok(Sink::Gif(GifSink {
+                Ok(Sink::Gif(Box::new(GifSink {
                     file: Some(file),
                     encoder: None,
                     quantizer: None,
@@ -110,7 +110,7 @@ impl Sink {
                     size: (w as u16, h as u16),
                     previous: Vec::new(),
                     rgba: Vec::with_capacity(w * h * 4),
-                }))
+                })))
             }
             Format::Mp4 => {
                 let ffmpeg = find_ffmpeg().ok_or_else(|| {

@@ -139,6 +139,25 @@ fn a_gif_of_a_trained_run_round_trips_through_the_decoder() {
         .output()
         .unwrap());
     assert_eq!(decode(&osmesa).frames.len(), 3);
+    // And it is the fallback when EGL cannot be loaded.
+    let fallback = tmp.join("fallback.gif");
+    ok(dac()
+        .env("DAC_EGL_LIB", "libEGL-not-installed.so.1")
+        .arg("render")
+        .arg(&run)
+        .args([
+            "--max-steps",
+            "2",
+            "--width",
+            "32",
+            "--height",
+            "24",
+            "--out",
+        ])
+        .arg(&fallback)
+        .output()
+        .unwrap());
+    assert_eq!(decode(&fallback).frames.len(), 3);
     fs::remove_dir_all(&tmp).unwrap();
 }
 

@@ -8,11 +8,11 @@
 //!
 //! MuJoCo 2.2.2 loads its GL entry points itself in the first
 //! `mjr_makeContext` (glad): it looks for `eglGetProcAddress`,
-//! `OSMesaGetProcAddress` or `glXGetProcAddressARB` among the global symbols,
-//! then walks the loaded libraries (`dl_iterate_phdr`) for the first
-//! `libEGL.so*`, `libOSMesa.so*` or `libGL.so*` and asks that one. It does so
-//! once per process, so one process uses one backend: the first one that
-//! works is kept ([`backend`]).
+//! `OSMesaGetProcAddress` or `glXGetProcAddressARB` among the global symbols
+//! (so the library is loaded with `RTLD_GLOBAL`), then walks the loaded
+//! libraries (`dl_iterate_phdr`) for the first `libEGL.so*`, `libOSMesa.so*`
+//! or `libGL.so*` and asks that one. It does so once per process, so one
+//! process uses one backend: the first one that works is kept ([`backend`]).
 //!
 //! Environment variables:
 //! - `DAC_GL`: `egl` or `osmesa` picks the backend; unset tries EGL, then
@@ -161,9 +161,20 @@ impl Backend {
                 }
             )
         };
+        // Loaded with RTLD_GLOBAL: MuJoCo looks for `eglGetProcAddress`, then
+        // `OSMesaGetProcAddress`, among the global symbols first, so it
+        // binds to this library even if another GL library (say, an EGL that
+        // failed the checks below) is still mapped.
         // SAFETY: loading a system GL library runs its initialisers, which
         // have no preconditions.
-        let lib = unsafe { Library::new(library) }.map_err(|e| hint(e.to_string()))?;
+        let lib: Library = unsafe {
+            libloading::os::unix::Library::open(
+                Some(library),
+                libloading::os::unix::RTLD_NOW | libloading::os::unix::RTLD_GLOBAL,
+            )
+        }
+        .map_err(|e| hint(e.to_string()))?
+        .into();
         let api = match kind {
             GlKind::Egl => Api::Egl(open_egl(&lib, library).map_err(hint)?),
             GlKind::OsMesa => Api::OsMesa(OsMesa {
