@@ -98,6 +98,8 @@ pub struct Renderer {
     width: usize,
     height: usize,
     ncam: usize,
+    /// `(nq, nbody, ngeom, ncam)` of the model the resources were made for.
+    shape: [usize; 4],
     /// `mjr_readPixels`' output, bottom row first.
     raw: Vec<u8>,
     _not_send: PhantomData<*const ()>,
@@ -145,6 +147,12 @@ fn check_size(field: &str, v: usize) -> Result<(), RenderError> {
             "{field} = {v} is out of range; allowed: 1 to {MAX_SIZE} pixels"
         )))
     }
+}
+
+/// The sizes that tell one model from another (a renderer's scene and GL
+/// resources fit one model).
+fn shape(sim: &Sim) -> [usize; 4] {
+    [sim.nq(), sim.nbody(), sim.ngeom(), sim.ncam()]
 }
 
 impl Renderer {
@@ -205,6 +213,7 @@ impl Renderer {
             width,
             height,
             ncam: sim.ncam(),
+            shape: shape(sim),
             raw: vec![0; width * height * 3],
             _not_send: PhantomData,
         })
@@ -262,7 +271,7 @@ impl Renderer {
                 self.height
             )));
         }
-        if sim.ncam() != self.ncam {
+        if shape(sim) != self.shape {
             return Err(RenderError::Invalid(format!(
                 "{} is not the model this renderer was made for",
                 sim.name()

@@ -158,6 +158,12 @@ fn bad_arguments_are_errors_naming_them() {
         .render(env.sim_mut(), Camera::Fixed(9), &mut rgb)
         .unwrap_err();
     assert!(matches!(e, RenderError::Invalid(_)) && e.to_string().contains("camera 9"));
+    // A renderer draws the model it was made for only.
+    let mut walker = fixed_state("walker-walk");
+    let e = r
+        .render(walker.sim_mut(), Camera::Fixed(0), &mut rgb)
+        .unwrap_err();
+    assert!(e.to_string().contains("not the model this renderer"), "{e}");
     // Cameras by name, id or "free"; an unknown name lists the cameras.
     assert_eq!(Camera::parse(env.sim(), "side"), Ok(Camera::Fixed(0)));
     assert_eq!(Camera::parse(env.sim(), "back"), Ok(Camera::Fixed(1)));
