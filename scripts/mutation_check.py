@@ -3,8 +3,7 @@
 
 Applies each mutation below to dac-core's sources, one at a time, runs the
 fast test subset (dac-core's unit tests and dac-core/tests/dac_behaviour.rs,
-release mode; a mutation may name its own test command as a fourth element,
-as the renderer's do), and requires at least one test to fail. The sources are
+release mode), and requires at least one test to fail. The sources are
 restored after each mutation, also on Ctrl-C, SIGTERM or an error. Prints which tests
 caught each mutation and exits non-zero if any mutation survived, if a
 mutation no longer applies (its text is not in the source exactly once), or
@@ -29,6 +28,45 @@ TEST_CMD = [
     "--lib", "--test", "dac_behaviour",
 ]
 
+# dac-nn's mutations run dac-nn's own tests (thread splits, gradients).
+NN_TEST_CMD = [
+    "cargo", "test", "--release", "--no-fail-fast", "-p", "dac-nn",
+    "--lib", "--test", "properties", "--test", "gradcheck",
+]
+
+
+# dac-cli's mutations run the CLI's unit tests and the sweep-file tests.
+CLI_TEST_CMD = [
+    "cargo", "test", "--release", "--no-fail-fast", "-p", "dac-cli",
+    "--lib", "--test", "cli_sweepfile",
+]
+
+
+# The renderer's mutations run the rendering tests (dac-env's on real
+# models, dac-cli's end to end).
+RENDER_TESTS = [
+    "cargo", "test", "--release", "--no-fail-fast", "-p", "dac-env",
+    "--test", "render",
+]
+CLI_RENDER_TESTS = [
+    "cargo", "test", "--release", "--no-fail-fast", "-p", "dac-cli",
+    "--test", "cli_render",
+]
+
+
+def test_cmd(path):
+    """The test subset that guards `path`."""
+    if path.startswith("dac-env/"):
+        return RENDER_TESTS
+    if path == CLI_RENDER:
+        return CLI_RENDER_TESTS
+    if path.startswith("dac-nn/"):
+        return NN_TEST_CMD
+    if path.startswith("dac-cli/"):
+        return CLI_TEST_CMD
+    return TEST_CMD
+
+
 DAC = "dac-core/src/agents/dac.rs"
 SAC = "dac-core/src/agents/sac.rs"
 LOSSES = "dac-core/src/losses.rs"
@@ -37,16 +75,35 @@ FAST = "dac-core/src/fast_f32.rs"
 QUANTILE = "dac-core/src/quantile.rs"
 BOUNDED = "dac-core/src/bounded.rs"
 OPTIM = "dac-core/src/optim.rs"
+NN = "dac-nn/src/lib.rs"
+SWEEP = "dac-cli/src/sweep.rs"
+BRONET = "dac-nn/src/bronet.rs"
 RENDER = "dac-env/src/render.rs"
 GL = "dac-env/src/gl.rs"
 CLI_RENDER = "dac-cli/src/render.rs"
-CLI_RENDER_TESTS = ["cargo", "test", "--release", "--no-fail-fast", "-p", "dac-cli",
-                    "--test", "cli_render"]
-RENDER_TESTS = ["cargo", "test", "--release", "--no-fail-fast", "-p", "dac-env",
-                "--test", "render"]
 
-# (name, file, [(original text, mutated text), ...][, test command])
+# (name, file, [(original text, mutated text), ...])
 MUTATIONS = [
+    ("threads: sweep workers do not share the cores", SWEEP, [(
+        "    crate::config::share_cores(workers.min(cells.len().max(1)));\n",
+        "",
+    )]),
+    ("threads: every thread takes the first weight-gradient rows", NN, [(
+        "rm(x, batch, fi).subcols(i.start, i.len()).transpose(),",
+        "rm(x, batch, fi).subcols(0, i.len()).transpose(),",
+    )]),
+    ("threads: BroNet's weight-gradient rows not offset per thread", BRONET, [(
+        "rm(x, batch, fi).subcols(i.start, i.len()).transpose(),",
+        "rm(x, batch, fi).subcols(0, i.len()).transpose(),",
+    )]),
+    ("threads: LayerNorm chunk partials not cleared", NN, [(
+        "                        part.fill(T::zero());\n",
+        "",
+    )]),
+    ("threads: one thread's rows of dx skipped", NN, [(
+        "        let dx = unsafe { next.rows_mut(fi, r.clone()) };\n        gemm(rm_mut(dx, n, fi), Accum::Replace, du_own, w.transpose());",
+        "        let dx = unsafe { next.rows_mut(fi, r.clone()) };\n        if team.id == 0 { gemm(rm_mut(dx, n, fi), Accum::Replace, du_own, w.transpose()); }",
+    )]),
     ("BRO: quantile loss averaged over the batch only", QUANTILE, [(
         "let inv = T::one() / (T::of((batch * n) as f64) * kappa);",
         "let inv = T::one() / (T::of(batch as f64) * kappa);",
@@ -172,37 +229,32 @@ MUTATIONS = [
     ("render: GL rows not flipped (bottom row first)", RENDER, [(
         "let src = (self.height - 1 - y) * row;",
         "let src = y * row;",
-    )], RENDER_TESTS),
+    )]),
     ("render: only the static geoms drawn", RENDER, [(
         "                mr::MJ_CAT_ALL,",
         "                1,",
-    )], RENDER_TESTS),
+    )]),
     ("render: free camera for every camera", RENDER, [(
         "cam.type_ = mr::MJ_CAMERA_FIXED;",
         "cam.type_ = mr::MJ_CAMERA_FREE;",
-    )], RENDER_TESTS),
+    )]),
     ("dac render: frame time without the action repeat", CLI_RENDER, [(
         "let frame_seconds = control_dt * config.action_repeat as f64;",
         "let frame_seconds = control_dt;",
-    )], CLI_RENDER_TESTS),
+    )]),
     ("dac render: GIF keeps the changed pixels instead", CLI_RENDER, [(
         ".map(|(&i, &was)| if i == was { KEEP } else { i })",
         ".map(|(&i, &was)| if i == was { i } else { KEEP })",
-    )], CLI_RENDER_TESTS),
+    )]),
     ("gl: missing-library error without the package", GL, [(
         "                kind.packages(),",
         "                \"the GL packages\",",
-    )], RENDER_TESTS),
+    )]),
 ]
 
 
-def command(mutation):
-    """The test command that must go red for `mutation`."""
-    return mutation[3] if len(mutation) > 3 else TEST_CMD
-
-
 def run_tests(cmd=TEST_CMD):
-    """Runs the subset; returns (returncode, failed test names)."""
+    """Runs a subset; returns (returncode, failed test names)."""
     proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
     out = proc.stdout + proc.stderr
     failed = sorted(set(re.findall(r"^test (\S+) \.\.\. FAILED", out, re.M)))
@@ -239,7 +291,7 @@ def mutated_text(path, edits):
 
 def check_only(todo):
     """Verifies each mutation in memory: no file is written."""
-    for name, path, edits, *_ in todo:
+    for name, path, edits in todo:
         original, mutated = mutated_text(path, edits)
         if mutated == original:
             raise SystemExit(f"mutation changes nothing: {name}")
@@ -259,22 +311,17 @@ def main():
         raise SystemExit(f"no mutation matches {wanted}")
     if check:
         return check_only(todo)
-    commands = []
-    for m in todo:
-        if command(m) not in commands:
-            commands.append(command(m))
-    for cmd in commands:
+    for cmd in sorted({tuple(test_cmd(m[1])) for m in todo}):
         print(f"baseline: {' '.join(cmd)}", flush=True)
-        code, failed = run_tests(cmd)
+        code, failed = run_tests(list(cmd))
         if code != 0:
             raise SystemExit(f"baseline is red, fix it first: {failed}")
     survivors, start = [], time.time()
-    for m in todo:
-        name, path, edits = m[:3]
+    for name, path, edits in todo:
         t0 = time.time()
         full, original = apply(path, edits)
         try:
-            code, failed = run_tests(command(m))
+            code, failed = run_tests(test_cmd(path))
         finally:
             with open(full, "w") as f:
                 f.write(original)
@@ -286,8 +333,8 @@ def main():
         if not caught:
             survivors.append(name)
     # Leave the tree built from the real sources.
-    for cmd in commands:
-        subprocess.run(cmd + ["--no-run"], cwd=ROOT, capture_output=True)
+    for cmd in sorted({tuple(test_cmd(m[1])) for m in todo}):
+        subprocess.run(list(cmd) + ["--no-run"], cwd=ROOT, capture_output=True)
     print(f"{len(todo) - len(survivors)}/{len(todo)} mutations caught "
           f"in {time.time() - start:.0f} s")
     if survivors:
