@@ -42,8 +42,24 @@ CLI_TEST_CMD = [
 ]
 
 
+# The renderer's mutations run the rendering tests (dac-env's on real
+# models, dac-cli's end to end).
+RENDER_TESTS = [
+    "cargo", "test", "--release", "--no-fail-fast", "-p", "dac-env",
+    "--test", "render",
+]
+CLI_RENDER_TESTS = [
+    "cargo", "test", "--release", "--no-fail-fast", "-p", "dac-cli",
+    "--test", "cli_render",
+]
+
+
 def test_cmd(path):
     """The test subset that guards `path`."""
+    if path.startswith("dac-env/"):
+        return RENDER_TESTS
+    if path == CLI_RENDER:
+        return CLI_RENDER_TESTS
     if path.startswith("dac-nn/"):
         return NN_TEST_CMD
     if path.startswith("dac-cli/"):
@@ -62,6 +78,9 @@ OPTIM = "dac-core/src/optim.rs"
 NN = "dac-nn/src/lib.rs"
 SWEEP = "dac-cli/src/sweep.rs"
 BRONET = "dac-nn/src/bronet.rs"
+RENDER = "dac-env/src/render.rs"
+GL = "dac-env/src/gl.rs"
+CLI_RENDER = "dac-cli/src/render.rs"
 
 # (name, file, [(original text, mutated text), ...])
 MUTATIONS = [
@@ -206,6 +225,30 @@ MUTATIONS = [
     ("NaN clamped to 40 in the head kernels", FAST, [(
         "if ax > 40.0 { 40.0 } else { ax }",
         "ax.min(40.0)",
+    )]),
+    ("render: GL rows not flipped (bottom row first)", RENDER, [(
+        "let src = (self.height - 1 - y) * row;",
+        "let src = y * row;",
+    )]),
+    ("render: only the static geoms drawn", RENDER, [(
+        "                mr::MJ_CAT_ALL,",
+        "                1,",
+    )]),
+    ("render: free camera for every camera", RENDER, [(
+        "cam.type_ = mr::MJ_CAMERA_FIXED;",
+        "cam.type_ = mr::MJ_CAMERA_FREE;",
+    )]),
+    ("dac render: frame time without the action repeat", CLI_RENDER, [(
+        "let frame_seconds = control_dt * config.action_repeat as f64;",
+        "let frame_seconds = control_dt;",
+    )]),
+    ("dac render: GIF keeps the changed pixels instead", CLI_RENDER, [(
+        ".map(|(&i, &was)| if i == was { KEEP } else { i })",
+        ".map(|(&i, &was)| if i == was { i } else { KEEP })",
+    )]),
+    ("gl: missing-library error without the package", GL, [(
+        "                kind.packages(),",
+        "                \"the GL packages\",",
     )]),
 ]
 
