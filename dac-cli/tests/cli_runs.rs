@@ -187,3 +187,56 @@ fn every_resume_is_counted_even_when_killed_before_a_checkpoint() {
     }
     fs::remove_dir_all(&root).unwrap();
 }
+
+/// `--threads` changes how a run is computed, not what: with networks big
+/// enough that the faer backend splits every pass, one and two threads
+/// write the same bytes (the tiny version of docs/performance.md's
+/// end-to-end comparison), and each records its thread count.
+#[test]
+fn one_and_two_threads_write_the_same_run() {
+    let root = scratch("threads");
+    let run = |t: &str| {
+        let dir = root.join(format!("t{t}"));
+        ok(dac()
+            .arg("train")
+            .args([
+                "--task",
+                "pendulum",
+                "--steps",
+                "400",
+                "--initial-steps",
+                "200",
+            ])
+            .args(["--eval-every", "400", "--eval-episodes", "1"])
+            .args(["--hidden", "64,64", "--batch-size", "64", "--threads", t])
+            .args(["--plain", "--run-dir"])
+            .arg(&dir)
+            .output()
+            .unwrap());
+        dir
+    };
+    let (one, two) = (run("1"), run("2"));
+    for f in ["eval.csv", "episodes.csv", "metrics.jsonl"] {
+        assert!(
+            fs::read(one.join(f)).unwrap() == fs::read(two.join(f)).unwrap(),
+            "{f} differs between 1 and 2 threads"
+        );
+    }
+    // The agent file's metadata holds the run's config (with its threads):
+    // compare the tensors, their table and their bytes.
+    let tensors = |d: &Path| {
+        let b = fs::read(d.join("agent.safetensors")).unwrap();
+        let n = u64::from_le_bytes(b[..8].try_into().unwrap()) as usize;
+        let mut table: serde_json::Value = serde_json::from_slice(&b[8..8 + n]).unwrap();
+        table.as_object_mut().unwrap().remove("__metadata__");
+        (table, b[8 + n..].to_vec())
+    };
+    assert!(tensors(&one) == tensors(&two), "the agents differ");
+    let threads = |d: &Path| {
+        let s: serde_json::Value =
+            serde_json::from_str(&fs::read_to_string(d.join("summary.json")).unwrap()).unwrap();
+        s["threads"].as_u64()
+    };
+    assert_eq!((threads(&one), threads(&two)), (Some(1), Some(2)));
+    fs::remove_dir_all(&root).unwrap();
+}

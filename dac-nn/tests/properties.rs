@@ -251,3 +251,21 @@ fn f32_matches_f64() {
         assert!((a - *b as f64).abs() < 1e-3 * (1.0 + a.abs()), "{a} vs {b}");
     }
 }
+
+/// The figures `benches/threads.rs` prints, in a tiny version: the pool's
+/// synchronisation costs come out as positive, finite times, and a wake-up
+/// after the workers parked costs several times a fork-join while they spin
+/// (so the probe really lets them park).
+#[test]
+fn sync_probe_measures_the_pool() {
+    let c = dac_nn::probe::sync_costs(2, 200);
+    assert_eq!(c.threads, 2);
+    for (name, ns) in [
+        ("fork-join", c.fork_join_ns),
+        ("barrier", c.barrier_ns),
+        ("wake-up", c.wake_after_idle_ns),
+    ] {
+        assert!(ns.is_finite() && ns > 0.0, "{name}: {ns}");
+    }
+    assert!(c.wake_after_idle_ns > 5.0 * c.fork_join_ns, "{c:?}");
+}
