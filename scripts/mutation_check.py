@@ -88,16 +88,16 @@ MUTATIONS = [
         "    crate::config::share_cores(workers.min(cells.len().max(1)));\n",
         "",
     )]),
-    ("threads: every thread takes the first weight-gradient rows", NN, [(
+    ("threads: every thread takes the first weight-gradient rows (MLP and BroNet)", NN, [(
         "rm(x, batch, fi).subcols(i.start, i.len()).transpose(),",
         "rm(x, batch, fi).subcols(0, i.len()).transpose(),",
     )]),
-    ("threads: BroNet's weight-gradient rows not offset per thread", BRONET, [(
-        "rm(x, batch, fi).subcols(i.start, i.len()).transpose(),",
-        "rm(x, batch, fi).subcols(0, i.len()).transpose(),",
+    ("threads: BroNet's residual read from the first rows on every thread", BRONET, [(
+        "let skip = unsafe { mv.act[l - 2].rows(fo, r.clone()) };",
+        "let skip = unsafe { mv.act[l - 2].rows(fo, 0..n) };",
     )]),
     ("threads: LayerNorm chunk partials not cleared", NN, [(
-        "                        part.fill(T::zero());\n",
+        "            part.fill(T::zero());\n",
         "",
     )]),
     ("threads: one thread's rows of dx skipped", NN, [(

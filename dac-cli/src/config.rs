@@ -143,14 +143,24 @@ pub fn share_cores(runs: usize) {
     CONCURRENT_RUNS.store(runs.max(1), Ordering::Relaxed);
 }
 
-impl std::fmt::Display for Threads {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            Threads::Auto => write!(f, "auto ({})", self.resolve()),
-            Threads::Count(n) => write!(f, "{n}"),
+impl std::str::FromStr for Threads {
+    type Err = String;
+
+    /// `auto` or a count (a count of 0 is refused by [`RunConfig::check`],
+    /// naming the field).
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        match s {
+            "auto" => Ok(Threads::Auto),
+            _ => s
+                .parse()
+                .map(Threads::Count)
+                .map_err(|_| format!("threads: got {s:?}, expected {THREADS_ALLOWED}")),
         }
     }
 }
+
+/// The values `threads` takes, as errors name them.
+const THREADS_ALLOWED: &str = "an integer >= 1 or \"auto\"";
 
 /// The cores this process may run on: its CPU affinity mask and, on Linux,
 /// its cgroup's CPU quota (what `std::thread::available_parallelism`
@@ -176,15 +186,11 @@ impl<'de> Deserialize<'de> for Threads {
             Count(u64),
             Name(String),
         }
-        const ALLOWED: &str = "an integer >= 1 or \"auto\"";
         match Raw::deserialize(d)
-            .map_err(|_| serde::de::Error::custom(format!("threads: expected {ALLOWED}")))?
+            .map_err(|_| serde::de::Error::custom(format!("threads: expected {THREADS_ALLOWED}")))?
         {
             Raw::Count(n) => Ok(Threads::Count(n as usize)),
-            Raw::Name(s) if s == "auto" => Ok(Threads::Auto),
-            Raw::Name(s) => Err(serde::de::Error::custom(format!(
-                "threads: got {s:?}, expected {ALLOWED}"
-            ))),
+            Raw::Name(s) => s.parse().map_err(serde::de::Error::custom),
         }
     }
 }
@@ -496,7 +502,7 @@ impl RunConfig {
             return Err(err("task", format!("{:?}", self.task), &allowed));
         }
         if self.threads == Threads::Count(0) {
-            return Err(err("threads", "0".into(), "an integer >= 1 or \"auto\""));
+            return Err(err("threads", "0".into(), THREADS_ALLOWED));
         }
         if self.action_repeat == 0 {
             return Err(err("action_repeat", "0".into(), "an integer >= 1"));

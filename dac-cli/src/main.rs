@@ -89,7 +89,7 @@ struct HyperArgs {
     batch_size: Option<u64>,
     /// Threads of the backend: a count, or `auto` (default: the cores this
     /// process may run on, from its affinity mask and cgroup quota).
-    #[arg(long, value_parser = parse_threads, value_name = "N|auto")]
+    #[arg(long, value_name = "N|auto")]
     threads: Option<Threads>,
     /// Tensor backend.
     #[arg(long, value_enum)]
@@ -126,17 +126,6 @@ fn parse_widths(s: &str) -> Result<Widths, String> {
         .map(Widths)
 }
 
-/// `--threads`: a count >= 1 or `auto`.
-fn parse_threads(s: &str) -> std::result::Result<Threads, String> {
-    match s {
-        "auto" => Ok(Threads::Auto),
-        _ => match s.parse::<usize>() {
-            Ok(n) if n >= 1 => Ok(Threads::Count(n)),
-            _ => Err(format!("got {s:?}; allowed: an integer >= 1 or auto")),
-        },
-    }
-}
-
 fn int(x: u64) -> Value {
     Value::Integer(x as i64)
 }
@@ -158,10 +147,8 @@ impl HyperArgs {
         put("action_repeat", self.action_repeat.map(int));
         put(
             "threads",
-            self.threads.map(|t| match t {
-                Threads::Auto => Value::String("auto".into()),
-                Threads::Count(n) => int(n as u64),
-            }),
+            self.threads
+                .map(|t| Value::try_from(t).expect("threads is a TOML value")),
         );
         put("checkpoint_every", self.checkpoint_every.map(int));
         put("metrics_every", self.metrics_every.map(int));

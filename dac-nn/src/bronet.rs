@@ -16,8 +16,11 @@
 use dac_core::backend::LAYER_NORM_EPS;
 use faer::Accum;
 
-use super::pool::{ROW_CHUNKS, Team, chunk_rows};
-use super::{FaerScalar, LayerOffsets, Layout, MemberViews, RowBuf, gemm, kernels, rm, rm_mut};
+use super::pool::Team;
+use super::{
+    FaerScalar, LayerOffsets, Layout, MemberViews, RowBuf, gemm, kernels, layer_grads, ln_vjp_rows,
+    rm, rm_mut,
+};
 
 /// Forward pass of one member over this thread's rows (row-local: no
 /// barrier).
@@ -70,49 +73,6 @@ pub(crate) fn member_forward<T: FaerScalar>(
     }
 }
 
-/// This thread's share of layer `lo`'s gradients: rows of `x^T du` and
-/// columns of the bias gradient (zero when the bias is held at zero) and,
-/// for a LayerNorm layer, columns of its scale and shift gradients from the
-/// chunk partials `part`. `x` and `du` are complete (after a barrier).
-#[allow(clippy::too_many_arguments)]
-fn layer_grads<T: FaerScalar>(
-    g: RowBuf<T>,
-    lo: &LayerOffsets,
-    x: &[T],
-    du: &[T],
-    batch: usize,
-    bias_trainable: bool,
-    part: Option<RowBuf<T>>,
-    team: Team<'_>,
-) {
-    let (fi, fo) = (lo.fan_in, lo.fan_out);
-    let c = team.part(fo);
-    // SAFETY: this thread's own columns and rows of the gradient block.
-    let gb = unsafe { g.range_mut(lo.bias + c.start..lo.bias + c.end) };
-    if bias_trainable {
-        kernels::col_sum_cols(du, fo, c.start, gb);
-    } else {
-        gb.fill(T::zero());
-    }
-    let i = team.part(fi);
-    gemm(
-        rm_mut(
-            unsafe { g.range_mut(lo.weight + i.start * fo..lo.weight + i.end * fo) },
-            i.len(),
-            fo,
-        ),
-        Accum::Replace,
-        rm(x, batch, fi).subcols(i.start, i.len()).transpose(),
-        rm(du, batch, fo),
-    );
-    if let (Some(part), Some((s, t))) = (part, lo.ln) {
-        let part = unsafe { part.range(0..ROW_CHUNKS * 2 * fo) };
-        let gs = unsafe { g.range_mut(s + c.start..s + c.end) };
-        let gt = unsafe { g.range_mut(t + c.start..t + c.end) };
-        kernels::sum_chunks(part, fo, c.start, gs, gt);
-    }
-}
-
 /// `dx = du W^T` for layer `lo` on `n` rows.
 fn input_grad<T: FaerScalar>(p: &[T], lo: &LayerOffsets, du: &[T], dx: &mut [T], n: usize) {
     let (fi, fo) = (lo.fan_in, lo.fan_out);
@@ -122,50 +82,6 @@ fn input_grad<T: FaerScalar>(p: &[T], lo: &LayerOffsets, du: &[T], dx: &mut [T],
         rm(du, n, fo),
         rm(&p[lo.weight..], fi, fo).transpose(),
     );
-}
-
-/// The LayerNorm (`relu`: with the ReLU after it) VJP of hidden layer `l`
-/// on this thread's rows of `g` (starting at row `r0`), chunk by chunk,
-/// leaving each chunk's scale and shift gradients in the layer's partials
-/// when `with_params`.
-#[allow(clippy::too_many_arguments)]
-fn ln_vjp_rows<T: FaerScalar>(
-    g: &mut [T],
-    r0: usize,
-    mv: &MemberViews<T>,
-    p: &[T],
-    lo: &LayerOffsets,
-    l: usize,
-    batch: usize,
-    relu: bool,
-    with_params: bool,
-    team: Team<'_>,
-) {
-    let w = lo.fan_out;
-    let s = lo.ln.expect("LayerNorm").0;
-    let scale = &p[s..s + w];
-    for ch in team.chunks() {
-        let rc = chunk_rows(batch, ch);
-        let local = (rc.start - r0) * w..(rc.end - r0) * w;
-        // SAFETY: this thread's own chunk of the partials and rows.
-        let dparams = with_params.then(|| {
-            let part = unsafe { mv.ln_part[l].range_mut(ch * 2 * w..(ch + 1) * 2 * w) };
-            part.fill(T::zero());
-            part.split_at_mut(w)
-        });
-        let (xhat, rstd) = unsafe {
-            (
-                mv.xhat[l].rows(w, rc.clone()),
-                mv.rstd[l].rows(1, rc.clone()),
-            )
-        };
-        if relu {
-            let act = unsafe { mv.act[l].rows(w, rc.clone()) };
-            kernels::ln_relu_backward(&mut g[local], act, xhat, rstd, scale, dparams);
-        } else {
-            kernels::ln_backward(&mut g[local], xhat, rstd, scale, dparams);
-        }
-    }
 }
 
 #[allow(clippy::too_many_arguments)]

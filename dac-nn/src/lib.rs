@@ -92,8 +92,9 @@ impl<T: FaerScalar> Faer<T> {
         self.pool.threads()
     }
 
-    /// How many passes ran on the worker threads so far: a test's proof
-    /// that the parallel path was taken (one per parallel member loop).
+    /// How many parallel regions ran on the worker threads so far (a pass
+    /// split over members or rows, an Adam or Polyak step split over the
+    /// parameters): a test's proof that the parallel path was taken.
     pub fn parallel_passes(&self) -> u64 {
         self.pool.parallel_jobs()
     }
@@ -517,6 +518,93 @@ fn member_forward<T: FaerScalar>(
     }
 }
 
+/// This thread's share of layer `lo`'s gradients: rows of `x^T du` and
+/// columns of the bias gradient (zero when the bias is held at zero) and,
+/// for a LayerNorm layer, columns of its scale and shift gradients from the
+/// chunk partials `part`. `x` and `du` are complete (after a barrier).
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn layer_grads<T: FaerScalar>(
+    g: RowBuf<T>,
+    lo: &LayerOffsets,
+    x: &[T],
+    du: &[T],
+    batch: usize,
+    bias_trainable: bool,
+    part: Option<RowBuf<T>>,
+    team: Team<'_>,
+) {
+    let (fi, fo) = (lo.fan_in, lo.fan_out);
+    let c = team.part(fo);
+    // SAFETY: this thread's own columns and rows of the gradient block.
+    let gb = unsafe { g.range_mut(lo.bias + c.start..lo.bias + c.end) };
+    if bias_trainable {
+        kernels::col_sum_cols(du, fo, c.start, gb);
+    } else {
+        gb.fill(T::zero());
+    }
+    let i = team.part(fi);
+    gemm(
+        rm_mut(
+            unsafe { g.range_mut(lo.weight + i.start * fo..lo.weight + i.end * fo) },
+            i.len(),
+            fo,
+        ),
+        Accum::Replace,
+        rm(x, batch, fi).subcols(i.start, i.len()).transpose(),
+        rm(du, batch, fo),
+    );
+    if let (Some(part), Some((s, t))) = (part, lo.ln) {
+        let part = unsafe { part.range(0..ROW_CHUNKS * 2 * fo) };
+        let gs = unsafe { g.range_mut(s + c.start..s + c.end) };
+        let gt = unsafe { g.range_mut(t + c.start..t + c.end) };
+        kernels::sum_chunks(part, fo, c.start, gs, gt);
+    }
+}
+
+/// The LayerNorm (`relu`: with the ReLU after it) VJP of hidden layer `l`
+/// on this thread's rows of `g` (starting at row `r0`), chunk by chunk,
+/// leaving each chunk's scale and shift gradients in the layer's partials
+/// when `with_params`.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn ln_vjp_rows<T: FaerScalar>(
+    g: &mut [T],
+    r0: usize,
+    mv: &MemberViews<T>,
+    p: &[T],
+    lo: &LayerOffsets,
+    l: usize,
+    batch: usize,
+    relu: bool,
+    with_params: bool,
+    team: Team<'_>,
+) {
+    let w = lo.fan_out;
+    let s = lo.ln.expect("LayerNorm").0;
+    let scale = &p[s..s + w];
+    for ch in team.chunks() {
+        let rc = chunk_rows(batch, ch);
+        let local = (rc.start - r0) * w..(rc.end - r0) * w;
+        // SAFETY: this thread's own chunk of the partials and rows.
+        let dparams = with_params.then(|| {
+            let part = unsafe { mv.ln_part[l].range_mut(ch * 2 * w..(ch + 1) * 2 * w) };
+            part.fill(T::zero());
+            part.split_at_mut(w)
+        });
+        let (xhat, rstd) = unsafe {
+            (
+                mv.xhat[l].rows(w, rc.clone()),
+                mv.rstd[l].rows(1, rc.clone()),
+            )
+        };
+        if relu {
+            let act = unsafe { mv.act[l].rows(w, rc.clone()) };
+            kernels::ln_relu_backward(&mut g[local], act, xhat, rstd, scale, dparams);
+        } else {
+            kernels::ln_backward(&mut g[local], xhat, rstd, scale, dparams);
+        }
+    }
+}
+
 #[allow(clippy::too_many_arguments)]
 /// VJP of one member, shared by the team: each thread takes its rows of
 /// every row-local step (`dx = du W^T`, the ReLU and LayerNorm backward) and
@@ -559,32 +647,14 @@ fn member_backward<T: FaerScalar>(
             unsafe { mv.act[l - 1].range(0..batch * fi) }
         };
         if let Some(g) = grads {
-            let c = team.part(fo);
-            let gb = unsafe { g.range_mut(lo.bias + c.start..lo.bias + c.end) };
-            if l + 1 < nl || lay.spec.output_bias {
-                kernels::col_sum_cols(du, fo, c.start, gb);
+            let hidden = l + 1 < nl;
+            let part = if hidden {
+                lo.ln.map(|_| mv.ln_part[l])
             } else {
-                gb.fill(T::zero());
-            }
-            let i = team.part(fi);
-            gemm(
-                rm_mut(
-                    unsafe { g.range_mut(lo.weight + i.start * fo..lo.weight + i.end * fo) },
-                    i.len(),
-                    fo,
-                ),
-                Accum::Replace,
-                rm(x, batch, fi).subcols(i.start, i.len()).transpose(),
-                rm(du, batch, fo),
-            );
-            if let (Some((s, t)), true) = (lo.ln, l + 1 < nl) {
-                // This layer's LayerNorm gradients: the chunk partials the
-                // previous layer's step left, summed in chunk order.
-                let part = unsafe { mv.ln_part[l].range(0..ROW_CHUNKS * 2 * fo) };
-                let gs = unsafe { g.range_mut(s + c.start..s + c.end) };
-                let gt = unsafe { g.range_mut(t + c.start..t + c.end) };
-                kernels::sum_chunks(part, fo, c.start, gs, gt);
-            }
+                None
+            };
+            let bias_trainable = hidden || lay.spec.output_bias;
+            layer_grads(g, lo, x, du, batch, bias_trainable, part, team);
         }
         let w = rm(&p[lo.weight..], fi, fo);
         let du_own = rm(&du[r.start * fo..r.end * fo], n, fo);
@@ -600,25 +670,20 @@ fn member_backward<T: FaerScalar>(
         // Through layer l-1's activation (and LayerNorm) to its pre-activation.
         let prev = &lay.layers[l - 1];
         match prev.ln {
-            Some((s, _)) => {
-                for ch in team.chunks() {
-                    let rc = chunk_rows(batch, ch);
-                    let local = (rc.start - r.start) * fi..(rc.end - r.start) * fi;
-                    let dparams = grads.map(|_| {
-                        let part =
-                            unsafe { mv.ln_part[l - 1].range_mut(ch * 2 * fi..(ch + 1) * 2 * fi) };
-                        part.fill(T::zero());
-                        part.split_at_mut(fi)
-                    });
-                    kernels::ln_relu_backward(
-                        &mut dx[local],
-                        unsafe { mv.act[l - 1].rows(fi, rc.clone()) },
-                        unsafe { mv.xhat[l - 1].rows(fi, rc.clone()) },
-                        unsafe { mv.rstd[l - 1].rows(1, rc.clone()) },
-                        &p[s..s + fi],
-                        dparams,
-                    );
-                }
+            Some(_) => {
+                let with_params = grads.is_some();
+                ln_vjp_rows(
+                    dx,
+                    r.start,
+                    mv,
+                    p,
+                    prev,
+                    l - 1,
+                    batch,
+                    true,
+                    with_params,
+                    team,
+                );
             }
             None => kernels::relu_backward(dx, unsafe { mv.act[l - 1].rows(fi, r.clone()) }),
         }
