@@ -193,6 +193,8 @@ fn main() -> anyhow::Result<()> {
             .iter()
             .map(|(k, v)| (k.to_string(), v.clone()))
             .collect(),
+        per_arm: Vec::new(),
+        env_steps: false,
     }
     .run(&args)?;
     Ok(())

@@ -123,6 +123,8 @@ fn main() -> anyhow::Result<()> {
         eval_episodes: p.eval_episodes,
         checkpoint_every: 5_000,
         extra,
+        per_arm: Vec::new(),
+        env_steps: false,
     }
     .run(&args)?;
     Ok(())

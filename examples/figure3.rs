@@ -65,6 +65,8 @@ fn main() -> anyhow::Result<()> {
         eval_episodes: if args.preset == "tiny" { 1 } else { 5 },
         checkpoint_every: 10_000,
         extra: Vec::new(),
+        per_arm: Vec::new(),
+        env_steps: false,
     }
     .run(&args)?;
     if let Some(out) = out {

@@ -88,6 +88,8 @@ fn main() -> anyhow::Result<()> {
         eval_episodes,
         checkpoint_every: 10_000,
         extra,
+        per_arm: Vec::new(),
+        env_steps: false,
     }
     .run(&args)?;
     Ok(())

@@ -53,6 +53,12 @@ CLI_RENDER_TESTS = [
     "--test", "cli_render",
 ]
 
+# The aggregate's mutations run `dac aggregate`'s tests.
+AGGREGATE_TESTS = [
+    "cargo", "test", "--release", "--no-fail-fast", "-p", "dac-cli",
+    "--test", "cli_aggregate",
+]
+
 
 def test_cmd(path):
     """The test subset that guards `path`."""
@@ -60,6 +66,8 @@ def test_cmd(path):
         return RENDER_TESTS
     if path == CLI_RENDER:
         return CLI_RENDER_TESTS
+    if path == AGGREGATE:
+        return AGGREGATE_TESTS
     if path.startswith("dac-nn/"):
         return NN_TEST_CMD
     if path.startswith("dac-cli/"):
@@ -81,9 +89,14 @@ BRONET = "dac-nn/src/bronet.rs"
 RENDER = "dac-env/src/render.rs"
 GL = "dac-env/src/gl.rs"
 CLI_RENDER = "dac-cli/src/render.rs"
+AGGREGATE = "dac-cli/src/aggregate.rs"
 
 # (name, file, [(original text, mutated text), ...])
 MUTATIONS = [
+    ("aggregate: --env-steps ignores the action repeat", AGGREGATE, [(
+        "steps: self.steps.iter().map(|s| s * self.action_repeat).collect(),",
+        "steps: self.steps.clone(),",
+    )]),
     ("threads: sweep workers do not share the cores", SWEEP, [(
         "    crate::config::share_cores(workers.min(cells.len().max(1)));\n",
         "",

@@ -292,3 +292,87 @@ fn figure2_draws_the_pendulum_panels_deterministically() {
     let _ = std::fs::remove_dir_all(&a);
     let _ = std::fs::remove_dir_all(&b);
 }
+
+/// The docs' `bro --preset tiny`, end to end with 16-wide networks: BRO
+/// (Fast) runs at action repeat 1 and DAC and SAC at 2 for the same number
+/// of environment steps (half as many agent steps), and the aggregate puts
+/// every curve on environment steps, so that the arms share one x axis.
+#[test]
+fn bro_tiny_compares_the_arms_at_equal_environment_steps() {
+    for preset in ["full", "two-hour", "tiny"] {
+        let out = Command::new(example("bro"))
+            .args(["--preset", preset, "--list"])
+            .output()
+            .unwrap();
+        let text = String::from_utf8_lossy(&out.stdout);
+        assert!(out.status.success(), "{preset}: {text}");
+        assert!(text.contains("x 3 arms"), "{text}");
+        assert!(text.contains("arms: bro+bro-fast, dac, sac"), "{text}");
+    }
+    let out = Command::new(example("bro"))
+        .args(["--preset", "nope"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("two-hour"));
+    let dir = scratch("bro");
+    let bronet = "{width=16,blocks=1}";
+    let mut flags = tiny_networks(&["dac", "sac"]);
+    for net in [
+        "common.critic_bronet",
+        "common.actor_bronet",
+        "optimistic_bronet",
+    ] {
+        flags.push("--override".to_string());
+        flags.push(format!("bro.{net}={bronet}"));
+    }
+    let out = Command::new(example("bro"))
+        .args(["--preset", "tiny", "--resamples", "200", "--out"])
+        .arg(&dir)
+        .args(&flags)
+        .output()
+        .unwrap();
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(out.status.success(), "{text}");
+    for (arm, repeat, steps, rr) in [
+        ("bro+bro-fast", 1, 2000, 2),
+        ("dac", 2, 1000, 3),
+        ("sac", 2, 1000, 3),
+    ] {
+        let run = dir.join(arm).join("pendulum-swingup").join("seed0");
+        let config = std::fs::read_to_string(run.join("config.toml")).unwrap();
+        assert!(
+            config.contains(&format!("action_repeat = {repeat}\n")),
+            "{arm}: {config}"
+        );
+        assert!(
+            config.contains(&format!("total_steps = {steps}\n")),
+            "{arm}: {config}"
+        );
+        assert!(
+            config.contains(&format!("replay_ratio = {rr}\n")),
+            "{arm}: {config}"
+        );
+        let eval = std::fs::read_to_string(run.join("eval.csv")).unwrap();
+        let last = eval.lines().last().unwrap();
+        assert!(last.starts_with(&format!("{steps},")), "{arm}: {eval}");
+    }
+    // Every arm's curve ends at 2,000 environment steps.
+    let curves = std::fs::read_to_string(dir.join("aggregate").join("curves.csv")).unwrap();
+    for arm in ["bro+bro-fast", "dac", "sac"] {
+        let steps: Vec<&str> = curves
+            .lines()
+            .filter(|l| l.starts_with(&format!("{arm},pendulum-swingup,mean,")))
+            .map(|l| l.split(',').nth(3).unwrap())
+            .collect();
+        assert_eq!(steps, ["1000", "2000"], "{arm}: {curves}");
+    }
+    let summary = std::fs::read_to_string(dir.join("aggregate").join("summary.json")).unwrap();
+    assert!(summary.contains("\"env_steps\": true"), "{summary}");
+    assert!(dir.join("bro.png").exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -39,10 +39,24 @@ pub struct RunCurve {
     pub seed: u64,
     /// Whether the run finished.
     pub complete: bool,
-    /// Evaluation steps.
+    /// Evaluation steps (agent steps).
     pub steps: Vec<u64>,
     /// Mean evaluation return at each step.
     pub returns: Vec<f64>,
+    /// Environment (control) steps per agent step.
+    pub action_repeat: u64,
+}
+
+impl RunCurve {
+    /// The same curve against environment steps (agent steps x action
+    /// repeat), the axis on which runs of different action repeat compare.
+    pub fn in_env_steps(&self) -> RunCurve {
+        RunCurve {
+            steps: self.steps.iter().map(|s| s * self.action_repeat).collect(),
+            action_repeat: 1,
+            ..self.clone()
+        }
+    }
 }
 
 /// Reads `eval.csv` (`step,return_0..,mean`): steps and means. An error
@@ -137,6 +151,7 @@ pub fn read_run(rd: &RunDir, include_incomplete: bool) -> Result<RunCurve, Strin
         complete,
         steps,
         returns,
+        action_repeat: c.action_repeat as u64,
     })
 }
 
@@ -197,6 +212,10 @@ pub struct Options {
     pub point: Point,
     /// Include runs that have not finished.
     pub include_incomplete: bool,
+    /// Put the curves, scores and `max_average` against environment steps
+    /// (agent steps x action repeat) instead of agent steps.
+    #[serde(default)]
+    pub env_steps: bool,
 }
 
 impl Options {
@@ -229,6 +248,7 @@ impl Default for Options {
             curve_resamples: 2000,
             point: Point::Final,
             include_incomplete: false,
+            env_steps: false,
         }
     }
 }
@@ -242,7 +262,7 @@ pub struct CurveRow {
     pub task: String,
     /// `mean` or `iqm`.
     pub metric: String,
-    /// Agent step.
+    /// Agent step, or environment step under [`Options::env_steps`].
     pub step: u64,
     /// Statistic.
     pub value: f64,
@@ -331,6 +351,13 @@ fn row(algo: &str, task: Option<&str>, a: Aggregate, i: Interval) -> StatRow {
 /// Computes every statistic over `runs`.
 pub fn aggregate(runs: &[RunCurve], options: &Options) -> Result<Report> {
     options.check()?;
+    let in_env_steps: Vec<RunCurve>;
+    let runs = if options.env_steps {
+        in_env_steps = runs.iter().map(RunCurve::in_env_steps).collect();
+        &in_env_steps[..]
+    } else {
+        runs
+    };
     let runs: Vec<&RunCurve> = runs
         .iter()
         .filter(|r| (r.complete || options.include_incomplete) && !r.steps.is_empty())
@@ -513,6 +540,20 @@ pub fn write(report: &Report, out: &Path) -> Result<()> {
         serde_json::to_string_pretty(report)? + "\n",
     )?;
     Ok(())
+}
+
+/// The [`Options`] an output folder was aggregated with (`summary.json`).
+pub fn read_options(out: &Path) -> Result<Options> {
+    #[derive(Deserialize)]
+    struct Stored {
+        options: Options,
+    }
+    let p = out.join("summary.json");
+    let text = fs::read_to_string(&p)
+        .with_context(|| format!("reading {} (run `dac aggregate` first)", p.display()))?;
+    let s: Stored =
+        serde_json::from_str(&text).with_context(|| format!("parsing {}", p.display()))?;
+    Ok(s.options)
 }
 
 /// Reads `curves.csv` and `aggregate.csv` back from an output folder.

@@ -440,6 +440,10 @@ struct AggregateArgs {
     /// Include runs that have not finished.
     #[arg(long)]
     include_incomplete: bool,
+    /// Put the curves and scores against environment steps (agent steps x
+    /// each run's action repeat), to compare runs of different action repeat.
+    #[arg(long)]
+    env_steps: bool,
     /// Fail (and write nothing) when any run directory is excluded.
     #[arg(long)]
     strict: bool,
@@ -687,6 +691,7 @@ fn aggregate_cmd(a: AggregateArgs) -> Result<()> {
         curve_resamples: a.curve_resamples,
         point: a.point,
         include_incomplete: a.include_incomplete,
+        env_steps: a.env_steps,
     };
     options.check()?;
     let (found, default_out) = if a.root.is_file() {

@@ -69,6 +69,7 @@ fn tick_label(x: f64, max_abs: f64, step: f64) -> String {
 fn curve_png(
     path: &Path,
     title: &str,
+    x_label: &str,
     y_label: &str,
     series: &[(String, Vec<&CurveRow>)],
 ) -> Result<()> {
@@ -99,7 +100,7 @@ fn curve_png(
         .map_err(err)?;
     chart
         .configure_mesh()
-        .x_desc("environment steps")
+        .x_desc(x_label)
         .y_desc(y_label)
         .label_style(("sans-serif", 16))
         .x_labels(X_LABELS)
@@ -136,7 +137,8 @@ fn curve_png(
 
 /// Writes `curves_<task>.png` for every task and `curves_all_mean.png`,
 /// `curves_all_iqm.png` (normalised score over tasks x seeds) into `out`; returns the paths.
-pub fn learning_curves(rows: &[CurveRow], out: &Path) -> Result<Vec<PathBuf>> {
+/// `x_label` names the steps' unit (`agent steps`, `environment steps`).
+pub fn learning_curves(rows: &[CurveRow], x_label: &str, out: &Path) -> Result<Vec<PathBuf>> {
     let mut by_task: BTreeMap<(&str, &str), BTreeMap<&str, Vec<&CurveRow>>> = BTreeMap::new();
     for r in rows {
         by_task
@@ -170,7 +172,7 @@ pub fn learning_curves(rows: &[CurveRow], out: &Path) -> Result<Vec<PathBuf>> {
             )
         };
         let p = out.join(name);
-        curve_png(&p, &title, &y, &series)?;
+        curve_png(&p, &title, x_label, &y, &series)?;
         paths.push(p);
     }
     Ok(paths)
@@ -326,7 +328,7 @@ pub fn dynamics_png(d: &crate::dynamics::Dynamics, path: &Path) -> Result<()> {
             .map_err(err)?;
         chart
             .configure_mesh()
-            .x_desc("environment steps")
+            .x_desc("agent steps")
             .y_desc(if log { "log10 tau" } else { "" })
             .label_style(("sans-serif", 15))
             .x_labels(X_LABELS)
@@ -508,8 +510,13 @@ pub fn heatmaps_png(panels: &[HeatPanel], path: &Path) -> Result<()> {
 /// Draws every figure of an aggregate folder into `out`; returns the paths.
 pub fn all(agg_dir: &Path, out: &Path) -> Result<Vec<PathBuf>> {
     let (curves, stats) = crate::aggregate::read(agg_dir)?;
+    let x_label = if crate::aggregate::read_options(agg_dir)?.env_steps {
+        "environment steps"
+    } else {
+        "agent steps"
+    };
     std::fs::create_dir_all(out)?;
-    let mut paths = learning_curves(&curves, out)?;
+    let mut paths = learning_curves(&curves, x_label, out)?;
     let p = out.join("aggregate.png");
     aggregate_chart(&stats, &p)?;
     paths.push(p);

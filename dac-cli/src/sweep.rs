@@ -249,7 +249,7 @@ impl Sweep {
 
 /// The algorithm whose table an override key is under (`dac.target_kl`:
 /// DAC), so that a grid mixing algorithms applies it to that one only.
-fn override_algo(key: &str) -> Option<Algo> {
+pub fn override_algo(key: &str) -> Option<Algo> {
     Algo::parse(key.split('.').next()?).ok()
 }
 

@@ -73,3 +73,54 @@ fn excluded_runs_are_listed_with_reasons_and_bad_flags_refused() {
     );
     fs::remove_dir_all(&root).unwrap();
 }
+
+/// `--env-steps` puts the curves on environment steps: a run at action
+/// repeat 3 evaluated at agent steps 200 and 400 appears at 600 and 1200,
+/// and the aggregate records the axis (which `--plot` labels).
+#[test]
+fn env_steps_scale_each_run_by_its_action_repeat() {
+    let root = scratch("aggregate-env-steps");
+    let out = root.join("grid");
+    ok(dac()
+        .args([
+            "sweep", "--algos", "sac", "--tasks", "pendulum", "--seeds", "1",
+        ])
+        .args(&TINY[2..])
+        .args(["--steps", "400", "--action-repeat", "3", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap());
+    let steps_of = |flags: &[&str], name: &str| {
+        let agg = root.join(name);
+        ok(dac()
+            .arg("aggregate")
+            .arg(&out)
+            .args([
+                "--resamples",
+                "50",
+                "--curve-resamples",
+                "10",
+                "--plot",
+                "--out",
+            ])
+            .arg(&agg)
+            .args(flags)
+            .output()
+            .unwrap());
+        let curves = fs::read_to_string(agg.join("curves.csv")).unwrap();
+        let summary = fs::read_to_string(agg.join("summary.json")).unwrap();
+        let steps: Vec<String> = curves
+            .lines()
+            .filter(|l| l.starts_with("sac,pendulum,mean,"))
+            .map(|l| l.split(',').nth(3).unwrap().to_string())
+            .collect();
+        (steps, summary)
+    };
+    let (agent, summary) = steps_of(&[], "agent");
+    assert_eq!(agent, ["200", "400"]);
+    assert!(summary.contains("\"env_steps\": false"), "{summary}");
+    let (env, summary) = steps_of(&["--env-steps"], "env");
+    assert_eq!(env, ["600", "1200"]);
+    assert!(summary.contains("\"env_steps\": true"), "{summary}");
+    fs::remove_dir_all(&root).unwrap();
+}

@@ -38,6 +38,12 @@ pub struct Protocol {
     pub checkpoint_every: u64,
     /// Further config overrides (`key = value`, as `--set`).
     pub extra: Vec<(String, Value)>,
+    /// Overrides for single arms, `(arm index, key, value)`, applied after
+    /// `extra` (e.g. agent steps for an arm with another action repeat).
+    pub per_arm: Vec<(usize, String, Value)>,
+    /// Aggregate and draw against environment steps (agent steps x action
+    /// repeat) instead of agent steps, for arms of different action repeat.
+    pub env_steps: bool,
 }
 
 /// The command line every reproduction example shares.
@@ -93,6 +99,7 @@ impl Args {
     }
 
     /// The value of one of the example's own flags.
+    #[allow(dead_code)] // not every example has flags of its own
     pub fn get(&self, flag: &str) -> Option<&str> {
         self.other
             .iter()
@@ -103,8 +110,9 @@ impl Args {
 }
 
 impl Protocol {
-    /// The sweep of this protocol into `out`.
-    fn sweep(&self, out: PathBuf) -> Sweep {
+    /// The sweeps of this protocol into `out`: one per arm when arms have
+    /// their own overrides, else one.
+    fn sweeps(&self, out: PathBuf) -> Vec<Sweep> {
         let int = |x: u64| Value::Integer(x as i64);
         let mut overrides = vec![
             ("trainer.total_steps".to_string(), int(self.steps)),
@@ -118,14 +126,41 @@ impl Protocol {
             overrides.push(("trainer.replay_ratio".to_string(), int(r)));
         }
         overrides.extend(self.extra.iter().cloned());
-        Sweep {
-            arms: self.arms.clone(),
+        let sweep = |arms: Vec<Arm>, overrides: Vec<(String, Value)>| Sweep {
+            arms,
             tasks: self.tasks.clone(),
             seeds: (0..self.seeds).collect(),
             base: None,
             overrides,
-            out,
+            out: out.clone(),
+        };
+        if self.per_arm.is_empty() {
+            return vec![sweep(self.arms.clone(), overrides)];
         }
+        // Split into one sweep per arm: an override under an algorithm's
+        // table goes to that algorithm's arms only (one for an algorithm no
+        // arm runs is still refused, by the first sweep's `cells`).
+        let runs_it = |key: &str| {
+            sweep::override_algo(key).is_none_or(|a| self.arms.iter().any(|arm| arm.algo == a))
+        };
+        (0..self.arms.len())
+            .map(|i| {
+                let mut o: Vec<_> = overrides
+                    .iter()
+                    .filter(|(k, _)| {
+                        !runs_it(k)
+                            || sweep::override_algo(k).is_none_or(|a| a == self.arms[i].algo)
+                    })
+                    .cloned()
+                    .collect();
+                for (arm, k, v) in &self.per_arm {
+                    if *arm == i {
+                        o.push((k.clone(), v.clone()));
+                    }
+                }
+                sweep(vec![self.arms[i].clone()], o)
+            })
+            .collect()
     }
 
     /// Plans (and with `--list` only prints) the grid, runs it, aggregates
@@ -145,8 +180,11 @@ impl Protocol {
             .out
             .clone()
             .unwrap_or_else(|| PathBuf::from(format!("runs/{fig}-{}", args.preset)));
-        let sweep = self.sweep(out.clone());
-        let cells = sweep.cells()?;
+        let sweeps = self.sweeps(out.clone());
+        let mut cells = Vec::new();
+        for s in &sweeps {
+            cells.extend(s.cells()?);
+        }
         let arms: Vec<String> = self.arms.iter().map(arm_name).collect();
         println!(
             "{fig} preset {}: {} runs ({} tasks x {} seeds x {} arms), {} steps each, \
@@ -163,8 +201,13 @@ impl Protocol {
         if args.list {
             println!("  arms: {}", arms.join(", "));
             println!("  tasks: {}", self.tasks.join(", "));
-            for (k, v) in &sweep.overrides {
-                println!("  {k} = {v}");
+            for (s, arm) in sweeps.iter().zip(&arms) {
+                if sweeps.len() > 1 {
+                    println!("  {arm}:");
+                }
+                for (k, v) in &s.overrides {
+                    println!("  {k} = {v}");
+                }
             }
             return Ok(None);
         }
@@ -193,6 +236,7 @@ impl Protocol {
         }
         let mut options = Options::default();
         options.bootstrap.resamples = args.resamples;
+        options.env_steps = self.env_steps;
         let report = aggregate::aggregate(&found.runs, &options)?;
         let agg = out.join("aggregate");
         aggregate::write(&report, &agg)?;
