@@ -255,6 +255,10 @@ MUTATIONS = [
         "let frame_seconds = control_dt * config.action_repeat as f64;",
         "let frame_seconds = control_dt;",
     )]),
+    ("dac render: MP4 at ffmpeg's default frame rate", CLI_RENDER, [(
+        '.args(["-framerate", &format!("{}", 1.0 / frame_seconds)])',
+        "",
+    )]),
     ("dac render: GIF keeps the changed pixels instead", CLI_RENDER, [(
         ".map(|(&i, &was)| if i == was { KEEP } else { i })",
         ".map(|(&i, &was)| if i == was { i } else { KEEP })",

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Installs the system packages (MuJoCo 2.2.2, unzip, Slurm and munge, Mesa's
-# headless OpenGL for `dac render`, pip when absent) and fetches the hash-pinned DMC model files. Idempotent and quick when done.
+# headless OpenGL and ffmpeg for `dac render`, pip when absent) and fetches the hash-pinned DMC model files. Idempotent and quick when done.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 SUDO=""
@@ -26,5 +26,12 @@ if [ "${#missing[@]}" -gt 0 ]; then
   echo "installing ${missing[*]}"
   $SUDO apt-get update -qq
   DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq "${missing[@]}" >/dev/null
+fi
+# ffmpeg for `dac render --out FILE.mp4` (optional for users; installed
+# here so that CI runs the MP4 test), without its recommended extras.
+if ! command -v ffmpeg >/dev/null 2>&1; then
+  echo "installing ffmpeg"
+  $SUDO apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends ffmpeg >/dev/null
 fi
 ./scripts/fetch-dmc-models.sh

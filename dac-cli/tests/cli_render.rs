@@ -234,7 +234,8 @@ fn bad_arguments_missing_libraries_and_ffmpeg_are_clear_errors() {
     fs::remove_dir_all(&tmp).unwrap();
 }
 
-/// With ffmpeg installed, an MP4 is written (an ISO media file: `ftyp`).
+/// With ffmpeg installed, an MP4 is written (an ISO media file: `ftyp`)
+/// that decodes to the episode's frames at its frame rate.
 #[test]
 fn an_mp4_is_written_when_ffmpeg_is_on_the_path() {
     let found: Option<PathBuf> = std::env::var_os("PATH").and_then(|p| {
@@ -267,5 +268,30 @@ fn an_mp4_is_written_when_ffmpeg_is_on_the_path() {
         .unwrap());
     let bytes = fs::read(&mp4).unwrap();
     assert_eq!(&bytes[4..8], b"ftyp");
+    // Decoded back (ffprobe ships with ffmpeg): the first observation and
+    // 4 steps, the odd size padded to even for yuv420p, one frame per
+    // control step x action repeat (0.01 s x 2 on cheetah: 50 per second).
+    let probe = std::process::Command::new(found.unwrap().with_file_name("ffprobe"))
+        .args(["-v", "error", "-count_frames", "-select_streams", "v:0"])
+        .args([
+            "-show_entries",
+            "stream=nb_read_frames,width,height,r_frame_rate",
+        ])
+        .args(["-of", "default=nw=1"])
+        .arg(&mp4)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&probe.stdout);
+    for line in [
+        "nb_read_frames=5",
+        "width=34",
+        "height=26",
+        "r_frame_rate=50/1",
+    ] {
+        assert!(
+            text.lines().any(|l| l == line),
+            "no {line} in ffprobe's\n{text}"
+        );
+    }
     fs::remove_dir_all(&tmp).unwrap();
 }
