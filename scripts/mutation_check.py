@@ -64,7 +64,7 @@ def test_cmd(path):
     """The test subset that guards `path`."""
     if path.startswith("dac-env/"):
         return RENDER_TESTS
-    if path == CLI_RENDER:
+    if path in (CLI_RENDER, RUN):
         return CLI_RENDER_TESTS
     if path == AGGREGATE:
         return AGGREGATE_TESTS
@@ -90,6 +90,7 @@ RENDER = "dac-env/src/render.rs"
 GL = "dac-env/src/gl.rs"
 CLI_RENDER = "dac-cli/src/render.rs"
 AGGREGATE = "dac-cli/src/aggregate.rs"
+RUN = "dac-cli/src/run.rs"
 
 # (name, file, [(original text, mutated text), ...])
 MUTATIONS = [
@@ -252,8 +253,16 @@ MUTATIONS = [
         "cam.type_ = mr::MJ_CAMERA_FREE;",
     )]),
     ("dac render: frame time without the action repeat", CLI_RENDER, [(
-        "let frame_seconds = control_dt * config.action_repeat as f64;",
-        "let frame_seconds = control_dt;",
+        "Ok((env, control_dt * config.action_repeat as f64))",
+        "Ok((env, control_dt))",
+    )]),
+    ("video-every: the videos use the training seed, not the evaluation env's", RUN, [(
+        "            seed: self.config.trainer.seed.wrapping_add(1),\n",
+        "            seed: self.config.trainer.seed,\n",
+    )]),
+    ("video-every: a video one step after its period", RUN, [(
+        "if video > 0 && step % video == 0 {",
+        "if video > 0 && step % video == 1 {",
     )]),
     ("dac render: MP4 at ffmpeg's default frame rate", CLI_RENDER, [(
         '.args(["-framerate", &format!("{}", 1.0 / frame_seconds)])',

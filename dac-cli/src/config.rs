@@ -10,6 +10,7 @@
 //! metrics_every = 1000    # gradient steps between metrics.jsonl lines
 //! checkpoint_every = 50000 # agent steps between checkpoints (0: never)
 //! keep_checkpoint = false # keep checkpoint.safetensors after the run completes
+//! video_every = 0         # agent steps between evaluation videos in videos/ (0: none)
 //!
 //! [trainer]               # dac_core::TrainerConfig
 //! total_steps = 1000000
@@ -240,6 +241,10 @@ pub struct RunConfig {
     /// Keep `checkpoint.safetensors` once the run is complete (it holds the
     /// replay buffer, so it can be large).
     pub keep_checkpoint: bool,
+    /// Agent steps between evaluation-episode videos written to
+    /// `videos/step<N>.gif` (0: none; MuJoCo tasks only).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub video_every: u64,
     /// The training loop's schedule.
     pub trainer: TrainerConfig,
     /// DAC's hyperparameters (present when `algo = "dac"`).
@@ -281,6 +286,7 @@ struct PartialRunConfig {
     metrics_every: Option<u64>,
     checkpoint_every: Option<u64>,
     keep_checkpoint: Option<bool>,
+    video_every: Option<u64>,
     trainer: Option<TrainerConfig>,
     dac: Option<DacConfig>,
     sac: Option<SacConfig>,
@@ -289,6 +295,11 @@ struct PartialRunConfig {
     oac: Option<OacConfig>,
     top: Option<Td3Config>,
     bro: Option<BroConfig>,
+}
+
+/// For serde: a zero `video_every` is left out of `config.toml`.
+fn is_zero(x: &u64) -> bool {
+    *x == 0
 }
 
 impl RunConfig {
@@ -310,6 +321,7 @@ impl RunConfig {
             metrics_every: 1000,
             checkpoint_every: 50_000,
             keep_checkpoint: false,
+            video_every: 0,
             trainer: TrainerConfig::default(),
             dac: (algo == Algo::Dac).then(DacConfig::default),
             sac: (algo == Algo::Sac).then(SacConfig::default),
@@ -506,6 +518,13 @@ impl RunConfig {
         }
         if self.action_repeat == 0 {
             return Err(err("action_repeat", "0".into(), "an integer >= 1"));
+        }
+        if self.video_every > 0 && self.task == "pendulum" {
+            return Err(err(
+                "video_every",
+                self.video_every.to_string(),
+                "0 on the pure-Rust pendulum (it has no renderer; DMC's pendulum-swingup has one)",
+            ));
         }
         if self.metrics_every == 0 {
             return Err(err("metrics_every", "0".into(), "an integer >= 1"));

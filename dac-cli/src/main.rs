@@ -100,6 +100,10 @@ struct HyperArgs {
     /// Gradient steps between metrics.jsonl lines.
     #[arg(long)]
     metrics_every: Option<u64>,
+    /// Agent steps between evaluation-episode videos (RUN_DIR/videos/
+    /// step<N>.gif, 160x120, one episode; 0: none).
+    #[arg(long)]
+    video_every: Option<u64>,
     /// A named preset of the paper's settings (`sr-sac`, `sr-dac`,
     /// `dac-plus`, `released`, ...; see docs/cli.md), applied over the
     /// algorithm's defaults and under the config file and the other flags.
@@ -152,6 +156,7 @@ impl HyperArgs {
         );
         put("checkpoint_every", self.checkpoint_every.map(int));
         put("metrics_every", self.metrics_every.map(int));
+        put("video_every", self.video_every.map(int));
         put(
             "backend",
             self.backend.map(|b| Value::String(b.name().into())),

@@ -19,7 +19,9 @@ use dac_core::{ActionRepeat, Env, EnvError};
 use dac_env::render::{Camera, Renderer};
 use dac_env::{DmcEnv, RewardVariant};
 
+use crate::config::RunConfig;
 use crate::run;
+use dac_core::Agent;
 
 /// The environment played: the run's task with its reward variant and
 /// action repeat, the simulation reachable for the renderer.
@@ -253,15 +255,40 @@ impl GifSink {
 
 /// Plays the saved agent of run directory `dir` and writes the video.
 pub fn render_run(dir: &Path, o: &RenderOptions) -> Result<Rendered> {
-    if o.episodes == 0 {
-        bail!("--episodes 0: at least one episode is needed");
-    }
-    if o.max_steps == Some(0) {
-        bail!("--max-steps 0: at least one step is needed");
-    }
-    let out = o.out.clone().unwrap_or_else(|| dir.join("episode.gif"));
-    let format = format_of(&out)?;
     let (config, state, file) = run::saved_agent(dir, o.checkpoint.as_deref())?;
+    let out = o.out.clone().unwrap_or_else(|| dir.join("episode.gif"));
+    let mut agent = None;
+    render_with(&config, o, &out, |obs_dim, action_dim| {
+        let mut a = run::make_agent(&config, obs_dim, action_dim)?;
+        run::import_agent(&mut a, &state, &file, &config.task)?;
+        Ok(&mut **agent.insert(a))
+    })
+}
+
+/// Plays `agent` (a run's agent, for example the one a training run is
+/// training: acting uses its own tape and no random numbers, so the
+/// training is untouched) on `config`'s task and writes the video to `out`.
+pub fn render_agent(
+    config: &RunConfig,
+    agent: &mut dyn Agent,
+    o: &RenderOptions,
+    out: &Path,
+) -> Result<Rendered> {
+    render_with(config, o, out, |_, _| Ok(agent))
+}
+
+/// Checks, before a run starts, that `config`'s task can be rendered (a
+/// MuJoCo task, and the GL libraries load), so that `--video-every` fails
+/// at once and not after hours of training.
+pub fn check_renderable(config: &RunConfig) -> Result<()> {
+    let mut env = render_env(config, 0)?.0;
+    Renderer::new(sim(&mut env), 8, 8)?;
+    Ok(())
+}
+
+/// The run's task with its reward variant and action repeat, and the
+/// seconds of simulated time per agent step.
+fn render_env(config: &RunConfig, seed: u64) -> Result<(RenderEnv, f64)> {
     if config.task == "pendulum" {
         bail!(
             "dac render draws MuJoCo tasks; this run's task is the pure-Rust pendulum, \
@@ -269,20 +296,38 @@ pub fn render_run(dir: &Path, o: &RenderOptions) -> Result<Rendered> {
         );
     }
     let spec = dac_env::parse_task(&config.task).map_err(|e| anyhow!("{e}"))?;
-    let dmc = dac_env::make_dmc(spec.base, o.seed).map_err(|e| match run::missing_common() {
+    let dmc = dac_env::make_dmc(spec.base, seed).map_err(|e| match run::missing_common() {
         Some(why) => anyhow!("{why}"),
         None => anyhow!("{e}"),
     })?;
     let control_dt = dmc.sim().timestep() * dmc.info().n_sub_steps as f64;
-    let mut env = ActionRepeat::new(
-        RewardVariant::new(dmc, spec.variant, o.seed),
+    let env = ActionRepeat::new(
+        RewardVariant::new(dmc, spec.variant, seed),
         config.action_repeat,
     )
     .map_err(|e| anyhow!("{e}"))?;
-    let frame_seconds = control_dt * config.action_repeat as f64;
+    Ok((env, control_dt * config.action_repeat as f64))
+}
+
+/// The episodes of [`RenderOptions`] with the agent `agent_for(obs_dim,
+/// action_dim)` gives, written to `out`.
+fn render_with<'a>(
+    config: &RunConfig,
+    o: &RenderOptions,
+    out: &Path,
+    agent_for: impl FnOnce(usize, usize) -> Result<&'a mut dyn Agent>,
+) -> Result<Rendered> {
+    if o.episodes == 0 {
+        bail!("--episodes 0: at least one episode is needed");
+    }
+    if o.max_steps == Some(0) {
+        bail!("--max-steps 0: at least one step is needed");
+    }
+    let out = out.to_path_buf();
+    let format = format_of(&out)?;
+    let (mut env, frame_seconds) = render_env(config, o.seed)?;
     let (obs_dim, action_spec) = (env.observation_spec().dim, env.action_spec());
-    let mut agent = run::make_agent(&config, obs_dim, action_spec.dim())?;
-    run::import_agent(&mut agent, &state, &file, &config.task)?;
+    let agent = agent_for(obs_dim, action_spec.dim())?;
 
     let mut renderer = Renderer::new(sim(&mut env), o.width, o.height)?;
     let camera = match &o.camera {

@@ -38,6 +38,10 @@ pub type RunEnv = ActionRepeat<Box<dyn Env + Send>>;
 /// A trainer as the runs use it.
 pub type RunTrainer = Trainer<Box<dyn Agent>, RunEnv>;
 
+/// Width and height of `video_every`'s GIFs: small enough that a video of a
+/// DMC episode stays near 1 MB.
+pub const VIDEO_SIZE: (usize, usize) = (160, 120);
+
 /// Builds a task's environment: `pendulum` or a DMC name.
 pub fn make_env(task: &str, seed: u64, repeat: usize) -> Result<RunEnv> {
     let env: Box<dyn Env + Send> = if task == "pendulum" {
@@ -215,6 +219,10 @@ impl RunDir {
     /// `config.toml`.
     pub fn config(&self) -> PathBuf {
         self.root.join("config.toml")
+    }
+    /// `videos/`, where `video_every` writes.
+    pub fn videos(&self) -> PathBuf {
+        self.root.join("videos")
     }
     /// `eval.csv`.
     pub fn eval(&self) -> PathBuf {
@@ -597,6 +605,30 @@ impl Session {
         Ok(true)
     }
 
+    /// Renders one evaluation episode of the agent being trained into
+    /// `videos/step<N>.gif` (acting touches no training state).
+    fn video(&mut self, step: u64) -> Result<()> {
+        let options = crate::render::RenderOptions {
+            checkpoint: None,
+            episodes: 1,
+            camera: None,
+            width: VIDEO_SIZE.0,
+            height: VIDEO_SIZE.1,
+            out: None,
+            seed: self.config.trainer.seed.wrapping_add(1),
+            max_steps: None,
+        };
+        let out = self.dir.videos().join(format!("step{step:08}.gif"));
+        let r = crate::render::render_agent(&self.config, &mut *self.trainer.agent, &options, &out)
+            .with_context(|| format!("--video-every: rendering step {step}"))?;
+        self.logger.println(format!(
+            "step {step:>8}  video {} (return {:.2})",
+            r.path.display(),
+            r.returns[0]
+        ));
+        Ok(())
+    }
+
     fn drive(mut self) -> Result<Summary> {
         let start = Instant::now();
         let total = self.config.trainer.total_steps;
@@ -618,6 +650,10 @@ impl Session {
             }
             self.trainer.advance(&mut self.logger)?;
             let step = self.trainer.step_count();
+            let video = self.config.video_every;
+            if video > 0 && step % video == 0 {
+                self.video(step)?;
+            }
             // Mid-episode too where the environment snapshots itself (every
             // DMC task); otherwise at the next episode boundary.
             if every > 0 && step < total && step - last >= every {
@@ -718,6 +754,9 @@ pub fn train(dir: &Path, config: RunConfig, console: Console) -> Result<Summary>
     let rd = RunDir::new(dir);
     refuse_existing_run(&rd)?;
     let trainer = make_trainer(&config)?;
+    if config.video_every > 0 {
+        crate::render::check_renderable(&config).context("--video-every")?;
+    }
     fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let lock = RunLock::acquire(dir)?;
     // Again under the lock: another `dac train` may have won the race.
@@ -771,8 +810,13 @@ impl Session {
 /// Keys a resumed run may change in `config.toml`: they decide how the run
 /// is computed or logged to disk, not what it computes (`trainer.total_steps`
 /// may also grow, see [`resume`]).
-pub const RESUMABLE_CHANGES: [&str; 4] =
-    ["backend", "threads", "checkpoint_every", "keep_checkpoint"];
+pub const RESUMABLE_CHANGES: [&str; 5] = [
+    "backend",
+    "threads",
+    "checkpoint_every",
+    "keep_checkpoint",
+    "video_every",
+];
 
 /// Continues the run in `dir` from its checkpoint (or `checkpoint`), or
 /// starts it over when it has none yet. With `steps`, first raises the

@@ -295,3 +295,86 @@ fn an_mp4_is_written_when_ffmpeg_is_on_the_path() {
     }
     fs::remove_dir_all(&tmp).unwrap();
 }
+
+/// `dac train --video-every N` writes an evaluation episode every N agent
+/// steps into `videos/`, each the video `dac render` makes of the agent at
+/// that step (the last one byte for byte that of the saved agent), and the
+/// training is the same run as without videos.
+#[test]
+fn video_every_records_the_agent_without_changing_the_run() {
+    let tmp = scratch("render-video-every");
+    let train = |name: &str, extra: &[&str]| {
+        let dir = tmp.join(name);
+        ok(dac()
+            .args(["train", "--task", "cheetah-run", "--steps", "300"])
+            .args(TINY[2..].iter())
+            .args(["--initial-steps", "100", "--eval-every", "300", "--plain"])
+            .args(["--threads", "1"])
+            .args(extra)
+            .arg("--run-dir")
+            .arg(&dir)
+            .output()
+            .unwrap());
+        dir
+    };
+    let with = train("with", &["--video-every", "150"]);
+    let without = train("without", &[]);
+    let mut videos: Vec<String> = fs::read_dir(with.join("videos"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    videos.sort();
+    assert_eq!(videos, ["step00000150.gif", "step00000300.gif"]);
+    assert!(!without.join("videos").exists());
+    for f in ["eval.csv", "episodes.csv", "metrics.jsonl"] {
+        assert!(
+            fs::read(with.join(f)).unwrap() == fs::read(without.join(f)).unwrap(),
+            "{f} differs with videos"
+        );
+    }
+    let tensors = |d: &Path| {
+        let b = fs::read(d.join("agent.safetensors")).unwrap();
+        let n = u64::from_le_bytes(b[..8].try_into().unwrap()) as usize;
+        b[8 + n..].to_vec()
+    };
+    assert!(tensors(&with) == tensors(&without), "the agents differ");
+    // A whole episode (500 agent steps at action repeat 2, plus the first
+    // observation) at 160x120.
+    let first = decode(&with.join("videos/step00000150.gif"));
+    assert_eq!((first.size, first.frames.len()), ((160, 120), 501));
+    // The step-300 video is `dac render` of the saved agent on the
+    // evaluation seed (the run's seed + 1).
+    let rendered = tmp.join("rendered.gif");
+    ok(dac()
+        .arg("render")
+        .arg(&with)
+        .args(["--width", "160", "--height", "120", "--seed", "1", "--out"])
+        .arg(&rendered)
+        .output()
+        .unwrap());
+    assert!(
+        fs::read(&rendered).unwrap() == fs::read(with.join("videos/step00000300.gif")).unwrap(),
+        "the last video is not the saved agent's episode"
+    );
+    // The pure-Rust pendulum has no renderer: refused before training.
+    let e = fails(
+        dac()
+            .args([
+                "train",
+                "--task",
+                "pendulum",
+                "--video-every",
+                "10",
+                "--steps",
+                "20",
+            ])
+            .args(["--initial-steps", "10", "--plain"])
+            .arg("--run-dir")
+            .arg(tmp.join("pendulum"))
+            .output()
+            .unwrap(),
+    );
+    assert!(e.contains("video_every"), "{e}");
+    assert!(!tmp.join("pendulum").exists());
+    fs::remove_dir_all(&tmp).unwrap();
+}
