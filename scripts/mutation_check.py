@@ -261,7 +261,7 @@ MUTATIONS = [
         "            seed: self.config.trainer.seed,\n",
     )]),
     ("video-every: a video one step after its period", RUN, [(
-        "if video > 0 && step % video == 0 {",
+        "if video > 0 && step.is_multiple_of(video) {",
         "if video > 0 && step % video == 1 {",
     )]),
     ("dac render: MP4 at ffmpeg's default frame rate", CLI_RENDER, [(

@@ -651,7 +651,7 @@ impl Session {
             self.trainer.advance(&mut self.logger)?;
             let step = self.trainer.step_count();
             let video = self.config.video_every;
-            if video > 0 && step % video == 0 {
+            if video > 0 && step.is_multiple_of(video) {
                 self.video(step)?;
             }
             // Mid-episode too where the environment snapshots itself (every
