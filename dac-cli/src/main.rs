@@ -36,7 +36,7 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Train one run into a run directory, with a progress bar.
-    Train(TrainArgs),
+    Train(Box<TrainArgs>),
     /// Evaluate a run's saved agent for some episodes.
     Eval(EvalArgs),
     /// Continue an interrupted run from its checkpoint.
@@ -888,7 +888,7 @@ fn main() -> std::process::ExitCode {
 
 fn run_command(command: Command) -> Result<()> {
     match command {
-        Command::Train(a) => train(a),
+        Command::Train(a) => train(*a),
         Command::Eval(a) => eval(a),
         Command::Render(a) => render_cmd(a),
         Command::Resume(a) => {
