@@ -187,14 +187,18 @@ impl Protocol {
         }
         let arms: Vec<String> = self.arms.iter().map(arm_name).collect();
         println!(
-            "{fig} preset {}: {} runs ({} tasks x {} seeds x {} arms), {} steps each, \
+            "{fig} preset {}: {} runs ({} tasks x {} seeds x {} arms), {}, \
              {} workers -> {}",
             args.preset,
             cells.len(),
             self.tasks.len(),
             self.seeds,
             self.arms.len(),
-            self.steps,
+            if self.per_arm.is_empty() {
+                format!("{} steps each", self.steps)
+            } else {
+                "steps per arm (--list)".to_string()
+            },
             args.workers,
             out.display()
         );
