@@ -101,7 +101,7 @@ struct HyperArgs {
     #[arg(long)]
     metrics_every: Option<u64>,
     /// Agent steps between evaluation-episode videos (RUN_DIR/videos/
-    /// step<N>.gif, 160x120, one episode; 0: none).
+    /// `step<N>.gif`, 160x120, one episode; 0: none).
     #[arg(long)]
     video_every: Option<u64>,
     /// A named preset of the paper's settings (`sr-sac`, `sr-dac`,
