@@ -20,7 +20,8 @@
 //! - `two-hour`: 1 seed, 30k env steps, all arms evaluated every 5k env
 //!   steps (5 episodes); BRO keeps its 2,500 random steps, DAC and SAC
 //!   start after 5,000 random env steps (their 10k agent steps would be
-//!   half the run): 6 runs, about 80 minutes on 2 cores (40k fit in two);
+//!   half the run): 6 runs, about 80 minutes on 2 cores (about 40k would
+//!   fill two hours);
 //! - `tiny`: pendulum-swingup, 2,000 env steps, to check the pipeline.
 //!
 //! `--env-steps N` changes the run length of any preset (a multiple of
