@@ -332,12 +332,10 @@ fn video_every_records_the_agent_without_changing_the_run() {
             "{f} differs with videos"
         );
     }
-    let tensors = |d: &Path| {
-        let b = fs::read(d.join("agent.safetensors")).unwrap();
-        let n = u64::from_le_bytes(b[..8].try_into().unwrap()) as usize;
-        b[8 + n..].to_vec()
-    };
-    assert!(tensors(&with) == tensors(&without), "the agents differ");
+    assert!(
+        agent_tensors(&with) == agent_tensors(&without),
+        "the agents differ"
+    );
     // A whole episode (500 agent steps at action repeat 2, plus the first
     // observation) at 160x120.
     let first = decode(&with.join("videos/step00000150.gif"));

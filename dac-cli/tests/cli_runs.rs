@@ -224,14 +224,10 @@ fn one_and_two_threads_write_the_same_run() {
     }
     // The agent file's metadata holds the run's config (with its threads):
     // compare the tensors, their table and their bytes.
-    let tensors = |d: &Path| {
-        let b = fs::read(d.join("agent.safetensors")).unwrap();
-        let n = u64::from_le_bytes(b[..8].try_into().unwrap()) as usize;
-        let mut table: serde_json::Value = serde_json::from_slice(&b[8..8 + n]).unwrap();
-        table.as_object_mut().unwrap().remove("__metadata__");
-        (table, b[8 + n..].to_vec())
-    };
-    assert!(tensors(&one) == tensors(&two), "the agents differ");
+    assert!(
+        agent_tensors(&one) == agent_tensors(&two),
+        "the agents differ"
+    );
     let threads = |d: &Path| {
         let s: serde_json::Value =
             serde_json::from_str(&fs::read_to_string(d.join("summary.json")).unwrap()).unwrap();

@@ -140,16 +140,13 @@ impl Protocol {
         // Split into one sweep per arm: an override under an algorithm's
         // table goes to that algorithm's arms only (one for an algorithm no
         // arm runs is still refused, by the first sweep's `cells`).
-        let runs_it = |key: &str| {
-            sweep::override_algo(key).is_none_or(|a| self.arms.iter().any(|arm| arm.algo == a))
-        };
         (0..self.arms.len())
             .map(|i| {
                 let mut o: Vec<_> = overrides
                     .iter()
-                    .filter(|(k, _)| {
-                        !runs_it(k)
-                            || sweep::override_algo(k).is_none_or(|a| a == self.arms[i].algo)
+                    .filter(|(k, _)| match sweep::override_algo(k) {
+                        Some(a) => a == self.arms[i].algo || !self.arms.iter().any(|x| x.algo == a),
+                        None => true,
                     })
                     .cloned()
                     .collect();

@@ -7,6 +7,17 @@ use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 /// The `dac` binary of this build.
+/// A run's agent file without its metadata (which holds the run's config):
+/// the tensor table and the tensor bytes, for comparing two runs' agents.
+#[allow(dead_code)] // not every test binary compares agents
+pub fn agent_tensors(run: &Path) -> (serde_json::Value, Vec<u8>) {
+    let b = fs::read(run.join("agent.safetensors")).unwrap();
+    let n = u64::from_le_bytes(b[..8].try_into().unwrap()) as usize;
+    let mut table: serde_json::Value = serde_json::from_slice(&b[8..8 + n]).unwrap();
+    table.as_object_mut().unwrap().remove("__metadata__");
+    (table, b[8 + n..].to_vec())
+}
+
 pub fn dac() -> Command {
     Command::new(env!("CARGO_BIN_EXE_dac"))
 }
