@@ -14,7 +14,7 @@
 //!
 //! Presets (docs/reproduction.md):
 //! - `full`: the paper's protocol, 1,100 runs of 500k steps;
-//! - `two-hour`: DAC and the ten ablations on cheetah-run, 2 seeds, 35k
+//! - `two-hour`: DAC and the ten ablations on cheetah-run, 2 seeds, 25k
 //!   steps (5k warm-up), evaluation every 5k with 5 episodes: 22 runs,
 //!   sized to two hours on 2 cores;
 //! - `tiny`: every arm on pendulum-swingup, 1 seed, 2,000 steps, to check
@@ -62,7 +62,7 @@ fn main() -> anyhow::Result<()> {
     let (tasks, seeds, steps, initial, eval_every, eval_episodes): (Vec<&str>, _, _, _, _, _) =
         match args.preset.as_str() {
             "full" => (TABLE2.to_vec(), 10, 500_000, 10_000, 10_000, 5),
-            "two-hour" => (vec!["cheetah-run"], 2, 35_000, 5_000, 5_000, 5),
+            "two-hour" => (vec!["cheetah-run"], 2, 25_000, 5_000, 5_000, 5),
             "tiny" => (vec!["pendulum-swingup"], 1, 2_000, 500, 1_000, 1),
             other => {
                 eprintln!("figure4: unknown --preset {other:?}; allowed: full, two-hour, tiny");
