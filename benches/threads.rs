@@ -8,7 +8,12 @@
 //! thread count and the speedup over one thread. The thread counts are
 //! measured interleaved (rounds of 1, 2, ... threads, each 20 updates) so
 //! that a change in the machine's load hits every count alike; the speedup
-//! is the median of the per-round ratios. Run it on a quiet machine:
+//! is the median of the per-round ratios. Each round also runs two
+//! one-thread agents side by side, one per core, and reports their
+//! throughput over one agent alone: the most any split of one update can
+//! reach on these cores at that moment (the host's other tenants, the
+//! shared caches and memory bandwidth included), so a low two-thread
+//! figure can be told apart from a busy host. Run it on a quiet machine:
 //! `cargo bench --bench threads` (or `-- --quick`).
 
 use std::time::Instant;
@@ -39,7 +44,7 @@ fn batch(obs: usize, act: usize) -> Batch {
     b
 }
 
-fn agent(algo: &str, threads: usize, obs: usize, act: usize) -> Box<dyn Agent> {
+fn agent(algo: &str, threads: usize, obs: usize, act: usize) -> Box<dyn Agent + Send> {
     let common = CommonConfig {
         actor_hidden: vec![256, 256],
         critic_hidden: vec![256, 256],
@@ -108,13 +113,15 @@ fn main() {
         for algo in ["dac", "sac"] {
             let b = batch(obs, act);
             let mut agents: Vec<_> = counts.iter().map(|&t| agent(algo, t, obs, act)).collect();
-            for a in agents.iter_mut() {
+            let mut pair = [agent(algo, 1, obs, act), agent(algo, 1, obs, act)];
+            for a in agents.iter_mut().chain(pair.iter_mut()) {
                 for _ in 0..10 {
                     a.update(&b);
                 }
             }
             let mut times = vec![Vec::new(); counts.len()];
             let mut ratios = vec![Vec::new(); counts.len()];
+            let mut side_by_side = Vec::new();
             for _ in 0..rounds {
                 let mut round = Vec::new();
                 for a in agents.iter_mut() {
@@ -128,13 +135,31 @@ fn main() {
                     times[i].push(ms);
                     ratios[i].push(round[0] / ms);
                 }
+                // Two one-thread agents at once: updates per second over one alone.
+                let t = Instant::now();
+                std::thread::scope(|s| {
+                    for a in pair.iter_mut() {
+                        let b = &b;
+                        s.spawn(move || {
+                            for _ in 0..per_round {
+                                a.update(b);
+                            }
+                        });
+                    }
+                });
+                let ms = t.elapsed().as_secs_f64() * 1e3 / per_round as f64;
+                side_by_side.push(2.0 * round[0] / ms);
             }
             let line: Vec<String> = counts
                 .iter()
                 .zip(times.iter_mut().zip(ratios.iter_mut()))
                 .map(|(t, (ms, r))| format!("{t}T {:.2} ms ({:.2}x)", median(ms), median(r)))
                 .collect();
-            println!("{algo} update, {name} sizes: {}", line.join(", "));
+            println!(
+                "{algo} update, {name} sizes: {}; two 1T agents side by side: {:.2}x",
+                line.join(", "),
+                median(&mut side_by_side)
+            );
         }
     }
 }
