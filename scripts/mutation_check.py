@@ -90,10 +90,15 @@ RENDER = "dac-env/src/render.rs"
 GL = "dac-env/src/gl.rs"
 CLI_RENDER = "dac-cli/src/render.rs"
 AGGREGATE = "dac-cli/src/aggregate.rs"
+PLOT = "dac-cli/src/plot.rs"
 RUN = "dac-cli/src/run.rs"
 
 # (name, file, [(original text, mutated text), ...])
 MUTATIONS = [
+    ("plot: the palette cycles after six colours", PLOT, [(
+        "    C[i % C.len()]\n",
+        "    C[i % 6]\n",
+    )]),
     ("aggregate: --env-steps ignores the action repeat", AGGREGATE, [(
         "steps: self.steps.iter().map(|s| s * self.action_repeat).collect(),",
         "steps: self.steps.clone(),",

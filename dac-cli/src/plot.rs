@@ -23,15 +23,23 @@ fn register_font() {
     });
 }
 
-/// Colour of the `i`-th algorithm (DAC blue, SAC orange in the paper's order).
+/// Colour of the `i`-th algorithm (DAC blue, SAC orange in the paper's
+/// order): matplotlib's ten `tab10` colours and two more, so that Figure 4's
+/// eleven arms get eleven colours.
 fn colour(i: usize) -> RGBColor {
-    const C: [RGBColor; 6] = [
+    const C: [RGBColor; 12] = [
         RGBColor(31, 119, 180),
         RGBColor(255, 127, 14),
         RGBColor(44, 160, 44),
         RGBColor(214, 39, 40),
         RGBColor(148, 103, 189),
         RGBColor(140, 86, 75),
+        RGBColor(227, 119, 194),
+        RGBColor(127, 127, 127),
+        RGBColor(188, 189, 34),
+        RGBColor(23, 190, 207),
+        RGBColor(0, 0, 128),
+        RGBColor(0, 0, 0),
     ];
     C[i % C.len()]
 }
@@ -525,7 +533,18 @@ pub fn all(agg_dir: &Path, out: &Path) -> Result<Vec<PathBuf>> {
 
 #[cfg(test)]
 mod tests {
-    use super::tick_label;
+    use super::{colour, tick_label};
+
+    #[test]
+    fn figure4s_eleven_arms_get_eleven_colours() {
+        let c: std::collections::HashSet<_> = (0..11)
+            .map(|i| {
+                let c = colour(i);
+                (c.0, c.1, c.2)
+            })
+            .collect();
+        assert_eq!(c.len(), 11);
+    }
 
     #[test]
     fn tick_labels_never_repeat() {
