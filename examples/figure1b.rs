@@ -12,12 +12,13 @@
 //!
 //! Presets (docs/reproduction.md):
 //! - `full`: the paper's protocol, 400 runs of 10^6 steps;
-//! - `two-hour`: the four arms on cheetah-run, 2 seeds, 25k steps (5k
+//! - `two-hour`: the four arms on cheetah-run, 2 seeds, 20k steps (5k
 //!   warm-up), evaluation every 2.5k with 5 episodes: 8 runs, sized to two
 //!   hours on 2 cores. So that the regime's mechanisms happen inside the
-//!   budget, the schedule is scaled down with the paper's proportions: one
-//!   reset at 12.5k (the paper's first at 50k), SR-DAC's copies at 6.25k and
-//!   18.75k (half-way to the first reset, then half-way to the end);
+//!   budget, the schedule is scaled down: one reset half-way through the
+//!   learning steps, at 12.5k (the paper's first at 50k), and SR-DAC's
+//!   copies half-way to it and half-way from it to the end, at 8.75k and
+//!   16.25k;
 //! - `tiny`: the four arms on pendulum-swingup, 1 seed, 1,000 steps with a
 //!   reset at 600, to check the pipeline.
 //!
@@ -80,11 +81,11 @@ fn main() -> anyhow::Result<()> {
         "two-hour" => Plan {
             tasks: vec!["cheetah-run"],
             seeds: 2,
-            steps: 25_000,
+            steps: 20_000,
             initial: 5_000,
             eval_every: 2_500,
             eval_episodes: 5,
-            schedule: Some((vec![12_500], vec![6_250, 18_750])),
+            schedule: Some((vec![12_500], vec![8_750, 16_250])),
         },
         "tiny" => Plan {
             tasks: vec!["pendulum-swingup"],
