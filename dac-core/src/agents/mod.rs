@@ -2,6 +2,7 @@
 //! RedQ and OAC, and BRO (DAC's optimism with a scaled, regularised critic),
 //! and the [`Agent`] interface the trainer drives.
 
+mod algo_config;
 pub mod bro;
 pub mod dac;
 mod for_env;
@@ -12,6 +13,7 @@ pub mod sac;
 pub mod shift_actor;
 pub mod td3;
 
+pub use algo_config::AlgoConfig;
 pub use bro::Bro;
 pub use dac::Dac;
 pub use oac::Oac;
