@@ -32,8 +32,8 @@
 
 mod protocol;
 
-use dac_cli::config::Algo;
-use dac_cli::sweep::Arm;
+use dac_run::algorithms::{BRO, DAC, SAC};
+use dac_run::sweep::Arm;
 use protocol::{Args, Protocol};
 use toml::Value;
 
@@ -109,15 +109,15 @@ fn main() -> anyhow::Result<()> {
     // BRO first: its runs are the longest, so they start first.
     let arms = vec![
         Arm {
-            algo: Algo::Bro,
+            algo: BRO,
             preset: Some("bro-fast".to_string()),
         },
         Arm {
-            algo: Algo::Dac,
+            algo: DAC,
             preset: None,
         },
         Arm {
-            algo: Algo::Sac,
+            algo: SAC,
             preset: None,
         },
     ];

@@ -50,8 +50,9 @@
 
 mod protocol;
 
-use dac_cli::config::Algo;
-use dac_cli::sweep::{self, DOG, TABLE2, TABLE3};
+use dac_run::Algo;
+use dac_run::algorithms::{DAC, SAC};
+use dac_run::sweep::{self, DOG, TABLE2, TABLE3};
 use protocol::{Args, Protocol};
 use toml::Value;
 
@@ -77,7 +78,7 @@ fn figure(set: &str) -> &'static str {
 }
 
 fn preset(set: &str, name: &str) -> Option<Preset> {
-    let both = vec![Algo::Dac, Algo::Sac];
+    let both = vec![DAC, SAC];
     let (algos, full_tasks, full_steps, two_hour, extra): (_, Vec<&'static str>, _, _, _) =
         match set {
             "table2" => (
@@ -92,7 +93,7 @@ fn preset(set: &str, name: &str) -> Option<Preset> {
                 vec![],
             ),
             "table3" => (
-                vec![Algo::Dac],
+                vec![DAC],
                 TABLE3.to_vec(),
                 1_000_000,
                 (vec!["cartpole-balance", "walker-walk"], 2, 50_000),

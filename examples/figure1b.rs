@@ -28,9 +28,9 @@
 
 mod protocol;
 
-use dac_cli::config::Algo;
-use dac_cli::presets;
-use dac_cli::sweep::{self, TABLE2};
+use dac_run::algorithms::DAC;
+use dac_run::registry;
+use dac_run::sweep::{self, TABLE2};
 use protocol::{Args, Protocol};
 use toml::Value;
 
@@ -61,7 +61,7 @@ fn main() -> anyhow::Result<()> {
     // The algorithms the presets belong to, each once.
     let mut algos = Vec::new();
     for name in &presets {
-        let algo = presets::find(name)?.algo;
+        let (algo, _) = registry::current().preset(name)?;
         if !algos.contains(&algo) {
             algos.push(algo);
         }
@@ -104,7 +104,7 @@ fn main() -> anyhow::Result<()> {
     let mut extra = Vec::new();
     if let Some((resets, copies)) = p.schedule {
         extra.push(("trainer.reset_steps".to_string(), int(&resets)));
-        if arms.iter().any(|a| a.algo == Algo::Dac) {
+        if arms.iter().any(|a| a.algo == DAC) {
             let mut t = toml::Table::new();
             t.insert("kind".into(), Value::String("at_steps".into()));
             t.insert("steps".into(), int(&copies));

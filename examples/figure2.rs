@@ -20,11 +20,11 @@ use std::f64::consts::PI;
 use std::io::Write;
 use std::path::PathBuf;
 
-use dac_cli::plot::{HeatPanel, heatmaps_png};
 use dac_core::config::{CommonConfig, DacConfig, TrainerConfig};
 use dac_core::envs::Pendulum;
 use dac_core::{Agent, Dac, Env, Trainer};
 use dac_nn::Faer;
+use dac_run::plot::{HeatPanel, heatmaps_png};
 
 const USAGE: &str = "figure2 [--steps N] [--seed S] [--out DIR]";
 /// Grid cells along theta and along the action.

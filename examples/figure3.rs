@@ -26,8 +26,8 @@
 
 mod protocol;
 
-use dac_cli::config::Algo;
-use dac_cli::sweep::Arm;
+use dac_run::algorithms::DAC;
+use dac_run::sweep::Arm;
 use protocol::{Args, Protocol};
 
 const USAGE: &str = "figure3 [--preset full|one-hour|tiny] [--scale C] [--noise S] \
@@ -55,7 +55,7 @@ fn main() -> anyhow::Result<()> {
     };
     let out = Protocol {
         figure: "figure3-returns",
-        arms: Arm::plain(&[Algo::Dac]),
+        arms: Arm::plain(&[DAC]),
         tasks,
         seeds,
         steps,
@@ -70,10 +70,10 @@ fn main() -> anyhow::Result<()> {
     }
     .run(&args)?;
     if let Some(out) = out {
-        let d = dac_cli::dynamics::collect(&out)?;
-        dac_cli::dynamics::write_csv(&d, &out.join("dynamics.csv"))?;
+        let d = dac_run::dynamics::collect(&out)?;
+        dac_run::dynamics::write_csv(&d, &out.join("dynamics.csv"))?;
         let picture = out.join("figure3.png");
-        dac_cli::plot::dynamics_png(&d, &picture)?;
+        dac_run::plot::dynamics_png(&d, &picture)?;
         println!("wrote {}", picture.display());
     }
     Ok(())

@@ -28,8 +28,8 @@
 
 mod protocol;
 
-use dac_cli::config::Algo;
-use dac_cli::sweep::{Arm, TABLE2};
+use dac_run::algorithms::DAC;
+use dac_run::sweep::{Arm, TABLE2};
 use protocol::{Args, Protocol};
 use toml::Value;
 
@@ -54,10 +54,7 @@ fn main() -> anyhow::Result<()> {
     let args = Args::parse("two-hour", &["--no-layer-norm", "--override"], USAGE);
     let arms: Vec<Arm> = std::iter::once(None)
         .chain(ABLATIONS.iter().map(|p| Some(p.to_string())))
-        .map(|preset| Arm {
-            algo: Algo::Dac,
-            preset,
-        })
+        .map(|preset| Arm { algo: DAC, preset })
         .collect();
     let (tasks, seeds, steps, initial, eval_every, eval_episodes): (Vec<&str>, _, _, _, _, _) =
         match args.preset.as_str() {

@@ -2,9 +2,9 @@
 //! where it lies) is the same file as the snapshot path's, and reads back
 //! to the trainer's exact state.
 
-use dac_cli::checkpoint::{self, RunInfo};
-use dac_cli::config::{RunConfig, parse_override};
-use dac_cli::run::make_trainer;
+use dac_run::build::make_trainer;
+use dac_run::checkpoint::{self, RunInfo};
+use dac_run::config::{RunConfig, parse_override};
 
 #[test]
 fn streamed_checkpoint_equals_the_snapshot_and_reads_back() {

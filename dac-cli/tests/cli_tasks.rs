@@ -6,8 +6,8 @@
 use std::path::PathBuf;
 use std::process::Command;
 
-use dac_cli::config::RunConfig;
-use dac_cli::run::make_trainer;
+use dac_run::build::make_trainer;
+use dac_run::config::RunConfig;
 use toml::Value;
 
 fn dac() -> Command {
@@ -120,8 +120,8 @@ fn a_variant_trains_and_is_recorded_in_the_config() {
 
 #[test]
 fn sweep_task_sets_are_the_paper_sets() {
-    use dac_cli::sweep::task_set;
     use dac_env::{PaperSet, tasks_in};
+    use dac_run::sweep::task_set;
     let sorted = |s: &[&'static str]| {
         let mut v = s.to_vec();
         v.sort();

@@ -2,6 +2,8 @@
 //!
 //! - [`agents`]: [`Dac`] (the paper's Algorithm 1), [`Sac`], [`Td3`] (and ND-TOP, TD3 with a [`bandit`]), [`Redq`] and [`Oac`] (its baselines),
 //!   generic over a [`Backend`]; the [`Agent`] trait the trainer drives.
+//! - [`nets`]: the networks agents are made of (actors, critic ensembles),
+//!   each with its Adam state and tapes.
 //! - [`backend`]: the [`Backend`] trait (MLP / ensemble / Tanh-Normal forward
 //!   passes and VJPs, Adam, Polyak) and the canonical parameter layout.
 //!   Implementations live in the `dac-nn` crate (`dac_nn::Faer`).
@@ -26,6 +28,7 @@ pub mod envs;
 mod fast_f32;
 pub mod init;
 pub mod losses;
+pub mod nets;
 pub mod optim;
 pub mod quantile;
 pub mod real;

@@ -7,9 +7,9 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use dac_cli::aggregate::{self, Options};
-use dac_cli::plot;
-use dac_cli::sweep::{self, Arm, Outcome, Sweep};
+use dac_run::aggregate::{self, Options};
+use dac_run::plot;
+use dac_run::sweep::{self, Arm, Outcome, Sweep};
 use toml::Value;
 
 /// One figure's grid and settings.
@@ -169,7 +169,7 @@ impl Protocol {
     pub fn run(mut self, args: &Args) -> anyhow::Result<Option<PathBuf>> {
         for (flag, kv) in &args.other {
             if flag == "--override" {
-                self.extra.push(dac_cli::config::parse_override(kv)?);
+                self.extra.push(dac_run::config::parse_override(kv)?);
             }
         }
         let fig = self.figure;

@@ -19,12 +19,13 @@
 use rand::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 
-use super::sac::{SoftCore, fill_noise};
-use super::shift_actor::ShiftActor;
+use super::fill_noise;
+use super::soft_core::SoftCore;
 use super::{Agent, UpdateMetrics, init_rng};
 use crate::backend::Backend;
 use crate::bounded;
 use crate::config::{BroConfig, Checked, ResetInit};
+use crate::nets::ShiftActor;
 use crate::optim::{AdamHyper, ScalarAdam};
 use crate::quantile;
 use crate::real::{One, Real, Zero};

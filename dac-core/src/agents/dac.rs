@@ -14,12 +14,13 @@
 use rand::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 
-use super::nets::Actor;
-use super::sac::{KlAnchor, SoftCore, fill_noise};
+use super::fill_noise;
+use super::soft_core::{KlAnchor, SoftCore};
 use super::{Agent, UpdateMetrics, init_rng};
 use crate::backend::Backend;
 use crate::config::{Checked, CopySchedule, DacConfig, OptimisticInit, ResetInit};
 use crate::losses;
+use crate::nets::Actor;
 use crate::optim::{AdamHyper, ScalarAdam};
 use crate::real::{One, Real, Zero};
 use crate::replay::Batch;

@@ -6,11 +6,10 @@ mod algo_config;
 pub mod bro;
 pub mod dac;
 mod for_env;
-pub mod nets;
 pub mod oac;
 pub mod redq;
 pub mod sac;
-pub mod shift_actor;
+pub mod soft_core;
 pub mod td3;
 
 pub use algo_config::AlgoConfig;
@@ -21,10 +20,12 @@ pub use redq::Redq;
 pub use sac::Sac;
 pub use td3::Td3;
 
-use rand::SeedableRng;
+use rand::{RngExt, SeedableRng};
+use rand_distr::StandardNormal;
 use rand_xoshiro::Xoshiro256PlusPlus;
 
 use crate::config::ResetInit;
+use crate::real::Real;
 use crate::replay::Batch;
 use crate::state::{AgentState, StateError};
 
@@ -39,6 +40,14 @@ pub fn init_rng(seed: u64, init: ResetInit, step: u64) -> Xoshiro256PlusPlus {
         ResetInit::Fresh => Xoshiro256PlusPlus::seed_from_u64(
             seed ^ step.wrapping_add(1).wrapping_mul(0xD1B5_4A32_D192_ED03),
         ),
+    }
+}
+
+/// Fills `buf` with standard-normal draws (as f64, then rounded), so every
+/// backend and precision sees the same noise stream.
+pub(crate) fn fill_noise<T: Real>(rng: &mut Xoshiro256PlusPlus, buf: &mut [T]) {
+    for x in buf {
+        *x = T::of(rng.sample::<f64, _>(StandardNormal));
     }
 }
 

@@ -13,7 +13,8 @@
 use rand::{RngExt, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 
-use super::sac::{SoftCore, fill_noise};
+use super::fill_noise;
+use super::soft_core::SoftCore;
 use super::{Agent, UpdateMetrics, init_rng};
 use crate::backend::Backend;
 use crate::config::{Checked, RedqConfig, ResetInit};

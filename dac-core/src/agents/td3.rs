@@ -13,13 +13,13 @@ use rand::{RngExt, SeedableRng};
 use rand_distr::StandardNormal;
 use rand_xoshiro::Xoshiro256PlusPlus;
 
-use super::nets::{Critic, DetActor};
-use super::sac::fill_noise;
+use super::fill_noise;
 use super::{Agent, UpdateMetrics, init_rng};
 use crate::backend::Backend;
 use crate::bandit::Bandit;
 use crate::config::{Checked, ResetInit, TargetUpdate, Td3Config, Td3Objective};
 use crate::losses;
+use crate::nets::{Critic, DetActor};
 
 use crate::real::{Float, One, Real, Zero};
 use crate::replay::Batch;

@@ -3,7 +3,7 @@
 //! `cuda` feature (`Candle::cuda`).
 //!
 //! * Parameters are one candle tensor per canonical tensor
-//!   ([`MlpSpec::tensors`]), in the canonical shapes (`weight`
+//!   ([`dac_core::MlpSpec::tensors`]), in the canonical shapes (`weight`
 //!   `[ensemble, in, out]`, the rest `[ensemble, out]`), so the host layout
 //!   round trip is a plain copy. Parameters are candle variables, so a
 //!   forward pass can be differentiated by candle's autograd.

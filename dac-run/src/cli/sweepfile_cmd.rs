@@ -1,19 +1,19 @@
 //! `dac sweep plan|run|slurm|status FILE` and `dac aggregate FILE`: the
-//! commands of a sweep file ([`dac_cli::sweepfile`]).
+//! commands of a sweep file ([`crate::sweepfile`]).
 
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use anyhow::{Result, anyhow, bail};
-use dac_cli::aggregate::{self, Excluded, Found};
-use dac_cli::run::RunDir;
-use dac_cli::slurm;
-use dac_cli::sweep;
-use dac_cli::sweepfile::{
+use crate::aggregate::{self, Excluded, Found};
+use crate::run_dir::RunDir;
+use crate::slurm;
+use crate::sweep;
+use crate::sweepfile::{
     self, ARM, CellState, PlanCell, SweepFile, cell_state, format_indices, parse_indices,
 };
+use anyhow::{Result, anyhow, bail};
 
-use crate::{SweepFileArgs, SweepFileCmd, SweepRunArgs, SweepSlurmArgs, report_outcomes};
+use super::{SweepFileArgs, SweepFileCmd, SweepRunArgs, SweepSlurmArgs, report_outcomes};
 
 /// Runs one subcommand.
 pub fn run(c: SweepFileCmd) -> Result<()> {
@@ -115,7 +115,7 @@ fn run_cells(a: &SweepRunArgs) -> Result<()> {
         .map(|&i| {
             let mut c = cells[i].cell.clone();
             if let Some(t) = a.threads {
-                c.config.threads = dac_cli::config::Threads::Count(t);
+                c.config.threads = crate::config::Threads::Count(t);
             }
             c
         })
@@ -165,7 +165,7 @@ fn slurm_cmd(a: &SweepSlurmArgs) -> Result<()> {
     if let Some(d) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(d)?;
     }
-    dac_cli::checkpoint::write_atomic(&path, text.as_bytes())?;
+    crate::checkpoint::write_atomic(&path, text.as_bytes())?;
     let tasks = slurm::task_ids(cells.len(), a.cells_per_task, opts.only.as_deref());
     println!(
         "wrote {} ({} cells, {} array tasks of {} cells, {} CPUs each)",

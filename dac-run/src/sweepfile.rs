@@ -28,8 +28,9 @@ use anyhow::{Context, Result, anyhow, bail};
 use serde::Deserialize;
 use toml::{Table, Value};
 
-use crate::config::{Algo, RunConfig, fnv1a, merge};
-use crate::run::RunDir;
+use crate::algorithm::Algo;
+use crate::config::{RunConfig, fnv1a, merge};
+use crate::run_dir::RunDir;
 use crate::sweep::{self, Arm, Cell};
 
 /// The axis name of the arms (algorithms, or algorithms with a preset).
@@ -337,8 +338,8 @@ impl SweepFile {
         coords.push((TASK.to_string(), task.clone()));
         coords.push((SEED.to_string(), seed.to_string()));
         let mut base = self.base.clone();
-        for a in Algo::ALL {
-            if a != arm.algo {
+        for a in Algo::all() {
+            if *a != arm.algo {
                 base.remove(a.name());
             }
         }
@@ -386,7 +387,7 @@ impl SweepFile {
 /// `algo` (`sac.common.batch_size` for DAC).
 fn other_algo(k: &str, algo: Algo) -> bool {
     let head = k.split('.').next().unwrap_or_default();
-    Algo::ALL.iter().any(|a| *a != algo && a.name() == head)
+    Algo::all().iter().any(|a| *a != algo && a.name() == head)
 }
 
 /// An arm's name: the algorithm, or `<algo>+<preset>`.
@@ -518,7 +519,7 @@ mod tests {
         assert_eq!(names[2], "dac cheetah-run 0");
         assert_eq!(names[7], "sac cheetah-run 1");
         let c = &cells[5].cell;
-        assert_eq!(c.config.algo, Algo::Sac);
+        assert_eq!(c.config.algo, crate::algorithms::SAC);
         assert_eq!(c.config.trainer.total_steps, 100);
         let key = c.config.key();
         assert_eq!(c.dir, Path::new(&format!("r/sac/pendulum/seed1-{key}")));
@@ -532,7 +533,7 @@ mod tests {
         assert_eq!(s.len(), 4);
         // Config axes in key order, the later one varying faster.
         let c = s.cell(2).unwrap();
-        let dac = c.cell.config.dac.as_ref().unwrap();
+        let dac = &c.cell.config.agent_config::<dac_core::DacConfig>().unwrap();
         assert_eq!((dac.target_kl, dac.std_multiplier), (0.1, 1.5));
         let d = c.cell.dir.to_string_lossy().to_string();
         assert!(

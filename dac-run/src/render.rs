@@ -20,7 +20,7 @@ use dac_env::render::{Camera, Renderer};
 use dac_env::{DmcEnv, RewardVariant};
 
 use crate::config::RunConfig;
-use crate::run;
+
 use dac_core::Agent;
 
 /// The environment played: the run's task with its reward variant and
@@ -255,12 +255,12 @@ impl GifSink {
 
 /// Plays the saved agent of run directory `dir` and writes the video.
 pub fn render_run(dir: &Path, o: &RenderOptions) -> Result<Rendered> {
-    let (config, state, file) = run::saved_agent(dir, o.checkpoint.as_deref())?;
+    let (config, state, file) = crate::evaluate::saved_agent(dir, o.checkpoint.as_deref())?;
     let out = o.out.clone().unwrap_or_else(|| dir.join("episode.gif"));
     let mut agent = None;
     render_with(&config, o, &out, |obs_dim, action_dim| {
-        let mut a = run::make_agent(&config, obs_dim, action_dim)?;
-        run::import_agent(&mut a, &state, &file, &config.task)?;
+        let mut a = crate::build::make_agent(&config, obs_dim, action_dim)?;
+        crate::evaluate::import_agent(&mut a, &state, &file, &config.task)?;
         Ok(&mut **agent.insert(a))
     })
 }
@@ -295,11 +295,21 @@ fn render_env(config: &RunConfig, seed: u64) -> Result<(RenderEnv, f64)> {
              which has no renderer (DMC's pendulum-swingup has one)"
         );
     }
+    if !crate::registry::current().is_dmc(&config.task) {
+        bail!(
+            "dac render draws MuJoCo tasks; this run's task {:?} is an environment of the \
+             program's own registry, which has no renderer",
+            config.task
+        );
+    }
     let spec = dac_env::parse_task(&config.task).map_err(|e| anyhow!("{e}"))?;
-    let dmc = dac_env::make_dmc(spec.base, seed).map_err(|e| match run::missing_common() {
-        Some(why) => anyhow!("{why}"),
-        None => anyhow!("{e}"),
-    })?;
+    let dmc =
+        dac_env::make_dmc(spec.base, seed).map_err(|e| {
+            match crate::registry::missing_common() {
+                Some(why) => anyhow!("{why}"),
+                None => anyhow!("{e}"),
+            }
+        })?;
     let control_dt = dmc.sim().timestep() * dmc.info().n_sub_steps as f64;
     let env = ActionRepeat::new(
         RewardVariant::new(dmc, spec.variant, seed),

@@ -14,9 +14,12 @@ use std::time::Instant;
 use anyhow::{Result, anyhow, bail};
 use toml::Value;
 
-use crate::config::{Algo, RunConfig};
-use crate::presets;
-use crate::run::{self, Console, RunDir, Summary};
+use crate::algorithm::Algo;
+use crate::algorithms::{DAC, SAC};
+use crate::config::RunConfig;
+
+use crate::logger::Console;
+use crate::run_dir::{RunDir, Summary};
 
 /// The ten tasks of the paper's Table 2.
 pub const TABLE2: [&str; 10] = [
@@ -106,7 +109,7 @@ pub fn arms(algos: Option<&[Algo]>, names: &[String]) -> Result<Vec<Arm>> {
     };
     let mut arms = Vec::new();
     if names.is_empty() {
-        arms = Arm::plain(algos.unwrap_or(&[Algo::Dac, Algo::Sac]));
+        arms = Arm::plain(algos.unwrap_or(&[DAC, SAC]));
     }
     for name in names {
         if name == NO_PRESET {
@@ -119,21 +122,23 @@ pub fn arms(algos: Option<&[Algo]>, names: &[String]) -> Result<Vec<Arm>> {
             arms.extend(Arm::plain(algos));
             continue;
         }
-        let p = presets::find(name).map_err(|e| anyhow!("--presets: {e}, {NO_PRESET:?}"))?;
+        let (algo, p) = crate::registry::current()
+            .preset(name)
+            .map_err(|e| anyhow!("--presets: {e}, {NO_PRESET:?}"))?;
         if let Some(algos) = algos
-            && !algos.contains(&p.algo)
+            && !algos.contains(&algo)
         {
             bail!(
                 "invalid --presets {name:?}: it is a preset of algorithm {:?}, which is not in \
                  --algos {}; allowed: add {:?} to --algos, or leave --algos out (each preset \
                  implies its algorithm)",
-                p.algo.name(),
+                algo.name(),
                 listed(),
-                p.algo.name()
+                algo.name()
             );
         }
         arms.push(Arm {
-            algo: p.algo,
+            algo,
             preset: Some(p.name.to_string()),
         });
     }
@@ -319,9 +324,9 @@ pub fn run(cells: &[Cell], workers: usize, quiet: bool) -> Result<Vec<Outcome>> 
                             println!("[{:>4}/{n}] start {name}", i + 1);
                         }
                         let r = if rd.config().exists() {
-                            run::resume(&c.dir, None, None, Console::Quiet)
+                            crate::resume::resume(&c.dir, None, None, Console::Quiet)
                         } else {
-                            run::train(&c.dir, c.config.clone(), Console::Quiet)
+                            crate::session::train(&c.dir, c.config.clone(), Console::Quiet)
                         };
                         match r {
                             Ok(s) => Outcome::Done(s),
@@ -382,13 +387,14 @@ mod tests {
             ("dac.target_kl".to_string(), Value::Float(0.1)),
             ("trainer.total_steps".to_string(), Value::Integer(77_777)),
         ];
-        let cells = sweep(&[Algo::Dac, Algo::Sac], o.clone()).cells().unwrap();
+        let cells = sweep(&[DAC, SAC], o.clone()).cells().unwrap();
         assert_eq!(cells.len(), 2);
-        assert_eq!(cells[0].config.dac.as_ref().unwrap().target_kl, 0.1);
-        assert!(cells[1].config.dac.is_none());
+        let dac = cells[0].config.agent_config::<dac_core::DacConfig>();
+        assert_eq!(dac.unwrap().target_kl, 0.1);
+        assert!(!cells[1].config.to_toml().contains("target_kl"));
         assert!(cells.iter().all(|c| c.config.trainer.total_steps == 77_777));
         // For an algorithm no arm runs, it is refused rather than dropped.
-        let e = sweep(&[Algo::Sac], o).cells().unwrap_err().to_string();
+        let e = sweep(&[SAC], o).cells().unwrap_err().to_string();
         assert!(e.contains("`dac.target_kl`") && e.contains("[sac]"), "{e}");
     }
 }

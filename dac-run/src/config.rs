@@ -31,202 +31,31 @@
 //! refused with the key's name; [`RunConfig::check`] refuses invalid values
 //! with the field and the allowed range.
 
+use std::collections::BTreeMap;
 use std::path::Path;
-use std::sync::atomic::{AtomicUsize, Ordering};
 
 use anyhow::{Context, Result, anyhow, bail};
-use dac_core::config::{
-    BroConfig, CommonConfig, DacConfig, OacConfig, RedqConfig, SacConfig, Td3Config, TrainerConfig,
-};
-use dac_core::{Checked, ConfigError};
+use dac_core::config::{CommonConfig, TrainerConfig};
+use dac_core::{AlgoConfig, Checked, ConfigError};
 use serde::{Deserialize, Serialize};
 use toml::{Table, Value};
 
-use crate::presets;
-
-/// The algorithm of a run.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
-#[serde(rename_all = "snake_case")]
-pub enum Algo {
-    /// Decoupled Actor-Critic.
-    Dac,
-    /// Soft Actor-Critic.
-    Sac,
-    /// TD3 (Fujimoto et al., 2018).
-    Td3,
-    /// RedQ (Chen et al., 2021).
-    Redq,
-    /// OAC (Ciosek et al., 2019).
-    Oac,
-    /// ND-TOP: TD3 with a per-episode bandit over beta (Moskovitz et al., 2021).
-    Top,
-    /// BRO: Bigger, Regularized, Optimistic (Nauman et al., 2024).
-    Bro,
-}
-
-impl Algo {
-    /// Every algorithm.
-    pub const ALL: [Algo; 7] = [
-        Algo::Dac,
-        Algo::Sac,
-        Algo::Td3,
-        Algo::Redq,
-        Algo::Oac,
-        Algo::Top,
-        Algo::Bro,
-    ];
-
-    /// `dac`, `sac`, `td3`, `redq`, `oac`, `top`, `bro`: also the name of its config table.
-    pub fn name(self) -> &'static str {
-        match self {
-            Algo::Dac => "dac",
-            Algo::Sac => "sac",
-            Algo::Td3 => "td3",
-            Algo::Redq => "redq",
-            Algo::Oac => "oac",
-            Algo::Top => "top",
-            Algo::Bro => "bro",
-        }
-    }
-
-    /// Parses an algorithm name.
-    pub fn parse(s: &str) -> Result<Self> {
-        Self::ALL
-            .into_iter()
-            .find(|a| a.name() == s)
-            .ok_or_else(|| {
-                anyhow!(
-                    "invalid config: `algo` = {s:?}; allowed: {}",
-                    Self::allowed()
-                )
-            })
-    }
-
-    /// The allowed names, quoted, for error messages.
-    pub fn allowed() -> String {
-        let names: Vec<_> = Self::ALL
-            .iter()
-            .map(|a| format!("{:?}", a.name()))
-            .collect();
-        names.join(", ")
-    }
-}
-
-/// The backend's threads: a count, or `auto`, the cores this process may
-/// run on ([`available_cores`]).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Threads {
-    /// As many as [`available_cores`].
-    Auto,
-    /// Exactly this many (>= 1).
-    Count(usize),
-}
-
-impl Threads {
-    /// The thread count to build the backend with: `auto` is this process's
-    /// cores divided among the runs it trains at once ([`share_cores`]).
-    pub fn resolve(self) -> usize {
-        match self {
-            Threads::Auto => (available_cores() / CONCURRENT_RUNS.load(Ordering::Relaxed)).max(1),
-            Threads::Count(n) => n,
-        }
-    }
-}
-
-/// Runs this process trains at once (`dac sweep --workers`), which divide
-/// the cores that `threads = "auto"` gives each run.
-static CONCURRENT_RUNS: AtomicUsize = AtomicUsize::new(1);
-
-/// Declares that `runs` runs train at once in this process from now on, so
-/// that `auto` threads give each `cores / runs` (at least 1) and `runs`
-/// runs on a `runs`-core node never oversubscribe it.
-pub fn share_cores(runs: usize) {
-    CONCURRENT_RUNS.store(runs.max(1), Ordering::Relaxed);
-}
-
-impl std::str::FromStr for Threads {
-    type Err = String;
-
-    /// `auto` or a count (a count of 0 is refused by [`RunConfig::check`],
-    /// naming the field).
-    fn from_str(s: &str) -> std::result::Result<Self, String> {
-        match s {
-            "auto" => Ok(Threads::Auto),
-            _ => s
-                .parse()
-                .map(Threads::Count)
-                .map_err(|_| format!("threads: got {s:?}, expected {THREADS_ALLOWED}")),
-        }
-    }
-}
-
-/// The values `threads` takes, as errors name them.
-const THREADS_ALLOWED: &str = "an integer >= 1 or \"auto\"";
-
-/// The cores this process may run on: its CPU affinity mask and, on Linux,
-/// its cgroup's CPU quota (what `std::thread::available_parallelism`
-/// reads); 1 if neither can be read.
-pub fn available_cores() -> usize {
-    std::thread::available_parallelism().map_or(1, |n| n.get())
-}
-
-impl Serialize for Threads {
-    fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
-        match self {
-            Threads::Auto => s.serialize_str("auto"),
-            Threads::Count(n) => s.serialize_u64(*n as u64),
-        }
-    }
-}
-
-impl<'de> Deserialize<'de> for Threads {
-    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
-        #[derive(Deserialize)]
-        #[serde(untagged)]
-        enum Raw {
-            Count(u64),
-            Name(String),
-        }
-        match Raw::deserialize(d)
-            .map_err(|_| serde::de::Error::custom(format!("threads: expected {THREADS_ALLOWED}")))?
-        {
-            Raw::Count(n) => Ok(Threads::Count(n as usize)),
-            Raw::Name(s) => s.parse().map_err(serde::de::Error::custom),
-        }
-    }
-}
-
-/// The tensor backend of a run.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
-#[serde(rename_all = "snake_case")]
-pub enum BackendKind {
-    /// `dac_nn::Faer<f32>`: hand-derived gradients on the CPU.
-    Faer,
-    /// `dac_nn::Candle`: candle's autograd.
-    Candle,
-}
-
-impl BackendKind {
-    /// `faer` or `candle`.
-    pub fn name(self) -> &'static str {
-        match self {
-            BackendKind::Faer => "faer",
-            BackendKind::Candle => "candle",
-        }
-    }
-}
+use crate::algorithm::{Algo, Recipe};
+pub use crate::backend::BackendKind;
+use crate::registry;
+use crate::threads::THREADS_ALLOWED;
+pub use crate::threads::{Threads, available_cores, share_cores};
 
 /// Every setting of one run.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct RunConfig {
-    /// Task: `pendulum` (pure Rust gym swing-up) or a DMC name.
+    /// Task: `pendulum` (pure Rust gym swing-up), a DMC name, or an
+    /// environment of the installed registry.
     pub task: String,
     /// Algorithm.
     pub algo: Algo,
     /// The named preset applied over the algorithm's defaults
-    /// ([`crate::presets`]), if any.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    /// ([`crate::preset`]), if any.
     pub preset: Option<String>,
     /// Tensor backend.
     pub backend: BackendKind,
@@ -243,58 +72,125 @@ pub struct RunConfig {
     pub keep_checkpoint: bool,
     /// Agent steps between evaluation-episode videos written to
     /// `videos/step<N>.gif` (0: none; MuJoCo tasks only).
-    #[serde(default, skip_serializing_if = "is_zero")]
     pub video_every: u64,
     /// The training loop's schedule.
     pub trainer: TrainerConfig,
-    /// DAC's hyperparameters (present when `algo = "dac"`).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub dac: Option<DacConfig>,
-    /// SAC's hyperparameters (present when `algo = "sac"`).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub sac: Option<SacConfig>,
-    /// TD3's hyperparameters (present when `algo = "td3"`).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub td3: Option<Td3Config>,
-    /// RedQ's hyperparameters (present when `algo = "redq"`).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub redq: Option<RedqConfig>,
-    /// OAC's hyperparameters (present when `algo = "oac"`).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub oac: Option<OacConfig>,
-    /// ND-TOP's hyperparameters, TD3's with a bandit (present when
-    /// `algo = "top"`).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub top: Option<Td3Config>,
-    /// BRO's hyperparameters (present when `algo = "bro"`).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub bro: Option<BroConfig>,
+    /// The algorithm's hyperparameters: its table (`[dac]`, `[sac]`, ...),
+    /// every key present, in its config type's normal form. Typed access:
+    /// [`RunConfig::agent_config`].
+    pub agent: Table,
 }
 
-/// The same fields with every one optional: parses a user's file directly,
-/// so that unknown keys and wrong types are reported with their line.
+impl Serialize for RunConfig {
+    /// The run keys, then the algorithm's table under its name.
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        #[derive(Serialize)]
+        struct Out<'a> {
+            task: &'a str,
+            algo: Algo,
+            #[serde(skip_serializing_if = "Option::is_none")]
+            preset: Option<&'a String>,
+            backend: BackendKind,
+            threads: Threads,
+            action_repeat: usize,
+            metrics_every: u64,
+            checkpoint_every: u64,
+            keep_checkpoint: bool,
+            #[serde(skip_serializing_if = "is_zero")]
+            video_every: u64,
+            trainer: &'a TrainerConfig,
+            #[serde(flatten)]
+            agent: BTreeMap<&'static str, &'a Table>,
+        }
+        Out {
+            task: &self.task,
+            algo: self.algo,
+            preset: self.preset.as_ref(),
+            backend: self.backend,
+            threads: self.threads,
+            action_repeat: self.action_repeat,
+            metrics_every: self.metrics_every,
+            checkpoint_every: self.checkpoint_every,
+            keep_checkpoint: self.keep_checkpoint,
+            video_every: self.video_every,
+            trainer: &self.trainer,
+            agent: BTreeMap::from([(self.algo.name(), &self.agent)]),
+        }
+        .serialize(s)
+    }
+}
+
+/// The run keys of a config (all but the algorithm's table), as stored.
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
-#[allow(dead_code)]
-struct PartialRunConfig {
-    task: Option<String>,
-    algo: Option<Algo>,
+struct RunKeys {
+    task: String,
+    algo: Algo,
+    #[serde(default)]
     preset: Option<String>,
-    backend: Option<BackendKind>,
-    threads: Option<Threads>,
-    action_repeat: Option<usize>,
-    metrics_every: Option<u64>,
-    checkpoint_every: Option<u64>,
-    keep_checkpoint: Option<bool>,
-    video_every: Option<u64>,
-    trainer: Option<TrainerConfig>,
-    dac: Option<DacConfig>,
-    sac: Option<SacConfig>,
-    td3: Option<Td3Config>,
-    redq: Option<RedqConfig>,
-    oac: Option<OacConfig>,
-    top: Option<Td3Config>,
-    bro: Option<BroConfig>,
+    backend: BackendKind,
+    threads: Threads,
+    action_repeat: usize,
+    metrics_every: u64,
+    checkpoint_every: u64,
+    keep_checkpoint: bool,
+    #[serde(default)]
+    video_every: u64,
+    trainer: TrainerConfig,
+}
+
+impl<'de> Deserialize<'de> for RunConfig {
+    /// A complete config (what `config.toml` holds): the run keys, and the
+    /// table of its algorithm and no other.
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        use serde::de::Error;
+        let mut t = Table::deserialize(d)?;
+        let algo: Algo = t
+            .get("algo")
+            .cloned()
+            .ok_or_else(|| D::Error::missing_field("algo"))?
+            .try_into()
+            .map_err(|e: toml::de::Error| D::Error::custom(e.message()))?;
+        let agent = match t.remove(algo.name()) {
+            None => algo.defaults(),
+            Some(Value::Table(a)) => algo.normalize(&a).map_err(D::Error::custom)?,
+            Some(v) => {
+                return Err(D::Error::custom(format!(
+                    "`{}` = {v}: expected a table",
+                    algo.name()
+                )));
+            }
+        };
+        if let Some(other) = Algo::all().iter().find(|o| t.contains_key(o.name())) {
+            return Err(D::Error::custom(other_table(other.name(), algo)));
+        }
+        let k: RunKeys = Value::Table(t)
+            .try_into()
+            .map_err(|e: toml::de::Error| D::Error::custom(e.message()))?;
+        Ok(RunConfig {
+            task: k.task,
+            algo: k.algo,
+            preset: k.preset,
+            backend: k.backend,
+            threads: k.threads,
+            action_repeat: k.action_repeat,
+            metrics_every: k.metrics_every,
+            checkpoint_every: k.checkpoint_every,
+            keep_checkpoint: k.keep_checkpoint,
+            video_every: k.video_every,
+            trainer: k.trainer,
+            agent,
+        })
+    }
+}
+
+/// The refusal of a table of another algorithm than the run's.
+fn other_table(other: &str, algo: Algo) -> String {
+    format!(
+        "a `[{other}]` table is given but `algo` = \"{}\"; allowed: the `[{}]` table only",
+        algo.name(),
+        algo.name()
+    )
 }
 
 /// For serde: a zero `video_every` is left out of `config.toml`.
@@ -304,7 +200,8 @@ fn is_zero(x: &u64) -> bool {
 
 impl RunConfig {
     /// Defaults for a task and algorithm: Table 1, action repeat 2 on DMC
-    /// tasks (1 for BRO, as its released code) and 1 on pendulum.
+    /// tasks (the algorithm's own where it has one: 1 for BRO, as its
+    /// released code), 1 on pendulum and on the user's environments.
     pub fn defaults(task: &str, algo: Algo) -> Self {
         Self {
             task: task.to_string(),
@@ -312,24 +209,17 @@ impl RunConfig {
             preset: None,
             backend: BackendKind::Faer,
             threads: Threads::Auto,
-            // BRO runs DMC at its native control step (bro-facts A8).
-            action_repeat: if task == "pendulum" || algo == Algo::Bro {
-                1
+            action_repeat: if registry::current().is_dmc(task) {
+                algo.action_repeat().unwrap_or(2)
             } else {
-                2
+                1
             },
             metrics_every: 1000,
             checkpoint_every: 50_000,
             keep_checkpoint: false,
             video_every: 0,
             trainer: TrainerConfig::default(),
-            dac: (algo == Algo::Dac).then(DacConfig::default),
-            sac: (algo == Algo::Sac).then(SacConfig::default),
-            td3: (algo == Algo::Td3).then(Td3Config::default),
-            redq: (algo == Algo::Redq).then(RedqConfig::default),
-            oac: (algo == Algo::Oac).then(OacConfig::default),
-            top: (algo == Algo::Top).then(Td3Config::nd_top),
-            bro: (algo == Algo::Bro).then(BroConfig::default),
+            agent: algo.defaults(),
         }
     }
 
@@ -338,46 +228,49 @@ impl RunConfig {
     /// (`key.path=value`), in this order, into a config, then checks it.
     pub fn resolve(file: Option<&str>, overrides: &[(String, Value)]) -> Result<Self> {
         let mut user = match file {
-            Some(text) => {
-                toml::from_str::<PartialRunConfig>(text).map_err(|e| anyhow!("{e}"))?;
-                toml::from_str::<Table>(text).map_err(|e| anyhow!("{e}"))?
-            }
+            Some(text) => toml::from_str::<Table>(text).map_err(|e| anyhow!("{e}"))?,
             None => Table::new(),
         };
+        // The run keys that choose the defaults come first.
+        let mut rest = Vec::new();
         for (key, value) in overrides {
             if key == "algo" || key == "task" || key == "preset" {
                 set_path(&mut user, key, value.clone())?;
+            } else {
+                rest.push((key, value));
             }
         }
+        let reg = registry::current();
         let preset = match user.get("preset") {
             None => None,
-            Some(Value::String(s)) => Some(presets::find(s)?),
+            Some(Value::String(s)) => Some(reg.preset(s)?),
             Some(v) => bail!("invalid config: `preset` = {v}; allowed: a preset name"),
         };
         let algo = match (user.get("algo"), preset) {
-            (None, None) => Algo::Dac,
-            (None, Some(p)) => p.algo,
+            (None, None) => crate::algorithms::DAC,
+            (None, Some((a, _))) => a,
             (Some(Value::String(s)), p) => {
                 let algo = Algo::parse(s)?;
-                if let Some(p) = p.filter(|p| p.algo != algo) {
+                if let Some((pa, p)) = p.filter(|(pa, _)| *pa != algo) {
                     bail!(
                         "invalid config: `preset` = {:?} is for `algo` = {:?}, but `algo` = {s:?}; \
                          allowed: `algo` = {:?} or no `algo`",
                         p.name,
-                        p.algo.name(),
-                        p.algo.name()
+                        pa.name(),
+                        pa.name()
                     );
                 }
                 algo
             }
             (Some(v), _) => bail!("invalid config: `algo` = {v}; allowed: {}", Algo::allowed()),
         };
-        for (key, value) in overrides {
-            let key = match key.strip_prefix("agent.") {
-                Some(rest) => format!("{}.{rest}", algo.name()),
-                None => key.clone(),
-            };
-            set_path(&mut user, &key, value.clone())?;
+        if let Some(text) = file {
+            let others: Vec<&'static str> = Algo::all()
+                .iter()
+                .map(|a| a.name())
+                .filter(|&n| n != algo.name())
+                .collect();
+            algo.check_file(text, &others).map_err(|e| anyhow!("{e}"))?;
         }
         let task = match user.get("task") {
             None => "cheetah-run".to_string(),
@@ -386,36 +279,38 @@ impl RunConfig {
                 bail!("invalid config: `task` = {v}; allowed: a task name (see `dac tasks`)")
             }
         };
-        if let Some(other) = Algo::ALL
-            .iter()
-            .map(|a| a.name())
-            .find(|&o| o != algo.name() && user.contains_key(o))
-        {
-            bail!(
-                "invalid config: a `[{other}]` table is given but `algo` = \"{}\"; \
-                 allowed: the `[{}]` table only",
-                algo.name(),
-                algo.name()
-            );
+        let other_in = |t: &Table| {
+            Algo::all()
+                .iter()
+                .copied()
+                .find(|o| *o != algo && t.contains_key(o.name()))
+        };
+        if let Some(other) = other_in(&user) {
+            bail!("invalid config: {}", other_table(other.name(), algo));
         }
         let mut defaults = Table::try_from(Self::defaults(&task, algo))?;
-        if let Some(p) = preset {
+        if let Some((_, p)) = preset {
             merge(&mut defaults, p.table());
         }
-        // Each override alone on the defaults first: a wrongly typed value
-        // is then reported with its key (serde's message names only types).
-        for (key, value) in overrides {
+        // One pass over the other overrides: each is checked alone on the
+        // defaults (a wrongly typed value is then reported with its key;
+        // serde's message names only types), then set in the user's table.
+        for (key, value) in rest {
             let key = match key.strip_prefix("agent.") {
-                Some(rest) => format!("{}.{rest}", algo.name()),
+                Some(tail) => format!("{}.{tail}", algo.name()),
                 None => key.clone(),
             };
             let mut one = Table::new();
             set_path(&mut one, &key, value.clone())?;
+            if let Some(other) = other_in(&one) {
+                bail!("invalid config: {}", other_table(other.name(), algo));
+            }
             let mut t = defaults.clone();
             merge(&mut t, one);
             if let Err(e) = Value::Table(t).try_into::<RunConfig>() {
                 bail!("invalid config: `{key}` = {value}: {}", e.message());
             }
+            set_path(&mut user, &key, value.clone())?;
         }
         let mut merged = defaults;
         merge(&mut merged, user);
@@ -472,11 +367,11 @@ impl RunConfig {
 
     /// A key of what the run computes: 12 hex digits of the 64-bit FNV-1a
     /// hash of [`Self::to_toml`] with `threads` set to 1 (a resumed run may
-    /// change its threads, see `run::RESUMABLE_CHANGES`). Sweep files name
-    /// each cell's directory with it, so that a changed base config never
-    /// lands in the directory of an old result. FNV-1a, not std's hasher:
-    /// its value is fixed by its definition, so keys stay valid across Rust
-    /// releases and machines.
+    /// change its threads, see `crate::resume::RESUMABLE_CHANGES`). Sweep
+    /// files name each cell's directory with it, so that a changed base
+    /// config never lands in the directory of an old result. FNV-1a, not
+    /// std's hasher: its value is fixed by its definition, so keys stay
+    /// valid across Rust releases and machines.
     pub fn key(&self) -> String {
         let mut c = self.clone();
         c.threads = Threads::Count(1);
@@ -495,22 +390,7 @@ impl RunConfig {
             value,
             allowed: allowed.to_string(),
         };
-        if self.task != "pendulum"
-            && let Err(e) = dac_env::task_info(&self.task)
-        {
-            let allowed = if self.task.contains('@') {
-                // The variant's own message names the bad key or value.
-                e.to_string()
-            } else {
-                let mut names = vec!["pendulum"];
-                names.extend(dac_env::task_names());
-                names.extend(dac_env::ALIASES.iter().map(|a| a.0));
-                format!(
-                    "{}, optionally with a variant TASK@key=value (keys {})",
-                    names.join(", "),
-                    dac_env::variants::VARIANT_KEYS.join(", ")
-                )
-            };
+        if let Err(allowed) = registry::current().check_task(&self.task) {
             return Err(err("task", format!("{:?}", self.task), &allowed));
         }
         if self.threads == Threads::Count(0) {
@@ -519,11 +399,12 @@ impl RunConfig {
         if self.action_repeat == 0 {
             return Err(err("action_repeat", "0".into(), "an integer >= 1"));
         }
-        if self.video_every > 0 && self.task == "pendulum" {
+        if self.video_every > 0 && !registry::current().is_dmc(&self.task) {
             return Err(err(
                 "video_every",
                 self.video_every.to_string(),
-                "0 on the pure-Rust pendulum (it has no renderer; DMC's pendulum-swingup has one)",
+                "0 on tasks without a renderer (only the DMC tasks render; DMC's \
+                 pendulum-swingup has one, the pure-Rust pendulum does not)",
             ));
         }
         if self.metrics_every == 0 {
@@ -548,75 +429,46 @@ impl RunConfig {
                 ),
             ));
         }
-        self.agent_check().map(|_| ())
+        self.recipe().map(|_| ())
     }
 
-    fn agent_check(&self) -> Result<AgentConfig, ConfigError> {
-        let common_keys = common_keys();
-        let fix = |e: ConfigError, algo: &str| {
-            let head = e.field.split('.').next().unwrap_or_default().to_string();
-            if common_keys.contains(&head) {
-                prefixed(e, &format!("{algo}.common."))
+    /// The checked recipe of the agent (its hyperparameters, ready to
+    /// build); an error names the field with its table's prefix.
+    pub fn recipe(&self) -> Result<Box<dyn Recipe>, ConfigError> {
+        let name = self.algo.name();
+        self.algo.recipe(&self.agent).map_err(|e| {
+            let head = e.field.split('.').next().unwrap_or_default();
+            if e.field.is_empty() {
+                prefixed(e, name)
+            } else if common_keys().iter().any(|k| k == head) {
+                prefixed(e, &format!("{name}.common."))
             } else {
-                prefixed(e, &format!("{algo}."))
+                prefixed(e, &format!("{name}."))
             }
-        };
-        match self.algo {
-            Algo::Dac => self
-                .dac
-                .clone()
-                .unwrap_or_default()
-                .check()
-                .map(AgentConfig::Dac)
-                .map_err(|e| fix(e, "dac")),
-            Algo::Sac => self
-                .sac
-                .clone()
-                .unwrap_or_default()
-                .check()
-                .map(AgentConfig::Sac)
-                .map_err(|e| fix(e, "sac")),
-            Algo::Td3 => self
-                .td3
-                .clone()
-                .unwrap_or_default()
-                .check()
-                .map(AgentConfig::Td3)
-                .map_err(|e| fix(e, "td3")),
-            Algo::Redq => self
-                .redq
-                .clone()
-                .unwrap_or_default()
-                .check()
-                .map(AgentConfig::Redq)
-                .map_err(|e| fix(e, "redq")),
-            Algo::Oac => self
-                .oac
-                .clone()
-                .unwrap_or_default()
-                .check()
-                .map(AgentConfig::Oac)
-                .map_err(|e| fix(e, "oac")),
-            Algo::Top => self
-                .top
-                .clone()
-                .unwrap_or_else(Td3Config::nd_top)
-                .check()
-                .map(AgentConfig::Td3)
-                .map_err(|e| fix(e, "top")),
-            Algo::Bro => self
-                .bro
-                .clone()
-                .unwrap_or_default()
-                .check()
-                .map(AgentConfig::Bro)
-                .map_err(|e| fix(e, "bro")),
-        }
+        })
     }
 
-    /// The checked agent config.
-    pub fn agent(&self) -> Result<AgentConfig, ConfigError> {
-        self.agent_check()
+    /// The agent's hyperparameters as their own type `C` (`DacConfig` for
+    /// a DAC run); an error if the run's algorithm has another type.
+    pub fn agent_config<C: AlgoConfig>(&self) -> Result<C> {
+        Value::Table(self.agent.clone())
+            .try_into()
+            .map_err(|e: toml::de::Error| {
+                anyhow!(
+                    "the `[{}]` table is not a {}: {}",
+                    self.algo.name(),
+                    std::any::type_name::<C>(),
+                    e.message()
+                )
+            })
+    }
+
+    /// Replaces the agent's hyperparameters by `config` (of the run's
+    /// algorithm's type).
+    pub fn set_agent_config<C: AlgoConfig>(&mut self, config: &C) -> Result<()> {
+        let table = Table::try_from(config)?;
+        self.agent = self.algo.normalize(&table).map_err(|e| anyhow!("{e}"))?;
+        Ok(())
     }
 
     /// The checked trainer config.
@@ -629,15 +481,7 @@ impl RunConfig {
 
     /// The common hyperparameters of the chosen agent.
     pub fn common(&self) -> CommonConfig {
-        match self.algo {
-            Algo::Dac => self.dac.clone().unwrap_or_default().common,
-            Algo::Sac => self.sac.clone().unwrap_or_default().common,
-            Algo::Td3 => self.td3.clone().unwrap_or_default().common,
-            Algo::Redq => self.redq.clone().unwrap_or_default().common,
-            Algo::Oac => self.oac.clone().unwrap_or_default().common,
-            Algo::Top => self.top.clone().unwrap_or_else(Td3Config::nd_top).common,
-            Algo::Bro => self.bro.clone().unwrap_or_default().common,
-        }
+        self.algo.common(&self.agent)
     }
 }
 
@@ -692,26 +536,9 @@ pub fn changed_keys(a: &RunConfig, b: &RunConfig) -> Vec<Change> {
     out
 }
 
-/// A checked agent config of either algorithm.
-#[derive(Clone, Debug)]
-pub enum AgentConfig {
-    /// DAC.
-    Dac(Checked<DacConfig>),
-    /// SAC.
-    Sac(Checked<SacConfig>),
-    /// TD3, and ND-TOP (TD3 with a bandit).
-    Td3(Checked<Td3Config>),
-    /// RedQ.
-    Redq(Checked<RedqConfig>),
-    /// OAC.
-    Oac(Checked<OacConfig>),
-    /// BRO.
-    Bro(Checked<BroConfig>),
-}
-
 fn common_keys() -> Vec<String> {
     // BRO's defaults set every optional field, so every key appears.
-    match Value::try_from(BroConfig::default().common) {
+    match Value::try_from(dac_core::BroConfig::default().common) {
         Ok(Value::Table(t)) => t.keys().cloned().collect(),
         _ => Vec::new(),
     }
@@ -843,11 +670,15 @@ mod tests {
     fn defaults_follow_dac_core() {
         let c = RunConfig::resolve(None, &[]).unwrap();
         assert_eq!(c.task, "cheetah-run");
-        assert_eq!(c.algo, Algo::Dac);
+        assert_eq!(c.algo, crate::algorithms::DAC);
         assert_eq!(c.action_repeat, 2);
-        assert_eq!(c.dac, Some(DacConfig::default()));
+        assert_eq!(
+            c.agent_config::<dac_core::DacConfig>().unwrap(),
+            dac_core::DacConfig::default()
+        );
         assert_eq!(c.trainer, TrainerConfig::default());
-        assert!(c.sac.is_none());
+        // Only the algorithm's own table is written.
+        assert!(!c.to_toml().contains("[sac"));
     }
 
     #[test]
@@ -911,7 +742,7 @@ mod tests {
             let mut o = vec![ov("algo=td3"), ov("task=pendulum")];
             o.extend(extra.clone());
             let c = RunConfig::resolve(None, &o).unwrap();
-            let td3 = c.td3.clone().unwrap();
+            let td3 = c.agent_config::<dac_core::Td3Config>().unwrap();
             assert_eq!(td3.exploration_noise_clip, extra.first().map(|_| 0.3));
             assert!(!c.common().critic_layer_norm);
             assert_eq!(RunConfig::resolve(Some(&c.to_toml()), &[]).unwrap(), c);

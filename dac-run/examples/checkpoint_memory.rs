@@ -19,11 +19,11 @@ use std::path::Path;
 use std::process::Command;
 
 use anyhow::{Context, Result, bail};
-use dac_cli::checkpoint::{self, RunInfo};
-use dac_cli::config::{RunConfig, parse_override};
-use dac_cli::run::make_trainer;
 use dac_core::replay::ReplayBuffer;
 use dac_core::state::{TensorData, TensorMap};
+use dac_run::build::make_trainer;
+use dac_run::checkpoint::{self, RunInfo};
+use dac_run::config::{RunConfig, parse_override};
 use safetensors::tensor::{Dtype, TensorView};
 
 const ROWS: usize = 1_000_000;

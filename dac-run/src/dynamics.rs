@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use serde::Serialize;
 
-use crate::run::RunDir;
+use crate::run_dir::RunDir;
 
 /// The four panels: metric key and the axis title.
 pub const METRICS: [(&str, &str); 4] = [
@@ -130,7 +130,7 @@ pub fn collect(root: &Path) -> Result<Dynamics> {
     for d in dirs {
         let config = RunDir::new(&d).read_config()?;
         let arm = config.label();
-        if let Some(dac) = &config.dac {
+        if let Ok(dac) = config.agent_config::<dac_core::DacConfig>() {
             targets.insert(arm.clone(), dac.target_kl);
         }
         let series = read_run(&d.join("metrics.jsonl"))?;

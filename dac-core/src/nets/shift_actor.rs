@@ -6,7 +6,7 @@
 //! `m = 0.75`. mu_c and std_c are constants here: no gradient reaches pi_c.
 //! Facts: `shared/spec/bro-facts.md` section 1, "Optimistic actor".
 
-use super::nets::Model;
+use super::Model;
 use crate::backend::{Backend, MlpSpec};
 use crate::init::{OutputInit, init_mlp};
 use crate::optim::AdamHyper;

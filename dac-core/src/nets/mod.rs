@@ -1,7 +1,11 @@
 //! The networks the agents are made of: a model with its Adam state, the
 //! Tanh-Normal actor, and the critic ensemble with its target copy. Each owns
 //! its tapes and host buffers, sized on first use, so an update allocates
-//! nothing after warm-up.
+//! nothing after warm-up. BRO's mean-shift actor is [`shift_actor`].
+
+pub mod shift_actor;
+
+pub use shift_actor::ShiftActor;
 
 use crate::backend::{Backend, MlpSpec};
 use crate::config::CommonConfig;

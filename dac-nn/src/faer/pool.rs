@@ -387,7 +387,7 @@ pub(crate) fn chunk_rows(batch: usize, c: usize) -> std::ops::Range<usize> {
 }
 
 /// Synchronisation costs of the pool on this machine (`dac_nn::probe`).
-pub(crate) fn probe_costs(threads: usize, iters: usize) -> crate::probe::SyncCosts {
+pub(crate) fn probe_costs(threads: usize, iters: usize) -> super::probe::SyncCosts {
     use std::hint::black_box;
     let pool = Pool::new(threads);
     let per = |d: Duration, n: usize| d.as_secs_f64() * 1e9 / n as f64;
@@ -422,7 +422,7 @@ pub(crate) fn probe_costs(threads: usize, iters: usize) -> crate::probe::SyncCos
         });
         total += t.elapsed();
     }
-    crate::probe::SyncCosts {
+    super::probe::SyncCosts {
         threads,
         fork_join_ns,
         barrier_ns,

@@ -1,0 +1,43 @@
+//! BRO, the authors' follow-up; it runs DMC at its native control step (action repeat 1, as its released code).
+
+use dac_core::config::BroConfig;
+
+use crate::algorithm::{Algo, Entry};
+use crate::preset::Preset;
+
+/// How BRO's released script runs: action repeat 1 (1M env steps = 1M
+/// agent steps), 2,500 uniform-random steps, evaluation every 25,000 steps
+/// (5 episodes), resets drawing fresh parameters (`reset_init = "initial"`
+/// restores the released code's re-run of the initialisation; see
+/// docs/algorithm.md). Ends inside `[trainer]`.
+const BRO_RUN: &str = "action_repeat = 1\n[trainer]\ninitial_steps = 2500\neval_every = 25000\n\
+                       reset_init = \"fresh\"\n";
+
+/// The registry entry.
+pub const BRO: Algo = Algo::new(&Entry {
+    name: "bro",
+    about: "BRO (Nauman et al., 2024): BroNet critics with quantiles, AdamW, resets and an optimistic mean-shift actor",
+    defaults: BroConfig::default,
+    presets: PRESETS,
+    action_repeat: Some(1),
+});
+
+/// The presets of BRO.
+const PRESETS: &[Preset] = &[
+    Preset {
+        name: "bro",
+        paper: "BRO (Nauman et al., 2024; released train_parallel.py): replay ratio 10, \
+                batch 128, 2,500 random steps, action repeat 1, resets before env steps \
+                15,001, 50,001, 250,001, 500,001, 750,001, evaluation every 25k",
+        toml: &[
+            BRO_RUN,
+            "replay_ratio = 10\n",
+            "reset_steps = [15001, 50001, 250001, 500001, 750001]\n",
+        ],
+    },
+    Preset {
+        name: "bro-fast",
+        paper: "BRO (Fast): BRO at replay ratio 2 with a single reset, before env step 15,001",
+        toml: &[BRO_RUN, "replay_ratio = 2\n", "reset_steps = [15001]\n"],
+    },
+];

@@ -1,0 +1,14 @@
+//! TD3.
+
+use dac_core::config::Td3Config;
+
+use crate::algorithm::{Algo, Entry};
+
+/// The registry entry.
+pub const TD3: Algo = Algo::new(&Entry {
+    name: "td3",
+    about: "TD3 (Fujimoto et al., 2018): deterministic actor, clipped double Q, target smoothing, policy delay",
+    defaults: Td3Config::default,
+    presets: &[],
+    action_repeat: None,
+});
