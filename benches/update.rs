@@ -36,10 +36,10 @@ fn pass_at(spec: &MlpSpec, batch: usize) -> (u64, u64) {
     (total, first)
 }
 
-/// BRO's batch (bro-facts section 5).
+/// BRO's batch (docs/references.md, BRO §5).
 const BRO_BATCH: usize = 128;
 
-/// Matmul FLOPs of one BRO update in bro-facts section 7's convention
+/// Matmul FLOPs of one BRO update in docs/references.md's convention (BRO §7)
 /// (4.82 GFLOP at cheetah sizes, 4.95 at humanoid's): a VJP into the
 /// weights costs dW on every layer plus dX on every layer but the first;
 /// through the fixed critic to the action, dX on every layer with the first

@@ -1,7 +1,7 @@
 //! BRO (`dac_core::Bro`): every loss's gradient through dac-core's chain
 //! rule and the faer backend against central finite differences in f64,
-//! faer-candle parity over whole updates, and the mechanisms the facts
-//! file (`shared/spec/bro-facts.md`) singles out: the target averages the
+//! faer-candle parity over whole updates, and the mechanisms of the
+//! released code (docs/references.md, BRO §1-§3): the target averages the
 //! members per quantile (no min), pi_o explores around pi_c's mean with
 //! 0.75 of its std, and at init (shift near 0, KL below k*) beta_o rises
 //! while the KL weight falls.

@@ -805,7 +805,7 @@ fn comparison_rejects_a_perturbed_gradient() {
 
 // ---------------------------------------------------------------------------
 // BRO: the quantile critic's loss, pi_c's and pi_o's losses in candle ops
-// (bro-facts section 2), through BroNets written above, against
+// (docs/references.md, BRO §2), through BroNets written above, against
 // `Bro::{critic,actor,optimistic}_loss_grad` on both backends.
 
 mod bro {

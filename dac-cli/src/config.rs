@@ -312,7 +312,7 @@ impl RunConfig {
             preset: None,
             backend: BackendKind::Faer,
             threads: Threads::Auto,
-            // BRO runs DMC at its native control step (bro-facts A8).
+            // BRO runs DMC at its native control step (docs/references.md, BRO A8).
             action_repeat: if task == "pendulum" || algo == Algo::Bro {
                 1
             } else {

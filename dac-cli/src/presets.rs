@@ -35,8 +35,8 @@ macro_rules! high_replay {
 
 /// How BRO's released script runs: action repeat 1 (1M env steps = 1M
 /// agent steps), 2,500 uniform-random steps, evaluation every 25,000 steps
-/// (5 episodes), resets drawing fresh parameters (bro-facts A2's
-/// recommendation; `reset_init = "initial"` restores the released code's
+/// (5 episodes), resets drawing fresh parameters (docs/references.md,
+/// BRO A2; `reset_init = "initial"` restores the released code's
 /// re-run of the initialisation). Ends inside `[trainer]`.
 macro_rules! bro_run {
     () => {

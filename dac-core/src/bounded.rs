@@ -1,7 +1,8 @@
 //! BRO's bounded scalar adjusters (the optimism beta_o and the KL weight):
 //! a raw parameter `p` maps to `v = exp(lo + (hi - lo) / 2 * (1 + tanh p))`,
 //! so `v` lies in `(e^lo, e^hi)`, smoothly and strictly positive (BRO:
-//! `lo = -10`, `hi = 7.5`). Facts: `shared/spec/bro-facts.md` section 3.
+//! `lo = -10`, `hi = 7.5`). Source: BRO's
+//! `jaxrl/bro/temperature.py:6-15` (docs/references.md, BRO §3).
 
 /// The value `exp(lo + (hi - lo) / 2 * (1 + tanh p))`.
 pub fn value(p: f64, lo: f64, hi: f64) -> f64 {
@@ -40,7 +41,7 @@ mod tests {
     #[test]
     fn bro_initial_raw_values_and_bounds() {
         let (lo, hi) = (-10.0, 7.5);
-        // bro-facts: beta_o = 1.0 at p = 0.143841, tau = 0.25 at p = -0.015578.
+        // BRO §3: beta_o = 1.0 at p = 0.143841, tau = 0.25 at p = -0.015578.
         assert!((raw(1.0, lo, hi) - 0.143841).abs() < 1e-6);
         assert!((raw(0.25, lo, hi) + 0.015578).abs() < 1e-6);
         assert!((value(raw(0.25, lo, hi), lo, hi) - 0.25).abs() < 1e-12);

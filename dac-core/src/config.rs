@@ -684,7 +684,8 @@ impl RedqConfig {
 /// BroNet critics and actors, quantile critics whose target and pi_c
 /// objective average the two members, AdamW, and an optimistic mean-shift
 /// actor with bounded adjusters. Defaults: the authors' released code
-/// (`shared/spec/bro-facts.md` section 5).
+/// (`configs/bro_default.py`, `jaxrl/bro/bro_learner.py`; docs/references.md,
+/// BRO §5).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct BroConfig {

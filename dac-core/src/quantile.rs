@@ -1,7 +1,8 @@
 //! BRO's distributional critic on host slices (Nauman et al., 2024, after
 //! QR-DQN): each critic member predicts `N` quantiles of the return at the
 //! midpoint fractions `tau_i = (2i + 1) / (2N)`, and learns them with the
-//! quantile Huber loss. Facts: `shared/spec/bro-facts.md` section 2.
+//! quantile Huber loss. Source: BRO's `jaxrl/bro/critic.py:35-80`
+//! (docs/references.md, BRO §2).
 //!
 //! Quantile arrays are `[k, batch, N]` row-major (member, row, quantile),
 //! as the backend's ensemble output; targets are `[batch, N]`.

@@ -303,7 +303,7 @@ impl DmcEnv {
     /// Acceleration-stage sensors (touch, force, accelerometer) come from
     /// this `mj_forward`, as after dm_control's `set_state` + `forward`;
     /// after a step they hold the values of the last sub-step instead
-    /// (dmc-tasks.md §1).
+    /// (docs/references.md, DMC §1).
     pub fn set_physics_state(&mut self, state: &PhysicsState) -> Result<(), EnvError> {
         self.check_state(state)?;
         for m in &state.model {

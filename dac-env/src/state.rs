@@ -4,7 +4,7 @@
 //!
 //! Besides the `mjData` state (time, qpos, qvel, act, ctrl and the solver's
 //! warm start) it holds the model values the task edits at each reset
-//! (dmc-tasks.md §4: fish, swimmer, finger and reacher targets, swimmer's
+//! (docs/references.md, DMC §4: fish, swimmer, finger and reacher targets, swimmer's
 //! light, finger-spin's damping), since rewards and observations read them.
 
 use crate::sim::Sim;

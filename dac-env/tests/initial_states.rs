@@ -1,4 +1,5 @@
-//! Initial-state distributions (spec §3): ranges, collision-free starts,
+//! Initial-state distributions (each domain's `initialize_episode` in
+//! dm_control's `suite/<domain>.py`; docs/references.md, DMC §3-4): ranges, collision-free starts,
 //! per-episode model edits.
 
 use dac_core::env::Env;

@@ -1,10 +1,10 @@
-//! Every task loads from the real model files with the spec's sizes, and the
+//! Every task loads from the real model files with dm_control's sizes, and the
 //! registry rejects unknown names.
 
 use dac_core::env::Env;
 use dac_env::{TASKS, make, make_dmc};
 
-/// (name, nq, nv, nu, na, obs) from the spec's table (dmc-tasks.md §3).
+/// (name, nq, nv, nu, na, obs) from docs/references.md, DMC §3.
 const SPEC: &[(&str, usize, usize, usize, usize, usize)] = &[
     ("acrobot-swingup", 2, 2, 1, 0, 6),
     ("ball_in_cup-catch", 4, 4, 2, 0, 8),
@@ -37,7 +37,7 @@ const SPEC: &[(&str, usize, usize, usize, usize, usize)] = &[
     ("walker-walk", 9, 9, 6, 0, 24),
 ];
 
-/// (name, physics dt, n_sub_steps, RK4) from the spec's table (§3).
+/// (name, physics dt, n_sub_steps, RK4) from docs/references.md, DMC §3.
 const TIMING: &[(&str, f64, usize, bool)] = &[
     ("acrobot", 0.01, 1, true),
     ("ball_in_cup", 0.002, 10, false),

@@ -1,6 +1,6 @@
 //! `tolerance` for every sigmoid, and each task's reward and observation on
-//! hand-constructed states, against values worked out by hand from the spec
-//! (shared/spec/dmc-tasks.md §2–3).
+//! hand-constructed states, against values worked out by hand from dm_control's
+//! `utils/rewards.py` and `suite/<domain>.py` (docs/references.md, DMC §2-3).
 
 use dac_core::env::Env;
 use dac_env::sim::ObjKind;

@@ -87,7 +87,7 @@ fn without_the_warm_start_a_contact_rich_task_drifts() {
 
 #[test]
 fn model_edits_travel_with_the_state() {
-    // (task, edited arrays) per dmc-tasks.md §4.
+    // (task, edited arrays) per docs/references.md, DMC §4.
     let expected: &[(&str, &[ModelField])] = &[
         ("fish-swim", &[ModelField::GeomPos]),
         (

@@ -1,4 +1,4 @@
-//! The stepping sequence (spec §1): `mj_step2`, `mj_step` × (n−1),
+//! The stepping sequence (docs/references.md, DMC §1): `mj_step2`, `mj_step` × (n−1),
 //! `mj_step1`, so acceleration-stage sensors are those of the state before
 //! the last physics sub-step.
 

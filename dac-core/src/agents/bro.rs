@@ -1,9 +1,9 @@
 //! BRO, "Bigger, Regularized, Optimistic" (Nauman et al., 2024), as the
-//! authors' released code runs it (`shared/spec/bro-facts.md`). SAC's soft
+//! authors' released code runs it (docs/references.md, BRO §1-§8). SAC's soft
 //! core with BroNet critics (100 quantiles each) and a BroNet actor pi_c,
 //! AdamW, and an optimistic mean-shift actor pi_o ([`ShiftActor`]) that is
 //! the only one that explores. Per gradient step, in the code's order
-//! (facts section 3):
+//! (BRO §3):
 //! 1. critic: quantile Huber loss against `y_j = r + gamma m (zbar_j -
 //!    alpha log pi_c(a'|s'))`, `zbar` the target members' mean per quantile;
 //!    then the target's Polyak step;

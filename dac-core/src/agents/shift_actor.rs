@@ -4,7 +4,8 @@
 //! (orthogonal, gain 0.01, so the shift starts near 0); the policy is
 //! `tanh(N(mu_c + shift, m * std_c))` with pi_c's std at temperature 1 and
 //! `m = 0.75`. mu_c and std_c are constants here: no gradient reaches pi_c.
-//! Facts: `shared/spec/bro-facts.md` section 1, "Optimistic actor".
+//! Source: BRO's `jaxrl/networks/policies.py:18-45` (docs/references.md,
+//! BRO §1).
 
 use super::nets::Model;
 use crate::backend::{Backend, MlpSpec};
