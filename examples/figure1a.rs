@@ -22,8 +22,9 @@
 //!   cheetah-run, which is in Table 2), DAC only and without the critic's
 //!   layer norm, as in the paper's Figure 13 (Figure 1d);
 //! - `dog`: dog-stand, -walk, -trot and -run, DAC and SAC. The paper's dog
-//!   runs use SR-DAC (high replay with resets) and SR-DAC+; dac-core has no
-//!   resets, so this set runs the low-replay protocol on the dog tasks.
+//!   runs use SR-DAC (high replay with resets) and SR-DAC+; this set runs
+//!   the low-replay protocol on the dog tasks (`--presets sr-dac` runs
+//!   SR-DAC, with resets, instead).
 //!
 //! Presets (see docs/reproduction.md):
 //! - `full`: the paper's protocol for the set (table2: 200 runs of 10^6

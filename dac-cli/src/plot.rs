@@ -296,7 +296,7 @@ pub fn aggregate_chart(rows: &[StatRow], path: &Path) -> Result<()> {
 
 /// The paper's Figure 3 from [`crate::dynamics::collect`]: a 2 x 2 grid of
 /// Q_sigma / Q_mu, beta_ub, log10 tau and KL / |A| (with each arm's target
-/// dashed) against environment steps, one line per (arm, task) with the
+/// dashed) against agent steps, one line per (arm, task) with the
 /// seeds' min-max band.
 pub fn dynamics_png(d: &crate::dynamics::Dynamics, path: &Path) -> Result<()> {
     register_font();
