@@ -8,12 +8,12 @@
 //! (control) steps: a DAC run of N env steps takes N / 2 agent steps.
 //!
 //! ```text
-//! cargo run --release --example bro -- --preset two-hour --out runs/bro-2h
-//! cargo run --release --example bro -- --preset full --out runs/bro --workers 2
-//! cargo run --release --example bro -- --preset tiny --list
+//! cargo run --release --example bro -- --scale two-hour --out runs/bro-2h
+//! cargo run --release --example bro -- --scale full --out runs/bro --workers 2
+//! cargo run --release --example bro -- --scale tiny --list
 //! ```
 //!
-//! Presets (docs/reproduction.md):
+//! Scales (`--scale`, docs/reproduction.md):
 //! - `full`: 10 seeds, 10^6 env steps, each algorithm's own warm-up and
 //!   evaluation period (BRO: 2,500 random env steps, every 25k env steps;
 //!   DAC and SAC: 10k random agent steps, every 10k agent steps);
@@ -56,12 +56,12 @@ struct Plan {
 /// DAC's and SAC's action repeat (the paper's App. E).
 const PAPER_ACTION_REPEAT: u64 = 2;
 
-const USAGE: &str = "bro [--preset full|two-hour|tiny] [--env-steps N] [--override KEY=VALUE] [--out DIR] \
+const USAGE: &str = "bro [--scale full|two-hour|tiny] [--env-steps N] [--override KEY=VALUE] [--out DIR] \
      [--workers N] [--resamples N] [--list]";
 
 fn main() -> anyhow::Result<()> {
-    let args = Args::parse("two-hour", &["--env-steps", "--override"], USAGE);
-    let mut p = match args.preset.as_str() {
+    let args = Args::parse("two-hour", &["--env-steps", "--override"], &[], USAGE);
+    let mut p = match args.scale.as_str() {
         "full" => Plan {
             tasks: vec!["cheetah-run", "humanoid-stand"],
             seeds: 10,
@@ -93,7 +93,7 @@ fn main() -> anyhow::Result<()> {
             eval_episodes: 1,
         },
         other => {
-            eprintln!("bro: unknown --preset {other:?}; allowed: full, two-hour, tiny");
+            eprintln!("bro: unknown --scale {other:?}; allowed: full, two-hour, tiny");
             std::process::exit(2)
         }
     };

@@ -9,14 +9,14 @@
 //! RLiable statistics and draws the figure.
 //!
 //! ```text
-//! cargo run --release --example figure1a -- --preset two-hour --out runs/figure1a-2h
-//! cargo run --release --example figure1a -- --preset full --out runs/figure1a --workers 2
-//! cargo run --release --example figure1a -- --set table3 --preset full --out runs/figure1d
-//! cargo run --release --example figure1a -- --set dog --preset full --out runs/dog
-//! cargo run --release --example figure1a -- --set table3 --preset tiny --list
+//! cargo run --release --example figure1a -- --scale two-hour --out runs/figure1a-2h
+//! cargo run --release --example figure1a -- --scale full --out runs/figure1a --workers 2
+//! cargo run --release --example figure1a -- --tasks table3 --scale full --out runs/figure1d
+//! cargo run --release --example figure1a -- --tasks dog --scale full --out runs/dog
+//! cargo run --release --example figure1a -- --tasks table3 --scale tiny --list
 //! ```
 //!
-//! Task sets (`--set`, default `table2`):
+//! Task sets (`--tasks`, default `table2`):
 //! - `table2`: the ten Table 2 tasks, DAC and SAC (Figure 1a);
 //! - `table3`: the 17 Table 3 tasks (DreamerV3's proprioceptive set without
 //!   cheetah-run, which is in Table 2), DAC only and without the critic's
@@ -26,7 +26,7 @@
 //!   the low-replay protocol on the dog tasks (`--presets sr-dac` runs
 //!   SR-DAC, with resets, instead).
 //!
-//! Presets (see docs/reproduction.md):
+//! Scales (`--scale`, see docs/reproduction.md):
 //! - `full`: the paper's protocol for the set (table2: 200 runs of 10^6
 //!   steps, weeks on 2 cores);
 //! - `two-hour`: a few tasks and seeds with fewer steps, sized by agent
@@ -40,8 +40,8 @@
 //! `--algos` and `--presets` replace the set's algorithms by any arms, as
 //! `dac sweep` takes them: `--presets none,sr-dac` runs plain DAC and SAC
 //! next to SR-DAC, each preset with its own replay ratio, resets and
-//! network; the preset's steps, warm-up and evaluation settings are those
-//! of the figure's preset.
+//! network; the steps, warm-up and evaluation settings are those
+//! of the figure's scale.
 //!
 //! `--list` prints the runs and exits. Writes `<out>/<algo>/<task>/seed<seed>/`
 //! run directories, `<out>/aggregate/` (curves.csv, aggregate.csv,
@@ -143,21 +143,22 @@ fn preset(set: &str, name: &str) -> Option<Preset> {
     })
 }
 
-const USAGE: &str = "figure1a [--set table2|table3|dog] [--preset full|two-hour|tiny] \
+const USAGE: &str = "figure1a [--tasks table2|table3|dog] [--scale full|two-hour|tiny] \
      [--algos A,B] [--presets P,Q] [--override KEY=VALUE] [--out DIR] [--workers N] [--resamples N] [--list]";
 
 fn main() -> anyhow::Result<()> {
     let args = Args::parse(
         "two-hour",
-        &["--set", "--algos", "--presets", "--override"],
+        &["--tasks", "--algos", "--presets", "--override"],
+        &[("--set", "--tasks")],
         USAGE,
     );
-    let set = args.get("--set").unwrap_or("table2");
-    let Some(p) = preset(set, &args.preset) else {
+    let set = args.get("--tasks").unwrap_or("table2");
+    let Some(p) = preset(set, &args.scale) else {
         eprintln!(
-            "figure1a: unknown --set {set:?} or --preset {:?}; allowed sets: table2, table3, \
-             dog; presets: full, two-hour, tiny\nusage: {USAGE}",
-            args.preset
+            "figure1a: unknown --tasks {set:?} or --scale {:?}; allowed task sets: table2, \
+             table3, dog; scales: full, two-hour, tiny\nusage: {USAGE}",
+            args.scale
         );
         std::process::exit(2)
     };

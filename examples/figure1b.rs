@@ -5,12 +5,12 @@
 //! tasks, 10 seeds: the `sr-*` presets of docs/cli.md.
 //!
 //! ```text
-//! cargo run --release --example figure1b -- --preset two-hour --out runs/figure1b-2h
-//! cargo run --release --example figure1b -- --preset full --out runs/figure1b --workers 2
-//! cargo run --release --example figure1b -- --preset tiny --list
+//! cargo run --release --example figure1b -- --scale two-hour --out runs/figure1b-2h
+//! cargo run --release --example figure1b -- --scale full --out runs/figure1b --workers 2
+//! cargo run --release --example figure1b -- --scale tiny --list
 //! ```
 //!
-//! Presets (docs/reproduction.md):
+//! Scales (`--scale`, docs/reproduction.md):
 //! - `full`: the paper's protocol, 400 runs of 10^6 steps;
 //! - `two-hour`: the four arms on cheetah-run, 2 seeds, 20k steps (5k
 //!   warm-up), evaluation every 2.5k with 5 episodes: 8 runs, sized to two
@@ -47,11 +47,11 @@ struct Plan {
     schedule: Option<(Vec<i64>, Vec<i64>)>,
 }
 
-const USAGE: &str = "figure1b [--preset full|two-hour|tiny] [--presets P,Q] [--override KEY=VALUE] [--out DIR] \
+const USAGE: &str = "figure1b [--scale full|two-hour|tiny] [--presets P,Q] [--override KEY=VALUE] [--out DIR] \
      [--workers N] [--resamples N] [--list]";
 
 fn main() -> anyhow::Result<()> {
-    let args = Args::parse("two-hour", &["--presets", "--override"], USAGE);
+    let args = Args::parse("two-hour", &["--presets", "--override"], &[], USAGE);
     let presets: Vec<String> = args
         .get("--presets")
         .unwrap_or("sr-sac,sr-dac,sr-oac,sr-top")
@@ -68,7 +68,7 @@ fn main() -> anyhow::Result<()> {
     }
     let arms = sweep::arms(Some(&algos), &presets)?;
     let int = |xs: &[i64]| Value::Array(xs.iter().map(|&x| Value::Integer(x)).collect());
-    let p = match args.preset.as_str() {
+    let p = match args.scale.as_str() {
         "full" => Plan {
             tasks: TABLE2.to_vec(),
             seeds: 10,
@@ -97,7 +97,7 @@ fn main() -> anyhow::Result<()> {
             schedule: Some((vec![600], vec![450, 800])),
         },
         other => {
-            eprintln!("figure1b: unknown --preset {other:?}; allowed: full, two-hour, tiny");
+            eprintln!("figure1b: unknown --scale {other:?}; allowed: full, two-hour, tiny");
             std::process::exit(2)
         }
     };

@@ -7,12 +7,12 @@
 //! minus-sigma and minus-ln.
 //!
 //! ```text
-//! cargo run --release --example figure4 -- --preset two-hour --out runs/figure4-2h
-//! cargo run --release --example figure4 -- --preset full --out runs/figure4 --workers 2
-//! cargo run --release --example figure4 -- --preset tiny --list
+//! cargo run --release --example figure4 -- --scale two-hour --out runs/figure4-2h
+//! cargo run --release --example figure4 -- --scale full --out runs/figure4 --workers 2
+//! cargo run --release --example figure4 -- --scale tiny --list
 //! ```
 //!
-//! Presets (docs/reproduction.md):
+//! Scales (`--scale`, docs/reproduction.md):
 //! - `full`: the paper's protocol, 1,100 runs of 500k steps;
 //! - `two-hour`: DAC and the ten ablations on cheetah-run, 2 seeds, 25k
 //!   steps (5k warm-up), evaluation every 5k with 5 episodes: 22 runs,
@@ -47,11 +47,11 @@ const ABLATIONS: [&str; 10] = [
     "minus-ln",
 ];
 
-const USAGE: &str = "figure4 [--preset full|two-hour|tiny] [--no-layer-norm true] [--override KEY=VALUE] [--out DIR] \
+const USAGE: &str = "figure4 [--scale full|two-hour|tiny] [--no-layer-norm true] [--override KEY=VALUE] [--out DIR] \
      [--workers N] [--resamples N] [--list]";
 
 fn main() -> anyhow::Result<()> {
-    let args = Args::parse("two-hour", &["--no-layer-norm", "--override"], USAGE);
+    let args = Args::parse("two-hour", &["--no-layer-norm", "--override"], &[], USAGE);
     let arms: Vec<Arm> = std::iter::once(None)
         .chain(ABLATIONS.iter().map(|p| Some(p.to_string())))
         .map(|preset| Arm {
@@ -60,12 +60,12 @@ fn main() -> anyhow::Result<()> {
         })
         .collect();
     let (tasks, seeds, steps, initial, eval_every, eval_episodes): (Vec<&str>, _, _, _, _, _) =
-        match args.preset.as_str() {
+        match args.scale.as_str() {
             "full" => (TABLE2.to_vec(), 10, 500_000, 10_000, 10_000, 5),
             "two-hour" => (vec!["cheetah-run"], 2, 25_000, 5_000, 5_000, 5),
             "tiny" => (vec!["pendulum-swingup"], 1, 2_000, 500, 1_000, 1),
             other => {
-                eprintln!("figure4: unknown --preset {other:?}; allowed: full, two-hour, tiny");
+                eprintln!("figure4: unknown --scale {other:?}; allowed: full, two-hour, tiny");
                 std::process::exit(2)
             }
         };

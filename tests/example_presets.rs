@@ -1,6 +1,6 @@
-//! The reproduction examples' presets, as docs/reproduction.md lists them:
-//! `figure1a --set S --preset P --list` prints the planned cells of every
-//! set and preset without training (the tiny version of those commands;
+//! The reproduction examples' scales, as docs/reproduction.md lists them:
+//! `figure1a --tasks S --scale P --list` prints the planned cells of every
+//! task set and scale without training (the tiny version of those commands;
 //! the full ones are hours to weeks). The example binary is the one
 //! `cargo test` builds next to this test.
 
@@ -21,7 +21,7 @@ fn every_figure1a_set_and_preset_plans_its_cells() {
     for (set, tasks) in [("table2", 10), ("table3", 17), ("dog", 4)] {
         for preset in ["full", "two-hour", "tiny"] {
             let out = Command::new(&bin)
-                .args(["--set", set, "--preset", preset, "--list"])
+                .args(["--tasks", set, "--scale", preset, "--list"])
                 .output()
                 .unwrap();
             let text = String::from_utf8_lossy(&out.stdout);
@@ -31,7 +31,7 @@ fn every_figure1a_set_and_preset_plans_its_cells() {
                 String::from_utf8_lossy(&out.stderr)
             );
             let first = text.lines().next().unwrap_or_default();
-            assert!(first.contains(&format!("preset {preset}")), "{first}");
+            assert!(first.contains(&format!("scale {preset}")), "{first}");
             if preset == "full" {
                 assert!(
                     first.contains(&format!("{tasks} tasks")),
@@ -42,7 +42,7 @@ fn every_figure1a_set_and_preset_plans_its_cells() {
     }
     // An unknown set is refused, naming the allowed ones.
     let out = Command::new(&bin)
-        .args(["--set", "nope", "--list"])
+        .args(["--tasks", "nope", "--list"])
         .output()
         .unwrap();
     assert!(!out.status.success());
@@ -50,7 +50,7 @@ fn every_figure1a_set_and_preset_plans_its_cells() {
     assert!(err.contains("table3"), "{err}");
 }
 
-/// `figure4` and `figure1b` plan every preset with their arms; `figure1a`
+/// `figure4` and `figure1b` plan every scale with their arms; `figure1a`
 /// takes any arms through `--algos`/`--presets`.
 #[test]
 fn figure4_figure1b_and_figure1a_arms_plan_their_cells() {
@@ -62,7 +62,7 @@ fn figure4_figure1b_and_figure1a_arms_plan_their_cells() {
         assert!(bin.exists(), "{} not built", bin.display());
         for preset in ["full", "two-hour", "tiny"] {
             let out = Command::new(&bin)
-                .args(["--preset", preset, "--list"])
+                .args(["--scale", preset, "--list"])
                 .output()
                 .unwrap();
             let text = String::from_utf8_lossy(&out.stdout);
@@ -75,7 +75,7 @@ fn figure4_figure1b_and_figure1a_arms_plan_their_cells() {
             }
         }
         let out = Command::new(&bin)
-            .args(["--preset", "nope"])
+            .args(["--scale", "nope"])
             .output()
             .unwrap();
         assert!(!out.status.success());
@@ -83,7 +83,7 @@ fn figure4_figure1b_and_figure1a_arms_plan_their_cells() {
     }
     let out = Command::new(example("figure1a"))
         .args([
-            "--preset",
+            "--scale",
             "tiny",
             "--algos",
             "dac",
@@ -118,14 +118,14 @@ fn tiny_networks(algos: &[&str]) -> Vec<String> {
     a
 }
 
-/// The docs' `figure1b --preset tiny`, end to end with 16-wide networks:
+/// The docs' `figure1b --scale tiny`, end to end with 16-wide networks:
 /// every SR- arm trains at replay ratio 15 with its reset inside the run
 /// (SR-DAC with its two copies), and the aggregate and figure are written.
 #[test]
 fn figure1b_tiny_runs_the_high_replay_arms_with_their_resets() {
     let dir = scratch("figure1b");
     let out = Command::new(example("figure1b"))
-        .args(["--preset", "tiny", "--resamples", "200", "--out"])
+        .args(["--scale", "tiny", "--resamples", "200", "--out"])
         .arg(&dir)
         .args(tiny_networks(&["sac", "dac", "oac", "top"]))
         .output()
@@ -160,13 +160,13 @@ fn figure1b_tiny_runs_the_high_replay_arms_with_their_resets() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// The docs' `figure4 --preset tiny`, end to end with 16-wide networks:
+/// The docs' `figure4 --scale tiny`, end to end with 16-wide networks:
 /// DAC and its ten ablations, each run with its own switch.
 #[test]
 fn figure4_tiny_runs_dac_and_its_ten_ablations() {
     let dir = scratch("figure4");
     let out = Command::new(example("figure4"))
-        .args(["--preset", "tiny", "--resamples", "200", "--out"])
+        .args(["--scale", "tiny", "--resamples", "200", "--out"])
         .arg(&dir)
         .args(tiny_networks(&["dac"]))
         .output()
@@ -201,14 +201,14 @@ fn figure4_tiny_runs_dac_and_its_ten_ablations() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// The docs' `figure3 --preset tiny`, end to end with 16-wide networks:
+/// The docs' `figure3 --scale tiny`, end to end with 16-wide networks:
 /// DAC on the three cheetah-run versions, and the dynamics figure drawn
 /// from their metrics with one series per version.
 #[test]
 fn figure3_tiny_trains_three_cheetah_versions_and_draws_their_dynamics() {
     let bin = example("figure3");
     let listed = Command::new(&bin)
-        .args(["--preset", "full", "--list"])
+        .args(["--scale", "full", "--list"])
         .output()
         .unwrap();
     let text = String::from_utf8_lossy(&listed.stdout);
@@ -219,11 +219,11 @@ fn figure3_tiny_trains_three_cheetah_versions_and_draws_their_dynamics() {
     let dir = scratch("figure3");
     let out = Command::new(&bin)
         .args([
-            "--preset",
+            "--scale",
             "tiny",
             "--resamples",
             "200",
-            "--scale",
+            "--reward-scale",
             "5",
             "--out",
         ])
@@ -293,7 +293,7 @@ fn figure2_draws_the_pendulum_panels_deterministically() {
     let _ = std::fs::remove_dir_all(&b);
 }
 
-/// The docs' `bro --preset tiny`, end to end with 16-wide networks: BRO
+/// The docs' `bro --scale tiny`, end to end with 16-wide networks: BRO
 /// (Fast) runs at action repeat 1 and DAC and SAC at 2 for the same number
 /// of environment steps (half as many agent steps), and the aggregate puts
 /// every curve on environment steps, so that the arms share one x axis.
@@ -301,7 +301,7 @@ fn figure2_draws_the_pendulum_panels_deterministically() {
 fn bro_tiny_compares_the_arms_at_equal_environment_steps() {
     for preset in ["full", "two-hour", "tiny"] {
         let out = Command::new(example("bro"))
-            .args(["--preset", preset, "--list"])
+            .args(["--scale", preset, "--list"])
             .output()
             .unwrap();
         let text = String::from_utf8_lossy(&out.stdout);
@@ -310,7 +310,7 @@ fn bro_tiny_compares_the_arms_at_equal_environment_steps() {
         assert!(text.contains("arms: bro+bro-fast, dac, sac"), "{text}");
     }
     let out = Command::new(example("bro"))
-        .args(["--preset", "nope"])
+        .args(["--scale", "nope"])
         .output()
         .unwrap();
     assert!(!out.status.success());
@@ -327,7 +327,7 @@ fn bro_tiny_compares_the_arms_at_equal_environment_steps() {
         flags.push(format!("bro.{net}={bronet}"));
     }
     let out = Command::new(example("bro"))
-        .args(["--preset", "tiny", "--resamples", "200", "--out"])
+        .args(["--scale", "tiny", "--resamples", "200", "--out"])
         .arg(&dir)
         .args(&flags)
         .output()
@@ -375,4 +375,27 @@ fn bro_tiny_compares_the_arms_at_equal_environment_steps() {
     assert!(summary.contains("\"env_steps\": true"), "{summary}");
     assert!(dir.join("bro.png").exists());
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The old spellings (`--preset` for the sizing, figure1a's `--set` for the
+/// task set, figure3's numeric `--scale` for the reward scale) are errors
+/// that name the new flag, never silently another meaning.
+#[test]
+fn old_flag_spellings_are_errors_that_name_the_new_ones() {
+    let cases: &[(&str, &[&str], &str)] = &[
+        ("figure1a", &["--preset", "tiny", "--list"], "--preset is now --scale"),
+        ("figure1a", &["--set", "table3", "--list"], "--set is now --tasks"),
+        ("figure1b", &["--preset", "tiny", "--list"], "--preset is now --scale"),
+        ("figure3", &["--preset", "tiny", "--list"], "--preset is now --scale"),
+        ("figure3", &["--scale", "10", "--list"], "--reward-scale"),
+        ("figure4", &["--preset", "tiny", "--list"], "--preset is now --scale"),
+        ("bro", &["--preset", "tiny", "--list"], "--preset is now --scale"),
+    ];
+    for (name, args, says) in cases {
+        let out = Command::new(example(name)).args(*args).output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{name} {args:?}: {err}");
+        assert!(err.contains(says), "{name} {args:?} should say {says:?}: {err}");
+        assert!(out.stdout.is_empty(), "{name} {args:?} planned something");
+    }
 }

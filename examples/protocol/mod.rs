@@ -48,9 +48,10 @@ pub struct Protocol {
 
 /// The command line every reproduction example shares.
 pub struct Args {
-    /// `--preset` (each example names its own).
-    pub preset: String,
-    /// `--out` (default `runs/<figure>-<preset>`).
+    /// `--scale`: the sizing (`full`, `two-hour` or `one-hour`, `tiny`;
+    /// each example names its own).
+    pub scale: String,
+    /// `--out` (default `runs/<figure>-<scale>`).
     pub out: Option<PathBuf>,
     /// `--workers`: runs at a time (one core each).
     pub workers: usize,
@@ -63,16 +64,18 @@ pub struct Args {
 }
 
 impl Args {
-    /// Parses `--preset P --out DIR --workers N --resamples N --list` and
-    /// the example's own flags `own` (each taking one value); anything
-    /// else prints `usage` and exits with status 2.
-    pub fn parse(default_preset: &str, own: &[&str], usage: &str) -> Args {
+    /// Parses `--scale S --out DIR --workers N --resamples N --list` and
+    /// the example's own flags `own` (each taking one value); a flag of
+    /// `renamed` (`(old, new)`, and `--preset`, now `--scale`) is an error
+    /// that names its new spelling; anything else prints `usage` and exits
+    /// with status 2.
+    pub fn parse(default_scale: &str, own: &[&str], renamed: &[(&str, &str)], usage: &str) -> Args {
         let fail = || -> ! {
             eprintln!("usage: {usage}");
             std::process::exit(2)
         };
         let mut a = Args {
-            preset: default_preset.to_string(),
+            scale: default_scale.to_string(),
             out: None,
             workers: 2,
             resamples: 50_000,
@@ -81,13 +84,18 @@ impl Args {
         };
         let mut args = std::env::args().skip(1);
         while let Some(flag) = args.next() {
+            let old = [("--preset", "--scale")].iter().chain(renamed).find(|(o, _)| *o == flag);
+            if let Some((old, new)) = old {
+                eprintln!("{old} is now {new}\nusage: {usage}");
+                std::process::exit(2);
+            }
             if flag == "--list" {
                 a.list = true;
                 continue;
             }
             let val = args.next().unwrap_or_else(|| fail());
             match flag.as_str() {
-                "--preset" => a.preset = val,
+                "--scale" => a.scale = val,
                 "--out" => a.out = Some(PathBuf::from(val)),
                 "--workers" => a.workers = val.parse().unwrap_or_else(|_| fail()),
                 "--resamples" => a.resamples = val.parse().unwrap_or_else(|_| fail()),
@@ -176,7 +184,7 @@ impl Protocol {
         let out = args
             .out
             .clone()
-            .unwrap_or_else(|| PathBuf::from(format!("runs/{fig}-{}", args.preset)));
+            .unwrap_or_else(|| PathBuf::from(format!("runs/{fig}-{}", args.scale)));
         let sweeps = self.sweeps(out.clone());
         let mut cells = Vec::new();
         for s in &sweeps {
@@ -184,9 +192,9 @@ impl Protocol {
         }
         let arms: Vec<String> = self.arms.iter().map(arm_name).collect();
         println!(
-            "{fig} preset {}: {} runs ({} tasks x {} seeds x {} arms), {}, \
+            "{fig} scale {}: {} runs ({} tasks x {} seeds x {} arms), {}, \
              {} workers -> {}",
-            args.preset,
+            args.scale,
             cells.len(),
             self.tasks.len(),
             self.seeds,
