@@ -8,6 +8,12 @@ use std::path::{Path, PathBuf};
 
 fn main() {
     println!("cargo:rerun-if-env-changed=MUJOCO_LIB_DIR");
+    println!("cargo:rerun-if-env-changed=DOCS_RS");
+    // docs.rs builds documentation only (nothing is linked) and has no
+    // libmujoco-dev.
+    if std::env::var_os("DOCS_RS").is_some() {
+        return;
+    }
     println!("cargo:rerun-if-changed=build.rs");
     let candidates: Vec<PathBuf> = match std::env::var_os("MUJOCO_LIB_DIR") {
         Some(dir) => vec![PathBuf::from(dir)],

@@ -24,6 +24,15 @@
 //!   for every thread count (`tests/properties.rs`, `tests/determinism.rs`).
 //!   Small problems (batch 1 acting) stay on the calling thread. BroNet's
 //!   passes are split the same way.
+//!
+//! # Features
+//!
+//! * `candle` (default): the [`Candle`] backend on the CPU, candle's ops
+//!   with a hand-written VJP, checked against candle's autograd.
+//! * `cuda`: CUDA devices for the candle backend (`Candle::cuda(ordinal)`);
+//!   building it needs the CUDA toolkit (`nvcc`).
+//!
+//! Without default features only [`Faer`] is built.
 #![warn(missing_docs)]
 
 mod bronet;
