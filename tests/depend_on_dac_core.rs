@@ -13,7 +13,10 @@ use std::process::Command;
 /// The first fenced block of `lang` in `md`.
 fn block(md: &str, lang: &str) -> String {
     let open = format!("```{lang}\n");
-    let start = md.find(&open).unwrap_or_else(|| panic!("no ```{lang} block")) + open.len();
+    let start = md
+        .find(&open)
+        .unwrap_or_else(|| panic!("no ```{lang} block"))
+        + open.len();
     let len = md[start..].find("```").unwrap();
     md[start..start + len].to_string()
 }

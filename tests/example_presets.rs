@@ -383,19 +383,46 @@ fn bro_tiny_compares_the_arms_at_equal_environment_steps() {
 #[test]
 fn old_flag_spellings_are_errors_that_name_the_new_ones() {
     let cases: &[(&str, &[&str], &str)] = &[
-        ("figure1a", &["--preset", "tiny", "--list"], "--preset is now --scale"),
-        ("figure1a", &["--set", "table3", "--list"], "--set is now --tasks"),
-        ("figure1b", &["--preset", "tiny", "--list"], "--preset is now --scale"),
-        ("figure3", &["--preset", "tiny", "--list"], "--preset is now --scale"),
+        (
+            "figure1a",
+            &["--preset", "tiny", "--list"],
+            "--preset is now --scale",
+        ),
+        (
+            "figure1a",
+            &["--set", "table3", "--list"],
+            "--set is now --tasks",
+        ),
+        (
+            "figure1b",
+            &["--preset", "tiny", "--list"],
+            "--preset is now --scale",
+        ),
+        (
+            "figure3",
+            &["--preset", "tiny", "--list"],
+            "--preset is now --scale",
+        ),
         ("figure3", &["--scale", "10", "--list"], "--reward-scale"),
-        ("figure4", &["--preset", "tiny", "--list"], "--preset is now --scale"),
-        ("bro", &["--preset", "tiny", "--list"], "--preset is now --scale"),
+        (
+            "figure4",
+            &["--preset", "tiny", "--list"],
+            "--preset is now --scale",
+        ),
+        (
+            "bro",
+            &["--preset", "tiny", "--list"],
+            "--preset is now --scale",
+        ),
     ];
     for (name, args, says) in cases {
         let out = Command::new(example(name)).args(*args).output().unwrap();
         let err = String::from_utf8_lossy(&out.stderr);
         assert_eq!(out.status.code(), Some(2), "{name} {args:?}: {err}");
-        assert!(err.contains(says), "{name} {args:?} should say {says:?}: {err}");
+        assert!(
+            err.contains(says),
+            "{name} {args:?} should say {says:?}: {err}"
+        );
         assert!(out.stdout.is_empty(), "{name} {args:?} planned something");
     }
 }

@@ -130,7 +130,11 @@ fn nothing_cites_a_path_outside_the_repository() {
         let Ok(text) = fs::read_to_string(&f) else {
             continue;
         };
-        bad.extend(outside_paths(&text).into_iter().map(|b| format!("{}: {b}", rel(&f))));
+        bad.extend(
+            outside_paths(&text)
+                .into_iter()
+                .map(|b| format!("{}: {b}", rel(&f))),
+        );
     }
     report("paths or files outside the repository", bad);
 }
@@ -205,7 +209,11 @@ fn the_docs_hold_no_working_notes() {
     let mut bad = Vec::new();
     for f in docs() {
         let text = fs::read_to_string(&f).unwrap();
-        bad.extend(working_notes(&text).into_iter().map(|b| format!("{}: {b}", rel(&f))));
+        bad.extend(
+            working_notes(&text)
+                .into_iter()
+                .map(|b| format!("{}: {b}", rel(&f))),
+        );
     }
     report("working notes in the docs", bad);
 }
@@ -323,7 +331,7 @@ fn broken_links(file: &Path, md: &str, root: &Path) -> Vec<String> {
             bad.push(format!("line {n}: {t} leaves the repository"));
             continue;
         };
-        if !target.exists() {
+        if !path.is_empty() && !target.exists() {
             bad.push(format!("line {n}: {t} does not exist"));
             continue;
         }
@@ -352,7 +360,6 @@ const TOP: &[&str] = &[
     "tests/",
     "benches/",
     "scripts/",
-    "src/",
     ".ci/",
 ];
 
@@ -394,10 +401,17 @@ fn every_relative_link_and_cited_file_exists() {
     let mut bad = Vec::new();
     for f in docs() {
         let text = fs::read_to_string(&f).unwrap();
-        bad.extend(broken_links(&f, &text, &r).into_iter().map(|b| format!("{}: {b}", rel(&f))));
+        bad.extend(
+            broken_links(&f, &text, &r)
+                .into_iter()
+                .map(|b| format!("{}: {b}", rel(&f))),
+        );
         for (n, p) in cited_files(&text) {
             if !r.join(&p).exists() {
-                bad.push(format!("{}: line {n}: cites {p}, which does not exist", rel(&f)));
+                bad.push(format!(
+                    "{}: line {n}: cites {p}, which does not exist",
+                    rel(&f)
+                ));
             }
         }
     }
@@ -500,7 +514,11 @@ fn dac_commands(md: &str) -> Vec<(usize, Vec<String>)> {
 fn long_flags(text: &str) -> BTreeSet<String> {
     let mut out = BTreeSet::new();
     for (i, _) in text.match_indices("--") {
-        if text[..i].chars().next_back().is_some_and(|c| is_word(c) || c == '-') {
+        if text[..i]
+            .chars()
+            .next_back()
+            .is_some_and(|c| is_word(c) || c == '-')
+        {
             continue;
         }
         let name: String = text[i + 2..]
@@ -510,6 +528,46 @@ fn long_flags(text: &str) -> BTreeSet<String> {
         let name = name.trim_end_matches('-');
         if !name.is_empty() {
             out.insert(format!("--{name}"));
+        }
+    }
+    out
+}
+
+/// The options a help text defines: the `--long` name of each line that
+/// starts with `-x, --long` or `--long` (not flags its prose mentions).
+fn defined_flags(help: &str) -> BTreeSet<String> {
+    let mut out = BTreeSet::new();
+    for line in help.lines() {
+        let t = line.trim_start();
+        let def = if t.starts_with("--") {
+            t
+        } else if t.len() > 4 && t.starts_with('-') && t[2..].starts_with(", --") {
+            &t[4..]
+        } else {
+            continue;
+        };
+        let head = def.split("  ").next().unwrap_or("");
+        if let Some(f) = long_flags(head).into_iter().next() {
+            out.insert(f);
+        }
+    }
+    out
+}
+
+/// The options of a help text that take a value (`--out <OUT>`).
+fn value_flags(help: &str) -> BTreeSet<String> {
+    let mut out = BTreeSet::new();
+    for line in help.lines() {
+        let t = line.trim_start();
+        let def = t
+            .strip_prefix("-")
+            .and_then(|r| r.get(3..))
+            .filter(|_| !t.starts_with("--"));
+        let def = if t.starts_with("--") { Some(t) } else { def };
+        let Some(def) = def else { continue };
+        let head = def.split("  ").next().unwrap_or("");
+        if head.contains('<') {
+            out.extend(long_flags(head).into_iter().next());
         }
     }
     out
@@ -584,9 +642,13 @@ fn unknown_flags(md: &str, helps: &BTreeMap<Vec<String>, String>) -> Vec<String>
     let mut bad = Vec::new();
     for (n, w) in dac_commands(md) {
         let path = command_path(&w, helps);
-        let known = long_flags(&helps[&path]);
-        for word in &w[path.len()..] {
-            if !word.starts_with("--") {
+        let known = defined_flags(&helps[&path]);
+        let takes = value_flags(&helps[&path]);
+        let args = &w[path.len()..];
+        for (i, word) in args.iter().enumerate() {
+            // A flag's value may look like a flag (`--extra '--qos=long'`).
+            let value = i > 0 && takes.contains(args[i - 1].as_str());
+            if value || !word.starts_with("--") {
                 continue;
             }
             for f in long_flags(word) {
@@ -605,7 +667,11 @@ fn every_dac_flag_in_the_docs_exists_in_its_subcommand() {
     let mut bad = Vec::new();
     for f in docs() {
         let text = fs::read_to_string(&f).unwrap();
-        bad.extend(unknown_flags(&text, &helps).into_iter().map(|b| format!("{}: {b}", rel(&f))));
+        bad.extend(
+            unknown_flags(&text, &helps)
+                .into_iter()
+                .map(|b| format!("{}: {b}", rel(&f))),
+        );
     }
     report("flags the CLI does not have", bad);
 }
@@ -615,7 +681,7 @@ fn undocumented_flags(cli_md: &str, helps: &BTreeMap<Vec<String>, String>) -> Ve
     let documented = long_flags(cli_md);
     let mut bad = Vec::new();
     for (path, h) in helps {
-        for f in long_flags(h) {
+        for f in defined_flags(h) {
             if f != "--help" && f != "--version" && !documented.contains(&f) {
                 bad.push(format!("dac {} {f}", path.join(" ")));
             }
@@ -627,7 +693,11 @@ fn undocumented_flags(cli_md: &str, helps: &BTreeMap<Vec<String>, String>) -> Ve
 #[test]
 fn docs_cli_md_names_every_flag_of_every_subcommand() {
     let helps = all_helps();
-    assert!(helps.len() > 8, "too few subcommands found: {:?}", helps.keys());
+    assert!(
+        helps.len() > 8,
+        "too few subcommands found: {:?}",
+        helps.keys()
+    );
     let cli = fs::read_to_string(root().join("docs/cli.md")).unwrap();
     report(
         "flags missing from docs/cli.md",
@@ -646,7 +716,10 @@ fn each_rule_finds_a_planted_violation() {
     assert!(outside_paths("see docs/references.md, BRO §3").is_empty());
 
     assert_eq!(working_notes("The lead should re-measure this.").len(), 2);
-    assert_eq!(working_notes("checked by hand on the issue-13 branch").len(), 1);
+    assert_eq!(
+        working_notes("checked by hand on the issue-13 branch").len(),
+        1
+    );
     assert!(working_notes("the leading term; sessions_of is a fn").is_empty());
 
     let f = r.join("docs/planted.md");
@@ -667,14 +740,24 @@ fn each_rule_finds_a_planted_violation() {
     assert_eq!(cited, ["dac-core/src/nope.rs", "benches/update.rs"]);
 
     let helps = all_helps();
-    let md = "```sh\ndac train --task cheetah-run --stepz 10 \\\n    --seed 1\n```\n\
+    let md = "```sh\ndac train --task cheetah-run --stepz 10 \\\n    --seed 1\n\
+              cargo run --release -p dac-cli --bin dac -- eval RUN --episodez 3\n```\n\
               and `dac sweep run FILE --workerz 2`, `dac sweep --out D --algos dac`,\n\
-              `cargo run --release -p dac-cli --bin dac -- eval RUN --episodez 3`\n";
+              `dac sweep slurm F --extra '--qos=long'`\n";
     let bad = unknown_flags(md, &helps);
     assert_eq!(bad.len(), 3, "{bad:?}");
-    assert!(bad[0].contains("`dac train` has no --stepz"), "{bad:?}");
-    assert!(bad[1].contains("`dac sweep run` has no --workerz"), "{bad:?}");
-    assert!(bad[2].contains("`dac eval` has no --episodez"), "{bad:?}");
+    assert!(
+        bad[0].contains("line 2: `dac train` has no --stepz"),
+        "{bad:?}"
+    );
+    assert!(
+        bad[1].contains("line 4: `dac eval` has no --episodez"),
+        "{bad:?}"
+    );
+    assert!(
+        bad[2].contains("line 6: `dac sweep run` has no --workerz"),
+        "{bad:?}"
+    );
     let cli = fs::read_to_string(r.join("docs/cli.md")).unwrap();
     let without = cli.replace("--dry-run", "--dry-walk");
     let bad = undocumented_flags(&without, &helps);

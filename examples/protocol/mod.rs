@@ -84,7 +84,10 @@ impl Args {
         };
         let mut args = std::env::args().skip(1);
         while let Some(flag) = args.next() {
-            let old = [("--preset", "--scale")].iter().chain(renamed).find(|(o, _)| *o == flag);
+            let old = [("--preset", "--scale")]
+                .iter()
+                .chain(renamed)
+                .find(|(o, _)| *o == flag);
             if let Some((old, new)) = old {
                 eprintln!("{old} is now {new}\nusage: {usage}");
                 std::process::exit(2);
