@@ -278,13 +278,15 @@ fn link_targets(md: &str) -> Vec<(usize, String)> {
         while i < b.len() {
             if b[i] == b'`' {
                 in_span = !in_span;
-            } else if !in_span && b[i] == b']' && b.get(i + 1) == Some(&b'(') {
-                if let Some(j) = line[i + 2..].find(')') {
-                    let t = line[i + 2..i + 2 + j].trim();
-                    let t = t.split_whitespace().next().unwrap_or("");
-                    out.push((n + 1, t.to_string()));
-                    i += 2 + j;
-                }
+            } else if !in_span
+                && b[i] == b']'
+                && b.get(i + 1) == Some(&b'(')
+                && let Some(j) = line[i + 2..].find(')')
+            {
+                let t = line[i + 2..i + 2 + j].trim();
+                let t = t.split_whitespace().next().unwrap_or("");
+                out.push((n + 1, t.to_string()));
+                i += 2 + j;
             }
             i += 1;
         }
@@ -460,10 +462,10 @@ fn dac_commands(md: &str) -> Vec<(usize, Vec<String>)> {
     let mut push = |n: usize, w: Vec<String>| {
         if w.first().is_some_and(|c| c == "dac") {
             out.push((n, w[1..].to_vec()));
-        } else if let Some(i) = w.windows(2).position(|p| p[0] == "--bin" && p[1] == "dac") {
-            if let Some(j) = w[i..].iter().position(|x| x == "--") {
-                out.push((n, w[i + j + 1..].to_vec()));
-            }
+        } else if let Some(i) = w.windows(2).position(|p| p[0] == "--bin" && p[1] == "dac")
+            && let Some(j) = w[i..].iter().position(|x| x == "--")
+        {
+            out.push((n, w[i + j + 1..].to_vec()));
         }
     };
     for (n, line) in md.lines().enumerate() {
