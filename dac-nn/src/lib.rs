@@ -3,9 +3,17 @@
 //! - [`faer`]: [`Faer`], the fast CPU backend with hand-derived gradients
 //!   (faer's GEMMs, its own thread pool, bitwise identical results for every
 //!   thread count).
-//! - [`candle`]: [`Candle`], candle's autograd on the CPU (CUDA behind the
-//!   `cuda` feature), the reference the hand-derived gradients are checked
-//!   against (feature `candle`, on by default).
+//! - [`candle`]: [`Candle`] on candle's ops (CPU; CUDA behind the `cuda`
+//!   feature), the backend the hand-derived gradients are checked against.
+//!
+//! # Features
+//!
+//! * `candle` (default): the [`Candle`] backend on the CPU, candle's ops
+//!   with a hand-written VJP, checked against candle's autograd.
+//! * `cuda`: CUDA devices for the candle backend (`Candle::cuda(ordinal)`);
+//!   building it needs the CUDA toolkit (`nvcc`).
+//!
+//! Without default features only [`Faer`] is built.
 #![warn(missing_docs)]
 
 pub mod faer;

@@ -200,8 +200,9 @@ fn is_zero(x: &u64) -> bool {
 
 impl RunConfig {
     /// Defaults for a task and algorithm: Table 1, action repeat 2 on DMC
-    /// tasks (the algorithm's own where it has one: 1 for BRO, as its
-    /// released code), 1 on pendulum and on the user's environments.
+    /// tasks (the algorithm's own where it has one: 1 for BRO, which runs
+    /// DMC at its native control step, docs/references.md BRO A8), 1 on
+    /// pendulum and on the user's environments.
     pub fn defaults(task: &str, algo: Algo) -> Self {
         Self {
             task: task.to_string(),

@@ -7,9 +7,9 @@ use crate::preset::Preset;
 
 /// How BRO's released script runs: action repeat 1 (1M env steps = 1M
 /// agent steps), 2,500 uniform-random steps, evaluation every 25,000 steps
-/// (5 episodes), resets drawing fresh parameters (`reset_init = "initial"`
-/// restores the released code's re-run of the initialisation; see
-/// docs/algorithm.md). Ends inside `[trainer]`.
+/// (5 episodes), resets drawing fresh parameters (docs/references.md,
+/// BRO A2; `reset_init = "initial"` restores the released code's re-run of
+/// the initialisation). Ends inside `[trainer]`.
 const BRO_RUN: &str = "action_repeat = 1\n[trainer]\ninitial_steps = 2500\neval_every = 25000\n\
                        reset_init = \"fresh\"\n";
 

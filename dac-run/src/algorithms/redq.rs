@@ -17,7 +17,7 @@ pub const REDQ: Algo = Algo::new(&Entry {
 /// The presets of REDQ.
 const PRESETS: &[Preset] = &[Preset {
     name: "redq",
-    paper: "RedQ (Table 1; baselines A15-A16): 10 critics, replay ratio 15, one actor \
+    paper: "RedQ (Table 1; docs/references.md A15-A16): 10 critics, replay ratio 15, one actor \
                 step per agent step, no resets",
     toml: &["[trainer]\nreplay_ratio = 15\n[redq]\nactor_every = 15\n"],
 }];

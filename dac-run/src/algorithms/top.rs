@@ -18,6 +18,6 @@ pub const TOP: Algo = Algo::new(&Entry {
 const PRESETS: &[Preset] = &[Preset {
     name: "sr-top",
     paper: "SR-TOP (App. E, G.1): ND-TOP with replay ratio 15 and resets at 50k, 250k, \
-                500k, 750k (the bandit is kept across resets, A11)",
+                500k, 750k (the bandit is kept across resets; docs/references.md A11)",
     toml: &[HIGH_REPLAY],
 }];
