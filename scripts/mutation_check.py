@@ -37,8 +37,8 @@ NN_TEST_CMD = [
 
 # dac-cli's mutations run the CLI's unit tests and the sweep-file tests.
 CLI_TEST_CMD = [
-    "cargo", "test", "--release", "--no-fail-fast", "-p", "dac-cli",
-    "--lib", "--test", "cli_sweepfile",
+    "cargo", "test", "--release", "--no-fail-fast", "-p", "dac-run", "--lib",
+    "-p", "dac-cli", "--test", "cli_sweepfile",
 ]
 
 
@@ -70,28 +70,29 @@ def test_cmd(path):
         return AGGREGATE_TESTS
     if path.startswith("dac-nn/"):
         return NN_TEST_CMD
-    if path.startswith("dac-cli/"):
+    if path.startswith("dac-run/") or path.startswith("dac-cli/"):
         return CLI_TEST_CMD
     return TEST_CMD
 
 
 DAC = "dac-core/src/agents/dac.rs"
 SAC = "dac-core/src/agents/sac.rs"
+SOFT_CORE = "dac-core/src/agents/soft_core.rs"
 LOSSES = "dac-core/src/losses.rs"
 TRAINER = "dac-core/src/trainer.rs"
 FAST = "dac-core/src/fast_f32.rs"
 QUANTILE = "dac-core/src/quantile.rs"
 BOUNDED = "dac-core/src/bounded.rs"
 OPTIM = "dac-core/src/optim.rs"
-NN = "dac-nn/src/lib.rs"
-SWEEP = "dac-cli/src/sweep.rs"
-BRONET = "dac-nn/src/bronet.rs"
+NN = "dac-nn/src/faer/mod.rs"
+SWEEP = "dac-run/src/sweep.rs"
+BRONET = "dac-nn/src/faer/bronet.rs"
 RENDER = "dac-env/src/render.rs"
 GL = "dac-env/src/gl.rs"
-CLI_RENDER = "dac-cli/src/render.rs"
-AGGREGATE = "dac-cli/src/aggregate.rs"
-PLOT = "dac-cli/src/plot.rs"
-RUN = "dac-cli/src/run.rs"
+CLI_RENDER = "dac-run/src/render.rs"
+AGGREGATE = "dac-run/src/aggregate.rs"
+PLOT = "dac-run/src/plot.rs"
+RUN = "dac-run/src/training.rs"
 
 # (name, file, [(original text, mutated text), ...])
 MUTATIONS = [
@@ -215,7 +216,7 @@ MUTATIONS = [
         "core.deterministic_target = config.deterministic_conservative;",
         "",
     )]),
-    ("+KL: penalty left out of pi_c's loss", SAC, [(
+    ("+KL: penalty left out of pi_c's loss", SOFT_CORE, [(
         "            penalty = a.weight * kl;",
         "            penalty = a.weight * kl * B::Scalar::zero();",
     )]),

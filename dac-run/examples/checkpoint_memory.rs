@@ -63,7 +63,7 @@ fn copying_write(path: &Path, tensors: &TensorMap, meta: HashMap<String, String>
 }
 
 fn child(mode: &str) -> Result<()> {
-    // As the dac binary does (dac-cli/src/main.rs).
+    // As the dac binary does (dac-run/src/cli/mod.rs).
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
     // SAFETY: glibc malloc tuning before any other thread exists.
     unsafe {

@@ -8,7 +8,7 @@
 //! - [`config`]: run configs, resolved from defaults, a preset, a TOML file
 //!   and overrides, and checked.
 //! - [`build`]: the environments, the agent and the trainer of a config.
-//! - A run directory ([`run_dir`]) trained by a session ([`session`]),
+//! - A run directory ([`run_dir`]) trained ([`training`]),
 //!   logged ([`logger`]), checkpointed atomically ([`checkpoint`]) under a
 //!   one-writer lock ([`lock`]), resumed exactly ([`resume`]), stopped on a
 //!   scheduler's signal ([`stop`]); saved agents evaluated ([`evaluate`]) and
@@ -50,12 +50,12 @@ pub mod registry;
 pub mod render;
 pub mod resume;
 pub mod run_dir;
-pub mod session;
 pub mod slurm;
 pub mod stop;
 pub mod sweep;
 pub mod sweepfile;
 pub mod threads;
+pub mod training;
 
 pub use algorithm::{Algo, Algorithm, Entry};
 pub use config::RunConfig;

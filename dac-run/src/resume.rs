@@ -10,7 +10,7 @@ use crate::config::RunConfig;
 use crate::lock::RunLock;
 use crate::logger::Console;
 use crate::run_dir::{RunDir, Summary};
-use crate::session::session;
+use crate::training::session;
 
 /// Keys a resumed run may change in `config.toml`: they decide how the run
 /// is computed or logged to disk, not what it computes (`trainer.total_steps`

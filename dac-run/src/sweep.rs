@@ -326,7 +326,7 @@ pub fn run(cells: &[Cell], workers: usize, quiet: bool) -> Result<Vec<Outcome>> 
                         let r = if rd.config().exists() {
                             crate::resume::resume(&c.dir, None, None, Console::Quiet)
                         } else {
-                            crate::session::train(&c.dir, c.config.clone(), Console::Quiet)
+                            crate::training::train(&c.dir, c.config.clone(), Console::Quiet)
                         };
                         match r {
                             Ok(s) => Outcome::Done(s),

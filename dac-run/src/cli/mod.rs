@@ -12,7 +12,7 @@ use crate::logger::Console;
 use crate::plot;
 use crate::stop;
 use crate::sweep::{self, Outcome, Sweep};
-use crate::{build, evaluate, resume, session};
+use crate::{build, evaluate, resume, training};
 use anyhow::{Result, bail};
 use clap::{Args, Parser, Subcommand};
 
@@ -540,7 +540,7 @@ fn train(a: TrainArgs) -> Result<()> {
             dir
         }
     };
-    session::train(&dir, config, console(a.plain))?;
+    training::train(&dir, config, console(a.plain))?;
     Ok(())
 }
 
