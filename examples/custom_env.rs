@@ -8,57 +8,13 @@
 //! Run: `cargo run --release --example custom_env`
 
 use dac_core::config::{CommonConfig, DacConfig, TrainerConfig};
-use dac_core::{
-    ActionSpec, Dac, Env, EnvError, EvalRecord, ObservationSpec, Observer, StepOutcome, Trainer,
-};
+use dac_core::{Dac, EvalRecord, Observer, Trainer};
 use dac_nn::Faer;
 
-/// A point mass on a line, pushed towards the origin.
-#[derive(Default)]
-struct PointMass {
-    position: f32,
-    velocity: f32,
-    t: usize,
-    rng_state: u64,
-}
-
-impl Env for PointMass {
-    fn observation_spec(&self) -> ObservationSpec {
-        ObservationSpec { dim: 2 }
-    }
-
-    fn action_spec(&self) -> ActionSpec {
-        ActionSpec::symmetric(1)
-    }
-
-    fn reset(&mut self, seed: Option<u64>, obs: &mut [f32]) -> Result<(), EnvError> {
-        if let Some(seed) = seed {
-            self.rng_state = seed;
-        }
-        // A tiny LCG is enough for start positions in [-1, 1].
-        self.rng_state = self
-            .rng_state
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        self.position = ((self.rng_state >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0;
-        self.velocity = 0.0;
-        self.t = 0;
-        obs.copy_from_slice(&[self.position, self.velocity]);
-        Ok(())
-    }
-
-    fn step(&mut self, action: &[f32], obs: &mut [f32]) -> Result<StepOutcome, EnvError> {
-        self.velocity = (self.velocity + 0.1 * action[0]).clamp(-1.0, 1.0);
-        self.position += 0.1 * self.velocity;
-        self.t += 1;
-        obs.copy_from_slice(&[self.position, self.velocity]);
-        Ok(StepOutcome {
-            reward: (1.0 - self.position.abs() as f64).max(0.0),
-            terminated: false,
-            truncated: self.t == 100,
-        })
-    }
-}
+// The environment: `examples/point_mass/mod.rs` implements `dac_core::Env`
+// (observation and action specs, reset, step, and snapshot/restore).
+mod point_mass;
+use point_mass::PointMass;
 
 /// Prints each evaluation as it happens.
 struct Print;

@@ -126,8 +126,8 @@ fn optimistic_actor_loss_gradient_with_its_kl_term() {
         ..small()
     };
     let mut a = bro(B::new(1), config, 7);
-    a.optimism.value = 0.4;
-    a.kl_weight.value = 0.2;
+    a.adjusters.optimism.value = 0.4;
+    a.adjusters.kl_weight.value = 0.2;
     let batch = random_batch(9);
     fill_noise(10, &mut a.core.noise);
     fill_noise(11, &mut a.optimistic_noise);

@@ -241,8 +241,8 @@ fn inputs<B: Backend<Scalar = f64>>(dac: &Dac<B>) -> Inputs {
         critic_spec: c.critic.spec.clone(),
         actor_spec: c.actor.spec.clone(),
         log_alpha: c.log_alpha.value,
-        log_shifted_beta: dac.optimism.value,
-        log_tau: dac.kl_weight.value,
+        log_shifted_beta: dac.adjusters.optimism.value,
+        log_tau: dac.adjusters.kl_weight.value,
         config: dac.config().clone(),
         target_entropy: c.target_entropy,
     }
@@ -412,8 +412,8 @@ fn check<B: Backend<Scalar = f64>>(backend: B, layer_norm: bool, seed: u64) {
         dac.core.critic.target = be.params_from_host(&dac.core.critic.spec, &t);
     }
     dac.core.log_alpha.value = 0.3f64.ln();
-    dac.optimism.value = 1.7f64.ln(); // beta_ub = 0.7
-    dac.kl_weight.value = 2.5f64.ln(); // tau = 2.5
+    dac.adjusters.optimism.value = 1.7f64.ln(); // beta_ub = 0.7
+    dac.adjusters.kl_weight.value = 2.5f64.ln(); // tau = 2.5
     let batch = random_batch(seed + 1);
     let inp = inputs(&dac);
     let tag = format!("{name}, layer_norm={layer_norm}");

@@ -150,8 +150,8 @@ fn optimistic_actor_loss_gradient_with_its_kl_term() {
             }
         }
     }
-    dac.optimism.value = 1.7f64.ln(); // beta_ub = 0.7
-    dac.kl_weight.value = 2.5f64.ln(); // tau = 2.5
+    dac.adjusters.optimism.value = 1.7f64.ln(); // beta_ub = 0.7
+    dac.adjusters.kl_weight.value = 2.5f64.ln(); // tau = 2.5
     let batch = random_batch(9);
     fill_noise(10, &mut dac.core.noise);
     let cases = [
@@ -222,7 +222,7 @@ fn ablated_conservative_actor_loss_gradients() {
             .map(|x| x + 0.05 * rng.sample::<f64, _>(StandardNormal))
             .collect();
         dac.optimistic.model.load(&backend, &moved);
-        dac.kl_weight.value = 2.5f64.ln();
+        dac.adjusters.kl_weight.value = 2.5f64.ln();
         dac.core.log_alpha.value = 0.3f64.ln();
         let batch = random_batch(19);
         fill_noise(20, &mut dac.core.noise);

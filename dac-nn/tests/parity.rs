@@ -184,8 +184,8 @@ fn run_dac<B: Backend>(be: B, steps: u64) -> Snapshot {
         ],
         scalars: vec![
             c.log_alpha.value,
-            agent.optimism.value,
-            agent.kl_weight.value,
+            agent.adjusters.optimism.value,
+            agent.adjusters.kl_weight.value,
         ],
     }
 }

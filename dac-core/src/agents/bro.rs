@@ -19,14 +19,14 @@
 use rand::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 
+use super::adjusters::{Adjust, Adjusters, Scale};
 use super::fill_noise;
 use super::soft_core::SoftCore;
 use super::{Agent, UpdateMetrics, init_rng};
 use crate::backend::Backend;
-use crate::bounded;
 use crate::config::{BroConfig, Checked, ResetInit};
 use crate::nets::ShiftActor;
-use crate::optim::{AdamHyper, ScalarAdam};
+use crate::optim::AdamHyper;
 use crate::quantile;
 use crate::real::{One, Real, Zero};
 use crate::replay::Batch;
@@ -39,10 +39,9 @@ pub struct Bro<B: Backend> {
     pub core: SoftCore<B>,
     /// The optimistic mean-shift actor pi_o.
     pub optimistic: ShiftActor<B>,
-    /// Raw parameter of the optimism beta_o, with its Adam.
-    pub optimism: ScalarAdam,
-    /// Raw parameter of the KL weight tau_kl, with its Adam.
-    pub kl_weight: ScalarAdam,
+    /// beta_o and tau_kl: raw parameters squashed between the log bounds
+    /// (`BroConfig::adjuster_log_bounds`), with their Adam states.
+    pub adjusters: Adjusters,
     /// Noise of pi_o's training sample `[batch, action_dim]` (drawn per update).
     pub optimistic_noise: Vec<B::Scalar>,
     config: BroConfig,
@@ -91,9 +90,23 @@ impl<B: Backend> Bro<B> {
         let mut taus = vec![B::Scalar::zero(); n];
         quantile::midpoint_fractions(&mut taus);
         let ba = b * action_dim;
-        let mut bro = Self {
-            optimism: ScalarAdam::new(0.0, AdamHyper::NETWORK),
-            kl_weight: ScalarAdam::new(0.0, AdamHyper::NETWORK),
+        let (lo, hi) = config.adjuster_log_bounds;
+        let adjusters = Adjusters::new(
+            Scale::Bounded { lo, hi },
+            Adjust {
+                optimism: true,
+                kl_weight: true,
+            },
+            (config.init_optimism, config.init_kl_weight),
+            config.target_kl,
+            AdamHyper {
+                lr: config.adjustment_learning_rate,
+                beta1: config.adjustment_beta1,
+                ..AdamHyper::NETWORK
+            },
+        );
+        Self {
+            adjusters,
             rng: Xoshiro256PlusPlus::seed_from_u64(seed ^ 0xB120_B120_B120_B120),
             seed,
             taus,
@@ -112,9 +125,7 @@ impl<B: Backend> Bro<B> {
             core,
             optimistic,
             config,
-        };
-        bro.reset_adjusters();
-        bro
+        }
     }
 
     /// The validated hyperparameters.
@@ -124,28 +135,18 @@ impl<B: Backend> Bro<B> {
 
     /// The optimism beta_o.
     pub fn beta_o(&self) -> f64 {
-        let (lo, hi) = self.config.adjuster_log_bounds;
-        bounded::value(self.optimism.value, lo, hi)
+        self.adjusters.beta()
     }
 
     /// The KL weight tau_kl.
     pub fn tau(&self) -> f64 {
-        let (lo, hi) = self.config.adjuster_log_bounds;
-        bounded::value(self.kl_weight.value, lo, hi)
+        self.adjusters.tau()
     }
 
     /// beta_o and tau_kl at their initial values with fresh Adam states
     /// (lr 3e-5, beta1 0.5).
     pub fn reset_adjusters(&mut self) {
-        let c = &self.config;
-        let hyper = AdamHyper {
-            lr: c.adjustment_learning_rate,
-            beta1: c.adjustment_beta1,
-            ..AdamHyper::NETWORK
-        };
-        let (lo, hi) = c.adjuster_log_bounds;
-        self.optimism = ScalarAdam::new(bounded::raw(c.init_optimism, lo, hi), hyper);
-        self.kl_weight = ScalarAdam::new(bounded::raw(c.init_kl_weight, lo, hi), hyper);
+        self.adjusters.reset();
     }
 
     /// Step 1: the quantile critic's loss on `batch` with `a' ~ pi_c(.|s')`
@@ -303,12 +304,7 @@ impl<B: Backend> Bro<B> {
 
     /// Step 5: one Adam step each on beta_o's and tau_kl's raw parameters.
     pub fn adjuster_step(&mut self, kl_per_dim: f64) {
-        let (lo, hi) = self.config.adjuster_log_bounds;
-        let target = self.config.target_kl;
-        let g_beta = bounded::optimism_grad(self.optimism.value, lo, hi, kl_per_dim, target);
-        let g_tau = bounded::kl_weight_grad(self.kl_weight.value, lo, hi, kl_per_dim, target);
-        self.optimism.step(g_beta);
-        self.kl_weight.step(g_tau);
+        self.adjusters.step(kl_per_dim);
     }
 
     /// The conservative mean and std at one observation (pi_c at
@@ -357,8 +353,7 @@ impl<B: Backend> Agent for Bro<B> {
             .model
             .export(b, "optimistic", &mut state.tensors, &mut state.meta);
         let m = &mut state.meta;
-        m.scalars.insert("raw_optimism".into(), self.optimism);
-        m.scalars.insert("raw_kl_weight".into(), self.kl_weight);
+        self.adjusters.export(m);
         m.rngs.insert("noise".into(), self.rng.clone());
         state
     }
@@ -371,8 +366,7 @@ impl<B: Backend> Agent for Bro<B> {
         self.optimistic
             .model
             .import(b, "optimistic", &state.tensors, m)?;
-        self.optimism = m.scalar("raw_optimism")?;
-        self.kl_weight = m.scalar("raw_kl_weight")?;
+        self.adjusters.import(m)?;
         self.rng = m.rng("noise")?;
         Ok(())
     }

@@ -14,6 +14,7 @@
 use rand::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 
+use super::adjusters::{Adjust, Adjusters, Scale};
 use super::fill_noise;
 use super::soft_core::{KlAnchor, SoftCore};
 use super::{Agent, UpdateMetrics, init_rng};
@@ -21,7 +22,7 @@ use crate::backend::Backend;
 use crate::config::{Checked, CopySchedule, DacConfig, OptimisticInit, ResetInit};
 use crate::losses;
 use crate::nets::Actor;
-use crate::optim::{AdamHyper, ScalarAdam};
+use crate::optim::AdamHyper;
 use crate::real::{One, Real, Zero};
 use crate::replay::Batch;
 use crate::state::{AgentState, StateError};
@@ -33,10 +34,9 @@ pub struct Dac<B: Backend> {
     pub core: SoftCore<B>,
     /// The optimistic actor pi_o.
     pub optimistic: Actor<B>,
-    /// log(beta_ub + 1) with its Adam, so beta_ub = exp(p) - 1 > -1.
-    pub optimism: ScalarAdam,
-    /// log(tau) with its Adam.
-    pub kl_weight: ScalarAdam,
+    /// beta_ub and tau (eqs. 9-10): log(beta_ub + 1) and log(tau) with
+    /// their Adam states, so beta_ub = exp(p) - 1 > -1.
+    pub adjusters: Adjusters,
     config: DacConfig,
     seed: u64,
     rng: Xoshiro256PlusPlus,
@@ -72,9 +72,22 @@ impl<B: Backend> Dac<B> {
         let hyper = config.common.network_adam();
         let optimistic = Actor::new(&core.backend, core.actor.spec.clone(), &values, hyper);
         let b = config.common.batch_size * action_dim;
-        let mut dac = Self {
-            optimism: ScalarAdam::new(0.0, AdamHyper::NETWORK),
-            kl_weight: ScalarAdam::new(0.0, AdamHyper::NETWORK),
+        let adjusters = Adjusters::new(
+            Scale::Log,
+            Adjust {
+                optimism: config.adjust_optimism,
+                kl_weight: config.adjust_kl_weight,
+            },
+            (config.init_optimism, config.init_kl_weight),
+            config.target_kl,
+            AdamHyper {
+                lr: config.adjustment_learning_rate,
+                beta1: config.adjustment_beta1,
+                ..AdamHyper::NETWORK
+            },
+        );
+        Self {
+            adjusters,
             rng: Xoshiro256PlusPlus::seed_from_u64(seed ^ 0x9E37_79B9_7F4A_7C15),
             init_rng,
             seed,
@@ -86,19 +99,17 @@ impl<B: Backend> Dac<B> {
             core,
             optimistic,
             config,
-        };
-        dac.reset_adjusters();
-        dac
+        }
     }
 
     /// The optimism beta_ub.
     pub fn beta_ub(&self) -> f64 {
-        self.optimism.value.exp() - 1.0
+        self.adjusters.beta()
     }
 
     /// The KL penalty weight tau.
     pub fn tau(&self) -> f64 {
-        self.kl_weight.value.exp()
+        self.adjusters.tau()
     }
 
     /// The validated hyperparameters.
@@ -109,13 +120,7 @@ impl<B: Backend> Dac<B> {
     /// beta_ub <- beta_ub_0, tau <- tau_0, with fresh Adam states
     /// (Adam lr 3e-5, beta1 0.5 by default).
     pub fn reset_adjusters(&mut self) {
-        let hyper = AdamHyper {
-            lr: self.config.adjustment_learning_rate,
-            beta1: self.config.adjustment_beta1,
-            ..AdamHyper::NETWORK
-        };
-        self.optimism = ScalarAdam::new((self.config.init_optimism + 1.0).ln(), hyper);
-        self.kl_weight = ScalarAdam::new(self.config.init_kl_weight.ln(), hyper);
+        self.adjusters.reset();
     }
 
     /// Algorithm 1, line 6: eta <- phi (hard copy), a fresh Adam state for
@@ -143,7 +148,7 @@ impl<B: Backend> Dac<B> {
     /// The weight of the KL penalty, `min(tau, cap)`, or 0 without it.
     fn kl_weight_value(&self) -> B::Scalar {
         if self.config.kl_penalty {
-            B::Scalar::of(self.kl_weight.value.exp().min(self.config.kl_weight_cap))
+            B::Scalar::of(self.adjusters.tau().min(self.config.kl_weight_cap))
         } else {
             B::Scalar::zero()
         }
@@ -188,7 +193,7 @@ impl<B: Backend> Dac<B> {
         let (core, c) = (&mut self.core, &self.config);
         let b = &core.backend;
         let k = core.critic.members();
-        let beta_ub = B::Scalar::of(self.optimism.value.exp() - 1.0);
+        let beta_ub = B::Scalar::of(self.adjusters.beta());
         core.actor
             .forward(b, &batch.obs, &core.noise, B::Scalar::one());
         self.optimistic
@@ -231,15 +236,7 @@ impl<B: Backend> Dac<B> {
 
     /// Eqs. 9 and 10: one Adam step each on log(beta_ub + 1) and log(tau).
     pub fn adjuster_step(&mut self, kl_per_dim: f64) {
-        let target = self.config.target_kl;
-        let (_, g_beta) = losses::optimism_loss(self.optimism.value, kl_per_dim, target);
-        let (_, g_tau) = losses::kl_weight_loss(self.kl_weight.value, kl_per_dim, target);
-        if self.config.adjust_optimism {
-            self.optimism.step(g_beta);
-        }
-        if self.config.adjust_kl_weight {
-            self.kl_weight.step(g_tau);
-        }
+        self.adjusters.step(kl_per_dim);
     }
 }
 
@@ -306,9 +303,7 @@ impl<B: Backend> Agent for Dac<B> {
             .model
             .export(b, "optimistic", &mut state.tensors, &mut state.meta);
         let m = &mut state.meta;
-        m.scalars
-            .insert("log_optimism_plus_one".into(), self.optimism);
-        m.scalars.insert("log_kl_weight".into(), self.kl_weight);
+        self.adjusters.export(m);
         m.rngs.insert("noise".into(), self.rng.clone());
         m.rngs.insert("init".into(), self.init_rng.clone());
         state
@@ -322,8 +317,7 @@ impl<B: Backend> Agent for Dac<B> {
         self.optimistic
             .model
             .import(b, "optimistic", &state.tensors, m)?;
-        self.optimism = m.scalar("log_optimism_plus_one")?;
-        self.kl_weight = m.scalar("log_kl_weight")?;
+        self.adjusters.import(m)?;
         self.rng = m.rng("noise")?;
         self.init_rng = m.rng("init")?;
         Ok(())

@@ -2,6 +2,7 @@
 //! RedQ and OAC, and BRO (DAC's optimism with a scaled, regularised critic),
 //! and the [`Agent`] interface the trainer drives.
 
+pub mod adjusters;
 mod algo_config;
 pub mod bro;
 pub mod dac;
