@@ -1,8 +1,9 @@
 //! Full-parameter resets (the SR- variants): right after `Agent::reset`
 //! every network, target, Adam state and scalar equals a freshly built
 //! agent's, the noise stream keeps running, and the trainer resets at its
-//! `reset_steps` (before that step's gradient steps) without touching the
-//! replay buffer or its counters.
+//! `reset_steps` (after that step's gradient steps and evaluation, as the
+//! released `train_parallel.py`) without touching the replay buffer or its
+//! counters.
 
 use dac_core::config::{
     CommonConfig, CopySchedule, DacConfig, OacConfig, OptimisticInit, RedqConfig, ResetInit,
@@ -306,10 +307,10 @@ fn trainer_resets_at_its_steps_and_keeps_the_buffer() {
             t.advance(&mut ()).unwrap();
             twin.advance(&mut ()).unwrap();
         }
-        // The step's transition is stored first, the reset comes before the
-        // step's gradient steps: 2 per step over steps 101..=249.
+        // The step's transition is stored and its gradient steps taken
+        // before the reset: 2 per step over steps 101..=250.
         let (step, updates, state) = &t.agent.resets[0];
-        assert_eq!((*step, *updates), (250, 2 * 149), "{name}");
+        assert_eq!((*step, *updates), (250, 2 * 150), "{name}");
         assert!(
             learned(state) == learned(&fresh),
             "{name}: not re-initialised"

@@ -684,7 +684,8 @@ impl RedqConfig {
 /// BroNet critics and actors, quantile critics whose target and pi_c
 /// objective average the two members, AdamW, and an optimistic mean-shift
 /// actor with bounded adjusters. Defaults: the authors' released code
-/// (`shared/spec/bro-facts.md` section 5).
+/// (naumix/BiggerRegularizedOptimistic, `configs/bro_default.py` and
+/// `jaxrl/bro/bro_learner.py`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct BroConfig {
@@ -827,6 +828,23 @@ pub enum ResetInit {
     Fresh,
 }
 
+/// Where in an agent step a full-parameter reset falls.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ResetTiming {
+    /// After the step's gradient steps and its evaluation, as the DAC
+    /// authors' `train_parallel.py` runs it (`agent.update`, then
+    /// `evaluate_if_time_to`, then `if i in reset_list_: agent.reset()`):
+    /// an evaluation at a reset step scores the pre-reset agent, and the
+    /// next step's action is the first of the re-initialised one.
+    #[default]
+    AfterEvaluation,
+    /// After the step's transition is stored and before its gradient steps,
+    /// as BRO's released code runs it (`update(batches, i)` re-initialises
+    /// before its gradient steps when `i` is in its reset list).
+    BeforeUpdates,
+}
+
 /// The training loop's schedule.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -852,6 +870,10 @@ pub struct TrainerConfig {
     pub reset_steps: Vec<u64>,
     /// Where the reset parameters come from.
     pub reset_init: ResetInit,
+    /// Where in the step the reset falls (default: after the step's
+    /// updates and evaluation, the DAC authors' loop; BRO's presets: before
+    /// the updates).
+    pub reset_timing: ResetTiming,
 }
 
 impl Default for TrainerConfig {
@@ -866,6 +888,7 @@ impl Default for TrainerConfig {
             seed: 0,
             reset_steps: Vec::new(),
             reset_init: ResetInit::Initial,
+            reset_timing: ResetTiming::AfterEvaluation,
         }
     }
 }

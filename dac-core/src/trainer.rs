@@ -2,9 +2,12 @@
 //! exploration action, one stored transition and `replay_ratio` gradient
 //! steps; deterministic evaluation on a separate environment every
 //! `eval_every` steps and at the last step (every run ends with its final
-//! evaluation, whatever `eval_every` is); full-parameter resets at
-//! `reset_steps` and the agent's own schedules (DAC's copy) after each
-//! environment step, before that step's gradient steps (Algorithm 1's order).
+//! evaluation, whatever `eval_every` is). The agent's own schedules (DAC's
+//! copy) run after each environment step, before that step's gradient steps
+//! (Algorithm 1's order); full-parameter resets at `reset_steps` come after
+//! the step's gradient steps and its evaluation, as in the DAC authors'
+//! `train_parallel.py`, or before the gradient steps
+//! ([`ResetTiming::BeforeUpdates`], BRO's released loop).
 
 use rand::{RngExt, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
@@ -12,7 +15,7 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use crate::agents::{Agent, UpdateMetrics};
-use crate::config::{Checked, TrainerConfig};
+use crate::config::{Checked, ResetTiming, TrainerConfig};
 use crate::env::{ActionSpec, Env, EnvError, EnvSnapshot};
 use crate::replay::{Batch, ReplayBuffer};
 use crate::state::{AgentState, StateError, TensorMap};
@@ -265,7 +268,8 @@ impl<A: Agent, E: Env> Trainer<A, E> {
         Ok(())
     }
 
-    /// One agent step: act, store, learn, schedule, maybe evaluate.
+    /// One agent step: act, store, schedule, learn, maybe evaluate, maybe
+    /// reset (see [`ResetTiming`] for where the reset falls).
     pub fn advance(&mut self, observer: &mut impl Observer) -> Result<(), TrainError> {
         if self.needs_reset {
             self.reset_env()?;
@@ -313,13 +317,16 @@ impl<A: Agent, E: Env> Trainer<A, E> {
             self.agent.on_episode_end(self.episode_return);
             self.needs_reset = true;
         }
-        // Algorithm 1, lines 5-7: the agent's schedules run after
-        // BUFFER.ADD and before this step's gradient steps: first a
-        // full-parameter reset (SR- variants), then the agent's own (DAC's
-        // copy), so a copy at a reset step copies the fresh pi_c.
-        if self.config.reset_steps.contains(&self.step) {
+        // A full-parameter reset (SR- variants) at this step: BRO's loop
+        // re-initialises before the step's gradient steps (and before the
+        // agent's own schedule, so a copy there copies the fresh pi_c); the
+        // DAC authors' loop after the step's updates and evaluation (below).
+        let reset = self.config.reset_steps.contains(&self.step);
+        if reset && self.config.reset_timing == ResetTiming::BeforeUpdates {
             self.agent.reset(self.config.reset_init, self.step);
         }
+        // Algorithm 1, lines 5-7: the agent's schedules (DAC's copy) run
+        // after BUFFER.ADD and before this step's gradient steps.
         self.agent.on_agent_step(self.step);
         if self.step > self.config.initial_steps {
             for _ in 0..self.config.replay_ratio {
@@ -340,6 +347,13 @@ impl<A: Agent, E: Env> Trainer<A, E> {
             let record = self.evaluate()?;
             observer.on_eval(&record);
             self.history.push(record);
+        }
+        // The released `train_parallel.py`: `agent.update`, then
+        // `evaluate_if_time_to`, then `if i in reset_list_: agent.reset()`.
+        // The evaluation at a reset step scores the agent that trained up
+        // to it; the next step acts with the re-initialised one.
+        if reset && self.config.reset_timing == ResetTiming::AfterEvaluation {
+            self.agent.reset(self.config.reset_init, self.step);
         }
         Ok(())
     }

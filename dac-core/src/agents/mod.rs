@@ -94,7 +94,9 @@ pub trait Agent {
     /// ([`ResetInit::Initial`], bit-identical to step 0) or from a seed
     /// derived from it and `step` ([`ResetInit::Fresh`]). The noise streams
     /// keep running (they are not rewound). The trainer calls this at its
-    /// `reset_steps`, right before [`Self::on_agent_step`].
+    /// `reset_steps`: after that step's gradient steps and evaluation, or
+    /// (BRO's loop, [`crate::config::ResetTiming::BeforeUpdates`]) right
+    /// before [`Self::on_agent_step`].
     fn reset(&mut self, init: ResetInit, step: u64);
     /// Called when a training episode ends, with its undiscounted return
     /// (ND-TOP's bandit learns from it and picks the next episode's beta).
