@@ -35,13 +35,15 @@ macro_rules! high_replay {
 
 /// How BRO's released script runs: action repeat 1 (1M env steps = 1M
 /// agent steps), 2,500 uniform-random steps, evaluation every 25,000 steps
-/// (5 episodes), resets drawing fresh parameters (bro-facts A2's
-/// recommendation; `reset_init = "initial"` restores the released code's
-/// re-run of the initialisation). Ends inside `[trainer]`.
+/// (5 episodes), resets drawing fresh parameters (`reset_init = "initial"`
+/// restores the released code's re-run of the initialisation; docs/
+/// algorithm.md, BRO's A2) and falling before the step's updates, as
+/// `bro_learner.py` re-initialises inside `update(batches, i)`. Ends inside
+/// `[trainer]`.
 macro_rules! bro_run {
     () => {
         "action_repeat = 1\n[trainer]\ninitial_steps = 2500\neval_every = 25000\n\
-         reset_init = \"fresh\"\n"
+         reset_init = \"fresh\"\nreset_timing = \"before_updates\"\n"
     };
 }
 
@@ -150,11 +152,13 @@ pub const PRESETS: &[Preset] = &[
         name: "dac-plus",
         algo: Algo::Dac,
         paper: "SR-DAC+ (Table 1 DAC+ block, Sec. 4, App. G.2): SR-DAC with 25k initial \
-                steps, (256, 256, 256) networks, pi_o copied every 20k, 3M steps, resets \
-                at 50k and every 250k after",
+                steps, (256, 256, 256) networks, pi_o copied every 20k, 3M steps; the \
+                released train_parallel.py's 3M replay buffer and reset list (50k, 250k, \
+                500k, 750k, 1M, 1.25M, 1.5M, 2M, 2.5M)",
         toml: "[trainer]\ntotal_steps = 3000000\ninitial_steps = 25000\nreplay_ratio = 15\n\
+               replay_capacity = 3000000\n\
                reset_steps = [50000, 250000, 500000, 750000, 1000000, 1250000, 1500000, \
-               1750000, 2000000, 2250000, 2500000, 2750000]\nreset_init = \"initial\"\n\
+               2000000, 2500000]\nreset_init = \"initial\"\n\
                [dac]\ncopy_schedule = { kind = \"every\", every = 20000 }\n\
                [dac.common]\nactor_hidden = [256, 256, 256]\ncritic_hidden = [256, 256, 256]\n",
     },
@@ -162,9 +166,11 @@ pub const PRESETS: &[Preset] = &[
         name: "released",
         algo: Algo::Dac,
         paper: "the authors' train_parallel.py as run: 3M steps, 25k warm-up, replay ratio \
-                15, 3 x 256 networks, pi_o re-drawn every 25k (never copied), \
-                beta_ub_0 = -0.5, independent pi_o init, the script's reset list",
+                15, a 3M replay buffer (never evicts), 3 x 256 networks, pi_o re-drawn \
+                every 25k (never copied), beta_ub_0 = -0.5, independent pi_o init, the \
+                script's reset list",
         toml: "[trainer]\ntotal_steps = 3000000\ninitial_steps = 25000\nreplay_ratio = 15\n\
+               replay_capacity = 3000000\n\
                reset_steps = [50000, 250000, 500000, 750000, 1000000, 1250000, 1500000, \
                2000000, 2500000]\nreset_init = \"initial\"\n\
                [dac]\ninit_optimism = -0.5\noptimistic_init = \"independent\"\n\
@@ -262,9 +268,8 @@ mod tests {
         assert_eq!(plus.trainer.initial_steps, 25_000);
         assert_eq!(plus.common().actor_hidden, vec![256; 3]);
         assert_eq!(plus.common().critic_hidden, vec![256; 3]);
-        let steps = &plus.trainer.reset_steps;
-        assert_eq!(steps[0], 50_000);
-        assert!(steps.windows(2).skip(1).all(|w| w[1] - w[0] == 250_000));
+        assert_eq!(plus.trainer.reset_steps, RELEASED_RESET_STEPS.to_vec());
+        assert_eq!(plus.trainer.replay_capacity, 3_000_000);
         assert_eq!(
             plus.dac.unwrap().copy_schedule,
             CopySchedule::Every { every: 20_000 }
@@ -312,6 +317,7 @@ mod tests {
     fn released_preset_is_the_released_code() {
         let c = preset("released");
         assert_eq!(c.trainer.reset_steps, RELEASED_RESET_STEPS.to_vec());
+        assert_eq!(c.trainer.replay_capacity, 3_000_000);
         assert_eq!(
             (
                 c.trainer.initial_steps,

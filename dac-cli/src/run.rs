@@ -128,6 +128,18 @@ pub fn network_bytes(config: &RunConfig, obs_dim: usize, action_dim: usize) -> u
     16 * (actors * actor + critic) + 4 * critic
 }
 
+/// The bytes of the replay rows the run writes: per transition the f32
+/// observation, next observation, action, reward and mask, `4 (2 obs + act
+/// + 2)` bytes, for `min(replay_capacity, total_steps)` rows (the ring is
+/// allocated zeroed, so the rows a run never writes are never resident).
+/// The `released` and `dac-plus` presets' 3M rows: 1.9 GB at humanoid
+/// sizes (observation 67, action 21), 5.8 GB at dog sizes (223, 38).
+pub fn replay_bytes(config: &RunConfig, obs_dim: usize, action_dim: usize) -> u128 {
+    let t = &config.trainer;
+    let rows = (t.replay_capacity as u128).min(u128::from(t.total_steps));
+    rows * 4 * (2 * obs_dim as u128 + action_dim as u128 + 2)
+}
+
 /// This machine's physical memory in bytes, if known.
 fn physical_memory() -> Option<u128> {
     // SAFETY: sysconf reads system constants; no memory is passed.
@@ -140,21 +152,32 @@ fn physical_memory() -> Option<u128> {
     (pages > 0 && size > 0).then(|| pages as u128 * size as u128)
 }
 
-/// Refuses networks that cannot fit in memory, before anything is
-/// allocated (an allocation failure aborts the process without a word).
+/// Refuses runs whose networks and replay rows cannot fit in memory,
+/// before anything is allocated (an allocation failure, or the OOM killer
+/// once the buffer fills, ends the process without a word).
 pub fn check_memory(config: &RunConfig, obs_dim: usize, action_dim: usize) -> Result<()> {
-    let need = network_bytes(config, obs_dim, action_dim);
+    let nets = network_bytes(config, obs_dim, action_dim);
+    let replay = replay_bytes(config, obs_dim, action_dim);
+    let need = nets + replay;
     if let Some(have) = physical_memory()
         && need > have
     {
         let c = config.common();
+        let gib = |b: u128| b as f64 / (1u64 << 30) as f64;
         bail!(
-            "the networks of this run (actor {:?}, critics {:?}) need at least {need} bytes \
-             ({:.1} GiB for parameters, gradients and Adam moments), more than this machine's \
-             {have} bytes of memory; choose smaller hidden widths",
+            "this run would need at least {need} bytes: its networks (actor {:?}, critics {:?}) \
+             {:.1} GiB for parameters, gradients and Adam moments, and its replay buffer \
+             ({} transitions of observation {obs_dim} and action {action_dim}) {:.1} GiB; \
+             more than this machine's {have} bytes of memory; choose smaller hidden widths \
+             or a smaller trainer.replay_capacity",
             c.actor_hidden,
             c.critic_hidden,
-            need as f64 / (1u64 << 30) as f64
+            gib(nets),
+            config
+                .trainer
+                .replay_capacity
+                .min(config.trainer.total_steps as usize),
+            gib(replay)
         );
     }
     Ok(())
