@@ -1,0 +1,593 @@
+//! The mechanism that makes each baseline that baseline, checked so that
+//! the test fails when the mechanism is removed:
+//! - TD3 (Fujimoto et al., 2018): exploration noise of std 0.5 (Table 1)
+//!   around `mu(s)`; target-policy smoothing `clip(mu_t(s') + clip(0.2 n,
+//!   -0.5, 0.5), -1, 1)` with fresh noise per update; the policy delay.
+//! - OAC (Ciosek et al., 2019): `explore` samples around the shifted mean
+//!   `mu_E`, which lies `sqrt(2 delta)` from `mu_T` in the policy's metric
+//!   (empirically, over many draws).
+//! - ND-TOP (Moskovitz et al., 2021; App. G.1): the bandit's arithmetic
+//!   (window, decay, `exp(w)` normalisation, learning rate, softmax) and the
+//!   episode's arm reaching both the critic target and the actor's bound.
+//! - RedQ (Chen et al., 2021): a new target subset per gradient step that
+//!   reaches the TD target, and the actor (and temperature) every
+//!   `actor_every` gradient steps.
+//! - BRO (Nauman et al., 2024): exploration around `mu_c + shift(s, mu_c)`.
+//!
+//! f64 backend throughout.
+
+use dac_core::bandit::{Bandit, BanditConfig};
+use dac_core::config::{
+    BroConfig, BroNetShape, CommonConfig, OacConfig, RedqConfig, TargetUpdate, Td3Config,
+    Td3Objective,
+};
+use dac_core::replay::Batch;
+use dac_core::state::{TensorData, TensorMap};
+use dac_core::{Agent, Backend, Bro, Oac, Redq, Td3};
+use dac_nn::Faer;
+use rand::{RngExt, SeedableRng};
+use rand_distr::StandardNormal;
+use rand_xoshiro::Xoshiro256PlusPlus;
+
+const OBS: usize = 4;
+const ACT: usize = 2;
+const BATCH: usize = 16;
+
+type F = Faer<f64>;
+
+/// A seeded replay batch: Gaussian observations, actions inside (-0.9, 0.9),
+/// rewards in [0, 1), row 2 terminal.
+fn random_batch(seed: u64) -> Batch {
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
+    let mut b = Batch::new(BATCH, OBS, ACT);
+    for x in b.obs.iter_mut().chain(b.next_obs.iter_mut()) {
+        *x = rng.sample::<f32, _>(StandardNormal);
+    }
+    for x in &mut b.action {
+        *x = rng.random_range(-0.9f32..0.9);
+    }
+    for (i, (r, m)) in b.reward.iter_mut().zip(&mut b.mask).enumerate() {
+        *r = rng.random_range(0.0f32..1.0);
+        *m = if i == 2 { 0.0 } else { 1.0 };
+    }
+    b
+}
+
+fn small() -> CommonConfig {
+    CommonConfig {
+        actor_hidden: vec![16, 16],
+        critic_hidden: vec![16, 16],
+        critic_layer_norm: false,
+        batch_size: BATCH,
+        ..CommonConfig::default()
+    }
+}
+
+/// The parameters (no Adam moments) of the tensors named `prefix.*`.
+fn params(tensors: &TensorMap, prefix: &str) -> Vec<(String, Vec<f64>)> {
+    let out: Vec<_> = tensors
+        .iter()
+        .filter(|(k, _)| k.starts_with(&format!("{prefix}.")) && !k.contains(".adam_"))
+        .map(|(k, t)| {
+            let TensorData::F64(v) = &t.data else {
+                panic!("{k} is not f64")
+            };
+            (k.clone(), v.clone())
+        })
+        .collect();
+    assert!(!out.is_empty(), "no tensor named {prefix}.*");
+    out
+}
+
+/// What [`explore_stats`] measured, per action dimension.
+struct Draws {
+    /// Mean of the pre-tanh actions `atanh(a)`.
+    mean: Vec<f64>,
+    /// Their std.
+    std: Vec<f64>,
+    /// Their median (robust where tanh saturates).
+    median: Vec<f64>,
+    /// Their std read from the interquartile range (IQR / 1.349).
+    iqr_std: Vec<f64>,
+    /// The interquartile range of `a - centre` (post-tanh).
+    post_iqr: Vec<f64>,
+}
+
+/// Statistics of `n` exploration actions at `obs`.
+fn explore_stats(agent: &mut dyn Agent, obs: &[f32], n: usize, centre: &[f64]) -> Draws {
+    let mut pre = vec![Vec::with_capacity(n); ACT];
+    let mut post = vec![Vec::with_capacity(n); ACT];
+    let mut a = [0.0f32; ACT];
+    for _ in 0..n {
+        agent.explore(obs, &mut a);
+        for k in 0..ACT {
+            assert!((-1.0..=1.0).contains(&a[k]), "{}", a[k]);
+            pre[k].push((a[k] as f64).clamp(-0.999_999, 0.999_999).atanh());
+            post[k].push(a[k] as f64 - centre[k]);
+        }
+    }
+    let mut d = Draws {
+        mean: Vec::new(),
+        std: Vec::new(),
+        median: Vec::new(),
+        iqr_std: Vec::new(),
+        post_iqr: Vec::new(),
+    };
+    for k in 0..ACT {
+        let m = pre[k].iter().sum::<f64>() / n as f64;
+        let v = pre[k].iter().map(|x| (x - m).powi(2)).sum::<f64>() / n as f64;
+        d.mean.push(m);
+        d.std.push(v.sqrt());
+        pre[k].sort_by(f64::total_cmp);
+        d.median.push(pre[k][n / 2]);
+        d.iqr_std
+            .push((pre[k][3 * n / 4] - pre[k][n / 4]) / (2.0 * 0.674_489_75));
+        post[k].sort_by(f64::total_cmp);
+        d.post_iqr.push(post[k][3 * n / 4] - post[k][n / 4]);
+    }
+    d
+}
+
+// ---------------------------------------------------------------- TD3
+
+fn td3(config: Td3Config, seed: u64) -> Td3<F> {
+    Td3::new(F::new(1), config.check().unwrap(), OBS, ACT, seed)
+}
+
+/// Exploration is `mu(s) + N(0, 0.5^2)` (Table 1's sigma): at `obs = 0` the
+/// actor's output is exactly 0 (zero biases), the clip to [-1, 1] leaves
+/// the quartiles alone, and the noise's interquartile range is
+/// 2 * 0.6745 * 0.5. Evaluation is `mu(s)` without noise.
+#[test]
+fn td3_explores_with_gaussian_noise_of_std_one_half() {
+    let mut agent = td3(
+        Td3Config {
+            common: small(),
+            ..Td3Config::default()
+        },
+        3,
+    );
+    let obs = [0.0f32; OBS];
+    let mut mu = [0.0f32; ACT];
+    agent.act(&obs, &mut mu);
+    assert_eq!(mu, [0.0; ACT], "the test needs mu(0) = 0");
+    let n = 40_000;
+    for q in explore_stats(&mut agent, &obs, n, &[0.0; ACT]).post_iqr {
+        let sd = q / (2.0 * 0.674_489_75);
+        assert!((sd - 0.5).abs() < 0.015, "exploration std {sd}, want 0.5");
+    }
+}
+
+/// Target-policy smoothing: `a' = clip(mu_t(s') + clip(0.2 n, -0.5, 0.5),
+/// -1, 1)` element by element for the standard-normal draws `n` of the
+/// update, and every update draws fresh ones.
+#[test]
+fn td3_target_action_is_the_target_actor_plus_clipped_noise_of_std_0_2() {
+    let mut agent = td3(
+        Td3Config {
+            common: small(),
+            ..Td3Config::default()
+        },
+        4,
+    );
+    let batch = random_batch(1);
+    for t in 0..3 {
+        agent.update(&random_batch(10 + t));
+    }
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(2);
+    for x in &mut agent.noise {
+        *x = 2.0 * rng.sample::<f64, _>(StandardNormal);
+    }
+    let noise = agent.noise.clone();
+    agent.critic_loss_grad(&batch);
+    let mut clipped = 0;
+    for ((&a, &mu), &n) in agent
+        .next_action
+        .iter()
+        .zip(&agent.actor.target_action)
+        .zip(&noise)
+    {
+        let eps = (0.2 * n).clamp(-0.5, 0.5);
+        clipped += usize::from((0.2 * n).abs() > 0.5);
+        let want = (mu + eps).clamp(-1.0, 1.0);
+        assert!((a - want).abs() < 1e-12, "a' = {a}, want {want}");
+        assert!((a - mu).abs() > 1e-6 || eps.abs() < 1e-6, "no smoothing");
+    }
+    assert!(clipped > 0, "the draws never reached the noise clip");
+    // Fresh standard-normal draws per update.
+    let mut all = Vec::new();
+    let mut last = agent.noise.clone();
+    for t in 0..50 {
+        agent.update(&random_batch(100 + t));
+        assert_ne!(agent.noise, last, "update {t} reused the smoothing noise");
+        last = agent.noise.clone();
+        all.extend_from_slice(&agent.noise);
+    }
+    let m = all.iter().sum::<f64>() / all.len() as f64;
+    let sd = (all.iter().map(|x| (x - m).powi(2)).sum::<f64>() / all.len() as f64).sqrt();
+    assert!(m.abs() < 0.1 && (sd - 1.0).abs() < 0.1, "noise {m} +- {sd}");
+}
+
+/// The policy delay is the config's: with `policy_delay = 3` the actor and
+/// the targets move on gradient steps 3, 6, 9 only, the critic on every one.
+#[test]
+fn td3_policy_delay_moves_the_actor_and_targets_every_d_steps() {
+    for (delay, want) in [(3usize, vec![3u64, 6, 9]), (2, vec![2, 4, 6, 8])] {
+        let mut agent = td3(
+            Td3Config {
+                common: small(),
+                policy_delay: delay,
+                target_update: TargetUpdate::WithActor,
+                ..Td3Config::default()
+            },
+            5,
+        );
+        let snap = |a: &Td3<F>| {
+            let s = a.export_state().tensors;
+            [
+                params(&s, "critic"),
+                params(&s, "actor"),
+                params(&s, "critic_target"),
+                params(&s, "actor_target"),
+            ]
+        };
+        let mut last = snap(&agent);
+        let mut moved: [Vec<u64>; 4] = Default::default();
+        for t in 1..=9 {
+            agent.update(&random_batch(t));
+            let now = snap(&agent);
+            for i in 0..4 {
+                if now[i] != last[i] {
+                    moved[i].push(t);
+                }
+            }
+            last = now;
+        }
+        assert_eq!(moved[0], (1..=9).collect::<Vec<_>>(), "critic, d = {delay}");
+        assert_eq!(moved[1], want, "actor, d = {delay}");
+        assert_eq!(moved[2], want, "critic target, d = {delay}");
+        assert_eq!(moved[3], want, "actor target, d = {delay}");
+    }
+}
+
+// ---------------------------------------------------------------- OAC
+
+/// `explore` samples `tanh(u)`, `u ~ N(mu_E, Sigma)`: over 40,000 draws the
+/// pre-tanh mean is `mu_E` (not `mu_T`), the std is pi's, and the mean lies
+/// `sqrt(2 delta)` = sqrt(2 * 3.69) from `mu_T` in the metric of Sigma.
+#[test]
+fn oac_explores_around_the_shifted_mean_at_the_kl_bound() {
+    let config = OacConfig {
+        common: small(),
+        ..OacConfig::default()
+    };
+    let mut agent = Oac::new(F::new(1), config.check().unwrap(), OBS, ACT, 5);
+    for t in 0..5 {
+        agent.update(&random_batch(t));
+    }
+    let batch = random_batch(50);
+    let obs = &batch.obs[..OBS];
+    agent.optimistic_shift(obs);
+    let (mu, sd, mu_e) = (
+        agent.mean.clone(),
+        agent.std.clone(),
+        agent.shifted_mean.clone(),
+    );
+    let n = 40_000;
+    let d = explore_stats(&mut agent, obs, n, &[0.0; ACT]);
+    let (m, s) = (d.mean, d.std);
+    for k in 0..ACT {
+        let se = sd[k] / (n as f64).sqrt();
+        assert!(
+            (m[k] - mu_e[k]).abs() < 5.0 * se,
+            "dim {k}: sample mean {} vs mu_E {} (mu_T {})",
+            m[k],
+            mu_e[k],
+            mu[k]
+        );
+        assert!(
+            (s[k] / sd[k] - 1.0).abs() < 0.03,
+            "dim {k}: std {} vs {}",
+            s[k],
+            sd[k]
+        );
+    }
+    let maha = (0..ACT)
+        .map(|k| ((m[k] - mu[k]) / sd[k]).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    let want = (2.0f64 * 3.69).sqrt();
+    assert!(
+        (maha - want).abs() < 0.05,
+        "the sampled mean lies {maha} from mu_T in Sigma's metric, want sqrt(2 delta) = {want}"
+    );
+}
+
+// ------------------------------------------------------------- ND-TOP
+
+/// The bandit's update, written out: f = R - R_prev; the window keeps the
+/// last 5; f_hat = (f - mean) / (population std + 1e-4) (0 with one value);
+/// the played arm's w decays by 0.9 and gains 0.1 f_hat / max(exp(w), 1e-4);
+/// the arms are drawn by softmax(w).
+#[test]
+fn bandit_arithmetic_decay_normalisation_and_learning_rate() {
+    let mut b = Bandit::new(BanditConfig::default(), 11);
+    let mut w = [0.0f64; 2];
+    let mut window: Vec<f64> = Vec::new();
+    let mut prev = 0.0;
+    let returns = [
+        10.0, 30.0, 25.0, 60.0, 40.0, 45.0, 90.0, 20.0, 70.0, 65.0, 80.0, 30.0, 95.0, 100.0,
+    ];
+    let mut decayed_nonzero = 0;
+    for (i, &r) in returns.iter().enumerate() {
+        let k = b.arm();
+        let f = r - prev;
+        prev = r;
+        window.push(f);
+        if window.len() > 5 {
+            window.remove(0);
+        }
+        let n = window.len() as f64;
+        let mean = window.iter().sum::<f64>() / n;
+        let sd = (window.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n).sqrt();
+        let f_hat = if window.len() > 1 {
+            (f - mean) / (sd + 1e-4)
+        } else {
+            0.0
+        };
+        decayed_nonzero += usize::from(w[k] != 0.0);
+        w[k] *= 0.9;
+        w[k] += 0.1 * f_hat / w[k].exp().max(1e-4);
+        b.update(r);
+        for j in 0..2 {
+            assert!(
+                (b.weights()[j] - w[j]).abs() < 1e-12,
+                "update {i}, arm {j}: w = {}, want {}",
+                b.weights()[j],
+                w[j]
+            );
+        }
+        if i == 1 {
+            // By hand: F = [10, 20], f = 20, mean 15, std 5.
+            assert!((w[k] - 0.1 * 5.0 / 5.0001).abs() < 1e-15);
+        }
+        let z = w[0].exp() + w[1].exp();
+        let p = b.probabilities();
+        assert!((p[0] - w[0].exp() / z).abs() < 1e-12 && (p[1] - w[1].exp() / z).abs() < 1e-12);
+    }
+    assert!(
+        decayed_nonzero >= 3,
+        "the sequence must update arms whose weight is not 0 (decay and exp(w) unexercised)"
+    );
+    assert!(
+        w[0] != 0.0 && w[1] != 0.0,
+        "both arms must be played: {w:?}"
+    );
+}
+
+/// Over 30 episodes, the arm the bandit draws for each episode is the beta
+/// of that episode's critic target and of the actor's bound: ND-TOP's
+/// losses equal those of a TD3 with the bound objective whose beta is set to
+/// the arm, and differ from that TD3's at the other arm.
+#[test]
+fn nd_top_episode_arm_reaches_the_critic_target_and_the_actor_bound() {
+    let mut top = td3(
+        Td3Config {
+            common: small(),
+            ..Td3Config::nd_top()
+        },
+        8,
+    );
+    let mut bound = td3(
+        Td3Config {
+            common: small(),
+            objective: Td3Objective::Bound,
+            bandit: None,
+            ..Td3Config::default()
+        },
+        8,
+    );
+    assert_eq!(top.bandit.as_ref().unwrap().beta(), top.beta);
+    let arms = [-1.0, 0.0];
+    let mut played = [0usize; 2];
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(4);
+    for episode in 0..30 {
+        let batch = random_batch(200 + episode);
+        let arm = top.bandit.as_ref().unwrap().arm();
+        played[arm] += 1;
+        let (beta, other) = (arms[arm], arms[1 - arm]);
+        bound.beta = beta;
+        let (ct, cb) = (
+            top.critic_loss_grad(&batch).0,
+            bound.critic_loss_grad(&batch).0,
+        );
+        assert_eq!(
+            ct, cb,
+            "episode {episode}: the critic target's beta is not the arm's {beta}"
+        );
+        let (at, ab) = (top.actor_loss_grad(&batch), bound.actor_loss_grad(&batch));
+        assert_eq!(
+            at, ab,
+            "episode {episode}: the actor's beta is not the arm's {beta}"
+        );
+        bound.beta = other;
+        assert_ne!(
+            cb,
+            bound.critic_loss_grad(&batch).0,
+            "the arms give one target"
+        );
+        assert_ne!(ab, bound.actor_loss_grad(&batch), "the arms give one bound");
+        bound.beta = beta;
+        // Two gradient steps (one actor step) in the episode, in step.
+        for u in 0..2 {
+            let b = random_batch(1000 + 2 * episode + u);
+            top.update(&b);
+            bound.update(&b);
+        }
+        top.on_episode_end(rng.random_range(-100.0..100.0));
+    }
+    assert!(played.iter().all(|&p| p >= 5), "arms played {played:?}");
+}
+
+// --------------------------------------------------------------- RedQ
+
+fn redq(actor_every: usize, seed: u64) -> Redq<F> {
+    let config = RedqConfig {
+        common: CommonConfig {
+            num_critics: 10,
+            ..small()
+        },
+        actor_every,
+        ..RedqConfig::default()
+    };
+    Redq::new(F::new(1), config.check().unwrap(), OBS, ACT, seed)
+}
+
+/// Each gradient step draws its own pair of target members, and the pair
+/// is what enters the TD target: the same pair gives the same loss, other
+/// pairs other losses.
+#[test]
+fn redq_draws_a_subset_per_update_and_the_target_uses_it() {
+    let mut agent = redq(1, 3);
+    let mut subsets = Vec::new();
+    for t in 0..20 {
+        agent.update(&random_batch(t));
+        subsets.push(agent.subset().to_vec());
+    }
+    let changes = subsets.windows(2).filter(|w| w[0] != w[1]).count();
+    assert!(
+        changes >= 15,
+        "the subset changed {changes} times in 20 updates"
+    );
+    let batch = random_batch(99);
+    let mut loss_of = std::collections::BTreeMap::new();
+    for _ in 0..60 {
+        agent.draw_subset();
+        let mut s = agent.subset().to_vec();
+        s.sort();
+        let loss = agent.critic_loss_grad(&batch).0;
+        if let Some(&l) = loss_of.get(&s) {
+            assert_eq!(
+                l, loss,
+                "subset {s:?}: the loss is not a function of the subset"
+            );
+        }
+        loss_of.insert(s, loss);
+    }
+    let mut distinct: Vec<f64> = loss_of.values().copied().collect();
+    distinct.sort_by(f64::total_cmp);
+    distinct.dedup();
+    // Subsets that share the member lowest on every row share the target,
+    // so not every pair has its own loss; the pair must still matter.
+    assert!(
+        loss_of.len() >= 10 && 2 * distinct.len() >= loss_of.len(),
+        "{} subsets, {} losses: the subset does not reach the target",
+        loss_of.len(),
+        distinct.len()
+    );
+}
+
+/// `actor_every = 3`: the actor and alpha move on gradient steps 3, 6, 9;
+/// the critic on every step. `actor_every = 1`: the actor on every step.
+#[test]
+fn redq_actor_and_temperature_step_every_actor_every_updates() {
+    for (every, want) in [(3usize, vec![3u64, 6, 9]), (1, (1..=9).collect())] {
+        let mut agent = redq(every, 4);
+        let snap = |a: &Redq<F>| {
+            let s = a.export_state();
+            (
+                params(&s.tensors, "critic"),
+                params(&s.tensors, "actor"),
+                format!("{:?}", s.meta.scalars),
+            )
+        };
+        let mut last = snap(&agent);
+        let (mut critic, mut actor, mut alpha) = (Vec::new(), Vec::new(), Vec::new());
+        for t in 1..=9 {
+            agent.update(&random_batch(t));
+            let now = snap(&agent);
+            if now.0 != last.0 {
+                critic.push(t);
+            }
+            if now.1 != last.1 {
+                actor.push(t);
+            }
+            if now.2 != last.2 {
+                alpha.push(t);
+            }
+            last = now;
+        }
+        assert_eq!(critic, (1..=9).collect::<Vec<_>>(), "every {every}");
+        assert_eq!(actor, want, "actor, every {every}");
+        assert_eq!(alpha, want, "alpha, every {every}");
+    }
+}
+
+// ---------------------------------------------------------------- BRO
+
+/// pi_o explores around `mu_c + shift(s, mu_c)`, the shift computed here
+/// from the shift network's parameters (head gain 1, so the shift is many
+/// standard errors wide), with 0.75 of pi_c's std (median and quartiles of
+/// the pre-tanh draws, robust where a wide std saturates the tanh).
+#[test]
+fn bro_explores_around_the_shifted_mean() {
+    let shape = BroNetShape {
+        width: 8,
+        blocks: 1,
+    };
+    let d = BroConfig::default();
+    let config = BroConfig {
+        common: CommonConfig {
+            critic_bronet: Some(shape),
+            actor_bronet: Some(shape),
+            batch_size: BATCH,
+            ..d.common
+        },
+        quantiles: 5,
+        optimistic_bronet: shape,
+        shift_gain: 1.0,
+        ..d
+    };
+    let mut a = Bro::new(F::new(1), config.check().unwrap(), OBS, ACT, 21);
+    let b = F::new(1);
+    let obs = [0.3f32, -0.2, 0.5, 0.1];
+    a.core
+        .actor
+        .act(&a.core.backend, &obs, &[0.0; ACT], 0.0, &mut [0.0f32; ACT]);
+    let (mu_c, sd_c) = (
+        a.core.actor.last_act().mean.clone(),
+        a.core.actor.last_act().std.clone(),
+    );
+    let input: Vec<f64> = obs
+        .iter()
+        .map(|&x| x as f64)
+        .chain(mu_c.iter().copied())
+        .collect();
+    let mut tape = b.new_tape(&a.optimistic.spec);
+    let shift = b
+        .mlp_forward(&a.optimistic.model.params, &input, 1, &mut tape)
+        .to_vec();
+    let n = 40_000;
+    let d = explore_stats(&mut a, &obs, n, &[0.0; ACT]);
+    for k in 0..ACT {
+        let sd = 0.75 * sd_c[k];
+        // The median's standard error.
+        let se = 1.2533 * sd / (n as f64).sqrt();
+        assert!(
+            shift[k].abs() > 8.0 * se,
+            "the test needs a visible shift: {shift:?}, se {se}"
+        );
+        assert!(
+            (d.median[k] - (mu_c[k] + shift[k])).abs() < 5.0 * se,
+            "dim {k}: sample median {} vs mu_c + shift = {} (mu_c {})",
+            d.median[k],
+            mu_c[k] + shift[k],
+            mu_c[k]
+        );
+        assert!(
+            (d.iqr_std[k] / sd - 1.0).abs() < 0.03,
+            "dim {k}: std {} vs 0.75 std_c = {sd}",
+            d.iqr_std[k]
+        );
+    }
+}
