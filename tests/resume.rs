@@ -2,7 +2,9 @@
 //! environment that snapshots itself, and restored into fresh objects
 //! continues bit for bit; mismatched snapshots are refused.
 
-use dac_core::config::{CommonConfig, DacConfig, ResetInit, SacConfig, TrainerConfig};
+use dac_core::config::{
+    CommonConfig, DacConfig, ResetInit, ResetTiming, SacConfig, TrainerConfig,
+};
 use dac_core::env::{ActionSpec, EnvError, ObservationSpec, StepOutcome};
 use dac_core::envs::Pendulum;
 use dac_core::state::StateError;
@@ -48,6 +50,7 @@ fn trainer_with_resets<A: Agent>(
         seed: 3,
         reset_steps,
         reset_init,
+        reset_timing: ResetTiming::AfterEvaluation,
     };
     Trainer::new(
         config.check().unwrap(),
