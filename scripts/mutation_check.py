@@ -3,7 +3,7 @@
 
 Applies each mutation below to dac-core's sources, one at a time, runs the
 fast test subset (dac-core's unit tests and dac-core/tests/dac_behaviour.rs,
-release mode), and requires at least one test to fail. The sources are
+baselines.rs, defaults.rs and reset_order.rs, release mode), and requires at least one test to fail. The sources are
 restored after each mutation, also on Ctrl-C, SIGTERM or an error. Prints which tests
 caught each mutation and exits non-zero if any mutation survived, if a
 mutation no longer applies (its text is not in the source exactly once), or
@@ -25,7 +25,8 @@ import time
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 TEST_CMD = [
     "cargo", "test", "--release", "--no-fail-fast", "-p", "dac-core",
-    "--lib", "--test", "dac_behaviour",
+    "--lib", "--test", "dac_behaviour", "--test", "baselines",
+    "--test", "defaults", "--test", "reset_order",
 ]
 
 # dac-nn's mutations run dac-nn's own tests (thread splits, gradients).
@@ -83,6 +84,13 @@ FAST = "dac-core/src/fast_f32.rs"
 QUANTILE = "dac-core/src/quantile.rs"
 BOUNDED = "dac-core/src/bounded.rs"
 OPTIM = "dac-core/src/optim.rs"
+CONFIG = "dac-core/src/config.rs"
+TD3 = "dac-core/src/agents/td3.rs"
+OAC = "dac-core/src/agents/oac.rs"
+REDQ = "dac-core/src/agents/redq.rs"
+BANDIT = "dac-core/src/bandit.rs"
+SHIFT = "dac-core/src/agents/shift_actor.rs"
+PRESETS = "dac-cli/src/presets.rs"
 NN = "dac-nn/src/lib.rs"
 SWEEP = "dac-cli/src/sweep.rs"
 BRONET = "dac-nn/src/bronet.rs"
@@ -95,6 +103,102 @@ RUN = "dac-cli/src/run.rs"
 
 # (name, file, [(original text, mutated text), ...])
 MUTATIONS = [
+    # Resets: where in the step, and whether they happen (reset_order.rs).
+    ("reset before the step's updates (not the released order)", TRAINER, [
+        ("        if reset && self.config.reset_timing == ResetTiming::BeforeUpdates {",
+         "        if reset {"),
+        ("        if reset && self.config.reset_timing == ResetTiming::AfterEvaluation {",
+         "        if false {"),
+    ]),
+    ("reset after the step's updates skipped", TRAINER, [(
+        "        if reset && self.config.reset_timing == ResetTiming::AfterEvaluation {\n"
+        "            self.agent.reset(self.config.reset_init, self.step);\n"
+        "        }\n",
+        "",
+    )]),
+    ("BRO's reset timing ignored (resets after the evaluation)", TRAINER, [(
+        "        if reset && self.config.reset_timing == ResetTiming::BeforeUpdates {",
+        "        if false {",
+    )]),
+    # Presets (presets.rs's own tests; tests/preset_defaults.rs).
+    ("dac-plus: a reset every 250k to 2.75M", PRESETS, [(
+        '               2000000, 2500000]\\nreset_init = \\"initial\\"\\n\\\n               [dac]\\ncopy_schedule = { kind = \\"every\\"',
+        '               1750000, 2000000, 2250000, 2500000, 2750000]\\nreset_init = \\"initial\\"\\n\\\n               [dac]\\ncopy_schedule = { kind = \\"every\\"',
+    )]),
+    ("released: the default 1M replay buffer", PRESETS, [(
+        'script\'s reset list",\n        toml: "[trainer]\\ntotal_steps = 3000000\\ninitial_steps = 25000\\nreplay_ratio = 15\\n\\\n               replay_capacity = 3000000\\n\\\n',
+        'script\'s reset list",\n        toml: "[trainer]\\ntotal_steps = 3000000\\ninitial_steps = 25000\\nreplay_ratio = 15\\n\\\n',
+    )]),
+    # Defaults against Table 1 and BRO's code (defaults.rs).
+    ("TD3: exploration sigma 0.1 (TD3's code, not Table 1)", CONFIG, [(
+        "            exploration_std: 0.5,", "            exploration_std: 0.1,")]),
+    ("OAC: beta_UB 4.66 (OAC's script, not Table 1)", CONFIG, [(
+        "            optimism: 4.36,", "            optimism: 4.66,")]),
+    ("RedQ: subset of 3", CONFIG, [(
+        "            target_subset: 2,", "            target_subset: 3,")]),
+    ("bandit: learning rate 0.01", BANDIT, [(
+        "            learning_rate: 0.1,", "            learning_rate: 0.01,")]),
+    ("alpha's Adam beta1 0.5 for every algorithm", CONFIG, [(
+        "            temperature_beta1: 0.9,", "            temperature_beta1: 0.5,")]),
+    ("BRO: kappa 0.5", CONFIG, [(
+        "            kappa: 1.0,", "            kappa: 0.5,")]),
+    # Mechanisms (baselines.rs).
+    ("TD3: exploration noise of TD3's 0.1 whatever the config", TD3, [(
+        "        let sd = self.config.exploration_std;", "        let sd = 0.1;")]),
+    ("TD3: no target-policy smoothing", TD3, [(
+        "            *a = (mu + (sd * n).max(-clip).min(clip)).max(-one).min(one);",
+        "            *a = (mu + (sd * n).max(-clip).min(clip) * B::Scalar::zero()).max(-one).min(one);",
+    )]),
+    ("TD3: smoothing noise drawn once, reused by every update", TD3, [(
+        "        fill_noise(&mut self.rng, &mut self.noise);\n        let (critic_loss",
+        "        if self.updates == 1 {\n            fill_noise(&mut self.rng, &mut self.noise);\n        }\n        let (critic_loss",
+    )]),
+    ("TD3: no policy delay (actor every step)", TD3, [(
+        "        let actor_step = self.updates.is_multiple_of(self.config.policy_delay as u64);",
+        "        let actor_step = true;",
+    )]),
+    ("TD3: policy delay fixed at 2", TD3, [(
+        "        let actor_step = self.updates.is_multiple_of(self.config.policy_delay as u64);",
+        "        let actor_step = self.updates.is_multiple_of(2);",
+    )]),
+    ("OAC: explore around the unshifted mean", OAC, [(
+        "action.iter_mut().zip(&self.shifted_mean).zip(&self.std)",
+        "action.iter_mut().zip(&self.mean).zip(&self.std)",
+    )]),
+    ("OAC: shift of length delta (the released code's rule) by default", CONFIG, [(
+        "            OacShift::Sqrt2Delta => (2.0 * self.kl_bound).sqrt(),",
+        "            OacShift::Sqrt2Delta => self.kl_bound,",
+    )]),
+    ("bandit: no decay of the played arm", BANDIT, [(
+        "        *w *= self.config.decay;\n", "")]),
+    ("bandit: no exp(w) normalisation", BANDIT, [(
+        "        *w += self.config.learning_rate * f_hat / w.exp().max(1e-4);",
+        "        *w += self.config.learning_rate * f_hat;",
+    )]),
+    ("ND-TOP: the episode's arm never reaches the learner", TD3, [(
+        "            b.update(episode_return);\n            self.beta = b.beta();",
+        "            b.update(episode_return);",
+    )]),
+    ("ND-TOP: the actor's bound at the fixed pessimism", TD3, [(
+        "                B::Scalar::of(self.beta),\n                -B::Scalar::one(),",
+        "                B::Scalar::of(self.config.common.pessimism),\n                -B::Scalar::one(),",
+    )]),
+    ("RedQ: one subset for every update", REDQ, [(
+        "        self.draw_subset();\n", "        if self.updates == 1 {\n            self.draw_subset();\n        }\n")]),
+    ("RedQ: the target over all members, not the subset", REDQ, [(
+        "critic_loss_grad_over(batch, Some(&subset[..m]))",
+        "critic_loss_grad_over(batch, Some(&subset[..]))",
+    )]),
+    ("RedQ: actor every gradient step whatever actor_every", REDQ, [(
+        "        if self.updates.is_multiple_of(self.config.actor_every as u64) {",
+        "        if true {",
+    )]),
+    ("BRO: explore without the shift", SHIFT, [(
+        "            let u = mean_c[i] + out[i] + multiplier * std_c[i] * noise[i];\n"
+        "            *a = u.tanh().f32().clamp(-1.0, 1.0);",
+        "            let u = mean_c[i] + out[i] * B::Scalar::zero() + multiplier * std_c[i] * noise[i];\n"
+        "            *a = u.tanh().f32().clamp(-1.0, 1.0);",
+    )]),
     ("plot: the palette cycles after six colours", PLOT, [(
         "    C[i % C.len()]\n",
         "    C[i % 6]\n",
