@@ -3,7 +3,7 @@
 
 Applies each mutation below to dac-core's sources, one at a time, runs the
 fast test subset (dac-core's unit tests and dac-core/tests/dac_behaviour.rs,
-baselines.rs, defaults.rs and reset_order.rs, release mode), and requires at least one test to fail. The sources are
+baselines.rs, defaults.rs, reset_order.rs and bro_update.rs, release mode), and requires at least one test to fail. The sources are
 restored after each mutation, also on Ctrl-C, SIGTERM or an error. Prints which tests
 caught each mutation and exits non-zero if any mutation survived, if a
 mutation no longer applies (its text is not in the source exactly once), or
@@ -26,7 +26,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 TEST_CMD = [
     "cargo", "test", "--release", "--no-fail-fast", "-p", "dac-core",
     "--lib", "--test", "dac_behaviour", "--test", "baselines",
-    "--test", "defaults", "--test", "reset_order",
+    "--test", "defaults", "--test", "reset_order", "--test", "bro_update",
 ]
 
 # dac-nn's mutations run dac-nn's own tests (thread splits, gradients).
@@ -90,6 +90,7 @@ OAC = "dac-core/src/agents/oac.rs"
 REDQ = "dac-core/src/agents/redq.rs"
 BANDIT = "dac-core/src/bandit.rs"
 SHIFT = "dac-core/src/agents/shift_actor.rs"
+BRO = "dac-core/src/agents/bro.rs"
 PRESETS = "dac-cli/src/presets.rs"
 NN = "dac-nn/src/lib.rs"
 SWEEP = "dac-cli/src/sweep.rs"
@@ -193,6 +194,18 @@ MUTATIONS = [
         "        if self.updates.is_multiple_of(self.config.actor_every as u64) {",
         "        if true {",
     )]),
+    ("BRO: pi_o's step before pi_c's", BRO, [
+        ("        self.core.actor.model.step(&self.core.backend);\n"
+         "        fill_noise(&mut self.rng, &mut self.optimistic_noise);",
+         "        fill_noise(&mut self.rng, &mut self.optimistic_noise);"),
+        ("        self.optimistic.model.step(&self.core.backend);\n"
+         "        self.core.temperature_step(entropy);",
+         "        self.optimistic.model.step(&self.core.backend);\n"
+         "        self.core.actor.model.step(&self.core.backend);\n"
+         "        self.core.temperature_step(entropy);"),
+    ]),
+    ("BRO: KL without its 1/2", BRO, [(
+        "let term = half * s * s * inv_var;", "let term = s * s * inv_var;")]),
     ("BRO: explore without the shift", SHIFT, [(
         "            let u = mean_c[i] + out[i] + multiplier * std_c[i] * noise[i];\n"
         "            *a = u.tanh().f32().clamp(-1.0, 1.0);",
