@@ -27,6 +27,9 @@
 //! `--env-steps N` changes the run length of any preset (a multiple of
 //! 2, so that DAC's and SAC's agent steps are whole).
 //!
+//! Scores are read at each arm's last evaluation, as BRO's paper reports
+//! them at 1M env steps (`--point max-average` for the DAC paper's rule).
+//!
 //! Writes `<out>/<arm>/<task>/seed<k>` run directories, `<out>/aggregate/`
 //! (curves against environment steps) and `<out>/bro.png`.
 
@@ -57,10 +60,16 @@ struct Plan {
 const PAPER_ACTION_REPEAT: u64 = 2;
 
 const USAGE: &str = "bro [--preset full|two-hour|tiny] [--env-steps N] [--override KEY=VALUE] [--out DIR] \
-     [--workers N] [--resamples N] [--list]";
+     [--workers N] [--resamples N] [--point final|max-average] [--list]";
 
 fn main() -> anyhow::Result<()> {
-    let args = Args::parse("two-hour", &["--env-steps", "--override"], USAGE);
+    // BRO's paper reports its scores at 1M env steps: the last evaluation.
+    let args = Args::parse_scored(
+        "two-hour",
+        dac_cli::aggregate::Point::Final,
+        &["--env-steps", "--override"],
+        USAGE,
+    );
     let mut p = match args.preset.as_str() {
         "full" => Plan {
             tasks: vec!["cheetah-run", "humanoid-stand"],

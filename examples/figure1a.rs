@@ -143,7 +143,7 @@ fn preset(set: &str, name: &str) -> Option<Preset> {
 }
 
 const USAGE: &str = "figure1a [--set table2|table3|dog] [--preset full|two-hour|tiny] \
-     [--algos A,B] [--presets P,Q] [--override KEY=VALUE] [--out DIR] [--workers N] [--resamples N] [--list]";
+     [--algos A,B] [--presets P,Q] [--override KEY=VALUE] [--out DIR] [--workers N] [--resamples N] [--point max-average|final] [--list]";
 
 fn main() -> anyhow::Result<()> {
     let args = Args::parse(

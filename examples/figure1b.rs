@@ -48,7 +48,7 @@ struct Plan {
 }
 
 const USAGE: &str = "figure1b [--preset full|two-hour|tiny] [--presets P,Q] [--override KEY=VALUE] [--out DIR] \
-     [--workers N] [--resamples N] [--list]";
+     [--workers N] [--resamples N] [--point max-average|final] [--list]";
 
 fn main() -> anyhow::Result<()> {
     let args = Args::parse("two-hour", &["--presets", "--override"], USAGE);

@@ -48,7 +48,7 @@ const ABLATIONS: [&str; 10] = [
 ];
 
 const USAGE: &str = "figure4 [--preset full|two-hour|tiny] [--no-layer-norm true] [--override KEY=VALUE] [--out DIR] \
-     [--workers N] [--resamples N] [--list]";
+     [--workers N] [--resamples N] [--point max-average|final] [--list]";
 
 fn main() -> anyhow::Result<()> {
     let args = Args::parse("two-hour", &["--no-layer-norm", "--override"], USAGE);

@@ -198,6 +198,11 @@ fn figure4_tiny_runs_dac_and_its_ten_ablations() {
         assert!(summary.contains("\"complete\": true"), "{arm}: {summary}");
     }
     assert!(dir.join("figure4.png").is_file());
+    // App. G.1's scoring by default.
+    assert!(
+        text.contains("scores read at each arm's max-average step"),
+        "{text}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -2,9 +2,7 @@
 //! environment that snapshots itself, and restored into fresh objects
 //! continues bit for bit; mismatched snapshots are refused.
 
-use dac_core::config::{
-    CommonConfig, DacConfig, ResetInit, ResetTiming, SacConfig, TrainerConfig,
-};
+use dac_core::config::{CommonConfig, DacConfig, ResetInit, ResetTiming, SacConfig, TrainerConfig};
 use dac_core::env::{ActionSpec, EnvError, ObservationSpec, StepOutcome};
 use dac_core::envs::Pendulum;
 use dac_core::state::StateError;

@@ -129,8 +129,8 @@ pub fn network_bytes(config: &RunConfig, obs_dim: usize, action_dim: usize) -> u
 }
 
 /// The bytes of the replay rows the run writes: per transition the f32
-/// observation, next observation, action, reward and mask, `4 (2 obs + act
-/// + 2)` bytes, for `min(replay_capacity, total_steps)` rows (the ring is
+/// observation, next observation, action, reward and mask, that is
+/// `4 (2 obs + act + 2)` bytes, for `min(replay_capacity, total_steps)` rows (the ring is
 /// allocated zeroed, so the rows a run never writes are never resident).
 /// The `released` and `dac-plus` presets' 3M rows: 1.9 GB at humanoid
 /// sizes (observation 67, action 21), 5.8 GB at dog sizes (223, 38).

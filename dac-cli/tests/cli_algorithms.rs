@@ -29,53 +29,79 @@ fn scratch(name: &str) -> PathBuf {
 }
 
 /// The docs' `dac train --preset sr-sac ...` and `--preset sr-dac`, on the
-/// pendulum with tiny networks and a reset inside the run.
+/// pendulum with tiny networks and a reset inside the run (at step 300, an
+/// evaluation step), next to the same run without the reset: the reset
+/// step's evaluation is the pre-reset agent's (the released loop resets
+/// after the step's updates and evaluation), so it equals the run without
+/// the reset, and the next evaluation differs.
 #[test]
 fn high_replay_presets_train_with_resets() {
     for (preset, algo) in [("sr-sac", "sac"), ("sr-dac", "dac")] {
-        let dir = scratch(preset);
-        let d = dir.display().to_string();
-        let out = dac(&[
-            "train",
-            "--task",
-            "pendulum",
-            "--preset",
-            preset,
-            "--steps",
-            "500",
-            "--initial-steps",
-            "100",
-            "--eval-every",
-            "250",
-            "--eval-episodes",
-            "1",
-            "--hidden",
-            "16,16",
-            "--batch-size",
-            "32",
-            "--set",
-            "trainer.reset_steps=[300]",
-            "--plain",
-            "--run-dir",
-            &d,
-        ]);
-        assert!(out.status.success(), "{}", text(&out));
-        assert!(
-            text(&out).contains(&format!("training {algo}")),
-            "{}",
-            text(&out)
-        );
-        let config = fs::read_to_string(dir.join("config.toml")).unwrap();
-        assert!(
-            config.contains(&format!("preset = \"{preset}\"")),
-            "{config}"
-        );
-        assert!(config.contains("replay_ratio = 15"), "{config}");
-        assert!(config.contains("reset_steps = [300]"), "{config}");
-        let summary = fs::read_to_string(dir.join("summary.json")).unwrap();
-        // 400 learning steps at replay ratio 15.
-        assert!(summary.contains("\"updates\": 6000"), "{summary}");
-        let _ = fs::remove_dir_all(&dir);
+        let run = |resets: &str| {
+            let dir = scratch(&format!("{preset}-{}", resets.len()));
+            let d = dir.display().to_string();
+            let set = format!("trainer.reset_steps={resets}");
+            let out = dac(&[
+                "train",
+                "--task",
+                "pendulum",
+                "--preset",
+                preset,
+                "--steps",
+                "500",
+                "--initial-steps",
+                "100",
+                "--eval-every",
+                "100",
+                "--eval-episodes",
+                "1",
+                "--hidden",
+                "16,16",
+                "--batch-size",
+                "32",
+                "--set",
+                &set,
+                "--plain",
+                "--run-dir",
+                &d,
+            ]);
+            assert!(out.status.success(), "{}", text(&out));
+            assert!(
+                text(&out).contains(&format!("training {algo}")),
+                "{}",
+                text(&out)
+            );
+            let config = fs::read_to_string(dir.join("config.toml")).unwrap();
+            assert!(
+                config.contains(&format!("preset = \"{preset}\"")),
+                "{config}"
+            );
+            assert!(config.contains("replay_ratio = 15"), "{config}");
+            assert!(
+                config.contains(&format!("reset_steps = {resets}")),
+                "{config}"
+            );
+            let summary = fs::read_to_string(dir.join("summary.json")).unwrap();
+            // 400 learning steps at replay ratio 15, with or without a reset.
+            assert!(summary.contains("\"updates\": 6000"), "{summary}");
+            let evals = fs::read_to_string(dir.join("eval.csv")).unwrap();
+            let _ = fs::remove_dir_all(&dir);
+            evals
+                .lines()
+                .skip(1)
+                .map(|l| {
+                    let (step, rest) = l.split_once(',').unwrap();
+                    (step.parse::<u64>().unwrap(), rest.to_string())
+                })
+                .collect::<Vec<_>>()
+        };
+        let with = run("[300]");
+        let without = run("[]");
+        let at = |evals: &[(u64, String)], step: u64| {
+            evals.iter().find(|e| e.0 == step).unwrap().1.clone()
+        };
+        assert_eq!(at(&with, 300), at(&without, 300), "{preset}: step 300");
+        assert_ne!(at(&with, 400), at(&without, 400), "{preset}: step 400");
     }
 }
 

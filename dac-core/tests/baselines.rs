@@ -95,8 +95,8 @@ struct Draws {
 
 /// Statistics of `n` exploration actions at `obs`.
 fn explore_stats(agent: &mut dyn Agent, obs: &[f32], n: usize, centre: &[f64]) -> Draws {
-    let mut pre = vec![Vec::with_capacity(n); ACT];
-    let mut post = vec![Vec::with_capacity(n); ACT];
+    let mut pre: Vec<Vec<f64>> = (0..ACT).map(|_| Vec::with_capacity(n)).collect();
+    let mut post: Vec<Vec<f64>> = (0..ACT).map(|_| Vec::with_capacity(n)).collect();
     let mut a = [0.0f32; ACT];
     for _ in 0..n {
         agent.explore(obs, &mut a);
@@ -339,12 +339,10 @@ fn bandit_arithmetic_decay_normalisation_and_learning_rate() {
         w[k] *= 0.9;
         w[k] += 0.1 * f_hat / w[k].exp().max(1e-4);
         b.update(r);
-        for j in 0..2 {
+        for (j, (&got, &want)) in b.weights().iter().zip(&w).enumerate() {
             assert!(
-                (b.weights()[j] - w[j]).abs() < 1e-12,
-                "update {i}, arm {j}: w = {}, want {}",
-                b.weights()[j],
-                w[j]
+                (got - want).abs() < 1e-12,
+                "update {i}, arm {j}: w = {got}, want {want}"
             );
         }
         if i == 1 {

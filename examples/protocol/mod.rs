@@ -2,12 +2,15 @@
 //! a grid of arms (algorithm, preset) x tasks x seeds with the protocol's
 //! trainer settings, run as a resumable sweep (one run directory per cell;
 //! rerun the same command after an interruption), aggregated with RLiable
-//! statistics (`dac aggregate`'s code) and drawn (`dac plot`'s code).
+//! statistics (`dac aggregate`'s code) and drawn (`dac plot`'s code). Each
+//! arm is scored at its max-average step (the paper's App. G.1: average
+//! over seeds and tasks, then the best evaluation point); `--point final`
+//! scores the last evaluation instead.
 
 use std::path::PathBuf;
 use std::time::Instant;
 
-use dac_cli::aggregate::{self, Options};
+use dac_cli::aggregate::{self, Options, Point};
 use dac_cli::plot;
 use dac_cli::sweep::{self, Arm, Outcome, Sweep};
 use toml::Value;
@@ -58,15 +61,26 @@ pub struct Args {
     pub resamples: usize,
     /// `--list`: print the plan and exit.
     pub list: bool,
+    /// `--point max-average|final`: where each arm's scores are read
+    /// (default the paper's max-average step).
+    pub point: Point,
     /// Flags the example handles itself, `(flag, value)`.
     pub other: Vec<(String, String)>,
 }
 
 impl Args {
-    /// Parses `--preset P --out DIR --workers N --resamples N --list` and
+    /// Parses `--preset P --out DIR --workers N --resamples N --point
+    /// max-average|final --list` and
     /// the example's own flags `own` (each taking one value); anything
     /// else prints `usage` and exits with status 2.
+    #[allow(dead_code)] // the bro example scores at its last evaluation
     pub fn parse(default_preset: &str, own: &[&str], usage: &str) -> Args {
+        Self::parse_scored(default_preset, Point::MaxAverage, own, usage)
+    }
+
+    /// [`Self::parse`] with another default for `--point` (an example
+    /// whose source scores at the end of the run).
+    pub fn parse_scored(default_preset: &str, point: Point, own: &[&str], usage: &str) -> Args {
         let fail = || -> ! {
             eprintln!("usage: {usage}");
             std::process::exit(2)
@@ -77,6 +91,7 @@ impl Args {
             workers: 2,
             resamples: 50_000,
             list: false,
+            point,
             other: Vec::new(),
         };
         let mut args = std::env::args().skip(1);
@@ -91,6 +106,13 @@ impl Args {
                 "--out" => a.out = Some(PathBuf::from(val)),
                 "--workers" => a.workers = val.parse().unwrap_or_else(|_| fail()),
                 "--resamples" => a.resamples = val.parse().unwrap_or_else(|_| fail()),
+                "--point" => {
+                    a.point = match val.as_str() {
+                        "max-average" => Point::MaxAverage,
+                        "final" => Point::Final,
+                        _ => fail(),
+                    }
+                }
                 f if own.contains(&f) => a.other.push((flag, val)),
                 _ => fail(),
             }
@@ -238,6 +260,7 @@ impl Protocol {
         let mut options = Options::default();
         options.bootstrap.resamples = args.resamples;
         options.env_steps = self.env_steps;
+        options.point = args.point;
         let report = aggregate::aggregate(&found.runs, &options)?;
         let agg = out.join("aggregate");
         aggregate::write(&report, &agg)?;
@@ -258,6 +281,13 @@ impl Protocol {
                 );
             }
         }
+        println!(
+            "scores read {}",
+            match args.point {
+                Point::MaxAverage => "at each arm's max-average step (App. G.1)",
+                Point::Final => "at each arm's last evaluation (--point final)",
+            }
+        );
         println!("wrote {} and {}", agg.display(), picture.display());
         Ok(Some(out))
     }
