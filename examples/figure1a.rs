@@ -145,7 +145,7 @@ fn preset(set: &str, name: &str) -> Option<Preset> {
 }
 
 const USAGE: &str = "figure1a [--tasks table2|table3|dog] [--scale full|two-hour|tiny] \
-     [--algos A,B] [--presets P,Q] [--override KEY=VALUE] [--out DIR] [--workers N] [--resamples N] [--list]";
+     [--algos A,B] [--presets P,Q] [--override KEY=VALUE] [--out DIR] [--workers N] [--resamples N] [--point max-average|final] [--list]";
 
 fn main() -> anyhow::Result<()> {
     let args = Args::parse(

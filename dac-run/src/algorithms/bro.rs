@@ -9,9 +9,11 @@ use crate::preset::Preset;
 /// agent steps), 2,500 uniform-random steps, evaluation every 25,000 steps
 /// (5 episodes), resets drawing fresh parameters (docs/references.md,
 /// BRO A2; `reset_init = "initial"` restores the released code's re-run of
-/// the initialisation). Ends inside `[trainer]`.
+/// the initialisation) and falling before the step's updates, as
+/// `bro_learner.py` re-initialises inside `update(batches, i)`. Ends inside
+/// `[trainer]`.
 const BRO_RUN: &str = "action_repeat = 1\n[trainer]\ninitial_steps = 2500\neval_every = 25000\n\
-                       reset_init = \"fresh\"\n";
+                       reset_init = \"fresh\"\nreset_timing = \"before_updates\"\n";
 
 /// The registry entry.
 pub const BRO: Algo = Algo::new(&Entry {

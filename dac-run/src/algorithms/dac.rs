@@ -81,12 +81,14 @@ const PRESETS: &[Preset] = &[
     Preset {
         name: "dac-plus",
         paper: "SR-DAC+ (Table 1 DAC+ block, Sec. 4, App. G.2): SR-DAC with 25k initial \
-                steps, (256, 256, 256) networks, pi_o copied every 20k, 3M steps, resets \
-                at 50k and every 250k after",
+                steps, (256, 256, 256) networks, pi_o copied every 20k, 3M steps; the \
+                released train_parallel.py's 3M replay buffer and reset list (50k, 250k, \
+                500k, 750k, 1M, 1.25M, 1.5M, 2M, 2.5M)",
         toml: &[
             "[trainer]\ntotal_steps = 3000000\ninitial_steps = 25000\nreplay_ratio = 15\n\
+               replay_capacity = 3000000\n\
                reset_steps = [50000, 250000, 500000, 750000, 1000000, 1250000, 1500000, \
-               1750000, 2000000, 2250000, 2500000, 2750000]\nreset_init = \"initial\"\n\
+               2000000, 2500000]\nreset_init = \"initial\"\n\
                [dac]\ncopy_schedule = { kind = \"every\", every = 20000 }\n\
                [dac.common]\nactor_hidden = [256, 256, 256]\ncritic_hidden = [256, 256, 256]\n",
         ],
@@ -94,10 +96,12 @@ const PRESETS: &[Preset] = &[
     Preset {
         name: "released",
         paper: "the authors' train_parallel.py as run: 3M steps, 25k warm-up, replay ratio \
-                15, 3 x 256 networks, pi_o re-drawn every 25k (never copied), \
-                beta_ub_0 = -0.5, independent pi_o init, the script's reset list",
+                15, a 3M replay buffer (never evicts), 3 x 256 networks, pi_o re-drawn \
+                every 25k (never copied), beta_ub_0 = -0.5, independent pi_o init, the \
+                script's reset list",
         toml: &[
             "[trainer]\ntotal_steps = 3000000\ninitial_steps = 25000\nreplay_ratio = 15\n\
+               replay_capacity = 3000000\n\
                reset_steps = [50000, 250000, 500000, 750000, 1000000, 1250000, 1500000, \
                2000000, 2500000]\nreset_init = \"initial\"\n\
                [dac]\ninit_optimism = -0.5\noptimistic_init = \"independent\"\n\

@@ -71,9 +71,8 @@ mod tests {
         assert_eq!(plus.trainer.initial_steps, 25_000);
         assert_eq!(plus.common().actor_hidden, vec![256; 3]);
         assert_eq!(plus.common().critic_hidden, vec![256; 3]);
-        let steps = &plus.trainer.reset_steps;
-        assert_eq!(steps[0], 50_000);
-        assert!(steps.windows(2).skip(1).all(|w| w[1] - w[0] == 250_000));
+        assert_eq!(plus.trainer.reset_steps, RELEASED_RESET_STEPS.to_vec());
+        assert_eq!(plus.trainer.replay_capacity, 3_000_000);
         assert_eq!(
             plus.agent_config::<dac_core::DacConfig>()
                 .unwrap()
@@ -127,6 +126,7 @@ mod tests {
     fn released_preset_is_the_released_code() {
         let c = preset("released");
         assert_eq!(c.trainer.reset_steps, RELEASED_RESET_STEPS.to_vec());
+        assert_eq!(c.trainer.replay_capacity, 3_000_000);
         assert_eq!(
             (
                 c.trainer.initial_steps,
