@@ -9,16 +9,18 @@
 //! (see docs/backends.md).
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
-use dac_core::config::{
-    BroConfig, BroNetShape, CommonConfig, DacConfig, RedqConfig, SacConfig, Td3Config,
-};
+use dac_core::config::{BroConfig, BroNetShape, CommonConfig, DacConfig};
 use dac_core::replay::Batch;
-use dac_core::{Agent, Backend, Bro, Dac, MlpSpec, Redq, Sac, Td3};
+use dac_core::{Agent, Backend, Bro, Dac, MlpSpec};
 use dac_nn::{Candle, Faer, Vjp};
+use dac_run::Algo;
+use dac_run::algorithms::{DAC, REDQ, SAC, TD3};
+use dac_run::backend::AnyBackend;
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, Par};
 use rand::{RngExt, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
+use toml::Value;
 
 const BATCH: usize = 256;
 const HIDDEN: [usize; 2] = [256, 256];
@@ -107,23 +109,9 @@ fn dac_bronet_update_flops(obs: usize, act: usize) -> u64 {
     critic_step + actor_step + optimistic_step
 }
 
-/// The algorithms benchmarked.
-#[derive(Clone, Copy, PartialEq)]
-enum Algo {
-    Dac,
-    Sac,
-    Td3,
-    Redq,
-}
-
-/// OAC's update is SAC's (its exploration step differs), so it is not
-/// benchmarked separately.
-const ALGOS: [(&str, Algo); 4] = [
-    ("dac", Algo::Dac),
-    ("sac", Algo::Sac),
-    ("td3", Algo::Td3),
-    ("redq", Algo::Redq),
-];
+/// The algorithms benchmarked, from the registry. OAC's update is SAC's
+/// (its exploration step differs), so it is not benchmarked separately.
+const ALGOS: [Algo; 4] = [DAC, SAC, TD3, REDQ];
 
 /// Matmul FLOPs of one update, pass by pass. A VJP with weight gradients
 /// costs one pass for dW plus one for dX without the first layer's; a VJP
@@ -131,11 +119,11 @@ const ALGOS: [(&str, Algo); 4] = [
 /// is counted at half its cost.
 fn update_flops(obs: usize, act: usize, algo: Algo) -> u64 {
     let critic = MlpSpec {
-        ensemble: if algo == Algo::Redq { 10 } else { 2 },
+        ensemble: if algo == REDQ { 10 } else { 2 },
         input: obs + act,
         hidden: HIDDEN.to_vec(),
         output: 1,
-        layer_norm: algo == Algo::Dac,
+        layer_norm: algo == DAC,
         residual: false,
         output_bias: true,
     };
@@ -143,7 +131,7 @@ fn update_flops(obs: usize, act: usize, algo: Algo) -> u64 {
         ensemble: 1,
         input: obs,
         hidden: HIDDEN.to_vec(),
-        output: if algo == Algo::Td3 { act } else { 2 * act },
+        output: if algo == TD3 { act } else { 2 * act },
         layer_norm: false,
         residual: false,
         output_bias: true,
@@ -156,10 +144,10 @@ fn update_flops(obs: usize, act: usize, algo: Algo) -> u64 {
     let actor_step = a + c + c + with_weights(a, a1);
     // Optimistic actor: pi_c(s), pi_o(s), Q(s, a), VJP to a, VJP into pi_o.
     let optimistic_step = a + a + c + c + with_weights(a, a1);
-    match algo {
-        Algo::Dac => critic_step + actor_step + optimistic_step,
-        Algo::Sac | Algo::Redq => critic_step + actor_step,
-        Algo::Td3 => critic_step + actor_step / 2,
+    match algo.name() {
+        "dac" => critic_step + actor_step + optimistic_step,
+        "td3" => critic_step + actor_step / 2,
+        _ => critic_step + actor_step,
     }
 }
 
@@ -192,51 +180,27 @@ fn common() -> CommonConfig {
     }
 }
 
-/// DAC (LayerNorm critic), SAC, TD3 or RedQ (plain critics) with default
-/// hyperparameters.
-fn agent<B: Backend>(backend: B, obs: usize, act: usize, algo: Algo) -> Box<dyn Agent> {
-    let plain = CommonConfig {
-        critic_layer_norm: false,
+/// DAC (LayerNorm critic), SAC, TD3 or RedQ (plain critics, RedQ's 10)
+/// with their registry defaults and the benchmark's sizes, built on
+/// `backend` by the registry's recipe.
+fn agent(backend: AnyBackend, obs: usize, act: usize, algo: Algo) -> Box<dyn Agent> {
+    let mut shared = CommonConfig {
+        critic_layer_norm: algo == DAC,
         ..common()
     };
-    match algo {
-        Algo::Dac => {
-            let config = DacConfig {
-                common: common(),
-                ..DacConfig::default()
-            };
-            Box::new(Dac::new(backend, config.check().unwrap(), obs, act, 0))
-        }
-        Algo::Sac => Box::new(Sac::new(
-            backend,
-            SacConfig { common: plain }.check().unwrap(),
-            obs,
-            act,
-            0,
-        )),
-        Algo::Td3 => {
-            let config = Td3Config {
-                common: plain,
-                ..Td3Config::default()
-            };
-            Box::new(Td3::new(backend, config.check().unwrap(), obs, act, 0))
-        }
-        Algo::Redq => {
-            let config = RedqConfig {
-                common: CommonConfig {
-                    num_critics: 10,
-                    ..plain
-                },
-                ..RedqConfig::default()
-            };
-            Box::new(Redq::new(backend, config.check().unwrap(), obs, act, 0))
-        }
+    if algo == REDQ {
+        shared.num_critics = 10;
     }
+    let mut table = algo.defaults();
+    table.insert("common".into(), Value::try_from(shared).unwrap());
+    let recipe = algo.recipe(&table).unwrap();
+    recipe.build(backend, obs, act, 0)
 }
 
 fn updates(c: &mut Criterion) {
     for (name, obs, act) in SIZES {
-        for (algo, kind) in ALGOS {
+        for kind in ALGOS {
+            let algo = kind.name();
             let flops = update_flops(obs, act, kind);
             println!(
                 "{algo} update at {name} sizes: {:.3} GFLOP",
@@ -245,7 +209,7 @@ fn updates(c: &mut Criterion) {
             let mut group = c.benchmark_group(format!("{algo}_update_{name}"));
             group.throughput(Throughput::Elements(flops));
             for threads in [1, 2] {
-                let backend = Faer::<f32>::new(threads);
+                let backend = AnyBackend::Faer(Faer::<f32>::new(threads));
                 let mut agent = agent(backend, obs, act, kind);
                 let batch = random_batch(obs, act);
                 group.bench_function(BenchmarkId::new("threads", threads), |b| {
@@ -304,7 +268,8 @@ fn bro_updates(c: &mut Criterion) {
 /// run on the calling thread.
 fn candle_updates(c: &mut Criterion) {
     for (name, obs, act) in SIZES {
-        for (algo, kind) in ALGOS {
+        for kind in ALGOS {
+            let algo = kind.name();
             let flops = update_flops(obs, act, kind);
             let mut group = c.benchmark_group(format!("{algo}_update_{name}_candle"));
             group.throughput(Throughput::Elements(flops));
@@ -315,7 +280,8 @@ fn candle_updates(c: &mut Criterion) {
                     "unfused_updates",
                     Candle::<f32>::cpu().with_fused_updates(false),
                 ),
-            ];
+            ]
+            .map(|(v, b)| (v, AnyBackend::Candle(b)));
             for (variant, backend) in variants {
                 let mut agent = agent(backend, obs, act, kind);
                 let batch = random_batch(obs, act);

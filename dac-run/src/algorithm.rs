@@ -8,7 +8,7 @@ use dac_core::{Agent, AlgoConfig, ConfigError};
 use serde::de::{DeserializeSeed, IgnoredAny, MapAccess, Visitor};
 use toml::{Table, Value};
 
-use crate::backend::BackendKind;
+use crate::backend::AnyBackend;
 use crate::preset::Preset;
 
 /// One algorithm of the registry: its name (also the name of its config
@@ -51,12 +51,10 @@ pub trait Recipe {
     fn actors(&self) -> usize;
     /// Outputs of each critic member.
     fn critic_outputs(&self) -> usize;
-    /// The agent on `backend` (faer with `threads` threads, or candle),
-    /// initial parameters drawn from `seed`.
+    /// The agent on `backend`, initial parameters drawn from `seed`.
     fn build(
         &self,
-        backend: BackendKind,
-        threads: usize,
+        backend: AnyBackend,
         obs_dim: usize,
         action_dim: usize,
         seed: u64,
@@ -140,29 +138,15 @@ impl<C: AlgoConfig> Recipe for Checked<C> {
     }
     fn build(
         &self,
-        backend: BackendKind,
-        threads: usize,
+        backend: AnyBackend,
         obs_dim: usize,
         action_dim: usize,
         seed: u64,
     ) -> Box<dyn Agent> {
         let c = self.clone();
         match backend {
-            BackendKind::Faer => Box::new(C::build(
-                dac_nn::Faer::<f32>::new(threads),
-                c,
-                obs_dim,
-                action_dim,
-                seed,
-            )),
-            // candle chooses its own CPU threads; `threads` applies to faer.
-            BackendKind::Candle => Box::new(C::build(
-                dac_nn::Candle::<f32>::cpu(),
-                c,
-                obs_dim,
-                action_dim,
-                seed,
-            )),
+            AnyBackend::Faer(b) => Box::new(C::build(b, c, obs_dim, action_dim, seed)),
+            AnyBackend::Candle(b) => Box::new(C::build(b, c, obs_dim, action_dim, seed)),
         }
     }
 }

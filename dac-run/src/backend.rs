@@ -12,7 +12,25 @@ pub enum BackendKind {
     Candle,
 }
 
+/// A backend of either kind, built and configured: what a
+/// [`crate::algorithm::Recipe`] builds its agent on.
+pub enum AnyBackend {
+    /// faer, with its threads.
+    Faer(dac_nn::Faer<f32>),
+    /// candle (its VJP and update variants included).
+    Candle(dac_nn::Candle<f32>),
+}
+
 impl BackendKind {
+    /// The backend of this kind; `threads` applies to faer (candle chooses
+    /// its own CPU threads).
+    pub fn build(self, threads: usize) -> AnyBackend {
+        match self {
+            BackendKind::Faer => AnyBackend::Faer(dac_nn::Faer::new(threads)),
+            BackendKind::Candle => AnyBackend::Candle(dac_nn::Candle::cpu()),
+        }
+    }
+
     /// `faer` or `candle`.
     pub fn name(self) -> &'static str {
         match self {
