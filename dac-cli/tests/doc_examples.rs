@@ -16,36 +16,6 @@ use std::process::Stdio;
 
 use common::*;
 
-/// Splits a shell line into words (quotes and `#` comments; no expansion).
-fn words(line: &str) -> Vec<String> {
-    let (mut out, mut cur, mut quote, mut started) = (Vec::new(), String::new(), None, false);
-    for c in line.chars() {
-        match (quote, c) {
-            (Some(q), c) if c == q => quote = None,
-            (Some(_), c) => cur.push(c),
-            (None, '\'' | '"') => {
-                quote = Some(c);
-                started = true;
-            }
-            (None, ' ' | '\t') => {
-                if started {
-                    out.push(std::mem::take(&mut cur));
-                    started = false;
-                }
-            }
-            (None, '#') if !started => break,
-            (None, c) => {
-                cur.push(c);
-                started = true;
-            }
-        }
-    }
-    if started {
-        out.push(cur);
-    }
-    out
-}
-
 /// The `dac ...` commands of a Markdown document, in order.
 fn examples(md: &str) -> Vec<Vec<String>> {
     let (mut out, mut in_sh, mut pending) = (Vec::new(), false, String::new());

@@ -15,6 +15,9 @@
 //! Each rule is a function over text, also run on planted violations, so a
 //! rule that stops finding anything fails here too.
 
+mod common;
+
+use common::words;
 use std::collections::{BTreeMap, BTreeSet};
 use std::fs;
 use std::path::{Component, Path, PathBuf};
@@ -422,36 +425,6 @@ fn every_relative_link_and_cited_file_exists() {
 
 // ---------------------------------------------------------------------------
 // Rule 4: the docs' `dac` flags exist, and docs/cli.md documents every flag.
-
-/// Splits a shell line into words (quotes and `#` comments).
-fn words(line: &str) -> Vec<String> {
-    let (mut out, mut cur, mut quote, mut started) = (Vec::new(), String::new(), None, false);
-    for c in line.chars() {
-        match (quote, c) {
-            (Some(q), c) if c == q => quote = None,
-            (Some(_), c) => cur.push(c),
-            (None, '\'' | '"') => {
-                quote = Some(c);
-                started = true;
-            }
-            (None, ' ' | '\t') => {
-                if started {
-                    out.push(std::mem::take(&mut cur));
-                    started = false;
-                }
-            }
-            (None, '#') if !started => break,
-            (None, c) => {
-                cur.push(c);
-                started = true;
-            }
-        }
-    }
-    if started {
-        out.push(cur);
-    }
-    out
-}
 
 /// The `dac` commands of a Markdown text, as the words after `dac`: lines
 /// of ```sh blocks and `$ ` lines (continued with `\`), and code spans that

@@ -106,3 +106,33 @@ pub fn wait_for_lock(dir: &Path, pid: u32) {
         fs::read_to_string(dir.join(".lock")).is_ok_and(|t| t.trim() == pid.to_string())
     });
 }
+
+/// Splits a shell line into words (quotes and `#` comments; no expansion).
+pub fn words(line: &str) -> Vec<String> {
+    let (mut out, mut cur, mut quote, mut started) = (Vec::new(), String::new(), None, false);
+    for c in line.chars() {
+        match (quote, c) {
+            (Some(q), c) if c == q => quote = None,
+            (Some(_), c) => cur.push(c),
+            (None, '\'' | '"') => {
+                quote = Some(c);
+                started = true;
+            }
+            (None, ' ' | '\t') => {
+                if started {
+                    out.push(std::mem::take(&mut cur));
+                    started = false;
+                }
+            }
+            (None, '#') if !started => break,
+            (None, c) => {
+                cur.push(c);
+                started = true;
+            }
+        }
+    }
+    if started {
+        out.push(cur);
+    }
+    out
+}
