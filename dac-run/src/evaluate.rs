@@ -13,11 +13,26 @@ use crate::run_dir::RunDir;
 
 /// The agent a run directory saved, with the run's config: `file` when
 /// given, else its `agent.safetensors`, else (an unfinished run) its
-/// checkpoint. Also returns the file read, for messages.
+/// checkpoint. `dir` may also be an agent file itself (one the Python
+/// package's `Agent.save` wrote, or a copied `agent.safetensors`): its
+/// config is then the one recorded in the file. Also returns the file
+/// read, for messages.
 pub fn saved_agent(
     dir: &Path,
     file: Option<&Path>,
 ) -> Result<(RunConfig, dac_core::state::AgentState, PathBuf)> {
+    if dir.is_file() && file.is_none() {
+        let (state, info) = checkpoint::load_agent(dir)?;
+        let text = info.config.ok_or_else(|| {
+            anyhow!(
+                "{} records no config (written by an older dac-rs); pass its run directory",
+                dir.display()
+            )
+        })?;
+        let config = RunConfig::resolve(Some(&text), &[])
+            .with_context(|| format!("the config recorded in {}", dir.display()))?;
+        return Ok((config, state, dir.to_path_buf()));
+    }
     let rd = RunDir::new(dir);
     let config = rd
         .read_config()

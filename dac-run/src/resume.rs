@@ -10,7 +10,7 @@ use crate::config::RunConfig;
 use crate::lock::RunLock;
 use crate::logger::Console;
 use crate::run_dir::{RunDir, Summary};
-use crate::training::session;
+use crate::training::{Hooks, session};
 
 /// Keys a resumed run may change in `config.toml`: they decide how the run
 /// is computed or logged to disk, not what it computes (`trainer.total_steps`
@@ -34,6 +34,17 @@ pub fn resume(
     checkpoint: Option<&Path>,
     steps: Option<u64>,
     console: Console,
+) -> Result<Summary> {
+    resume_with(dir, checkpoint, steps, console, Hooks::default())
+}
+
+/// [`resume`], with a driving program's [`Hooks`].
+pub fn resume_with(
+    dir: &Path,
+    checkpoint: Option<&Path>,
+    steps: Option<u64>,
+    console: Console,
+    hooks: Hooks,
 ) -> Result<Summary> {
     let rd = RunDir::new(dir);
     let not_a_run = || anyhow!("{} is not a run directory (no config.toml)", dir.display());
@@ -93,6 +104,7 @@ pub fn resume(
             checkpoint::write_atomic(&rd.config(), config.to_toml().as_bytes())?;
         }
         let mut s = session(lock, rd, config, trainer, console, None)?;
+        s.hooks = hooks;
         s.resumes = s.dir.read_summary().map_or(0, |p| p.resumes) + 1;
         s.write_summary(&s.summary(0.0, false))?;
         return s.start();
@@ -132,6 +144,7 @@ pub fn resume(
     }
     let mut s = session(lock, rd, config, trainer, console, Some(&info))?;
     s.seconds_before = info.train_seconds;
+    s.hooks = hooks;
     s.resumes = prior.map_or(0, |p| p.resumes) + 1;
     s.logger.last_eval = s.trainer.eval_history().last().map(|r| r.mean);
     // `episodes` counts episodes started; a mid-episode checkpoint's

@@ -8,7 +8,7 @@ use std::path::Path;
 use std::time::Instant;
 
 use anyhow::{Context, Result, anyhow, bail};
-use dac_core::{Agent, StateError};
+use dac_core::{Agent, EvalRecord, StateError};
 
 use crate::build::{RunTrainer, VIDEO_SIZE, make_trainer};
 use crate::checkpoint::{self, RunInfo};
@@ -29,6 +29,28 @@ pub(crate) struct Session {
     pub(crate) action_dim: usize,
     pub(crate) seconds_before: f64,
     pub(crate) resumes: u64,
+    pub(crate) hooks: Hooks,
+}
+
+/// What a program driving a run (the Python package's `train`) adds to
+/// it: a call after each evaluation, and a stop request of its own (a
+/// Ctrl-C that its interpreter, not a signal handler, saw).
+#[derive(Default)]
+pub struct Hooks {
+    /// Called with each evaluation's record once it is logged. An error
+    /// writes the checkpoint (where the environment can snapshot itself)
+    /// and ends the run with that error; `dac resume` continues it.
+    pub on_eval: Option<Box<dyn FnMut(&EvalRecord) -> Result<()> + Send>>,
+    /// Asked between agent steps, with [`crate::stop::requested`]: `true`
+    /// stops the run as a signal does (checkpoint, then
+    /// [`crate::stop::Interrupted`]).
+    pub stop: Option<Box<dyn FnMut() -> bool + Send>>,
+}
+
+impl Hooks {
+    fn stop_requested(&mut self) -> bool {
+        self.stop.as_mut().is_some_and(|stop| stop())
+    }
 }
 
 impl Session {
@@ -142,7 +164,7 @@ impl Session {
             // SIGUSR1; see crate::stop) checkpoints here and ends the
             // session; mid-episode on an environment that cannot snapshot
             // itself, the next steps are taken until one can.
-            if crate::stop::requested() {
+            if crate::stop::requested() || self.hooks.stop_requested() {
                 let t = elapsed(&self);
                 if self.checkpoint(t)? {
                     let step = self.trainer.step_count();
@@ -150,7 +172,19 @@ impl Session {
                     return Err(crate::stop::Interrupted { step: Some(step) }.into());
                 }
             }
+            let evaluations = self.trainer.eval_history().len();
             self.trainer.advance(&mut self.logger)?;
+            if self.trainer.eval_history().len() > evaluations
+                && let Some(on_eval) = &mut self.hooks.on_eval
+            {
+                let record = self.trainer.eval_history().last().expect("grew").clone();
+                if let Err(e) = on_eval(&record) {
+                    let t = elapsed(&self);
+                    self.checkpoint(t)?;
+                    self.logger.bar.abandon();
+                    return Err(e);
+                }
+            }
             let step = self.trainer.step_count();
             let video = self.config.video_every;
             if video > 0 && step.is_multiple_of(video) {
@@ -246,6 +280,7 @@ pub(crate) fn session(
         action_dim,
         seconds_before: 0.0,
         resumes: 0,
+        hooks: Hooks::default(),
     })
 }
 
@@ -253,6 +288,16 @@ pub(crate) fn session(
 /// Everything that can fail on bad input (environment, models, agent) is
 /// built before the directory is touched, so a failed start leaves nothing.
 pub fn train(dir: &Path, config: RunConfig, console: Console) -> Result<Summary> {
+    train_with(dir, config, console, Hooks::default())
+}
+
+/// [`train`], with a driving program's [`Hooks`].
+pub fn train_with(
+    dir: &Path,
+    config: RunConfig,
+    console: Console,
+    hooks: Hooks,
+) -> Result<Summary> {
     let rd = RunDir::new(dir);
     refuse_existing_run(&rd)?;
     let trainer = make_trainer(&config)?;
@@ -264,7 +309,7 @@ pub fn train(dir: &Path, config: RunConfig, console: Console) -> Result<Summary>
     // Again under the lock: another `dac train` may have won the race.
     refuse_existing_run(&rd)?;
     checkpoint::write_atomic(&rd.config(), config.to_toml().as_bytes())?;
-    start_fresh(lock, rd, config, trainer, console)
+    start_fresh(lock, rd, config, trainer, console, hooks)
 }
 
 fn refuse_existing_run(rd: &RunDir) -> Result<()> {
@@ -286,8 +331,11 @@ pub(crate) fn start_fresh(
     config: RunConfig,
     trainer: RunTrainer,
     console: Console,
+    hooks: Hooks,
 ) -> Result<Summary> {
-    session(lock, rd, config, trainer, console, None)?.start()
+    let mut s = session(lock, rd, config, trainer, console, None)?;
+    s.hooks = hooks;
+    s.start()
 }
 
 impl Session {

@@ -227,7 +227,7 @@ struct TrainArgs {
 
 #[derive(Args)]
 struct EvalArgs {
-    /// Run directory holding agent.safetensors (or a checkpoint).
+    /// Run directory holding agent.safetensors (or a checkpoint), or an agent file.
     run_dir: PathBuf,
     /// Episodes to run.
     #[arg(long, default_value_t = 10)]

@@ -1,0 +1,249 @@
+"""Gymnasium environments over the native tasks (dac_rs._core.RawEnv and
+RawVecEnv): the spaces, seeding, time limit and autoreset as Gymnasium
+defines them; the physics and rewards are dac-env's, stepped in Rust."""
+
+from __future__ import annotations
+
+import os
+import secrets
+from typing import Any, Optional
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.envs.registration import EnvSpec
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from . import _core
+
+
+def _task_name(task: str, variants: dict[str, Any]) -> str:
+    """``task`` with ``reward_scale=10`` style keyword variants appended as
+    ``task@reward_scale=10`` (the CLI's spelling)."""
+    if not variants:
+        return task
+    joined = ",".join(f"{k}={v}" for k, v in variants.items())
+    return f"{task},{joined}" if "@" in task else f"{task}@{joined}"
+
+
+def _random_seed() -> int:
+    return secrets.randbits(63)
+
+
+def _cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
+
+
+def tasks() -> list[dict[str, Any]]:
+    """Every task ``dac tasks`` lists, with its sizes:
+    ``[{"name", "obs_dim", "action_dim", "sets"}, ...]``."""
+    return [
+        {"name": n, "obs_dim": o, "action_dim": a, "sets": list(s)}
+        for n, o, a, s in _core.tasks()
+    ]
+
+
+class DmcEnv(gym.Env):
+    """One task as a ``gymnasium.Env``: float32 observations (unbounded
+    Box), float32 actions in the task's bounds, the 1000-control-step time
+    limit as ``truncated`` (1000 / action_repeat agent steps), and
+    ``render()`` through MuJoCo's headless renderer."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
+
+    def __init__(
+        self,
+        task: str,
+        seed: Optional[int] = None,
+        action_repeat: int = 1,
+        render_mode: Optional[str] = None,
+        width: int = 320,
+        height: int = 240,
+        camera: Optional[str] = None,
+        **variants: Any,
+    ):
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode: {render_mode!r}; allowed: None, 'rgb_array'")
+        self.task = _task_name(task, variants)
+        self.seed_ = _random_seed() if seed is None else int(seed)
+        self._raw = _core.RawEnv(self.task, self.seed_, int(action_repeat))
+        self.action_repeat = int(action_repeat)
+        self.observation_space = spaces.Box(
+            -np.inf, np.inf, shape=(self._raw.obs_dim,), dtype=np.float32
+        )
+        self.action_space = spaces.Box(
+            self._raw.action_low, self._raw.action_high, dtype=np.float32
+        )
+        self.render_mode = render_mode
+        self._size = (int(width), int(height))
+        self._camera = camera
+        self._renderer = None
+        self.spec = EnvSpec(
+            id=f"dac_rs/{task.split('@')[0]}-v0",
+            entry_point="dac_rs.envs:DmcEnv",
+            kwargs=dict(task=task, seed=seed, action_repeat=action_repeat, **variants),
+            disable_env_checker=True,
+            order_enforce=False,
+        )
+
+    def reset(self, *, seed: Optional[int] = None, options: Optional[dict] = None):
+        super().reset(seed=seed)
+        return self._raw.reset(None if seed is None else int(seed)), {}
+
+    def step(self, action):
+        action = np.asarray(action, dtype=np.float32)
+        obs, reward, terminated, truncated = self._raw.step(action)
+        return obs, reward, terminated, truncated, {}
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        if self._renderer is None:
+            self._renderer = _core.RawRenderer(self._raw, *self._size)
+        return self._renderer.render(self._raw, self._camera)
+
+    def close(self):
+        self._renderer = None
+
+    # The state API, for testing the task against dm_control.
+
+    def physics_state(self) -> dict:
+        """time, qpos, qvel, act, ctrl, qacc_warmstart and the task's
+        per-episode model edits (``{"site_pos": {"target": ...}}``)."""
+        return self._raw.physics_state()
+
+    def set_physics_state(self, state: dict) -> None:
+        """Puts the task into ``state`` (as ``physics_state`` returns, e.g.
+        read from dm_control's ``physics.data`` and ``physics.named.model``)."""
+        self._raw.set_physics_state(state)
+
+    def observation_keys(self) -> list[tuple[str, int, int]]:
+        """dm_control's observation keys with their slices of the flat observation."""
+        return self._raw.observation_keys()
+
+    def observe_f64(self) -> np.ndarray:
+        """The current observation, exactly (float64)."""
+        return self._raw.observe_f64()
+
+    def current_reward(self) -> float:
+        """The task's reward for the current physics state."""
+        return self._raw.reward()
+
+    def step_count(self) -> int:
+        """Control steps of the current episode."""
+        return self._raw.step_count()
+
+    def set_step_count(self, steps: int) -> None:
+        """Sets the control steps of the current episode."""
+        self._raw.set_step_count(int(steps))
+
+
+class DmcVectorEnv(VectorEnv):
+    """``num_envs`` copies of a task as a ``gymnasium.vector.VectorEnv``,
+    stepped by Rust threads with the GIL released into arrays allocated
+    once. Environment ``i`` equals ``make(task, seed + i)``, step for step;
+    ``reset(seed=s)`` reseeds it with ``s + i``, as Gymnasium's vector
+    environments do. Autoreset as Gymnasium defines it (default
+    ``NEXT_STEP``). ``copy=False`` returns the internal arrays themselves
+    (overwritten by the next step) instead of copies."""
+
+    def __init__(
+        self,
+        task: str,
+        num_envs: int,
+        seed: Optional[int] = None,
+        threads: Optional[int] = None,
+        action_repeat: int = 1,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+        copy: bool = True,
+        **variants: Any,
+    ):
+        mode = AutoresetMode(autoreset_mode) if isinstance(autoreset_mode, str) else autoreset_mode
+        if not isinstance(mode, AutoresetMode):
+            raise ValueError(f"autoreset_mode: {autoreset_mode!r}; allowed: an AutoresetMode")
+        self.task = _task_name(task, variants)
+        self.seed_ = _random_seed() if seed is None else int(seed)
+        if threads is None:
+            threads = max(1, min(int(num_envs), _cores()))
+        self._raw = _core.RawVecEnv(
+            self.task, int(num_envs), self.seed_, int(action_repeat), int(threads), mode.value
+        )
+        probe = _core.RawEnv(self.task, self.seed_, int(action_repeat))
+        self.num_envs = int(num_envs)
+        self.threads = self._raw.threads
+        self.metadata = {"autoreset_mode": mode, "render_modes": []}
+        self.single_observation_space = spaces.Box(
+            -np.inf, np.inf, shape=(self._raw.obs_dim,), dtype=np.float32
+        )
+        self.single_action_space = spaces.Box(
+            probe.action_low, probe.action_high, dtype=np.float32
+        )
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self._mode = mode
+        self._copy = bool(copy)
+
+    def _out(self, a: np.ndarray) -> np.ndarray:
+        return a.copy() if self._copy else a
+
+    def reset(self, *, seed: Optional[int] = None, options: Optional[dict] = None):
+        if seed is not None and not isinstance(seed, (int, np.integer)):
+            raise TypeError(f"seed: expected an int or None, got {type(seed).__name__}")
+        mask = None
+        if options and "reset_mask" in options:
+            mask = np.ascontiguousarray(options["reset_mask"], dtype=np.bool_)
+        obs = self._raw.reset(None if seed is None else int(seed), mask)
+        return self._out(obs), {}
+
+    def step(self, actions):
+        actions = np.ascontiguousarray(actions, dtype=np.float32)
+        obs, rewards, terminated, truncated, final_obs, final_mask = self._raw.step(actions)
+        infos: dict[str, Any] = {}
+        if self._mode == AutoresetMode.SAME_STEP and final_mask.any():
+            objs = np.full(self.num_envs, None, dtype=object)
+            for i in np.flatnonzero(final_mask):
+                objs[i] = final_obs[i].copy()
+            infos["final_obs"] = objs
+            infos["_final_obs"] = final_mask.copy()
+            infos["final_info"] = {}
+            infos["_final_info"] = final_mask.copy()
+        return (
+            self._out(obs),
+            self._out(rewards),
+            self._out(terminated),
+            self._out(truncated),
+            infos,
+        )
+
+
+def make(
+    task: str, seed: Optional[int] = None, action_repeat: int = 1, **kwargs: Any
+) -> DmcEnv:
+    """A task of ``dac_rs.tasks()`` as a ``gymnasium.Env``. Keyword
+    variants (``reward_scale=10``, ``reward_noise=0.5``) or the CLI's
+    ``"cheetah-run@reward_scale=10"``; ``render_mode="rgb_array"``,
+    ``width``, ``height``, ``camera`` for ``render()``."""
+    return DmcEnv(task, seed=seed, action_repeat=action_repeat, **kwargs)
+
+
+def make_vec(
+    task: str,
+    num_envs: int,
+    seed: Optional[int] = None,
+    threads: Optional[int] = None,
+    **kwargs: Any,
+) -> DmcVectorEnv:
+    """``num_envs`` copies of a task as a ``gymnasium.vector.VectorEnv``,
+    stepped in ``threads`` Rust threads (default: one per env, at most the
+    cores this process may use)."""
+    return DmcVectorEnv(task, num_envs, seed=seed, threads=threads, **kwargs)
+
+
+for _t in _core.tasks():
+    _id = f"dac_rs/{_t[0]}-v0"
+    if _id not in gym.registry:
+        gym.register(id=_id, entry_point="dac_rs.envs:DmcEnv", kwargs={"task": _t[0]})
