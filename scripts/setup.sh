@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Installs the system packages (MuJoCo 2.2.2, unzip, Slurm and munge, Mesa's
-# headless OpenGL and ffmpeg for `dac render`, pip when absent) and fetches the hash-pinned DMC model files. Idempotent and quick when done.
+# headless OpenGL and ffmpeg for `dac render`, pip, and Python's venv and
+# shared library where Debian's python3 is the interpreter) and fetches the hash-pinned DMC model files. Idempotent and quick when done.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 SUDO=""
@@ -21,6 +22,15 @@ for p in libegl1 libegl-mesa0 libgl1-mesa-dri libosmesa6; do
 done
 if ! command -v pip >/dev/null 2>&1 && ! python3 -m pip --version >/dev/null 2>&1; then
   missing+=(python3-pip)
+fi
+# Python for the dac_rs package (scripts/python-setup.sh, dac-py): venv, and
+# the shared libpython that PyO3 links into dac-py's Rust build. Only for
+# Debian's own python3 (an interpreter of pyenv or conda brings its own).
+if ! command -v python3 >/dev/null 2>&1; then
+  missing+=(python3 python3-venv python3-dev)
+elif [ "$(command -v python3)" = /usr/bin/python3 ]; then
+  dpkg -s python3-venv >/dev/null 2>&1 || missing+=(python3-venv)
+  dpkg -s python3-dev >/dev/null 2>&1 || missing+=(python3-dev)
 fi
 if [ "${#missing[@]}" -gt 0 ]; then
   echo "installing ${missing[*]}"

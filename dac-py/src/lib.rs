@@ -10,6 +10,7 @@
 
 pub mod agent;
 pub mod arrays;
+pub mod bench;
 pub mod config;
 pub mod env;
 pub mod errors;
@@ -34,5 +35,7 @@ fn dac_rs(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(train::train, m)?)?;
     m.add_function(wrap_pyfunction!(train::resume, m)?)?;
     m.add_function(wrap_pyfunction!(errors::raise_panic, m)?)?;
+    m.add_function(wrap_pyfunction!(bench::bench_env_seconds, m)?)?;
+    m.add_function(wrap_pyfunction!(bench::bench_update_seconds, m)?)?;
     Ok(())
 }

@@ -142,6 +142,13 @@ class DmcEnv(gym.Env):
         self._raw.set_step_count(int(steps))
 
 
+_MODES = {
+    "next_step": AutoresetMode.NEXT_STEP,
+    "same_step": AutoresetMode.SAME_STEP,
+    "disabled": AutoresetMode.DISABLED,
+}
+
+
 class DmcVectorEnv(VectorEnv):
     """``num_envs`` copies of a task as a ``gymnasium.vector.VectorEnv``,
     stepped by Rust threads with the GIL released into arrays allocated
@@ -162,9 +169,12 @@ class DmcVectorEnv(VectorEnv):
         copy: bool = True,
         **variants: Any,
     ):
-        mode = AutoresetMode(autoreset_mode) if isinstance(autoreset_mode, str) else autoreset_mode
+        mode = _MODES.get(autoreset_mode, autoreset_mode)
         if not isinstance(mode, AutoresetMode):
-            raise ValueError(f"autoreset_mode: {autoreset_mode!r}; allowed: an AutoresetMode")
+            raise ValueError(
+                f"autoreset_mode: {autoreset_mode!r}; allowed: a gymnasium.vector.AutoresetMode "
+                "or one of 'next_step', 'same_step', 'disabled'"
+            )
         self.task = _task_name(task, variants)
         self.seed_ = _random_seed() if seed is None else int(seed)
         if threads is None:

@@ -1,0 +1,101 @@
+"""dac_rs.train: the `dac train` run directory, the callback, Ctrl-C and
+`dac resume` continuing bit for bit."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+
+import pytest
+
+import dac_rs
+
+CONFIG = {
+    "task": "pendulum",
+    "algo": "sac",
+    "threads": 1,
+    "checkpoint_every": 0,
+    "trainer": {"total_steps": 2400, "initial_steps": 200, "eval_every": 400, "eval_episodes": 1},
+    "sac": {"common": {"actor_hidden": [16], "critic_hidden": [16]}},
+}
+
+# The bytes of a run that are the same however it was stopped and resumed.
+SAME = ["config.toml", "eval.csv", "episodes.csv", "metrics.jsonl", "agent.safetensors"]
+
+
+def test_train_writes_a_run_and_calls_back(tmp_path):
+    seen = []
+    summary = dac_rs.train(CONFIG, tmp_path / "run", callback=seen.append, progress=False)
+    assert summary["complete"] and summary["steps"] == 2400
+    assert [r["step"] for r in seen] == [400, 800, 1200, 1600, 2000, 2400]
+    assert all(len(r["returns"]) == 1 and r["mean"] == r["returns"][0] for r in seen)
+    for name in SAME + ["summary.json"]:
+        assert (tmp_path / "run" / name).exists(), name
+    with pytest.raises(RuntimeError, match="already holds a complete run"):
+        dac_rs.train(CONFIG, tmp_path / "run", progress=False)
+
+
+def test_a_callback_error_stops_the_run_with_that_error(tmp_path):
+    def fail(record):
+        raise ZeroDivisionError(f"at {record['step']}")
+
+    with pytest.raises(ZeroDivisionError, match="at 400"):
+        dac_rs.train(CONFIG, tmp_path / "run", callback=fail, progress=False)
+    assert (tmp_path / "run" / "checkpoint.safetensors").exists()
+    summary = dac_rs.resume(tmp_path / "run", progress=False)
+    assert summary["complete"]
+
+
+CHILD = textwrap.dedent(
+    """
+    import json, sys
+    import dac_rs
+    config = json.loads(sys.argv[1])
+    def announce(record):
+        print("eval", record["step"], flush=True)
+    try:
+        dac_rs.train(config, sys.argv[2], callback=announce, progress=False)
+    except KeyboardInterrupt as e:
+        print("interrupted:", e, flush=True)
+        sys.exit(42)
+    print("finished", flush=True)
+    """
+)
+
+
+def test_ctrl_c_then_dac_resume_equals_an_uninterrupted_run(tmp_path, dac_bin):
+    whole = tmp_path / "whole"
+    dac_rs.train(CONFIG, whole, progress=False)
+
+    cut = tmp_path / "cut"
+    child = subprocess.Popen(
+        [sys.executable, "-c", CHILD, json.dumps(CONFIG), str(cut)],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    first = child.stdout.readline()
+    assert first.startswith("eval 400"), first
+    child.send_signal(signal.SIGINT)  # Ctrl-C, while Rust trains
+    rest = child.stdout.read()
+    assert child.wait() == 42, rest
+    assert "interrupted" in rest and "stopped" in rest
+    assert (cut / "checkpoint.safetensors").exists()
+    assert not (cut / "agent.safetensors").exists()
+
+    subprocess.run([dac_bin, "resume", str(cut), "--plain"], check=True, capture_output=True)
+    for name in SAME:
+        assert (cut / name).read_bytes() == (whole / name).read_bytes(), name
+    assert json.loads((cut / "summary.json").read_text())["resumes"] == 1
+
+
+def test_train_takes_a_toml_path(tmp_path):
+    path = tmp_path / "run.toml"
+    path.write_text(
+        'task = "pendulum"\nalgo = "td3"\nthreads = 1\n\n[trainer]\ntotal_steps = 300\n'
+        "initial_steps = 100\neval_every = 300\neval_episodes = 1\n\n[td3.common]\n"
+        "actor_hidden = [8]\ncritic_hidden = [8]\n"
+    )
+    summary = dac_rs.train(str(path), tmp_path / "run", progress=False)
+    assert summary["algo"] == "td3" and summary["evaluations"] == 1

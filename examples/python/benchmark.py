@@ -1,0 +1,124 @@
+"""How fast dac_rs is from Python, and what the Python boundary costs.
+
+Prints, for cheetah-run and humanoid-walk: environment steps per second
+from Python (one env through the Gymnasium API; make_vec(8)), the same
+stepping inside Rust, dm_control's where it is installed, and the cost of
+the boundary per step; and Agent.update from Python against the same
+update timed inside Rust. Each pair is measured interleaved, `--rounds`
+times, and the median is reported. docs/results.md records the figures.
+
+    python examples/python/benchmark.py [--quick]
+"""
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+
+import dac_rs
+from dac_rs import _core
+
+
+def python_env_seconds(task, steps, actions):
+    env = dac_rs.make(task, seed=0)
+    env.reset()
+    start = time.perf_counter()
+    for t in range(steps):
+        _, _, terminated, truncated, _ = env.step(actions[t % len(actions)])
+        if terminated or truncated:
+            env.reset()
+    return time.perf_counter() - start
+
+
+def vec_env_seconds(task, steps, actions, n):
+    venv = dac_rs.make_vec(task, n, seed=0)
+    venv.reset(seed=0)
+    batch = np.ascontiguousarray(np.repeat(actions[:, None, :], n, axis=1))
+    start = time.perf_counter()
+    for t in range(steps):
+        venv.step(batch[t % len(batch)])
+    return time.perf_counter() - start, venv.threads
+
+
+def dm_control_seconds(task, steps, actions):
+    try:
+        from dm_control import suite
+    except ImportError:
+        return None
+    domain, name = task.split("-")
+    env = suite.load(domain, name, task_kwargs={"random": 0})
+    env.reset()
+    start = time.perf_counter()
+    for t in range(steps):
+        if env.step(actions[t % len(actions)]).last():
+            env.reset()
+    return time.perf_counter() - start
+
+
+def median_of(rounds, f):
+    return statistics.median(f() for _ in range(rounds))
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--quick", action="store_true", help="a short run (a smoke test, not a figure)")
+    p.add_argument("--rounds", type=int, default=5)
+    args = p.parse_args()
+    steps = 500 if args.quick else 5000
+    rounds = 1 if args.quick else args.rounds
+    updates = 5 if args.quick else 100
+
+    print(f"dac_rs {dac_rs.__version__}; {rounds} rounds, medians")
+    for task in ["cheetah-run", "humanoid-walk"]:
+        info = {t["name"]: t for t in dac_rs.tasks()}[task]
+        rng = np.random.default_rng(0)
+        actions = rng.uniform(-1, 1, size=(997, info["action_dim"])).astype(np.float32)
+        py, rust, vec = [], [], []
+        for _ in range(rounds):  # interleaved
+            py.append(python_env_seconds(task, steps, actions))
+            rust.append(_core._bench_env_seconds(task, steps, actions.ravel().tolist(), 0))
+            v, threads = vec_env_seconds(task, steps // 8 or 1, actions, 8)
+            vec.append(v)
+        py_us = statistics.median(py) / steps * 1e6
+        rust_us = statistics.median(rust) / steps * 1e6
+        vec_rate = 8 * (steps // 8 or 1) / statistics.median(vec)
+        line = (
+            f"{task:>14}: Python {1e6 / py_us:8.0f} steps/s ({py_us:6.1f} us)  "
+            f"Rust {1e6 / rust_us:8.0f} steps/s ({rust_us:6.1f} us)  "
+            f"boundary {py_us - rust_us:5.2f} us/step ({(py_us - rust_us) / rust_us:5.1%})  "
+            f"make_vec(8) {vec_rate:8.0f} steps/s on {threads} threads"
+        )
+        dm = dm_control_seconds(task, steps, actions)
+        line += f"  dm_control {steps / dm:7.0f} steps/s" if dm else "  dm_control not installed"
+        print(line, flush=True)
+
+    for algo, obs_dim, action_dim in [("dac", 17, 6), ("sac", 17, 6)]:
+        agent = dac_rs.Agent(algo, obs_dim, action_dim, seed=0)
+        n = agent.batch_size
+        batch = {
+            "obs": np.zeros((n, obs_dim), np.float32),
+            "action": np.zeros((n, action_dim), np.float32),
+            "reward": np.ones(n, np.float32),
+            "next_obs": np.zeros((n, obs_dim), np.float32),
+            "mask": np.ones(n, np.float32),
+        }
+        agent.update(batch)
+        py, rust = [], []
+        for _ in range(rounds):  # interleaved
+            start = time.perf_counter()
+            for _ in range(updates):
+                agent.update(batch)
+            py.append(time.perf_counter() - start)
+            rust.append(_core._bench_update_seconds(algo, obs_dim, action_dim, updates))
+        py_ms = statistics.median(py) / updates * 1e3
+        rust_ms = statistics.median(rust) / updates * 1e3
+        print(
+            f"{algo:>4} update (cheetah-run sizes, batch {n}): Python {py_ms:6.2f} ms  "
+            f"Rust {rust_ms:6.2f} ms  Python/Rust {py_ms / rust_ms:5.3f}",
+            flush=True,
+        )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,24 @@
+#!/usr/bin/env bash
+# Builds the Python package dac_rs (dac-py/, a maturin wheel for CPython
+# >= 3.9) and installs it into a virtual environment, with numpy,
+# gymnasium and pytest from PyPI.
+#
+#   ./scripts/python-setup.sh [VENV]      (default VENV: .venv)
+#
+# Then `source VENV/bin/activate` and `import dac_rs` (docs/python.md).
+# CARGO_TARGET_DIR, when set, is where the wheel's Rust build goes.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+VENV="${1:-.venv}"
+if [ ! -x "$VENV/bin/python" ]; then
+  python3 -m venv "$VENV"
+fi
+"$VENV/bin/python" -m pip install -q --disable-pip-version-check \
+  "maturin>=1.9.4,<2" "numpy>=1.21" "gymnasium>=1.0" "pytest>=7"
+WHEELS="$(mktemp -d)"
+trap 'rm -rf "$WHEELS"' EXIT
+"$VENV/bin/maturin" build --release --quiet -m dac-py/Cargo.toml \
+  --interpreter "$VENV/bin/python" --out "$WHEELS"
+"$VENV/bin/python" -m pip install -q --disable-pip-version-check \
+  --force-reinstall --no-deps "$WHEELS"/*.whl
+"$VENV/bin/python" -c "import dac_rs; print('dac_rs', dac_rs.__version__, 'installed in $VENV')"
