@@ -61,8 +61,18 @@ AGGREGATE_TESTS = [
 ]
 
 
+# The Python package's mutations run its pytest suite through the harness
+# (wheel rebuilt, references rewritten).
+PY_TESTS = [
+    "cargo", "test", "--release", "--no-fail-fast", "-p", "dac-cli",
+    "--test", "python_package",
+]
+
+
 def test_cmd(path):
     """The test subset that guards `path`."""
+    if path.startswith("dac-py/"):
+        return PY_TESTS
     if path.startswith("dac-env/"):
         return RENDER_TESTS
     if path in (CLI_RENDER, RUN):
@@ -103,8 +113,25 @@ AGGREGATE = "dac-run/src/aggregate.rs"
 PLOT = "dac-run/src/plot.rs"
 RUN = "dac-run/src/training.rs"
 
+PY_VEC = "dac-py/src/vec_env.rs"
+PY_AGENT = "dac-py/src/agent.rs"
+PY_TRAIN = "dac-py/src/train.rs"
+
 # (name, file, [(original text, mutated text), ...])
 MUTATIONS = [
+    # The Python package (dac-py/tests/python through python_package.rs).
+    ("make_vec: no reset on the step after an episode's end", PY_VEC, [(
+        "            Autoreset::NextStep => self.needs_reset = self.ended,",
+        "            Autoreset::NextStep => self.needs_reset = false,",
+    )]),
+    ("Agent.update: the batch's rewards dropped", PY_AGENT, [(
+        '                    "reward" => &mut self.batch.reward,',
+        '                    "reward" => &mut self.batch.mask,',
+    )]),
+    ("train: Ctrl-C never seen", PY_TRAIN, [(
+        "        stop: Some(stop),",
+        "        stop: { drop(stop); None },",
+    )]),
     # Resets: where in the step, and whether they happen (reset_order.rs).
     ("reset before the step's updates (not the released order)", TRAINER, [
         ("        if reset && self.config.reset_timing == ResetTiming::BeforeUpdates {",

@@ -17,7 +17,10 @@ fi
   "maturin>=1.9.4,<2" "numpy>=1.21" "gymnasium>=1.0" "pytest>=7"
 WHEELS="$(mktemp -d)"
 trap 'rm -rf "$WHEELS"' EXIT
+# The wheel links Debian's libmujoco (scripts/setup.sh): a plain linux wheel
+# for this machine, without bundling system libraries (auditwheel skip).
 "$VENV/bin/maturin" build --release --quiet -m dac-py/Cargo.toml \
+  --compatibility linux --auditwheel skip \
   --interpreter "$VENV/bin/python" --out "$WHEELS"
 "$VENV/bin/python" -m pip install -q --disable-pip-version-check \
   --force-reinstall --no-deps "$WHEELS"/*.whl

@@ -11,7 +11,9 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::fs;
 use std::path::{Path, PathBuf};
 
-const CRATES: [&str; 5] = ["dac-core", "dac-nn", "dac-env", "dac-run", "dac-cli"];
+const CRATES: [&str; 6] = [
+    "dac-core", "dac-nn", "dac-env", "dac-run", "dac-cli", "dac-py",
+];
 
 fn sources(dir: &Path, out: &mut Vec<PathBuf>) {
     for e in fs::read_dir(dir).unwrap() {

@@ -28,7 +28,10 @@ const UPDATES: usize = 3;
 fn target_dir() -> PathBuf {
     // .../target/release/dac -> .../target
     let bin = Path::new(env!("CARGO_BIN_EXE_dac"));
-    bin.parent().and_then(Path::parent).expect("target dir").to_path_buf()
+    bin.parent()
+        .and_then(Path::parent)
+        .expect("target dir")
+        .to_path_buf()
 }
 
 fn root() -> PathBuf {
@@ -161,8 +164,8 @@ fn write_envs(dir: &Path) {
 
 fn run(cmd: &mut Command, what: &str) -> String {
     let out = cmd.output().unwrap_or_else(|e| panic!("{what}: {e}"));
-    let text = String::from_utf8_lossy(&out.stdout).to_string()
-        + &String::from_utf8_lossy(&out.stderr);
+    let text =
+        String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{what} failed:\n{text}");
     text
 }

@@ -23,7 +23,8 @@ pub fn bench_env_seconds(task: &str, steps: usize, actions: Vec<f32>, seed: u64)
         let (o, a) = (env.observation_spec().dim, env.action_spec().dim());
         let mut obs = vec![0.0f32; o];
         let rows = actions.len() / a.max(1);
-        env.reset(None, &mut obs).map_err(crate::errors::env_error)?;
+        env.reset(None, &mut obs)
+            .map_err(crate::errors::env_error)?;
         let start = Instant::now();
         for t in 0..steps {
             let i = t % rows.max(1);
@@ -31,7 +32,8 @@ pub fn bench_env_seconds(task: &str, steps: usize, actions: Vec<f32>, seed: u64)
                 .step(&actions[i * a..(i + 1) * a], &mut obs)
                 .map_err(crate::errors::env_error)?;
             if out.done() {
-                env.reset(None, &mut obs).map_err(crate::errors::env_error)?;
+                env.reset(None, &mut obs)
+                    .map_err(crate::errors::env_error)?;
             }
         }
         Ok(start.elapsed().as_secs_f64())
@@ -42,7 +44,12 @@ pub fn bench_env_seconds(task: &str, steps: usize, actions: Vec<f32>, seed: u64)
 /// builds it (seed 0, faer, one thread), on one batch of zeros and ones.
 #[pyfunction]
 #[pyo3(name = "_bench_update_seconds")]
-pub fn bench_update_seconds(algo: &str, obs_dim: usize, action_dim: usize, updates: usize) -> PyResult<f64> {
+pub fn bench_update_seconds(
+    algo: &str,
+    obs_dim: usize,
+    action_dim: usize,
+    updates: usize,
+) -> PyResult<f64> {
     guard(|| {
         let overrides = vec![
             crate::config::string("algo", algo),

@@ -69,10 +69,16 @@ fn finish(
             Ok(json_to_py(py, &value)?.unbind())
         }
         Err(e) => {
+            let stopped = dac_run::stop::is_interrupted(&e);
             if let Some(err) = caught.lock().expect("not poisoned").take() {
+                // Ctrl-C: say where the checkpoint stands (Python's own
+                // KeyboardInterrupt carries no message).
+                if stopped && err.is_instance_of::<PyKeyboardInterrupt>(py) {
+                    return Err(PyKeyboardInterrupt::new_err(message(&e)));
+                }
                 return Err(err);
             }
-            if dac_run::stop::is_interrupted(&e) {
+            if stopped {
                 return Err(PyKeyboardInterrupt::new_err(message(&e)));
             }
             Err(PyRuntimeError::new_err(message(&e)))

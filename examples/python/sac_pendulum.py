@@ -2,9 +2,11 @@
 environment is dac_rs.make, the networks and their updates a dac_rs.Agent;
 the replay buffer, the schedule and the evaluation are the numpy below (the
 shape of a CleanRL script). `dac train` runs the same loop in Rust
-(docs/python.md compares the two).
+(docs/python.md compares the two). Prints each evaluation; returns the
+list of evaluation returns.
 
     python examples/python/sac_pendulum.py --steps 20000
+    python examples/python/sac_pendulum.py --task pendulum --action-repeat 1 --steps 10000
 """
 
 import argparse
@@ -66,7 +68,7 @@ def main(argv=None):
     }
 
     obs, _ = env.reset(seed=args.seed)
-    episode_return, start, last_eval = 0.0, time.perf_counter(), float("nan")
+    episode_return, start, evals = 0.0, time.perf_counter(), []
     for step in range(1, n + 1):
         if step <= args.initial_steps:
             action = rng.uniform(-1.0, 1.0, act_dim).astype(np.float32)
@@ -89,11 +91,11 @@ def main(argv=None):
             agent.update({k: v[idx] for k, v in buf.items()})
 
         if step % args.eval_every == 0:
-            last_eval = evaluate(agent, args.task, args.action_repeat, args.eval_episodes, args.seed + 1)
+            evals.append(evaluate(agent, args.task, args.action_repeat, args.eval_episodes, args.seed + 1))
             rate = step / (time.perf_counter() - start)
-            print(f"step {step:>7}  eval return {last_eval:8.1f}  ({rate:.0f} steps/s)", flush=True)
-    print(f"final eval return {last_eval:.1f}")
-    return last_eval
+            print(f"step {step:>7}  eval return {evals[-1]:8.1f}  ({rate:.0f} steps/s)", flush=True)
+    print(f"best eval return {max(evals, default=float('nan')):.1f}")
+    return evals
 
 
 if __name__ == "__main__":
