@@ -130,7 +130,7 @@ MUTATIONS = [
     )]),
     ("train: Ctrl-C never seen", PY_TRAIN, [(
         "        stop: Some(stop),",
-        "        stop: { drop(stop); None },",
+        "        stop: { drop(stop); None::<StopHook> },",
     )]),
     # Resets: where in the step, and whether they happen (reset_order.rs).
     ("reset before the step's updates (not the released order)", TRAINER, [

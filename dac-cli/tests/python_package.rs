@@ -153,7 +153,7 @@ fn write_envs(dir: &Path) {
             "task": task, "seed": 7, "action_repeat": 2, "actions": actions, "obs": rows,
             "reward": rewards, "terminated": terms, "truncated": truncs,
         });
-        let name = task.replace('@', "_").replace('=', "_");
+        let name = task.replace(['@', '='], "_");
         std::fs::write(
             dir.join(format!("env-{name}.json")),
             serde_json::to_string(&record).expect("json"),

@@ -465,7 +465,7 @@ impl RawRenderer {
                 .map_err(|e| PyRuntimeError::new_err(format!("render: {e}")))?;
             let (w, h) = (self.renderer.width(), self.renderer.height());
             let flat = PyArray1::from_slice(py, &self.rgb);
-            Ok(flat.reshape([h, w, 3])?)
+            flat.reshape([h, w, 3])
         })
     }
 }

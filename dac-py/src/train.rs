@@ -9,7 +9,7 @@ use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 
 use dac_run::Console;
-use dac_run::training::Hooks;
+use dac_run::training::{EvalHook, Hooks, StopHook};
 use pyo3::exceptions::{PyKeyboardInterrupt, PyRuntimeError};
 use pyo3::prelude::*;
 
@@ -38,7 +38,7 @@ fn hooks(callback: Option<Py<PyAny>>, caught: &Caught) -> Hooks {
                     }
                 }
             })
-        }) as Box<dyn FnMut(&dac_core::EvalRecord) -> anyhow::Result<()> + Send>
+        }) as EvalHook
     });
     let caught = Arc::clone(caught);
     let stop = Box::new(move || {
@@ -49,7 +49,7 @@ fn hooks(callback: Option<Py<PyAny>>, caught: &Caught) -> Hooks {
                 true
             }
         })
-    }) as Box<dyn FnMut() -> bool + Send>;
+    }) as StopHook;
     Hooks {
         on_eval,
         stop: Some(stop),

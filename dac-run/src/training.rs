@@ -32,6 +32,12 @@ pub(crate) struct Session {
     pub(crate) hooks: Hooks,
 }
 
+/// A driving program's call after each evaluation (see [`Hooks::on_eval`]).
+pub type EvalHook = Box<dyn FnMut(&EvalRecord) -> Result<()> + Send>;
+
+/// A driving program's stop request (see [`Hooks::stop`]).
+pub type StopHook = Box<dyn FnMut() -> bool + Send>;
+
 /// What a program driving a run (the Python package's `train`) adds to
 /// it: a call after each evaluation, and a stop request of its own (a
 /// Ctrl-C that its interpreter, not a signal handler, saw).
@@ -40,11 +46,11 @@ pub struct Hooks {
     /// Called with each evaluation's record once it is logged. An error
     /// writes the checkpoint (where the environment can snapshot itself)
     /// and ends the run with that error; `dac resume` continues it.
-    pub on_eval: Option<Box<dyn FnMut(&EvalRecord) -> Result<()> + Send>>,
+    pub on_eval: Option<EvalHook>,
     /// Asked between agent steps, with [`crate::stop::requested`]: `true`
     /// stops the run as a signal does (checkpoint, then
     /// [`crate::stop::Interrupted`]).
-    pub stop: Option<Box<dyn FnMut() -> bool + Send>>,
+    pub stop: Option<StopHook>,
 }
 
 impl Hooks {
