@@ -78,6 +78,14 @@ class DmcEnv(gym.Env):
         self.action_space = spaces.Box(
             self._raw.action_low, self._raw.action_high, dtype=np.float32
         )
+        if not self._raw.is_mujoco:
+            # No model to draw (pendulum): no render modes.
+            self.metadata = {**self.metadata, "render_modes": []}
+            if render_mode is not None:
+                raise ValueError(
+                    f"render_mode: {self.task} is not a MuJoCo task and has nothing to "
+                    "draw; allowed: None"
+                )
         self.render_mode = render_mode
         self._size = (int(width), int(height))
         self._camera = camera

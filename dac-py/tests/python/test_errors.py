@@ -193,10 +193,11 @@ def test_a_rust_panic_is_a_runtime_error_not_an_abort():
 
 
 def test_render_of_a_task_without_a_model_is_refused():
-    env = dac_rs.make("pendulum", seed=0, render_mode="rgb_array")
-    env.reset()
+    with pytest.raises(ValueError, match="render_mode: pendulum is not a MuJoCo task"):
+        dac_rs.make("pendulum", seed=0, render_mode="rgb_array")
+    env = dac_rs.make("pendulum", seed=0)
     with pytest.raises(TypeError, match="not a MuJoCo"):
-        env.render()
+        env.physics_state()
 
 
 def test_train_with_a_bad_config_is_a_value_error(tmp_path):
