@@ -45,6 +45,8 @@ pub struct RunCurve {
     pub returns: Vec<f64>,
     /// Environment (control) steps per agent step.
     pub action_repeat: u64,
+    /// The run directory it was read from.
+    pub dir: PathBuf,
 }
 
 impl RunCurve {
@@ -59,11 +61,17 @@ impl RunCurve {
     }
 }
 
-/// Reads `eval.csv` (`step,return_0..,mean`): steps and means. An error
-/// names the line.
+/// Reads `eval.csv` (`step,return_0..,mean`): steps and means. Refuses,
+/// naming the line, a file whose last line is cut (no final newline), a
+/// row of another width, a value that is not a finite number and steps that
+/// do not increase.
 pub fn read_eval(path: &Path) -> Result<(Vec<u64>, Vec<f64>)> {
-    let mut r =
-        csv::Reader::from_path(path).with_context(|| format!("reading {}", path.display()))?;
+    let bytes = fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+    if !bytes.is_empty() && !bytes.ends_with(b"\n") {
+        let line = bytes.iter().filter(|&&b| b == b'\n').count() + 1;
+        bail!("eval.csv line {line} is cut (the file does not end with a complete line)");
+    }
+    let mut r = csv::Reader::from_reader(&bytes[..]);
     let headers = r.headers()?.clone();
     let mean_col = headers
         .iter()
@@ -73,21 +81,50 @@ pub fn read_eval(path: &Path) -> Result<(Vec<u64>, Vec<f64>)> {
     for (i, rec) in r.records().enumerate() {
         let line = i + 2;
         let rec = rec.with_context(|| format!("eval.csv line {line}"))?;
-        let field = |c: usize| {
-            rec.get(c)
-                .with_context(|| format!("eval.csv line {line} has no column {}", c + 1))
-        };
-        steps.push(
-            field(0)?
-                .parse()
-                .with_context(|| format!("eval.csv line {line}: step {:?}", &rec[0]))?,
-        );
-        let m: f64 = field(mean_col)?
+        if rec.len() != headers.len() {
+            bail!(
+                "eval.csv line {line} has {} fields, its header {}",
+                rec.len(),
+                headers.len()
+            );
+        }
+        let step: u64 = rec[0]
             .parse()
-            .with_context(|| format!("eval.csv line {line}: mean {:?}", &rec[mean_col]))?;
-        means.push(m);
+            .with_context(|| format!("eval.csv line {line}: step {:?}", &rec[0]))?;
+        if let Some(&prev) = steps.last()
+            && step <= prev
+        {
+            bail!("eval.csv line {line}: step {step} does not follow step {prev}");
+        }
+        for c in 1..rec.len() {
+            let name = &headers[c];
+            let v: f64 = rec[c]
+                .parse()
+                .with_context(|| format!("eval.csv line {line}: {name} {:?}", &rec[c]))?;
+            if !v.is_finite() {
+                bail!(
+                    "eval.csv line {line}: {name} {:?} is not a finite number",
+                    &rec[c]
+                );
+            }
+        }
+        steps.push(step);
+        means.push(rec[mean_col].parse()?);
     }
     Ok((steps, means))
+}
+
+/// The evaluation steps of a run of `total_steps` that evaluates every
+/// `eval_every` agent steps: the multiples of `eval_every` and the last
+/// step ([`dac_core::Trainer`]'s schedule).
+pub fn expected_steps(eval_every: u64, total_steps: u64) -> Vec<u64> {
+    let mut s: Vec<u64> = (1..=total_steps / eval_every.max(1))
+        .map(|k| k * eval_every.max(1))
+        .collect();
+    if s.last() != Some(&total_steps) && total_steps > 0 {
+        s.push(total_steps);
+    }
+    s
 }
 
 /// A run directory left out of the statistics, and why.
@@ -119,7 +156,13 @@ impl Found {
     }
 }
 
-/// Reads one run directory, or says why it cannot be aggregated.
+/// Reads one run directory, or says why it cannot be aggregated: an
+/// unreadable config or `summary.json`, a damaged `eval.csv` ([`read_eval`]),
+/// an unfinished run (unless `include_incomplete`), and a run whose
+/// evaluations are not its schedule's ([`expected_steps`]: every one up to
+/// its end for a finished run, a prefix of them for an unfinished one).
+/// Evaluations off the schedule (the last step of a run later extended by
+/// `dac resume --steps`) are left out of its curve.
 pub fn read_run(rd: &RunDir, include_incomplete: bool) -> Result<RunCurve, String> {
     let c = rd
         .read_config()
@@ -144,15 +187,69 @@ pub fn read_run(rd: &RunDir, include_incomplete: bool) -> Result<RunCurve, Strin
     if steps.is_empty() {
         return Err("eval.csv holds no evaluation".into());
     }
+    let t = &c.trainer;
+    let expected = expected_steps(t.eval_every, t.total_steps);
+    let last = *steps.last().expect("not empty");
+    let (mut kept_steps, mut kept) = (Vec::new(), Vec::new());
+    for (s, r) in steps.iter().zip(&returns) {
+        if expected.binary_search(s).is_ok() {
+            kept_steps.push(*s);
+            kept.push(*r);
+        }
+    }
+    let due: Vec<u64> = if complete {
+        expected.clone()
+    } else {
+        expected.iter().copied().filter(|&s| s <= last).collect()
+    };
+    if let Some(gap) = due.iter().find(|s| kept_steps.binary_search(s).is_err()) {
+        return Err(format!(
+            "eval.csv lacks the evaluation at step {gap} (its schedule: every {} agent steps              and at step {}; it has {} of {})",
+            t.eval_every,
+            t.total_steps,
+            kept_steps.len(),
+            due.len()
+        ));
+    }
+    if kept_steps.is_empty() {
+        return Err(format!(
+            "eval.csv holds no evaluation of its schedule (every {} agent steps)",
+            t.eval_every
+        ));
+    }
     Ok(RunCurve {
         algo: c.label(),
         task: c.task.clone(),
         seed: c.trainer.seed,
         complete,
-        steps,
-        returns,
+        steps: kept_steps,
+        returns: kept,
         action_repeat: c.action_repeat as u64,
+        dir: rd.root.clone(),
     })
+}
+
+impl Found {
+    /// Refuses two included runs of one (arm, task, seed), naming both
+    /// directories: a copy of a run directory under the root would count as
+    /// one more seed.
+    pub fn check_unique(&self) -> Result<()> {
+        let mut seen: BTreeMap<(&str, &str, u64), &Path> = BTreeMap::new();
+        for r in &self.runs {
+            if let Some(first) = seen.insert((&r.algo, &r.task, r.seed), &r.dir) {
+                bail!(
+                    "{} and {} are both {} on {} with seed {}; allowed: one run per arm, task \
+                     and seed (move the copy out of the root, or aggregate a sweep file)",
+                    first.display(),
+                    r.dir.display(),
+                    r.algo,
+                    r.task,
+                    r.seed
+                );
+            }
+        }
+        Ok(())
+    }
 }
 
 /// Every run directory under `root` (any depth; a folder with a
@@ -186,6 +283,7 @@ pub fn find_runs(root: &Path, include_incomplete: bool) -> Result<Found> {
         .runs
         .sort_by(|a, b| (&a.algo, &a.task, a.seed).cmp(&(&b.algo, &b.task, b.seed)));
     found.excluded.sort_by(|a, b| a.dir.cmp(&b.dir));
+    found.check_unique()?;
     Ok(found)
 }
 
@@ -198,6 +296,16 @@ pub enum Point {
     /// The evaluation with the best mean over seeds and tasks (paper's protocol).
     MaxAverage,
 }
+
+/// The smallest `--normalizer`: below it a DMC return becomes a score
+/// near the largest float.
+pub const NORMALIZER_MIN: f64 = 1e-6;
+/// The largest `--normalizer`.
+pub const NORMALIZER_MAX: f64 = 1e12;
+/// The most `--resamples` (20 times RLiable's 50,000).
+pub const MAX_RESAMPLES: usize = 1_000_000;
+/// The most `--curve-resamples` (50 times the default).
+pub const MAX_CURVE_RESAMPLES: usize = 100_000;
 
 /// Settings of [`aggregate`].
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -223,14 +331,28 @@ impl Options {
     /// flag and what is allowed.
     pub fn check(&self) -> Result<()> {
         let n = self.normalizer;
-        if !(n.is_finite() && n > 0.0) {
-            bail!("invalid --normalizer {n}; allowed: a finite number > 0 (DMC: 1000)");
+        if !(n.is_finite() && (NORMALIZER_MIN..=NORMALIZER_MAX).contains(&n)) {
+            let shown = if n.is_finite() && n != 0.0 && !(1e-4..1e15).contains(&n.abs()) {
+                format!("{n:e}")
+            } else {
+                n.to_string()
+            };
+            bail!(
+                "invalid --normalizer {shown}; allowed: a finite number from {NORMALIZER_MIN:e} \
+                 to {NORMALIZER_MAX:e} (DMC: 1000)"
+            );
         }
-        if self.bootstrap.resamples == 0 {
-            bail!("invalid --resamples 0; allowed: an integer >= 1 (RLiable: 50000)");
+        let r = self.bootstrap.resamples;
+        if !(1..=MAX_RESAMPLES).contains(&r) {
+            bail!(
+                "invalid --resamples {r}; allowed: an integer from 1 to {MAX_RESAMPLES} (RLiable: 50000)"
+            );
         }
-        if self.curve_resamples == 0 {
-            bail!("invalid --curve-resamples 0; allowed: an integer >= 1");
+        let r = self.curve_resamples;
+        if !(1..=MAX_CURVE_RESAMPLES).contains(&r) {
+            bail!(
+                "invalid --curve-resamples {r}; allowed: an integer from 1 to {MAX_CURVE_RESAMPLES}"
+            );
         }
         let c = self.bootstrap.confidence;
         if !(c > 0.0 && c < 1.0) {
@@ -335,6 +457,18 @@ pub struct Report {
     /// `scores.csv` rows: algo, task, seed, step, score.
     #[serde(skip)]
     pub scores: Vec<(String, String, u64, u64, f64)>,
+    /// What the user should know about the numbers (a scoring point
+    /// earlier than the finished runs' last evaluation).
+    #[serde(skip)]
+    pub notes: Vec<String>,
+}
+
+fn list_steps(s: &[u64]) -> String {
+    match s {
+        [] => "no step".into(),
+        [a] => format!("step {a}"),
+        [a, .., b] => format!("steps {a}..{b} ({} evaluations)", s.len()),
+    }
 }
 
 fn row(algo: &str, task: Option<&str>, a: Aggregate, i: Interval) -> StatRow {
@@ -381,6 +515,7 @@ pub fn aggregate(runs: &[RunCurve], options: &Options) -> Result<Report> {
         per_task: Vec::new(),
         aggregate: Vec::new(),
         scores: Vec::new(),
+        notes: Vec::new(),
     };
     let curve_boot = Bootstrap {
         resamples: options.curve_resamples,
@@ -393,16 +528,44 @@ pub fn aggregate(runs: &[RunCurve], options: &Options) -> Result<Report> {
             .map(|r| r.steps.len())
             .min()
             .unwrap_or(0);
-        let steps = &tasks.values().flatten().next().expect("a run").steps[..len];
+        let longest = tasks
+            .values()
+            .flatten()
+            .max_by_key(|r| r.steps.len())
+            .expect("a run");
+        let steps = &longest.steps[..len];
         for r in tasks.values().flatten() {
-            if r.steps[..len] != *steps {
+            // Finished runs of one protocol evaluate at the same steps; an
+            // unfinished one (--include-incomplete) at a prefix of them.
+            let differs = if r.complete && longest.complete {
+                r.steps != longest.steps
+            } else {
+                r.steps[..] != longest.steps[..r.steps.len()]
+            };
+            if differs {
                 bail!(
-                    "{algo} runs evaluate at different steps (seed {} of {}); \
+                    "{algo} runs evaluate at different steps ({} at {}, {} at {}); \
                      aggregate runs of one protocol only",
-                    r.seed,
-                    r.task
+                    r.dir.display(),
+                    list_steps(&r.steps),
+                    longest.dir.display(),
+                    list_steps(&longest.steps)
                 );
             }
+        }
+        if len < longest.steps.len() {
+            let short = tasks
+                .values()
+                .flatten()
+                .find(|r| r.steps.len() == len)
+                .expect("the shortest run");
+            report.notes.push(format!(
+                "{algo}: curves and scores end at step {}, the last evaluation of every run \
+                 ({} is unfinished; the finished ones reach step {})",
+                steps[len - 1],
+                short.dir.display(),
+                longest.steps[longest.steps.len() - 1]
+            ));
         }
         // curves[task][seed][point], normalised.
         let curves: Vec<Vec<Vec<f64>>> = tasks
@@ -492,7 +655,46 @@ pub fn aggregate(runs: &[RunCurve], options: &Options) -> Result<Report> {
             },
         );
     }
+    report.check_finite()?;
     Ok(report)
+}
+
+impl Report {
+    /// Refuses a report holding a value that is not a finite number, so
+    /// that NaN or infinity never reaches an output file.
+    pub fn check_finite(&self) -> Result<()> {
+        let bad = |what: String, v: f64| -> Result<()> {
+            if v.is_finite() {
+                Ok(())
+            } else {
+                bail!(
+                    "{what} is {v}, not a finite number (returns too large for --normalizer {}?); \
+                     nothing was written",
+                    self.options.normalizer
+                )
+            }
+        };
+        for r in &self.curves {
+            for v in [r.value, r.ci_low, r.ci_high] {
+                bad(
+                    format!(
+                        "the {} curve of {} on {} at step {}",
+                        r.metric, r.algo, r.task, r.step
+                    ),
+                    v,
+                )?;
+            }
+        }
+        for r in self.per_task.iter().chain(&self.aggregate) {
+            for v in [r.value, r.ci_low, r.ci_high] {
+                bad(format!("the {} of {}", r.metric, r.algo), v)?;
+            }
+        }
+        for (a, t, seed, _, v) in &self.scores {
+            bad(format!("the score of {a} on {t} with seed {seed}"), *v)?;
+        }
+        Ok(())
+    }
 }
 
 fn write_csv<T: Serialize>(path: &Path, rows: &[T]) -> Result<()> {
@@ -556,18 +758,73 @@ pub fn read_options(out: &Path) -> Result<Options> {
     Ok(s.options)
 }
 
-/// Reads `curves.csv` and `aggregate.csv` back from an output folder.
+/// Reads `curves.csv` and `aggregate.csv` back from an output folder,
+/// refusing a damaged file (cut, another header, no rows, a value that is
+/// not a finite number) with its name and line.
 pub fn read(out: &Path) -> Result<(Vec<CurveRow>, Vec<StatRow>)> {
-    let read_rows = |name: &str| -> Result<csv::Reader<fs::File>> {
+    fn rows<T: serde::de::DeserializeOwned + Values>(
+        out: &Path,
+        name: &str,
+        header: &str,
+    ) -> Result<Vec<T>> {
         let p = out.join(name);
-        csv::Reader::from_path(&p)
-            .with_context(|| format!("reading {} (run `dac aggregate` first)", p.display()))
-    };
-    let curves = read_rows("curves.csv")?
-        .deserialize()
-        .collect::<Result<Vec<CurveRow>, _>>()?;
-    let agg = read_rows("aggregate.csv")?
-        .deserialize()
-        .collect::<Result<Vec<StatRow>, _>>()?;
+        let bytes = fs::read(&p)
+            .with_context(|| format!("reading {} (run `dac aggregate` first)", p.display()))?;
+        let damaged = |why: String| {
+            anyhow::anyhow!(
+                "{} is damaged: {why}; run `dac aggregate` again",
+                p.display()
+            )
+        };
+        if !bytes.ends_with(b"\n") {
+            let line = bytes.iter().filter(|&&b| b == b'\n').count() + 1;
+            return Err(damaged(format!("line {line} is cut")));
+        }
+        let first = bytes.split(|&b| b == b'\n').next().unwrap_or_default();
+        if first != header.as_bytes() {
+            return Err(damaged(format!(
+                "its header is {:?}, expected {header:?}",
+                String::from_utf8_lossy(first)
+            )));
+        }
+        let mut r = csv::Reader::from_reader(&bytes[..]);
+        let mut out = Vec::new();
+        for (i, rec) in r.deserialize::<T>().enumerate() {
+            let line = i + 2;
+            let rec = rec.map_err(|e| damaged(format!("line {line}: {e}")))?;
+            if let Some(v) = rec.values().into_iter().find(|v| !v.is_finite()) {
+                return Err(damaged(format!("line {line} holds {v}")));
+            }
+            out.push(rec);
+        }
+        if out.is_empty() {
+            return Err(damaged("it holds no rows".into()));
+        }
+        Ok(out)
+    }
+    let curves = rows(out, "curves.csv", CURVES_HEADER)?;
+    let agg = rows(out, "aggregate.csv", AGGREGATE_HEADER)?;
     Ok((curves, agg))
 }
+
+/// The numbers of a row read back, checked to be finite.
+trait Values {
+    fn values(&self) -> [f64; 3];
+}
+
+impl Values for CurveRow {
+    fn values(&self) -> [f64; 3] {
+        [self.value, self.ci_low, self.ci_high]
+    }
+}
+
+impl Values for StatRow {
+    fn values(&self) -> [f64; 3] {
+        [self.value, self.ci_low, self.ci_high]
+    }
+}
+
+/// The header of `curves.csv`.
+pub const CURVES_HEADER: &str = "algo,task,metric,step,value,ci_low,ci_high,seeds";
+/// The header of `aggregate.csv`.
+pub const AGGREGATE_HEADER: &str = "algo,metric,value,ci_low,ci_high";

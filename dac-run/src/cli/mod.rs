@@ -441,7 +441,7 @@ struct AggregateArgs {
     #[arg(long)]
     out: Option<PathBuf>,
     /// Returns are divided by this to give normalised scores (DMC: 1000).
-    #[arg(long, default_value_t = 1000.0)]
+    #[arg(long, default_value_t = 1000.0, allow_hyphen_values = true)]
     normalizer: f64,
     /// Bootstrap resamples of the scores (RLiable's default 50000).
     #[arg(long, default_value_t = 50_000)]
@@ -749,6 +749,9 @@ fn aggregate_cmd(a: AggregateArgs) -> Result<()> {
             .join(", ")
     );
     let report = aggregate::aggregate(&found.runs, &options)?;
+    for n in &report.notes {
+        println!("note: {n}");
+    }
     let out = a.out.unwrap_or(default_out);
     aggregate::write(&report, &out)?;
     println!(
