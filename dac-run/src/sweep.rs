@@ -293,6 +293,8 @@ pub fn run(cells: &[Cell], workers: usize, quiet: bool) -> Result<Vec<Outcome>> 
             }
         }
     }
+    let configs: Vec<&RunConfig> = cells.iter().map(|c| &c.config).collect();
+    crate::build::check_sweep_memory(&configs, workers)?;
     // `threads = "auto"` cells share the cores among the workers.
     crate::config::share_cores(workers.min(cells.len().max(1)));
     let queue: Mutex<VecDeque<usize>> = Mutex::new((0..cells.len()).collect());

@@ -519,6 +519,15 @@ fn train(a: TrainArgs) -> Result<()> {
             config.trainer.seed,
             config.backend.name()
         );
+        let e = build::memory_estimate(&config, t.agent.obs_dim(), t.agent.action_dim());
+        println!(
+            "memory: at least {}{}",
+            e.describe(),
+            build::machine_memory().map_or(String::new(), |m| format!(
+                " of this machine's {}",
+                build::gib(m.ram)
+            ))
+        );
         return Ok(());
     }
     let dir = match a.run_dir {
@@ -645,6 +654,13 @@ fn sweep_cmd(a: SweepArgs) -> Result<()> {
         s.out.display()
     );
     if a.dry_run {
+        let configs: Vec<&RunConfig> = cells.iter().map(|c| &c.config).collect();
+        let peak = build::check_sweep_memory(&configs, a.workers)?;
+        println!(
+            "memory: at least {peak} bytes, {} for the {} largest cells at once",
+            build::gib(peak),
+            a.workers.min(cells.len())
+        );
         return Ok(());
     }
     let outcomes = sweep::run(&cells, a.workers, false)?;

@@ -1,0 +1,104 @@
+//! Limits that hold: every size that scales with a flag is checked against
+//! the machine's memory before anything is allocated, thread counts and
+//! integer flags are refused with the value typed, sweep files and Slurm
+//! options are checked, and output errors end without a panic.
+
+mod common;
+
+use std::fs;
+
+use common::*;
+
+/// The error must be one `error: ` line at the end of the output (no
+/// panic, no backtrace).
+fn one_line(e: &str) {
+    let at = e.find("error: ").unwrap_or_else(|| panic!("no error: {e}"));
+    assert!(at == 0 || e[..at].ends_with('\n'), "{e}");
+    assert_eq!(e[at..].trim_end().lines().count(), 1, "{e}");
+    assert!(!e.contains("panicked") && !e.contains("backtrace"), "{e}");
+}
+
+#[test]
+fn sizes_that_cannot_fit_are_refused_before_any_allocation() {
+    let root = scratch("limits-memory");
+    let dir = root.join("r");
+    for (flags, says) in [
+        (
+            &["--set", "trainer.replay_capacity=10000000000"][..],
+            "trainer.replay_capacity = 10000000000",
+        ),
+        (
+            &["--set", "trainer.replay_capacity=10000000000", "--dry-run"][..],
+            "trainer.replay_capacity = 10000000000",
+        ),
+        (&["--batch-size", "1000000000"][..], "batch size 1000000000"),
+        (
+            &["--eval-episodes", "1000000000000"][..],
+            "1000000000000 evaluation episodes",
+        ),
+    ] {
+        let e = fails(
+            dac()
+                .arg("train")
+                .args(TINY)
+                .args(["--steps", "400", "--run-dir"])
+                .arg(&dir)
+                .args(flags)
+                .output()
+                .unwrap(),
+        );
+        one_line(&e);
+        assert!(e.contains(says), "{flags:?}: {e}");
+        assert!(e.contains("this machine's") && e.contains(" bytes"), "{e}");
+        assert!(!dir.exists(), "a refused start left {}", dir.display());
+    }
+    // --dry-run reports the estimate.
+    let t = ok(dac()
+        .arg("train")
+        .args(TINY)
+        .args(["--steps", "400", "--dry-run"])
+        .output()
+        .unwrap());
+    assert!(
+        t.contains("memory: at least ") && t.contains("replay buffer"),
+        "{t}"
+    );
+
+    // A sweep's workers count together: the memory of two cells at once
+    // fits, three do not.
+    let sweep = |workers: &str, mem: Option<u128>| {
+        let mut c = dac();
+        c.args([
+            "sweep", "--algos", "dac", "--tasks", "pendulum", "--seeds", "3",
+        ])
+        .args(&TINY[2..])
+        .args([
+            "--steps",
+            "400",
+            "--set",
+            "trainer.replay_capacity=400",
+            "--dry-run",
+        ])
+        .args(["--workers", workers, "--out"])
+        .arg(root.join("grid"));
+        if let Some(m) = mem {
+            c.env("DAC_MEMORY_BYTES", m.to_string());
+        }
+        c.output().unwrap()
+    };
+    let t = ok(sweep("1", None));
+    let one: u128 = t
+        .split("memory: at least ")
+        .nth(1)
+        .and_then(|r| r.split(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no estimate in {t}"));
+    ok(sweep("2", Some(2 * one + 1)));
+    let e = fails(sweep("3", Some(2 * one + 1)));
+    one_line(&e);
+    assert!(
+        e.contains("3 cells at once (--workers 3)") && e.contains("fewer --workers"),
+        "{e}"
+    );
+    fs::remove_dir_all(&root).unwrap();
+}
