@@ -102,3 +102,54 @@ fn sizes_that_cannot_fit_are_refused_before_any_allocation() {
     );
     fs::remove_dir_all(&root).unwrap();
 }
+
+/// `--threads` above the cores is capped with a one-line warning (the
+/// pool never runs more threads than cores), and a worker thread the
+/// system refuses is an error naming it, not a panic or a hang.
+#[test]
+fn threads_are_capped_to_the_cores_and_spawn_failure_is_an_error() {
+    let root = scratch("limits-threads");
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let dir = root.join("many");
+    let t = ok(dac()
+        .arg("train")
+        .args(TINY)
+        .args([
+            "--steps",
+            "400",
+            "--plain",
+            "--threads",
+            "1000000",
+            "--run-dir",
+        ])
+        .arg(&dir)
+        .output()
+        .unwrap());
+    let warning = format!(
+        "warning: threads = 1000000 is more than the {cores} cores this process may use; using {cores}"
+    );
+    assert_eq!(t.matches(&warning).count(), 1, "{t}");
+    let summary = fs::read_to_string(dir.join("summary.json")).unwrap();
+    assert!(
+        summary.contains(&format!("\"threads\": {cores}")),
+        "{summary}"
+    );
+    if cores >= 2 {
+        // A stack no system can map: every worker spawn fails.
+        let dir = root.join("refused");
+        let e = fails(
+            dac()
+                .env("RUST_MIN_STACK", "1000000000000000")
+                .arg("train")
+                .args(TINY)
+                .args(["--steps", "400", "--plain", "--threads", "2", "--run-dir"])
+                .arg(&dir)
+                .output()
+                .unwrap(),
+        );
+        one_line(&e);
+        assert!(e.contains("spawning dac-nn worker thread 1 of 1"), "{e}");
+        assert!(!dir.exists(), "a failed start left {}", dir.display());
+    }
+    fs::remove_dir_all(&root).unwrap();
+}

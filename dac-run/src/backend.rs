@@ -23,12 +23,16 @@ pub enum AnyBackend {
 
 impl BackendKind {
     /// The backend of this kind; `threads` applies to faer (candle chooses
-    /// its own CPU threads).
-    pub fn build(self, threads: usize) -> AnyBackend {
-        match self {
-            BackendKind::Faer => AnyBackend::Faer(dac_nn::Faer::new(threads)),
+    /// its own CPU threads). An error if the system refuses a worker thread.
+    pub fn build(self, threads: usize) -> anyhow::Result<AnyBackend> {
+        Ok(match self {
+            BackendKind::Faer => AnyBackend::Faer(dac_nn::Faer::try_new(threads).map_err(|e| {
+                anyhow::anyhow!(
+                    "{e}; allowed: fewer threads (the system refused {threads}; see ulimit -u)"
+                )
+            })?),
             BackendKind::Candle => AnyBackend::Candle(dac_nn::Candle::cpu()),
-        }
+        })
     }
 
     /// `faer` or `candle`.

@@ -339,7 +339,7 @@ pub fn make_agent(config: &RunConfig, obs_dim: usize, action_dim: usize) -> Resu
     check_memory(config, obs_dim, action_dim)?;
     let recipe = config.recipe()?;
     Ok(recipe.build(
-        config.backend.build(config.threads.resolve()),
+        config.backend.build(config.threads.resolve())?,
         obs_dim,
         action_dim,
         config.trainer.seed,

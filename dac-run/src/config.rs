@@ -632,7 +632,7 @@ mod tests {
         let ov = |v: &str| vec![parse_override(&format!("threads={v}")).unwrap()];
         let c = RunConfig::resolve(None, &ov("3")).unwrap();
         assert_eq!(c.threads, Threads::Count(3));
-        assert_eq!(c.threads.resolve(), 3);
+        assert_eq!(c.threads.resolve(), 3.min(available_cores()));
         let c = RunConfig::resolve(None, &ov("\"auto\"")).unwrap();
         assert_eq!(c.threads, Threads::Auto);
         let e = format!(
@@ -652,7 +652,12 @@ mod tests {
         assert_eq!(Threads::Auto.resolve(), 1, "never below one thread");
         share_cores(2);
         assert_eq!(Threads::Auto.resolve(), (cores / 2).max(1));
-        assert_eq!(Threads::Count(5).resolve(), 5, "a count is kept");
+        assert_eq!(Threads::Count(cores).resolve(), cores, "a count is kept");
+        assert_eq!(
+            Threads::Count(cores + 5).resolve(),
+            cores,
+            "capped to the cores"
+        );
         share_cores(1);
     }
 

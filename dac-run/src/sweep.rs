@@ -302,9 +302,9 @@ pub fn run(cells: &[Cell], workers: usize, quiet: bool) -> Result<Vec<Outcome>> 
         Mutex::new((0..cells.len()).map(|_| None).collect());
     let n = cells.len();
     let start = Instant::now();
-    std::thread::scope(|s| {
-        for _ in 0..workers.min(n.max(1)) {
-            s.spawn(|| {
+    std::thread::scope(|s| -> Result<()> {
+        for w in 0..workers.min(n.max(1)) {
+            let spawned = std::thread::Builder::new().spawn_scoped(s, || {
                 loop {
                     let Some(i) = queue.lock().expect("queue").pop_front() else {
                         break;
@@ -358,8 +358,17 @@ pub fn run(cells: &[Cell], workers: usize, quiet: bool) -> Result<Vec<Outcome>> 
                     outcomes.lock().expect("outcomes")[i] = Some(outcome);
                 }
             });
+            if let Err(e) = spawned {
+                // The workers already started drain the queue; none is lost.
+                if w == 0 {
+                    bail!("spawning a sweep worker thread: {e}; allowed: fewer --workers");
+                }
+                eprintln!("warning: {w} of {workers} sweep workers started ({e})");
+                break;
+            }
         }
-    });
+        Ok(())
+    })?;
     Ok(outcomes
         .into_inner()
         .expect("outcomes")

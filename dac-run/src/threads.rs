@@ -17,11 +17,28 @@ pub enum Threads {
 
 impl Threads {
     /// The thread count to build the backend with: `auto` is this process's
-    /// cores divided among the runs it trains at once ([`share_cores`]).
+    /// cores divided among the runs it trains at once ([`share_cores`]); a
+    /// count above [`available_cores`] is capped to it, with a one-line
+    /// warning on stderr (once per process): more threads than cores only
+    /// spin against each other, and thousands exhaust the system's threads.
     pub fn resolve(self) -> usize {
         match self {
             Threads::Auto => (available_cores() / CONCURRENT_RUNS.load(Ordering::Relaxed)).max(1),
-            Threads::Count(n) => n,
+            Threads::Count(n) => {
+                let cores = available_cores();
+                if n > cores {
+                    static WARNED: std::sync::Once = std::sync::Once::new();
+                    WARNED.call_once(|| {
+                        eprintln!(
+                            "warning: threads = {n} is more than the {cores} cores this process \
+                             may use; using {cores}"
+                        )
+                    });
+                    cores
+                } else {
+                    n
+                }
+            }
         }
     }
 }

@@ -60,14 +60,22 @@ pub struct Faer<T = f32> {
 
 impl<T: FaerScalar> Faer<T> {
     /// A backend computing on `threads >= 1` threads (the caller plus
-    /// `threads - 1` workers it owns). `1` is fully sequential.
+    /// `threads - 1` workers it owns). `1` is fully sequential. Panics if
+    /// the system refuses a worker thread; [`Faer::try_new`] returns the
+    /// error instead.
     pub fn new(threads: usize) -> Self {
+        Self::try_new(threads).expect("spawn dac-nn worker")
+    }
+
+    /// [`Faer::new`], or the error of a worker thread the system refused
+    /// to spawn (no thread is left running then).
+    pub fn try_new(threads: usize) -> std::io::Result<Self> {
         assert!(threads >= 1, "Faer::new: threads must be >= 1");
-        Self {
-            pool: Pool::new(threads),
+        Ok(Self {
+            pool: Pool::try_new(threads)?,
             min_parallel_macs: PARALLEL_MIN_MACS,
             _scalar: PhantomData,
-        }
+        })
     }
 
     /// Sets the work (multiply-adds of one pass over all members) from which

@@ -91,7 +91,16 @@ pub(crate) struct Pool {
 }
 
 impl Pool {
+    /// A pool of `threads` threads; panics if a worker cannot be spawned
+    /// ([`Pool::try_new`] returns the error instead).
     pub(crate) fn new(threads: usize) -> Self {
+        Self::try_new(threads).expect("spawn dac-nn worker")
+    }
+
+    /// A pool of `threads` threads, or the error of the first worker the
+    /// system refused to spawn (the workers spawned before it are stopped
+    /// and joined first, so nothing is left spinning).
+    pub(crate) fn try_new(threads: usize) -> std::io::Result<Self> {
         assert!(threads >= 1, "threads must be >= 1");
         let shared = Arc::new(Shared {
             job: UnsafeCell::new(None),
@@ -107,21 +116,27 @@ impl Pool {
             done: Condvar::new(),
             threads,
         });
-        let workers = (1..threads)
-            .map(|id| {
-                let shared = Arc::clone(&shared);
-                std::thread::Builder::new()
-                    .name(format!("dac-nn-{id}"))
-                    .spawn(move || worker(&shared, id))
-                    .expect("spawn dac-nn worker")
-            })
-            .collect();
-        Self {
+        let mut pool = Self {
             shared,
-            workers,
+            workers: Vec::with_capacity(threads - 1),
             run_lock: Mutex::new(()),
             barrier: SpinBarrier::new(threads),
+        };
+        for id in 1..threads {
+            let shared = Arc::clone(&pool.shared);
+            let w = std::thread::Builder::new()
+                .name(format!("dac-nn-{id}"))
+                .spawn(move || worker(&shared, id))
+                .map_err(|e| {
+                    std::io::Error::new(
+                        e.kind(),
+                        format!("spawning dac-nn worker thread {id} of {}: {e}", threads - 1),
+                    )
+                })?;
+            // On an error above, dropping `pool` stops and joins these.
+            pool.workers.push(w);
         }
+        Ok(pool)
     }
 
     pub(crate) fn threads(&self) -> usize {
