@@ -153,3 +153,98 @@ fn threads_are_capped_to_the_cores_and_spawn_failure_is_an_error() {
     }
     fs::remove_dir_all(&root).unwrap();
 }
+
+/// Seeds beyond what a config holds are refused with the value typed
+/// (never shown as `-1` or negative); argument errors are one line and
+/// exit 1; whitespace in an integer is refused alike for every flag.
+#[test]
+fn integer_flags_keep_the_value_typed_and_parse_errors_are_one_line() {
+    let train = |extra: &[&str]| {
+        dac()
+            .args(["train", "--task", "pendulum", "--steps", "400", "--dry-run"])
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    for seed in ["18446744073709551615", "9223372036854775808"] {
+        let e = fails(train(&["--seed", seed]));
+        one_line(&e);
+        assert!(
+            e.contains(&format!(
+                "invalid --seed {seed}; allowed: an integer from 0 to 9223372036854775807"
+            )),
+            "{e}"
+        );
+        assert!(!e.contains("-1") && !e.contains("-9223"), "{e}");
+    }
+    let t = ok(train(&[
+        "--seed",
+        "9223372036854775807",
+        "--initial-steps",
+        "100",
+    ]));
+    assert!(t.contains("seed 9223372036854775807"), "{t}");
+    let e = fails(
+        dac()
+            .args(["sweep", "--tasks", "pendulum", "--dry-run", "--out", "x"])
+            .args(["--seeds", "9223372036854775808,1"])
+            .output()
+            .unwrap(),
+    );
+    one_line(&e);
+    assert!(e.contains("seed 9223372036854775808 is too large"), "{e}");
+    let e = fails(
+        dac()
+            .args(["sweep", "--tasks", "pendulum", "--dry-run", "--out", "x"])
+            .args(["--seeds", "0..18446744073709551615"])
+            .output()
+            .unwrap(),
+    );
+    one_line(&e);
+    assert!(e.contains("at most 100000 seeds"), "{e}");
+    // clap's errors: one line, exit 1, the value and the allowed ones named.
+    for (flags, says) in [
+        (&["--steps", " 5"][..], "' 5'"),
+        (&["--hidden", " 16"][..], "\" 16\" is not a width"),
+        (&["--bogus"][..], "unexpected argument '--bogus'"),
+        (&["--algo", "nope"][..], "[possible values: "),
+    ] {
+        let e = fails(train(flags));
+        one_line(&e);
+        assert!(e.contains(says), "{flags:?}: {e}");
+    }
+    ok(dac().arg("--version").output().unwrap());
+}
+
+/// A full stdout ends the command with one error line and exit 1, never a
+/// panic; a pipe closed by its reader (`dac tasks | head -1`) ends it
+/// quietly with exit 0.
+#[test]
+fn output_errors_end_quietly_without_a_panic() {
+    let full = fs::OpenOptions::new().write(true).open("/dev/full");
+    if let Ok(full) = full {
+        let out = dac().arg("tasks").stdout(full).output().unwrap();
+        let e = String::from_utf8_lossy(&out.stderr).to_string();
+        assert_eq!(out.status.code(), Some(1), "{e}");
+        one_line(&e);
+        assert!(
+            e.contains("writing to standard output: No space left on device"),
+            "{e}"
+        );
+    }
+    let mut child = dac()
+        .arg("tasks")
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Read one line, then close the pipe as `head -1` does.
+    let mut stdout = child.stdout.take().unwrap();
+    let mut first = [0u8; 16];
+    std::io::Read::read_exact(&mut stdout, &mut first).unwrap();
+    drop(stdout);
+    let out = child.wait_with_output().unwrap();
+    let e = String::from_utf8_lossy(&out.stderr).to_string();
+    assert_eq!(out.status.code(), Some(0), "{e}");
+    assert!(e.is_empty(), "{e}");
+}

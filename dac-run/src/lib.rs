@@ -32,6 +32,16 @@
 //! `docs/architecture.md` maps the modules; `docs/cli.md` the commands.
 #![warn(missing_docs)]
 
+/// `println!` that never panics: a line through [`output::line`].
+macro_rules! outln {
+    () => {
+        $crate::output::line(format_args!(""))
+    };
+    ($($t:tt)*) => {
+        $crate::output::line(format_args!($($t)*))
+    };
+}
+
 pub mod aggregate;
 pub mod algorithm;
 pub mod algorithms;
@@ -44,6 +54,7 @@ pub mod dynamics;
 pub mod evaluate;
 pub mod lock;
 pub mod logger;
+pub mod output;
 pub mod plot;
 pub mod preset;
 pub mod registry;

@@ -50,7 +50,7 @@ impl Logger {
     pub(crate) fn println(&self, line: String) {
         match self.console {
             Console::Quiet => {}
-            _ if self.bar.is_hidden() => println!("{line}"),
+            _ if self.bar.is_hidden() => outln!("{line}"),
             _ => self.bar.println(line),
         }
     }

@@ -83,7 +83,7 @@ pub fn resume(
             );
         }
         if console != Console::Quiet {
-            println!(
+            outln!(
                 "{} has no checkpoint yet; starting the run over",
                 dir.display()
             );

@@ -323,7 +323,7 @@ pub fn run(cells: &[Cell], workers: usize, quiet: bool) -> Result<Vec<Outcome>> 
                         Outcome::Interrupted
                     } else {
                         if !quiet {
-                            println!("[{:>4}/{n}] start {name}", i + 1);
+                            outln!("[{:>4}/{n}] start {name}", i + 1);
                         }
                         let r = if rd.config().exists() {
                             crate::resume::resume(&c.dir, None, None, Console::Quiet)
@@ -340,16 +340,16 @@ pub fn run(cells: &[Cell], workers: usize, quiet: bool) -> Result<Vec<Outcome>> 
                         let t = start.elapsed().as_secs_f64();
                         match &outcome {
                             Outcome::Skipped => {
-                                println!("[{:>4}/{n}] skip  {name} (complete)", i + 1)
+                                outln!("[{:>4}/{n}] skip  {name} (complete)", i + 1)
                             }
-                            Outcome::Done(s) => println!(
+                            Outcome::Done(s) => outln!(
                                 "[{:>4}/{n}] done  {name}: final eval {:.1}, {:.0} steps/s ({t:.0}s into the sweep)",
                                 i + 1,
                                 s.final_eval.unwrap_or(f64::NAN),
                                 s.steps_per_second
                             ),
-                            Outcome::Failed(e) => println!("[{:>4}/{n}] FAIL  {name}: {e}", i + 1),
-                            Outcome::Interrupted => println!(
+                            Outcome::Failed(e) => outln!("[{:>4}/{n}] FAIL  {name}: {e}", i + 1),
+                            Outcome::Interrupted => outln!(
                                 "[{:>4}/{n}] stop  {name} (signal; checkpointed where started, resumes on the next run)",
                                 i + 1
                             ),

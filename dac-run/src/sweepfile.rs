@@ -127,17 +127,26 @@ fn strings(key: &str, v: &Value) -> Result<Vec<String>> {
     }
 }
 
+/// The most seeds of a sweep file's `seed` axis.
+const MAX_SEEDS: u64 = 100_000;
+
 fn seeds(v: &Value) -> Result<Vec<u64>> {
-    let bad = || anyhow!("invalid sweep axis `seed` = {v}; allowed: a count N, \"A..B\" or a list");
+    let bad = || {
+        anyhow!(
+            "invalid sweep axis `seed` = {v}; allowed: a count N, \"A..B\" or a list of \
+             distinct seeds, at most {MAX_SEEDS} seeds from 0 to {}",
+            i64::MAX
+        )
+    };
     let seeds: Vec<u64> = match v {
-        Value::Integer(n) if *n > 0 => (0..*n as u64).collect(),
+        Value::Integer(n) if *n > 0 && *n as u64 <= MAX_SEEDS => (0..*n as u64).collect(),
         Value::String(s) => {
             let (a, b) = s.split_once("..").ok_or_else(bad)?;
             let (a, b): (u64, u64) = (
                 a.trim().parse().map_err(|_| bad())?,
                 b.trim().parse().map_err(|_| bad())?,
             );
-            if a >= b {
+            if a >= b || b - a > MAX_SEEDS || i64::try_from(b - 1).is_err() {
                 return Err(bad());
             }
             (a..b).collect()

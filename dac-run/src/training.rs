@@ -179,7 +179,7 @@ impl Session {
         }
         self.logger.bar.finish_with_message(self.logger.message());
         if self.logger.console != Console::Quiet {
-            println!(
+            outln!(
                 "done in {:.1}s ({:.0} steps/s); final eval {:.2}, best eval {:.2}",
                 seconds,
                 summary.steps_per_second,

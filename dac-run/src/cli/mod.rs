@@ -126,7 +126,7 @@ struct Widths(Vec<u64>);
 fn parse_widths(s: &str) -> Result<Widths, String> {
     s.split(',')
         .map(|w| {
-            w.trim().parse::<u64>().map_err(|_| {
+            w.parse::<u64>().map_err(|_| {
                 format!("{w:?} is not a width; allowed: positive integers, e.g. 256,256")
             })
         })
@@ -143,8 +143,22 @@ fn algo_parser() -> impl clap::builder::TypedValueParser<Value = Algo> {
         .map(|s| Algo::parse(&s).expect("a registered name"))
 }
 
-fn int(x: u64) -> Value {
-    Value::Integer(x as i64)
+/// An integer flag's value as a TOML integer (at most `i64::MAX`, the
+/// largest TOML holds), or an error naming the flag and the value typed:
+/// never the negative number a cast would give.
+fn int(flag: &str, x: u64) -> Result<Value> {
+    match i64::try_from(x) {
+        Ok(v) => Ok(Value::Integer(v)),
+        Err(_) => bail!(
+            "invalid {flag} {x}; allowed: an integer from 0 to {}",
+            i64::MAX
+        ),
+    }
+}
+
+/// [`int`] of an optional flag.
+fn opt_int(flag: &str, x: Option<u64>) -> Result<Option<Value>> {
+    x.map(|x| int(flag, x)).transpose()
 }
 
 impl HyperArgs {
@@ -156,20 +170,41 @@ impl HyperArgs {
             }
         };
         put("preset", self.preset.clone().map(Value::String));
-        put("trainer.total_steps", self.steps.map(int));
-        put("trainer.initial_steps", self.initial_steps.map(int));
-        put("trainer.replay_ratio", self.replay_ratio.map(int));
-        put("trainer.eval_every", self.eval_every.map(int));
-        put("trainer.eval_episodes", self.eval_episodes.map(int));
-        put("action_repeat", self.action_repeat.map(int));
+        put("trainer.total_steps", opt_int("--steps", self.steps)?);
+        put(
+            "trainer.initial_steps",
+            opt_int("--initial-steps", self.initial_steps)?,
+        );
+        put(
+            "trainer.replay_ratio",
+            opt_int("--replay-ratio", self.replay_ratio)?,
+        );
+        put(
+            "trainer.eval_every",
+            opt_int("--eval-every", self.eval_every)?,
+        );
+        put(
+            "trainer.eval_episodes",
+            opt_int("--eval-episodes", self.eval_episodes)?,
+        );
+        put(
+            "action_repeat",
+            opt_int("--action-repeat", self.action_repeat)?,
+        );
         put(
             "threads",
             self.threads
                 .map(|t| Value::try_from(t).expect("threads is a TOML value")),
         );
-        put("checkpoint_every", self.checkpoint_every.map(int));
-        put("metrics_every", self.metrics_every.map(int));
-        put("video_every", self.video_every.map(int));
+        put(
+            "checkpoint_every",
+            opt_int("--checkpoint-every", self.checkpoint_every)?,
+        );
+        put(
+            "metrics_every",
+            opt_int("--metrics-every", self.metrics_every)?,
+        );
+        put("video_every", opt_int("--video-every", self.video_every)?);
         put(
             "backend",
             self.backend.map(|b| Value::String(b.name().into())),
@@ -177,10 +212,19 @@ impl HyperArgs {
         let hidden = self
             .hidden
             .as_ref()
-            .map(|h| Value::Array(h.0.iter().map(|&w| int(w)).collect()));
+            .map(|h| {
+                h.0.iter()
+                    .map(|&w| int("--hidden", w))
+                    .collect::<Result<Vec<Value>>>()
+                    .map(Value::Array)
+            })
+            .transpose()?;
         put("agent.common.actor_hidden", hidden.clone());
         put("agent.common.critic_hidden", hidden);
-        put("agent.common.batch_size", self.batch_size.map(int));
+        put(
+            "agent.common.batch_size",
+            opt_int("--batch-size", self.batch_size)?,
+        );
         for s in &self.set {
             o.push(parse_override(s)?);
         }
@@ -502,13 +546,13 @@ fn train(a: TrainArgs) -> Result<()> {
         o.push(("algo".to_string(), Value::String(al.name().into())));
     }
     if let Some(s) = a.seed {
-        o.push(("trainer.seed".to_string(), int(s)));
+        o.push(("trainer.seed".to_string(), int("--seed", s)?));
     }
     o.extend(a.hyper.overrides()?);
     let config = RunConfig::resolve(a.hyper.base()?.as_deref(), &o)?;
     if a.dry_run {
         let t = build::make_trainer(&config)?;
-        println!(
+        outln!(
             "would train {} on {} (obs {}, action {}) for {} steps ({} warm-up), seed {}, backend {}",
             config.algo.name(),
             config.task,
@@ -520,7 +564,7 @@ fn train(a: TrainArgs) -> Result<()> {
             config.backend.name()
         );
         let e = build::memory_estimate(&config, t.agent.obs_dim(), t.agent.action_dim());
-        println!(
+        outln!(
             "memory: at least {}{}",
             e.describe(),
             build::machine_memory().map_or(String::new(), |m| format!(
@@ -566,7 +610,7 @@ fn render_cmd(a: RenderArgs) -> Result<()> {
     };
     let r = crate::render::render_run(&a.run_dir, &options)?;
     let returns: Vec<String> = r.returns.iter().map(|x| format!("{x:.2}")).collect();
-    println!(
+    outln!(
         "wrote {}: {} frames of {}x{}, {:.3} s each; return {}",
         r.path.display(),
         r.frames,
@@ -581,11 +625,11 @@ fn render_cmd(a: RenderArgs) -> Result<()> {
 fn eval(a: EvalArgs) -> Result<()> {
     let r = evaluate::evaluate(&a.run_dir, a.episodes, a.seed, a.task.as_deref(), a.backend)?;
     for (i, ret) in r.returns.iter().enumerate() {
-        println!("episode {i:>3}  return {ret:>9.2}");
+        outln!("episode {i:>3}  return {ret:>9.2}");
     }
     let sd = (r.returns.iter().map(|x| (x - r.mean).powi(2)).sum::<f64>() / r.returns.len() as f64)
         .sqrt();
-    println!(
+    outln!(
         "mean return {:.2} (std {sd:.2}) over {} episodes",
         r.mean,
         r.returns.len()
@@ -593,12 +637,28 @@ fn eval(a: EvalArgs) -> Result<()> {
     Ok(())
 }
 
-/// Parses `N` (0..N), `A..B` or `a,b,c`.
+/// Parses `N` (0..N), `A..B` or `a,b,c`; every seed at most `i64::MAX`
+/// (what a config's TOML holds).
 fn parse_seeds(s: &str) -> Result<Vec<u64>> {
-    let bad = || anyhow::anyhow!("invalid --seeds {s:?}; allowed: N, A..B or a,b,c");
+    let seeds = parse_seed_list(s)?;
+    if let Some(big) = seeds.iter().find(|&&x| i64::try_from(x).is_err()) {
+        bail!(
+            "invalid --seeds {s:?}: seed {big} is too large; allowed: seeds from 0 to {}",
+            i64::MAX
+        );
+    }
+    Ok(seeds)
+}
+
+fn parse_seed_list(s: &str) -> Result<Vec<u64>> {
+    let bad = || {
+        anyhow::anyhow!(
+            "invalid --seeds {s:?}; allowed: N, A..B or a,b,c, at most {MAX_SEEDS} seeds"
+        )
+    };
     if let Some((a, b)) = s.split_once("..") {
         let (a, b): (u64, u64) = (a.parse().map_err(|_| bad())?, b.parse().map_err(|_| bad())?);
-        if a >= b {
+        if a >= b || b - a > MAX_SEEDS {
             return Err(bad());
         }
         return Ok((a..b).collect());
@@ -610,11 +670,14 @@ fn parse_seeds(s: &str) -> Result<Vec<u64>> {
             .collect();
     }
     let n: u64 = s.parse().map_err(|_| bad())?;
-    if n == 0 {
+    if n == 0 || n > MAX_SEEDS {
         return Err(bad());
     }
     Ok((0..n).collect())
 }
+
+/// The most seeds of one `--seeds` (a grid larger than any experiment).
+const MAX_SEEDS: u64 = 100_000;
 
 fn sweep_cmd(a: SweepArgs) -> Result<()> {
     let tasks: Vec<String> = a
@@ -644,7 +707,7 @@ fn sweep_cmd(a: SweepArgs) -> Result<()> {
         out: a.out.expect("clap requires --out"),
     };
     let cells = s.cells()?;
-    println!(
+    outln!(
         "sweep: {} runs ({} arms x {} tasks x {} seeds) on {} workers into {}",
         cells.len(),
         s.arms.len(),
@@ -656,7 +719,7 @@ fn sweep_cmd(a: SweepArgs) -> Result<()> {
     if a.dry_run {
         let configs: Vec<&RunConfig> = cells.iter().map(|c| &c.config).collect();
         let peak = build::check_sweep_memory(&configs, a.workers)?;
-        println!(
+        outln!(
             "memory: at least {peak} bytes, {} for the {} largest cells at once",
             build::gib(peak),
             a.workers.min(cells.len())
@@ -683,13 +746,13 @@ fn report_outcomes(outcomes: &[Outcome]) -> Result<()> {
         .filter(|o| matches!(o, Outcome::Interrupted))
         .count();
     if stopped > 0 {
-        println!(
+        outln!(
             "sweep stopped by a signal: {} trained, {skipped} skipped (complete), {failed} failed, \
              {stopped} stopped (run the same command again to resume them)",
             outcomes.len() - skipped - failed - stopped
         );
     } else {
-        println!(
+        outln!(
             "sweep finished: {} trained, {skipped} skipped (complete), {failed} failed",
             outcomes.len() - skipped - failed
         );
@@ -743,9 +806,9 @@ fn aggregate_cmd(a: AggregateArgs) -> Result<()> {
         )
     };
     if !found.excluded.is_empty() {
-        println!("excluded {} run directories:", found.excluded.len());
+        outln!("excluded {} run directories:", found.excluded.len());
         for x in &found.excluded {
-            println!("  {}: {}", x.dir.display(), x.reason);
+            outln!("  {}: {}", x.dir.display(), x.reason);
         }
         if a.strict {
             bail!(
@@ -755,7 +818,7 @@ fn aggregate_cmd(a: AggregateArgs) -> Result<()> {
         }
     }
     let counts = found.counts();
-    println!(
+    outln!(
         "aggregating {} runs: {}",
         found.runs.len(),
         counts
@@ -766,16 +829,19 @@ fn aggregate_cmd(a: AggregateArgs) -> Result<()> {
     );
     let report = aggregate::aggregate(&found.runs, &options)?;
     for n in &report.notes {
-        println!("note: {n}");
+        outln!("note: {n}");
     }
     let out = a.out.unwrap_or(default_out);
     aggregate::write(&report, &out)?;
-    println!(
+    outln!(
         "{:<6} {:<16} {:>9} {:>20}",
-        "algo", "metric", "value", "95% CI"
+        "algo",
+        "metric",
+        "value",
+        "95% CI"
     );
     for r in &report.aggregate {
-        println!(
+        outln!(
             "{:<6} {:<16} {:>9.4} {:>20}",
             r.algo,
             r.metric,
@@ -785,7 +851,7 @@ fn aggregate_cmd(a: AggregateArgs) -> Result<()> {
     }
     for (algo, s) in &report.algos {
         if let Some(m) = &s.max_average {
-            println!(
+            outln!(
                 "{algo}: max average performance {:.4} at step {} ({} runs, {} tasks; scores read at step {})",
                 m.score,
                 m.step,
@@ -795,10 +861,10 @@ fn aggregate_cmd(a: AggregateArgs) -> Result<()> {
             );
         }
     }
-    println!("wrote {}", out.display());
+    outln!("wrote {}", out.display());
     if a.plot {
         for p in plot::all(&out, &out)? {
-            println!("wrote {}", p.display());
+            outln!("wrote {}", p.display());
         }
     }
     Ok(())
@@ -811,7 +877,7 @@ fn plot_cmd(a: PlotArgs) -> Result<()> {
         std::fs::create_dir_all(&out)?;
         crate::dynamics::write_csv(&d, &out.join("dynamics.csv"))?;
         crate::plot::dynamics_png(&d, &out.join("dynamics.png"))?;
-        println!(
+        outln!(
             "wrote {} and {}",
             out.join("dynamics.png").display(),
             out.join("dynamics.csv").display()
@@ -825,27 +891,27 @@ fn plot_cmd(a: PlotArgs) -> Result<()> {
     };
     let out = a.out.unwrap_or_else(|| dir.clone());
     for p in plot::all(&dir, &out)? {
-        println!("wrote {}", p.display());
+        outln!("wrote {}", p.display());
     }
     Ok(())
 }
 
 fn tasks() {
-    println!("{:<26} {:>5} {:>7}  paper set", "task", "obs", "action");
-    println!("{:<26} {:>5} {:>7}  -", "pendulum (pure Rust)", 3, 1);
+    outln!("{:<26} {:>5} {:>7}  paper set", "task", "obs", "action");
+    outln!("{:<26} {:>5} {:>7}  -", "pendulum (pure Rust)", 3, 1);
     for e in crate::registry::current().envs() {
         match (e.factory)(0) {
-            Ok(env) => println!(
+            Ok(env) => outln!(
                 "{:<26} {:>5} {:>7}  (registered)",
                 e.name,
                 env.observation_spec().dim,
                 env.action_spec().dim()
             ),
-            Err(err) => println!("{:<26} cannot be built: {err:#}", e.name),
+            Err(err) => outln!("{:<26} cannot be built: {err:#}", e.name),
         }
     }
     for t in dac_env::TASKS {
-        println!(
+        outln!(
             "{:<26} {:>5} {:>7}  {}",
             t.name,
             t.obs_dim,
@@ -853,16 +919,16 @@ fn tasks() {
             t.sets_label()
         );
     }
-    println!();
+    outln!();
     for (alias, name) in dac_env::ALIASES {
-        println!("alias: {alias} = {name}");
+        outln!("alias: {alias} = {name}");
     }
-    println!(
+    outln!(
         "variants: TASK@key=value[,key=value], keys {} (e.g. cheetah-run@reward_scale=10, \
          cheetah-run@reward_noise=0.5)",
         dac_env::variants::VARIANT_KEYS.join(", ")
     );
-    println!("task sets for --tasks: all-dmc (Table 2), table3, dog");
+    outln!("task sets for --tasks: all-dmc (Table 2), table3, dog");
 }
 
 /// Keeps glibc from handing every large tensor fresh pages from the OS.
@@ -917,7 +983,10 @@ impl crate::Registry {
 pub fn main() -> std::process::ExitCode {
     tune_allocator();
     limit_candle_threads();
-    let cli = Cli::parse();
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => return parse_error(e),
+    };
     let verbose = cli.verbose || std::env::var("RUST_BACKTRACE").is_ok_and(|v| v == "full");
     if matches!(
         cli.command,
@@ -927,7 +996,7 @@ pub fn main() -> std::process::ExitCode {
         eprintln!("error: installing the SIGTERM/SIGUSR1 handlers: {e}");
         return std::process::ExitCode::FAILURE;
     }
-    match run_command(cli.command) {
+    match run_command(cli.command).and_then(|()| crate::output::finish()) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) if stop::is_interrupted(&e) => {
             eprintln!("{e:#}");
@@ -942,6 +1011,44 @@ pub fn main() -> std::process::ExitCode {
             std::process::ExitCode::FAILURE
         }
     }
+}
+
+/// A command line clap refused: `--help` and `--version` print as usual
+/// (exit 0); an error is one line, `error: ...` with clap's tip joined on,
+/// and exit code 1, as every other user error.
+fn parse_error(e: clap::Error) -> std::process::ExitCode {
+    use clap::error::ErrorKind;
+    match e.kind() {
+        ErrorKind::DisplayHelp | ErrorKind::DisplayVersion => {
+            let _ = e.print();
+            return std::process::ExitCode::SUCCESS;
+        }
+        ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand => {
+            eprint!("{}", e.render());
+            return std::process::ExitCode::FAILURE;
+        }
+        _ => {}
+    }
+    let text = e.render().to_string();
+    let mut lines = text.lines().map(str::trim).filter(|l| !l.is_empty());
+    let mut msg = lines
+        .next()
+        .unwrap_or("error: invalid arguments")
+        .to_string();
+    let tips: Vec<&str> = lines
+        .filter(|l| l.starts_with("[possible values:"))
+        .chain(
+            text.lines()
+                .map(str::trim)
+                .filter_map(|l| l.strip_prefix("tip: ")),
+        )
+        .collect();
+    if !tips.is_empty() {
+        msg += &format!(" ({})", tips.join("; "));
+    }
+    msg += "; see --help";
+    eprintln!("{msg}");
+    std::process::ExitCode::FAILURE
 }
 
 fn run_command(command: Command) -> Result<()> {

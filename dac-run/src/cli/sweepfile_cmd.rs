@@ -41,7 +41,7 @@ fn shape(s: &SweepFile) -> String {
 
 fn plan(a: &SweepFileArgs) -> Result<()> {
     let (s, cells) = load(a)?;
-    println!(
+    outln!(
         "{} cells ({}) into {}",
         cells.len(),
         shape(&s),
@@ -65,11 +65,9 @@ fn plan(a: &SweepFileArgs) -> Result<()> {
         table += &format!("  {}\n", c.cell.dir.display());
     }
     // A long table is often piped into `head` or `grep -m`: a closed pipe
-    // ends the listing, it is not an error.
-    match std::io::Write::write_all(&mut std::io::stdout().lock(), table.as_bytes()) {
-        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
-        r => Ok(r?),
-    }
+    // ends the listing, it is not an error (crate::output).
+    crate::output::text(&table);
+    Ok(())
 }
 
 /// `i/n` of `--shard`.
@@ -120,7 +118,7 @@ fn run_cells(a: &SweepRunArgs) -> Result<()> {
             c
         })
         .collect();
-    println!(
+    outln!(
         "sweep {}: {} of {} cells ({}) on {} workers into {}",
         s.path.display(),
         run.len(),
@@ -167,7 +165,7 @@ fn slurm_cmd(a: &SweepSlurmArgs) -> Result<()> {
     }
     crate::checkpoint::write_atomic(&path, text.as_bytes())?;
     let tasks = slurm::task_ids(cells.len(), a.cells_per_task, opts.only.as_deref());
-    println!(
+    outln!(
         "wrote {} ({} cells, {} array tasks of {} cells, {} CPUs each)",
         path.display(),
         cells.len(),
@@ -177,12 +175,12 @@ fn slurm_cmd(a: &SweepSlurmArgs) -> Result<()> {
     );
     if a.submit {
         let id = slurm::submit(&path)?;
-        println!(
+        outln!(
             "submitted job array {id}; follow it with `squeue -j {id}` or `dac sweep status {}`",
             s.path.display()
         );
     } else {
-        println!("submit it with `sbatch {}`", path.display());
+        outln!("submit it with `sbatch {}`", path.display());
     }
     Ok(())
 }
@@ -193,7 +191,7 @@ fn status(a: &SweepFileArgs) -> Result<()> {
     for c in &cells {
         by.entry(cell_state(&c.cell.dir)).or_default().push(c.index);
     }
-    println!(
+    outln!(
         "{} cells ({}) in {}",
         cells.len(),
         shape(&s),
@@ -211,7 +209,7 @@ fn status(a: &SweepFileArgs) -> Result<()> {
         } else {
             format!(": {}", format_indices(&ix))
         };
-        println!("{:<12} {:>6}{list}", st.name(), ix.len());
+        outln!("{:<12} {:>6}{list}", st.name(), ix.len());
     }
     let mut redo: Vec<usize> = [CellState::Interrupted, CellState::Missing]
         .iter()
@@ -219,15 +217,15 @@ fn status(a: &SweepFileArgs) -> Result<()> {
         .collect();
     redo.sort_unstable();
     if redo.is_empty() {
-        println!("nothing to resubmit");
+        outln!("nothing to resubmit");
     } else {
         let ix = format_indices(&redo);
         let out = a
             .out
             .as_ref()
             .map_or(String::new(), |o| format!(" --out {}", o.display()));
-        println!("resubmit: {ix}");
-        println!(
+        outln!("resubmit: {ix}");
+        outln!(
             "  (`dac sweep slurm {}{out} --only {ix} --submit`, or `dac sweep run {}{out} --index {ix}`)",
             s.path.display(),
             s.path.display()
@@ -313,7 +311,7 @@ pub fn find_cells(
         }
     }
     if !missing.is_empty() {
-        println!(
+        outln!(
             "{} of {} cells not aggregated, by index: {} (see `dac sweep status {}`)",
             missing.len(),
             cells.len(),
