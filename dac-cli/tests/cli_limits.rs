@@ -248,3 +248,192 @@ fn output_errors_end_quietly_without_a_panic() {
     assert_eq!(out.status.code(), Some(0), "{e}");
     assert!(e.is_empty(), "{e}");
 }
+
+const BASE: &str = "out = \"runs\"\n[base]\ntrainer.total_steps = 400\n\
+    trainer.initial_steps = 200\ntrainer.eval_every = 200\ntrainer.eval_episodes = 1\n\
+    metrics_every = 50\nagent.common.actor_hidden = [16, 16]\n\
+    agent.common.critic_hidden = [16, 16]\nagent.common.batch_size = 16\n";
+
+/// Sweep files that would silently run something else are refused with
+/// the right reason: a key given twice, an empty axis, a key in both
+/// [base] and [axes], a value listed twice, a key of another algorithm's
+/// table; and `dac sweep slurm` checks `--time`, `--mem` and the array's
+/// size against Slurm's MaxArraySize.
+#[test]
+fn sweep_files_and_slurm_options_are_refused_with_the_right_reason() {
+    let root = scratch("limits-sweepfile");
+    let plan = |axes: &str| {
+        let p = root.join("s.toml");
+        fs::write(&p, format!("{BASE}[axes]\n{axes}")).unwrap();
+        dac()
+            .current_dir(&root)
+            .args(["sweep", "plan"])
+            .arg(&p)
+            .output()
+            .unwrap()
+    };
+    for (axes, says) in [
+        (
+            "algo = [\"dac\"]\ntask = [\"pendulum\"]\nseed = 1\n\
+             dac.target_kl = [0.1]\n\"dac.target_kl\" = [0.5, 1.0]\n",
+            "`dac.target_kl`: it is given twice",
+        ),
+        (
+            "algo = [\"dac\", \"sac\"]\ntask = [\"pendulum\"]\nseed = 1\ndac.target_kl = [0.1]\n",
+            "`dac.target_kl`: it does not apply to arm sac",
+        ),
+        (
+            "algo = [\"dac\"]\ntask = []\nseed = 1\n",
+            "`task` = []; allowed: a non-empty list",
+        ),
+        (
+            "preset = []\ntask = [\"pendulum\"]\nseed = 1\n",
+            "`preset` = []; allowed: a non-empty list",
+        ),
+        (
+            "algo = [\"dac\"]\ntask = [\"pendulum\"]\nseed = 1\ntrainer.eval_every = [100, 200]\n",
+            "`trainer.eval_every`: it is also set in [base]",
+        ),
+        (
+            "algo = [\"dac\"]\ntask = [\"pendulum\"]\nseed = 1\ndac.target_kl = [0.5, 0.5]\n",
+            "`dac.target_kl`: 0.5 is listed twice",
+        ),
+        (
+            "algo = [\"dac\"]\ntask = [\"pendulum\", \"pendulum\"]\nseed = 1\n",
+            "`task`: pendulum is listed twice",
+        ),
+        (
+            "algo = [\"dac\"]\ntask = [\"pendulum\"]\nseed = [1, 1]\n",
+            "`seed`: 1 is listed twice",
+        ),
+    ] {
+        let e = fails(plan(axes));
+        one_line(&e);
+        assert!(e.contains(says), "{axes}: {e}");
+    }
+    let file = root.join("s.toml");
+    fs::write(
+        &file,
+        format!("{BASE}[axes]\nalgo = [\"dac\"]\ntask = [\"pendulum\"]\nseed = 2000\n"),
+    )
+    .unwrap();
+    let slurm = |extra: &[&str]| {
+        dac()
+            .current_dir(&root)
+            .args(["sweep", "slurm"])
+            .arg(&file)
+            .args(["--script"])
+            .arg(root.join("x.sbatch"))
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    for (flags, says) in [
+        (
+            &["--time", "garbage", "--cells-per-task", "2"][..],
+            "invalid --time \"garbage\"; allowed: Slurm's formats",
+        ),
+        (
+            &["--mem", "lots", "--cells-per-task", "2"][..],
+            "invalid --mem \"lots\"; allowed: an integer with an optional unit",
+        ),
+        (&[][..], "task ids up to 1999"),
+    ] {
+        let e = fails(slurm(flags));
+        one_line(&e);
+        assert!(e.contains(says), "{flags:?}: {e}");
+        assert!(
+            !root.join("x.sbatch").exists(),
+            "{flags:?} wrote the script"
+        );
+    }
+    let e = fails(slurm(&[]));
+    assert!(
+        e.contains("--max-array-size 1001") && e.contains("--cells-per-task 2 (1000 array tasks"),
+        "{e}"
+    );
+    let t = ok(slurm(&[
+        "--cells-per-task",
+        "2",
+        "--time",
+        "1-12:00",
+        "--mem",
+        "4G",
+    ]));
+    assert!(t.contains("1000 array tasks"), "{t}");
+    let script = fs::read_to_string(root.join("x.sbatch")).unwrap();
+    assert!(script.contains("#SBATCH --array=0-999\n"), "{script}");
+    assert!(script.contains("#SBATCH --time=1-12:00\n") && script.contains("#SBATCH --mem=4G\n"));
+    ok(slurm(&["--max-array-size", "5000"]));
+    fs::remove_dir_all(&root).unwrap();
+}
+
+/// A cell whose lock a live process holds is "running elsewhere", not
+/// failed: the worker exits 0 when every cell it ran succeeded; two
+/// workers on one sweep file both exit 0 with every cell complete.
+#[test]
+fn cells_locked_by_another_worker_are_running_elsewhere_not_failed() {
+    use std::os::fd::AsRawFd;
+    let root = scratch("limits-workers");
+    let file = root.join("s.toml");
+    fs::write(
+        &file,
+        format!("{BASE}[axes]\nalgo = [\"dac\"]\ntask = [\"pendulum\"]\nseed = 4\n"),
+    )
+    .unwrap();
+    let s = dac_run::sweepfile::SweepFile::read(&file, Some(&root.join("runs"))).unwrap();
+    let cells = s.cells().unwrap();
+    // Hold cell 1's lock, as a worker training it would.
+    let held = &cells[1].cell.dir;
+    fs::create_dir_all(held).unwrap();
+    let lock = fs::File::create(held.join(".lock")).unwrap();
+    assert_eq!(unsafe { libc::flock(lock.as_raw_fd(), libc::LOCK_EX) }, 0);
+    let run = || {
+        dac()
+            .current_dir(&root)
+            .args(["sweep", "run"])
+            .arg(&file)
+            .output()
+            .unwrap()
+    };
+    let t = ok(run());
+    assert!(
+        t.contains("busy  dac/pendulum/seed1 (running elsewhere"),
+        "{t}"
+    );
+    assert!(
+        t.contains("3 trained, 0 skipped (complete), 0 failed, 1 running elsewhere"),
+        "{t}"
+    );
+    drop(lock);
+    let t = ok(run());
+    assert!(
+        t.contains("1 trained, 3 skipped (complete), 0 failed"),
+        "{t}"
+    );
+
+    // Two workers at once on a fresh root.
+    fs::remove_dir_all(root.join("runs")).unwrap();
+    let spawn = || {
+        dac()
+            .current_dir(&root)
+            .args(["sweep", "run"])
+            .arg(&file)
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    let (a, b) = (spawn(), spawn());
+    for c in [a, b] {
+        ok(c.wait_with_output().unwrap());
+    }
+    for c in &cells {
+        assert!(
+            dac_run::run_dir::RunDir::new(&c.cell.dir).is_complete(),
+            "cell {} incomplete",
+            c.index
+        );
+    }
+    fs::remove_dir_all(&root).unwrap();
+}

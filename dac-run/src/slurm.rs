@@ -46,10 +46,52 @@ pub struct Options {
     pub extra: Vec<String>,
     /// Cells to run (default all): the array holds the tasks covering them.
     pub only: Option<Vec<usize>>,
+    /// The cluster's `MaxArraySize`: array task ids must be below it
+    /// (Slurm's default 1001).
+    pub max_array_size: usize,
     /// The `dac` binary the tasks run (absolute).
     pub dac: PathBuf,
     /// The working directory of the tasks (absolute).
     pub workdir: PathBuf,
+}
+
+/// Slurm's default `MaxArraySize` (array task ids 0 to 1000).
+pub const DEFAULT_MAX_ARRAY_SIZE: usize = 1001;
+
+/// Refuses a `--time` that is not one of Slurm's formats: `M`, `M:S`,
+/// `H:M:S`, `D-H`, `D-H:M`, `D-H:M:S`, or `infinite` / `unlimited`.
+pub fn check_time(t: &str) -> Result<()> {
+    let num = |p: &str| !p.is_empty() && p.bytes().all(|b| b.is_ascii_digit());
+    let ok = if t.eq_ignore_ascii_case("infinite") || t.eq_ignore_ascii_case("unlimited") {
+        true
+    } else if let Some((d, rest)) = t.split_once('-') {
+        let parts: Vec<&str> = rest.split(':').collect();
+        num(d) && parts.len() <= 3 && parts.iter().all(|p| num(p))
+    } else {
+        let parts: Vec<&str> = t.split(':').collect();
+        parts.len() <= 3 && parts.iter().all(|p| num(p))
+    };
+    if !ok {
+        bail!(
+            "invalid --time {t:?}; allowed: Slurm's formats MM, MM:SS, HH:MM:SS, D-HH, D-HH:MM, \
+             D-HH:MM:SS (e.g. 12:00:00, 2-00:00) or infinite"
+        );
+    }
+    Ok(())
+}
+
+/// Refuses a `--mem` that is not Slurm's: an integer with an optional unit
+/// `K`, `M`, `G` or `T` (`0`: all of a node's memory).
+pub fn check_mem(m: &str) -> Result<()> {
+    let digits = m.trim_end_matches(['K', 'M', 'G', 'T', 'k', 'm', 'g', 't']);
+    let unit = m.len() - digits.len();
+    if digits.is_empty() || unit > 1 || !digits.bytes().all(|b| b.is_ascii_digit()) {
+        bail!(
+            "invalid --mem {m:?}; allowed: an integer with an optional unit K, M, G or T \
+             (e.g. 4G, 500M; megabytes without one)"
+        );
+    }
+    Ok(())
 }
 
 /// Quotes `s` for bash (single quotes).
@@ -91,9 +133,31 @@ pub fn script(sweep: &SweepFile, cells: &[PlanCell], o: &Options) -> Result<Stri
             bail!("invalid --extra {e:?}: one sbatch option per --extra, on one line");
         }
     }
+    if let Some(t) = &o.time {
+        check_time(t)?;
+    }
+    if let Some(m) = &o.mem {
+        check_mem(m)?;
+    }
+    if o.max_array_size == 0 {
+        bail!("invalid --max-array-size 0; allowed: an integer >= 1 (Slurm's default 1001)");
+    }
     let tasks = task_ids(cells.len(), o.cells_per_task, o.only.as_deref());
     if tasks.is_empty() {
         bail!("no cells to submit");
+    }
+    let top = *tasks.last().expect("not empty");
+    if top >= o.max_array_size {
+        // The task ids of all cells fit with this many cells per task.
+        let per = cells.len().div_ceil(o.max_array_size);
+        bail!(
+            "the job array would need task ids up to {top}, and Slurm refuses ids from \
+             --max-array-size {} on (its MaxArraySize; 1001 unless the cluster sets it, see \
+             `scontrol show config | grep MaxArraySize`); allowed: --cells-per-task {per} \
+             ({} array tasks of {per} cells), or --max-array-size N where the cluster allows more",
+            o.max_array_size,
+            cells.len().div_ceil(per)
+        );
     }
     let out = abs(&sweep.out, &o.workdir);
     let file = abs(&sweep.path, &o.workdir);
@@ -246,6 +310,32 @@ mod tests {
         assert_eq!(task_ids(5, 2, None), vec![0, 1, 2]);
         assert_eq!(task_ids(5, 2, Some(&[1, 2, 3])), vec![0, 1]);
         assert_eq!(task_ids(5, 1, Some(&[4])), vec![4]);
+    }
+
+    #[test]
+    fn slurm_time_and_mem_formats() {
+        for t in [
+            "30",
+            "30:00",
+            "12:00:00",
+            "2-00",
+            "2-12:30",
+            "1-00:00:00",
+            "infinite",
+        ] {
+            check_time(t).unwrap_or_else(|e| panic!("{t}: {e}"));
+        }
+        for t in ["garbage", "", "1:2:3:4", "-5", "1-", "12h", "1-2:3:4:5"] {
+            let e = check_time(t).unwrap_err().to_string();
+            assert!(e.contains("--time") && e.contains("HH:MM:SS"), "{t}: {e}");
+        }
+        for m in ["4G", "500M", "0", "1024", "2t"] {
+            check_mem(m).unwrap_or_else(|e| panic!("{m}: {e}"));
+        }
+        for m in ["lots", "", "4GB", "G", "-1", "1.5G"] {
+            let e = check_mem(m).unwrap_err().to_string();
+            assert!(e.contains("--mem") && e.contains("4G"), "{m}: {e}");
+        }
     }
 
     #[test]

@@ -270,6 +270,10 @@ pub enum Outcome {
     /// Stopped by SIGTERM or SIGUSR1 ([`crate::stop`]): checkpointed if it
     /// had started, not started otherwise; the next sweep resumes it.
     Interrupted,
+    /// Its run directory is locked by another live process (a second
+    /// `dac sweep run` worker on the same sweep): left to that one, not a
+    /// failure.
+    RunningElsewhere,
 }
 
 /// Runs the cells on `workers` threads; returns each cell's outcome in order.
@@ -321,6 +325,8 @@ pub fn run(cells: &[Cell], workers: usize, quiet: bool) -> Result<Vec<Outcome>> 
                         Outcome::Skipped
                     } else if crate::stop::requested() {
                         Outcome::Interrupted
+                    } else if crate::lock::is_held(&c.dir) {
+                        Outcome::RunningElsewhere
                     } else {
                         if !quiet {
                             outln!("[{:>4}/{n}] start {name}", i + 1);
@@ -333,6 +339,11 @@ pub fn run(cells: &[Cell], workers: usize, quiet: bool) -> Result<Vec<Outcome>> 
                         match r {
                             Ok(s) => Outcome::Done(s),
                             Err(e) if crate::stop::is_interrupted(&e) => Outcome::Interrupted,
+                            // Another worker took the cell between the
+                            // check above and this one's start, or has
+                            // finished it since.
+                            Err(_) if crate::lock::is_held(&c.dir) => Outcome::RunningElsewhere,
+                            Err(_) if rd.is_complete() => Outcome::Skipped,
                             Err(e) => Outcome::Failed(format!("{e:#}")),
                         }
                     };
@@ -349,6 +360,10 @@ pub fn run(cells: &[Cell], workers: usize, quiet: bool) -> Result<Vec<Outcome>> 
                                 s.steps_per_second
                             ),
                             Outcome::Failed(e) => outln!("[{:>4}/{n}] FAIL  {name}: {e}", i + 1),
+                            Outcome::RunningElsewhere => outln!(
+                                "[{:>4}/{n}] busy  {name} (running elsewhere: another dac process holds its lock)",
+                                i + 1
+                            ),
                             Outcome::Interrupted => outln!(
                                 "[{:>4}/{n}] stop  {name} (signal; checkpointed where started, resumes on the next run)",
                                 i + 1

@@ -99,7 +99,9 @@ pub fn value_label(v: &Value) -> String {
 
 /// Collects the axes under `table` (dotted keys arrive as nested tables):
 /// every non-table value is an axis named by its path.
-fn flatten(prefix: &str, table: &Table, out: &mut BTreeMap<String, Value>) {
+/// A key written twice (`dac.target_kl` and `"dac.target_kl"`, which TOML
+/// keeps apart) is refused: one of the two lists would be dropped.
+fn flatten(prefix: &str, table: &Table, out: &mut BTreeMap<String, Value>) -> Result<()> {
     for (k, v) in table {
         let key = if prefix.is_empty() {
             k.clone()
@@ -107,24 +109,61 @@ fn flatten(prefix: &str, table: &Table, out: &mut BTreeMap<String, Value>) {
             format!("{prefix}.{k}")
         };
         match v {
-            Value::Table(t) => flatten(&key, t, out),
+            Value::Table(t) => flatten(&key, t, out)?,
             v => {
-                out.insert(key, v.clone());
+                if out.insert(key.clone(), v.clone()).is_some() {
+                    bail!(
+                        "invalid sweep axis `{key}`: it is given twice (as a dotted and as a \
+                         quoted key); allowed: each axis once"
+                    );
+                }
             }
         }
     }
+    Ok(())
+}
+
+/// Whether the dotted `key` is set in `table` (a key of `[base]`).
+fn has_key(table: &Table, key: &str) -> bool {
+    if table.contains_key(key) {
+        return true;
+    }
+    let mut parts = key.splitn(2, '.');
+    let (Some(head), Some(rest)) = (parts.next(), parts.next()) else {
+        return false;
+    };
+    match table.get(head) {
+        Some(Value::Table(t)) => has_key(t, rest),
+        _ => false,
+    }
+}
+
+/// Refuses a value listed twice on the axis `key` (it would train one cell
+/// twice, or fail as two cells of one run).
+fn distinct(key: &str, labels: &[String]) -> Result<()> {
+    for (i, l) in labels.iter().enumerate() {
+        if labels[..i].contains(l) {
+            bail!("invalid sweep axis `{key}`: {l} is listed twice; allowed: each value once");
+        }
+    }
+    Ok(())
 }
 
 fn strings(key: &str, v: &Value) -> Result<Vec<String>> {
-    let bad = || anyhow!("invalid sweep axis `{key}` = {v}; allowed: a list of names");
-    match v {
-        Value::String(s) => Ok(vec![s.clone()]),
+    let bad = || anyhow!("invalid sweep axis `{key}` = {v}; allowed: a non-empty list of names");
+    let names: Vec<String> = match v {
+        Value::String(s) => vec![s.clone()],
         Value::Array(a) => a
             .iter()
             .map(|x| x.as_str().map(str::to_string).ok_or_else(bad))
-            .collect(),
-        _ => Err(bad()),
+            .collect::<Result<_>>()?,
+        _ => return Err(bad()),
+    };
+    if names.is_empty() {
+        return Err(bad());
     }
+    distinct(key, &names)?;
+    Ok(names)
 }
 
 /// The most seeds of a sweep file's `seed` axis.
@@ -161,6 +200,7 @@ fn seeds(v: &Value) -> Result<Vec<u64>> {
     if seeds.is_empty() {
         return Err(bad());
     }
+    distinct(SEED, &seeds.iter().map(u64::to_string).collect::<Vec<_>>())?;
     Ok(seeds)
 }
 
@@ -183,7 +223,15 @@ impl SweepFile {
             ),
         };
         let mut axes = BTreeMap::new();
-        flatten("", &raw.axes, &mut axes);
+        flatten("", &raw.axes, &mut axes)?;
+        for key in axes.keys() {
+            if has_key(&raw.base, key) {
+                bail!(
+                    "invalid sweep axis `{key}`: it is also set in [base]; allowed: one of the \
+                     two (an axis for several values, [base] for one)"
+                );
+            }
+        }
         let algos = axes
             .remove("algo")
             .map(|v| {
@@ -212,6 +260,7 @@ impl SweepFile {
             None => vec![t.clone()],
         })
         .collect();
+        distinct(TASK, &tasks)?;
         let seeds = match axes.remove(SEED) {
             Some(v) => seeds(&v)?,
             None => bail!("no `seed` axis; add e.g. `seed = 3` (seeds 0, 1, 2) under [axes]"),
@@ -230,6 +279,18 @@ impl SweepFile {
                      (e.g. `{key} = [0.1, 0.5]`; a fixed value belongs in [base])"
                 ),
             };
+            distinct(
+                &key,
+                &values.iter().map(|v| v.to_string()).collect::<Vec<_>>(),
+            )?;
+            if let Some(arm) = arms.iter().find(|a| other_algo(&key, a.algo)) {
+                bail!(
+                    "invalid sweep axis `{key}`: it does not apply to arm {} (a key of another \
+                     algorithm's table); allowed: keys of every arm's algorithm, or one sweep \
+                     file per algorithm",
+                    arm_label(arm)
+                );
+            }
             config_axes.push((key, values));
         }
         for (k, _) in &raw.base {

@@ -416,6 +416,10 @@ struct SweepSlurmArgs {
     /// Cells per array task, run one after the other.
     #[arg(long, default_value_t = 1)]
     cells_per_task: usize,
+    /// The cluster's MaxArraySize: an array needing task ids from it on is
+    /// refused with the --cells-per-task that fits.
+    #[arg(long, default_value_t = crate::slurm::DEFAULT_MAX_ARRAY_SIZE)]
+    max_array_size: usize,
     /// sbatch --account.
     #[arg(long)]
     account: Option<String>,
@@ -731,30 +735,28 @@ fn sweep_cmd(a: SweepArgs) -> Result<()> {
 }
 
 /// Prints the tally of a sweep and fails if any cell failed (or, with
-/// the requeue status, was stopped by a signal).
+/// the requeue status, was stopped by a signal). A cell running elsewhere
+/// (locked by another live process) is not a failure of this worker.
 fn report_outcomes(outcomes: &[Outcome]) -> Result<()> {
-    let failed = outcomes
-        .iter()
-        .filter(|o| matches!(o, Outcome::Failed(_)))
-        .count();
-    let skipped = outcomes
-        .iter()
-        .filter(|o| matches!(o, Outcome::Skipped))
-        .count();
-    let stopped = outcomes
-        .iter()
-        .filter(|o| matches!(o, Outcome::Interrupted))
-        .count();
+    let count = |f: fn(&Outcome) -> bool| outcomes.iter().filter(|o| f(o)).count();
+    let failed = count(|o| matches!(o, Outcome::Failed(_)));
+    let skipped = count(|o| matches!(o, Outcome::Skipped));
+    let stopped = count(|o| matches!(o, Outcome::Interrupted));
+    let elsewhere = count(|o| matches!(o, Outcome::RunningElsewhere));
+    let trained = outcomes.len() - skipped - failed - stopped - elsewhere;
+    let busy = if elsewhere > 0 {
+        format!(", {elsewhere} running elsewhere (locked by another dac process)")
+    } else {
+        String::new()
+    };
     if stopped > 0 {
         outln!(
-            "sweep stopped by a signal: {} trained, {skipped} skipped (complete), {failed} failed, \
-             {stopped} stopped (run the same command again to resume them)",
-            outcomes.len() - skipped - failed - stopped
+            "sweep stopped by a signal: {trained} trained, {skipped} skipped (complete), {failed} failed{busy}, \
+             {stopped} stopped (run the same command again to resume them)"
         );
     } else {
         outln!(
-            "sweep finished: {} trained, {skipped} skipped (complete), {failed} failed",
-            outcomes.len() - skipped - failed
+            "sweep finished: {trained} trained, {skipped} skipped (complete), {failed} failed{busy}"
         );
     }
     if failed > 0 {

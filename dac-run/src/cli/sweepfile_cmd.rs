@@ -150,6 +150,7 @@ fn slurm_cmd(a: &SweepSlurmArgs) -> Result<()> {
         account: a.account.clone(),
         extra: a.extra.clone(),
         only,
+        max_array_size: a.max_array_size,
         dac,
         workdir,
     };
