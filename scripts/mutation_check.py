@@ -39,7 +39,7 @@ NN_TEST_CMD = [
 # dac-cli's mutations run the CLI's unit tests and the sweep-file tests.
 CLI_TEST_CMD = [
     "cargo", "test", "--release", "--no-fail-fast", "-p", "dac-run", "--lib",
-    "-p", "dac-cli", "--test", "cli_sweepfile",
+    "-p", "dac-cli", "--test", "cli_sweepfile", "--test", "cli_limits",
 ]
 
 
@@ -102,9 +102,90 @@ CLI_RENDER = "dac-run/src/render.rs"
 AGGREGATE = "dac-run/src/aggregate.rs"
 PLOT = "dac-run/src/plot.rs"
 RUN = "dac-run/src/training.rs"
+BUILD = "dac-run/src/build.rs"
+THREADS = "dac-run/src/threads.rs"
+OUTPUT = "dac-run/src/output.rs"
+SWEEPFILE = "dac-run/src/sweepfile.rs"
+SLURM = "dac-run/src/slurm.rs"
+CLI_MOD = "dac-run/src/cli/mod.rs"
 
 # (name, file, [(original text, mutated text), ...])
 MUTATIONS = [
+    # Issue 28: statistics you can publish and limits that hold.
+    ("aggregate: a cut last line of eval.csv is parsed", AGGREGATE, [(
+        '    if !bytes.is_empty() && !bytes.ends_with(b"\\n") {\n',
+        "    if false {\n",
+    )]),
+    ("aggregate: a finished run lacking an evaluation counts", AGGREGATE, [(
+        "    if let Some(gap) = due.iter().find(|s| kept_steps.binary_search(s).is_err()) {\n",
+        "    if let Some(gap) = None::<&u64> {\n",
+    )]),
+    ("aggregate: a NaN or infinite return counts", AGGREGATE, [(
+        "            if !v.is_finite() {\n                bail!(\n",
+        "            if false {\n                bail!(\n",
+    )]),
+    ("aggregate: a copied run directory is one more seed", AGGREGATE, [(
+        "    found.check_unique()?;\n",
+        "",
+    )]),
+    ("aggregate: --normalizer 1e-320 accepted", AGGREGATE, [(
+        "(NORMALIZER_MIN..=NORMALIZER_MAX).contains(&n)",
+        "n > 0.0",
+    )]),
+    ("plot: a cut curves.csv is drawn", AGGREGATE, [(
+        '        if !bytes.ends_with(b"\\n") {\n',
+        "        if false {\n",
+    )]),
+    ("memory: the replay ring reserved whole is not checked", BUILD, [(
+        "    if e.replay_reserved > m.ram + m.swap {\n",
+        "    if false {\n",
+    )]),
+    ("memory: batch and evaluation left out of the estimate", BUILD, [(
+        "        self.networks + self.replay + self.batch + self.eval\n",
+        "        self.networks + self.replay\n",
+    )]),
+    ("memory: a sweep's workers are checked one cell at a time", BUILD, [(
+        "    let k = workers.min(est.len());\n",
+        "    let k = 1.min(est.len());\n",
+    )]),
+    ("threads: a count above the cores is not capped", THREADS, [(
+        "                if n > cores {\n",
+        "                if false {\n",
+    )]),
+    ("output: a full stdout is taken for a closed pipe", OUTPUT, [(
+        "            State::Failed(e.to_string())\n",
+        "            State::Closed\n",
+    )]),
+    ("sweep file: a key given twice keeps the last list", SWEEPFILE, [(
+        "                if out.insert(key.clone(), v.clone()).is_some() {\n",
+        "                if out.insert(key.clone(), v.clone()).is_some() && false {\n",
+    )]),
+    ("sweep file: a key in [base] and [axes] accepted", SWEEPFILE, [(
+        "            if has_key(&raw.base, key) {\n",
+        "            if false {\n",
+    )]),
+    ("sweep file: another algorithm's key accepted as an axis", SWEEPFILE, [(
+        "            if let Some(arm) = arms.iter().find(|a| other_algo(&key, a.algo)) {\n",
+        "            if let Some(arm) = arms.iter().find(|_| false) {\n",
+    )]),
+    ("slurm: an array above MaxArraySize written as is", SLURM, [(
+        "    if top >= o.max_array_size {\n",
+        "    if false {\n",
+    )]),
+    ("sweep: a cell locked by another worker counts as failed", SWEEP, [
+        ("                    } else if crate::lock::is_held(&c.dir) {\n",
+         "                    } else if false {\n"),
+        ("                            Err(_) if crate::lock::is_held(&c.dir) => Outcome::RunningElsewhere,\n",
+         ""),
+    ]),
+    ("integers: a seed above i64::MAX cast to a negative", CLI_MOD, [(
+        "        Err(_) => bail!(\n            \"invalid {flag} {x}; allowed: an integer from 0 to {}\",\n",
+        "        Err(_) if true => Ok(Value::Integer(x as i64)),\n        Err(_) => bail!(\n            \"invalid {flag} {x}; allowed: an integer from 0 to {}\",\n",
+    )]),
+    ("cli: argument errors exit 2 with several lines", CLI_MOD, [(
+        "        Err(e) => return parse_error(e),\n",
+        "        Err(e) => e.exit(),\n",
+    )]),
     # Resets: where in the step, and whether they happen (reset_order.rs).
     ("reset before the step's updates (not the released order)", TRAINER, [
         ("        if reset && self.config.reset_timing == ResetTiming::BeforeUpdates {",

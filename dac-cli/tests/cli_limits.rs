@@ -437,3 +437,29 @@ fn cells_locked_by_another_worker_are_running_elsewhere_not_failed() {
     }
     fs::remove_dir_all(&root).unwrap();
 }
+
+/// A reset after the run's end is refused naming the field; a
+/// `--metrics-every` beyond the run's gradient steps is said, not silent.
+#[test]
+fn settings_beyond_the_runs_end_are_refused_or_said() {
+    let train = |extra: &[&str]| {
+        dac()
+            .arg("train")
+            .args(TINY)
+            .args(["--steps", "400", "--dry-run"])
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let e = fails(train(&["--set", "trainer.reset_steps=[300, 5000]"]));
+    one_line(&e);
+    assert!(
+        e.contains("`trainer.reset_steps` = 5000") && e.contains("trainer.total_steps = 400"),
+        "{e}"
+    );
+    let t = ok(train(&["--metrics-every", "100000"]));
+    assert!(
+        t.contains("warning: metrics_every = 100000 is beyond the run's 200 gradient steps"),
+        "{t}"
+    );
+}

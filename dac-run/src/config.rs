@@ -430,7 +430,25 @@ impl RunConfig {
                 ),
             ));
         }
+        if let Some(&r) = t.reset_steps.iter().find(|&&r| r > t.total_steps) {
+            return Err(err(
+                "trainer.reset_steps",
+                r.to_string(),
+                &format!(
+                    "agent steps from 1 to trainer.total_steps = {} (a reset after the \
+                     run's end never happens)",
+                    t.total_steps
+                ),
+            ));
+        }
         self.recipe().map(|_| ())
+    }
+
+    /// Gradient steps the run takes: `(total_steps - initial_steps) x
+    /// replay_ratio`.
+    pub fn gradient_steps(&self) -> u128 {
+        let t = &self.trainer;
+        u128::from(t.total_steps.saturating_sub(t.initial_steps)) * t.replay_ratio as u128
     }
 
     /// The checked recipe of the agent (its hyperparameters, ready to

@@ -554,6 +554,14 @@ fn train(a: TrainArgs) -> Result<()> {
     }
     o.extend(a.hyper.overrides()?);
     let config = RunConfig::resolve(a.hyper.base()?.as_deref(), &o)?;
+    if config.metrics_every as u128 > config.gradient_steps() {
+        eprintln!(
+            "warning: metrics_every = {} is beyond the run's {} gradient steps: \
+             metrics.jsonl will hold no line",
+            config.metrics_every,
+            config.gradient_steps()
+        );
+    }
     if a.dry_run {
         let t = build::make_trainer(&config)?;
         outln!(
