@@ -438,8 +438,8 @@ fn cells_locked_by_another_worker_are_running_elsewhere_not_failed() {
     fs::remove_dir_all(&root).unwrap();
 }
 
-/// A reset after the run's end is refused naming the field; a
-/// `--metrics-every` beyond the run's gradient steps is said, not silent.
+/// A reset after the run's end (a preset's list on a shortened run) and a
+/// `--metrics-every` beyond the run's gradient steps are said, not silent.
 #[test]
 fn settings_beyond_the_runs_end_are_refused_or_said() {
     let train = |extra: &[&str]| {
@@ -451,11 +451,12 @@ fn settings_beyond_the_runs_end_are_refused_or_said() {
             .output()
             .unwrap()
     };
-    let e = fails(train(&["--set", "trainer.reset_steps=[300, 5000]"]));
-    one_line(&e);
+    let t = ok(train(&["--set", "trainer.reset_steps=[300, 5000]"]));
     assert!(
-        e.contains("`trainer.reset_steps` = 5000") && e.contains("trainer.total_steps = 400"),
-        "{e}"
+        t.contains(
+            "warning: trainer.reset_steps 5000 are after the run's end (trainer.total_steps = 400)"
+        ),
+        "{t}"
     );
     let t = ok(train(&["--metrics-every", "100000"]));
     assert!(

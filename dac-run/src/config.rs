@@ -430,17 +430,6 @@ impl RunConfig {
                 ),
             ));
         }
-        if let Some(&r) = t.reset_steps.iter().find(|&&r| r > t.total_steps) {
-            return Err(err(
-                "trainer.reset_steps",
-                r.to_string(),
-                &format!(
-                    "agent steps from 1 to trainer.total_steps = {} (a reset after the \
-                     run's end never happens)",
-                    t.total_steps
-                ),
-            ));
-        }
         self.recipe().map(|_| ())
     }
 

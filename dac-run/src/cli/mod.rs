@@ -562,6 +562,22 @@ fn train(a: TrainArgs) -> Result<()> {
             config.gradient_steps()
         );
     }
+    let t = &config.trainer;
+    let late: Vec<String> = t
+        .reset_steps
+        .iter()
+        .filter(|&&r| r > t.total_steps)
+        .map(u64::to_string)
+        .collect();
+    if !late.is_empty() {
+        // A preset's reset list on a shortened run: said, not refused.
+        eprintln!(
+            "warning: trainer.reset_steps {} are after the run's end (trainer.total_steps = {}): \
+             those resets never happen",
+            late.join(", "),
+            t.total_steps
+        );
+    }
     if a.dry_run {
         let t = build::make_trainer(&config)?;
         outln!(
