@@ -94,7 +94,7 @@ pub fn resume_with(
             );
         }
         if console != Console::Quiet {
-            println!(
+            outln!(
                 "{} has no checkpoint yet; starting the run over",
                 dir.display()
             );

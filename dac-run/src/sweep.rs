@@ -270,6 +270,10 @@ pub enum Outcome {
     /// Stopped by SIGTERM or SIGUSR1 ([`crate::stop`]): checkpointed if it
     /// had started, not started otherwise; the next sweep resumes it.
     Interrupted,
+    /// Its run directory is locked by another live process (a second
+    /// `dac sweep run` worker on the same sweep): left to that one, not a
+    /// failure.
+    RunningElsewhere,
 }
 
 /// Runs the cells on `workers` threads; returns each cell's outcome in order.
@@ -293,6 +297,8 @@ pub fn run(cells: &[Cell], workers: usize, quiet: bool) -> Result<Vec<Outcome>> 
             }
         }
     }
+    let configs: Vec<&RunConfig> = cells.iter().map(|c| &c.config).collect();
+    crate::build::check_sweep_memory(&configs, workers)?;
     // `threads = "auto"` cells share the cores among the workers.
     crate::config::share_cores(workers.min(cells.len().max(1)));
     let queue: Mutex<VecDeque<usize>> = Mutex::new((0..cells.len()).collect());
@@ -300,9 +306,9 @@ pub fn run(cells: &[Cell], workers: usize, quiet: bool) -> Result<Vec<Outcome>> 
         Mutex::new((0..cells.len()).map(|_| None).collect());
     let n = cells.len();
     let start = Instant::now();
-    std::thread::scope(|s| {
-        for _ in 0..workers.min(n.max(1)) {
-            s.spawn(|| {
+    std::thread::scope(|s| -> Result<()> {
+        for w in 0..workers.min(n.max(1)) {
+            let spawned = std::thread::Builder::new().spawn_scoped(s, || {
                 loop {
                     let Some(i) = queue.lock().expect("queue").pop_front() else {
                         break;
@@ -319,9 +325,11 @@ pub fn run(cells: &[Cell], workers: usize, quiet: bool) -> Result<Vec<Outcome>> 
                         Outcome::Skipped
                     } else if crate::stop::requested() {
                         Outcome::Interrupted
+                    } else if crate::lock::is_held(&c.dir) {
+                        Outcome::RunningElsewhere
                     } else {
                         if !quiet {
-                            println!("[{:>4}/{n}] start {name}", i + 1);
+                            outln!("[{:>4}/{n}] start {name}", i + 1);
                         }
                         let r = if rd.config().exists() {
                             crate::resume::resume(&c.dir, None, None, Console::Quiet)
@@ -331,6 +339,11 @@ pub fn run(cells: &[Cell], workers: usize, quiet: bool) -> Result<Vec<Outcome>> 
                         match r {
                             Ok(s) => Outcome::Done(s),
                             Err(e) if crate::stop::is_interrupted(&e) => Outcome::Interrupted,
+                            // Another worker took the cell between the
+                            // check above and this one's start, or has
+                            // finished it since.
+                            Err(_) if crate::lock::is_held(&c.dir) => Outcome::RunningElsewhere,
+                            Err(_) if rd.is_complete() => Outcome::Skipped,
                             Err(e) => Outcome::Failed(format!("{e:#}")),
                         }
                     };
@@ -338,16 +351,20 @@ pub fn run(cells: &[Cell], workers: usize, quiet: bool) -> Result<Vec<Outcome>> 
                         let t = start.elapsed().as_secs_f64();
                         match &outcome {
                             Outcome::Skipped => {
-                                println!("[{:>4}/{n}] skip  {name} (complete)", i + 1)
+                                outln!("[{:>4}/{n}] skip  {name} (complete)", i + 1)
                             }
-                            Outcome::Done(s) => println!(
+                            Outcome::Done(s) => outln!(
                                 "[{:>4}/{n}] done  {name}: final eval {:.1}, {:.0} steps/s ({t:.0}s into the sweep)",
                                 i + 1,
                                 s.final_eval.unwrap_or(f64::NAN),
                                 s.steps_per_second
                             ),
-                            Outcome::Failed(e) => println!("[{:>4}/{n}] FAIL  {name}: {e}", i + 1),
-                            Outcome::Interrupted => println!(
+                            Outcome::Failed(e) => outln!("[{:>4}/{n}] FAIL  {name}: {e}", i + 1),
+                            Outcome::RunningElsewhere => outln!(
+                                "[{:>4}/{n}] busy  {name} (running elsewhere: another dac process holds its lock)",
+                                i + 1
+                            ),
+                            Outcome::Interrupted => outln!(
                                 "[{:>4}/{n}] stop  {name} (signal; checkpointed where started, resumes on the next run)",
                                 i + 1
                             ),
@@ -356,8 +373,17 @@ pub fn run(cells: &[Cell], workers: usize, quiet: bool) -> Result<Vec<Outcome>> 
                     outcomes.lock().expect("outcomes")[i] = Some(outcome);
                 }
             });
+            if let Err(e) = spawned {
+                // The workers already started drain the queue; none is lost.
+                if w == 0 {
+                    bail!("spawning a sweep worker thread: {e}; allowed: fewer --workers");
+                }
+                eprintln!("warning: {w} of {workers} sweep workers started ({e})");
+                break;
+            }
         }
-    });
+        Ok(())
+    })?;
     Ok(outcomes
         .into_inner()
         .expect("outcomes")
