@@ -1,9 +1,10 @@
 """How fast dac_rs is from Python, and what the Python boundary costs.
 
-Prints, for cheetah-run and humanoid-walk: environment steps per second
-from Python (one env through the Gymnasium API; make_vec(8)), the same
-stepping inside Rust, dm_control's where it is installed, and the cost of
-the boundary per step; and Agent.update from Python against the same
+Prints, for pendulum (a step of about a microsecond, so the boundary
+shows), cheetah-run and humanoid-walk: environment steps per second from
+Python (one env through the Gymnasium API; make_vec(8) on one thread and on
+every core), the same stepping inside Rust, dm_control's where it is
+installed, and the cost of the boundary per step; and Agent.update from Python against the same
 update timed inside Rust. Each pair is measured interleaved, `--rounds`
 times, and the median is reported. docs/results.md records the figures.
 
@@ -31,10 +32,12 @@ def python_env_seconds(task, steps, actions):
     return time.perf_counter() - start
 
 
-def vec_env_seconds(task, steps, actions, n):
-    venv = dac_rs.make_vec(task, n, seed=0)
+def vec_env_seconds(task, steps, actions, n, threads=None):
+    venv = dac_rs.make_vec(task, n, seed=0, threads=threads)
     venv.reset(seed=0)
     batch = np.ascontiguousarray(np.repeat(actions[:, None, :], n, axis=1))
+    for t in range(min(steps, 20)):  # warm the pool up
+        venv.step(batch[t])
     start = time.perf_counter()
     for t in range(steps):
         venv.step(batch[t % len(batch)])
@@ -67,30 +70,34 @@ def main():
     args = p.parse_args()
     steps = 500 if args.quick else 5000
     rounds = 1 if args.quick else args.rounds
-    updates = 5 if args.quick else 100
+    updates = 5 if args.quick else 200
 
     print(f"dac_rs {dac_rs.__version__}; {rounds} rounds, medians")
-    for task in ["cheetah-run", "humanoid-walk"]:
+    for task in ["pendulum", "cheetah-run", "humanoid-walk"]:
         info = {t["name"]: t for t in dac_rs.tasks()}[task]
         rng = np.random.default_rng(0)
         actions = rng.uniform(-1, 1, size=(997, info["action_dim"])).astype(np.float32)
-        py, rust, vec = [], [], []
+        py, rust, vec1, vecn = [], [], [], []
+        vec_steps = max(steps // 8, 21)
         for _ in range(rounds):  # interleaved
             py.append(python_env_seconds(task, steps, actions))
             rust.append(_core._bench_env_seconds(task, steps, actions.ravel().tolist(), 0))
-            v, threads = vec_env_seconds(task, steps // 8 or 1, actions, 8)
-            vec.append(v)
+            vec1.append(vec_env_seconds(task, vec_steps, actions, 8, threads=1)[0])
+            v, threads = vec_env_seconds(task, vec_steps, actions, 8)
+            vecn.append(v)
         py_us = statistics.median(py) / steps * 1e6
         rust_us = statistics.median(rust) / steps * 1e6
-        vec_rate = 8 * (steps // 8 or 1) / statistics.median(vec)
+        rate1 = 8 * vec_steps / statistics.median(vec1)
+        raten = 8 * vec_steps / statistics.median(vecn)
         line = (
             f"{task:>14}: Python {1e6 / py_us:8.0f} steps/s ({py_us:6.1f} us)  "
             f"Rust {1e6 / rust_us:8.0f} steps/s ({rust_us:6.1f} us)  "
-            f"boundary {py_us - rust_us:5.2f} us/step ({(py_us - rust_us) / rust_us:5.1%})  "
-            f"make_vec(8) {vec_rate:8.0f} steps/s on {threads} threads"
+            f"boundary {py_us - rust_us:5.2f} us/step ({(py_us - rust_us) / rust_us:6.1%})  "
+            f"make_vec(8) {rate1:8.0f} steps/s on 1 thread, {raten:8.0f} on {threads}"
         )
-        dm = dm_control_seconds(task, steps, actions)
-        line += f"  dm_control {steps / dm:7.0f} steps/s" if dm else "  dm_control not installed"
+        dm = dm_control_seconds(task, steps, actions) if task != "pendulum" else None
+        if task != "pendulum":
+            line += f"  dm_control {steps / dm:7.0f} steps/s" if dm else "  dm_control not installed"
         print(line, flush=True)
 
     for algo, obs_dim, action_dim in [("dac", 17, 6), ("sac", 17, 6)]:
