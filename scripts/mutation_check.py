@@ -76,7 +76,8 @@ def test_cmd(path):
     if path.startswith("dac-env/"):
         return RENDER_TESTS
     if path in (CLI_RENDER, RUN):
-        return CLI_RENDER_TESTS
+        # training.rs also starts runs: cli_limits' full-disk start.
+        return CLI_RENDER_TESTS + ["--test", "cli_limits"]
     if path == AGGREGATE:
         return AGGREGATE_TESTS
     if path.startswith("dac-nn/"):
@@ -208,6 +209,10 @@ MUTATIONS = [
     ("integers: a seed above i64::MAX cast to a negative", CLI_MOD, [(
         "        Err(_) => bail!(\n            \"invalid {flag} {x}; allowed: an integer from 0 to {}\",\n",
         "        Err(_) if true => Ok(Value::Integer(x as i64)),\n        Err(_) => bail!(\n            \"invalid {flag} {x}; allowed: an integer from 0 to {}\",\n",
+    )]),
+    ("train: a start on a full disk leaves its directory behind", RUN, [(
+        "        if created {\n",
+        "        if false {\n",
     )]),
     ("cli: argument errors exit 2 with several lines", CLI_MOD, [(
         "        Err(e) => return parse_error(e),\n",

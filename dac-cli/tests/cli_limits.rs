@@ -464,3 +464,60 @@ fn settings_beyond_the_runs_end_are_refused_or_said() {
         "{t}"
     );
 }
+
+/// A start on a full disk (every file write refused: `RLIMIT_FSIZE` of 0,
+/// `SIGXFSZ` ignored, as a full disk refuses with `ENOSPC`) is one error
+/// line naming the file it could not write, and leaves no run directory
+/// behind holding only its lock.
+#[test]
+fn a_start_on_a_full_disk_names_the_file_and_leaves_nothing() {
+    use std::os::unix::process::CommandExt;
+    let d = scratch("full-disk");
+    let run = d.join("run");
+    let mut cmd = dac();
+    cmd.args([
+        "train",
+        "--task",
+        "pendulum",
+        "--steps",
+        "300",
+        "--initial-steps",
+        "100",
+    ])
+    .args(["--eval-every", "300", "--plain", "--run-dir"])
+    .arg(&run);
+    // SAFETY: between fork and exec the child only calls async-signal-safe
+    // libc functions on values of its own.
+    unsafe {
+        cmd.pre_exec(|| {
+            libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
+            let zero = libc::rlimit {
+                rlim_cur: 0,
+                rlim_max: libc::RLIM_INFINITY,
+            };
+            if libc::setrlimit(libc::RLIMIT_FSIZE, &zero) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            Ok(())
+        });
+    }
+    let out = cmd.output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    let line = err
+        .lines()
+        .find(|l| l.starts_with("error:"))
+        .expect("an error line");
+    assert!(line.contains("config.toml"), "{line}");
+    assert!(
+        !run.exists(),
+        "the run directory was left behind: {:?}",
+        fs::read_dir(&run).map(|r| r.count())
+    );
+    // A directory that existed before is left in place (empty).
+    fs::create_dir_all(&run).unwrap();
+    let out = cmd.output().unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    assert!(run.is_dir() && !run.join("config.toml").exists());
+    let _ = fs::remove_dir_all(&d);
+}

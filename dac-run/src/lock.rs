@@ -59,10 +59,15 @@ impl RunLock {
             }
             return Err(err).with_context(|| format!("locking {}", path.display()));
         }
-        file.set_len(0)?;
-        file.seek(SeekFrom::Start(0))?;
-        writeln!(file, "{}", std::process::id())?;
-        file.flush()?;
+        // The PID only names the holder in messages; the flock is the lock.
+        // Where it cannot be written (a full disk) the lock still holds, and
+        // the caller's first real write reports the disk with its path.
+        let _ = (|| {
+            file.set_len(0)?;
+            file.seek(SeekFrom::Start(0))?;
+            writeln!(file, "{}", std::process::id())?;
+            file.flush()
+        })();
         remove_stale_temporaries(dir)?;
         Ok(Self { file, path })
     }

@@ -310,11 +310,23 @@ pub fn train_with(
     if config.video_every > 0 {
         crate::render::check_renderable(&config).context("--video-every")?;
     }
+    let created = !dir.exists();
     fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let lock = RunLock::acquire(dir)?;
     // Again under the lock: another `dac train` may have won the race.
     refuse_existing_run(&rd)?;
-    checkpoint::write_atomic(&rd.config(), config.to_toml().as_bytes())?;
+    if let Err(e) = checkpoint::write_atomic(&rd.config(), config.to_toml().as_bytes()) {
+        // Nothing of the run was written (a full disk): under the lock, a
+        // directory this call made goes again rather than stay behind
+        // holding only the lock file (`remove_dir` leaves it if anything
+        // else is in it).
+        if created {
+            let _ = fs::remove_file(lock.path());
+            drop(lock);
+            let _ = fs::remove_dir(dir);
+        }
+        return Err(e);
+    }
     start_fresh(lock, rd, config, trainer, console, hooks)
 }
 
