@@ -16,7 +16,7 @@ use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 
 use crate::arrays::f32_array;
-use crate::config::{integer, resolve, string};
+use crate::config::{agent_overrides, resolve, string};
 use crate::errors::{guard, runtime_error, value_error};
 
 /// An agent of any registered algorithm.
@@ -132,12 +132,7 @@ impl Agent {
         task: Option<&str>,
     ) -> PyResult<Self> {
         guard(|| {
-            let mut overrides = vec![
-                string("algo", algo),
-                string("backend", backend),
-                integer("threads", threads as u64)?,
-                integer("trainer.seed", seed)?,
-            ];
+            let mut overrides = agent_overrides(algo, backend, threads, seed)?;
             if let Some(p) = preset {
                 overrides.push(string("preset", p));
             }

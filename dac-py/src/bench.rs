@@ -51,12 +51,7 @@ pub fn bench_update_seconds(
     updates: usize,
 ) -> PyResult<f64> {
     guard(|| {
-        let overrides = vec![
-            crate::config::string("algo", algo),
-            crate::config::string("backend", "faer"),
-            crate::config::integer("threads", 1)?,
-            crate::config::integer("trainer.seed", 0)?,
-        ];
+        let overrides = crate::config::agent_overrides(algo, "faer", 1, 0)?;
         let config = crate::config::resolve(None, overrides)?;
         let mut agent =
             dac_run::build::make_agent(&config, obs_dim, action_dim).map_err(value_error)?;

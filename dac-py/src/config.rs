@@ -123,6 +123,23 @@ pub fn integer(key: &str, value: u64) -> PyResult<(String, Value)> {
     Ok((key.to_string(), Value::Integer(v)))
 }
 
+/// The overrides `dac_rs.Agent` resolves its config with, in this order
+/// (the Rust side of the tests and the benchmark build the same agent from
+/// them).
+pub fn agent_overrides(
+    algo: &str,
+    backend: &str,
+    threads: usize,
+    seed: u64,
+) -> PyResult<Vec<(String, Value)>> {
+    Ok(vec![
+        string("algo", algo),
+        string("backend", backend),
+        integer("threads", threads as u64)?,
+        integer("trainer.seed", seed)?,
+    ])
+}
+
 /// A JSON value (serde's view of a Rust struct) as a Python object.
 pub fn json_to_py<'py>(py: Python<'py>, v: &serde_json::Value) -> PyResult<Bound<'py, PyAny>> {
     use pyo3::IntoPyObjectExt;
