@@ -103,6 +103,7 @@ REDQ = "dac-core/src/agents/redq.rs"
 BANDIT = "dac-core/src/bandit.rs"
 SHIFT = "dac-core/src/nets/shift_actor.rs"
 BRO = "dac-core/src/agents/bro.rs"
+METRICS = "dac-core/src/agents/metrics.rs"
 PRESETS_DAC = "dac-run/src/algorithms/dac.rs"
 NN = "dac-nn/src/faer/mod.rs"
 SWEEP = "dac-run/src/sweep.rs"
@@ -126,6 +127,19 @@ PY_TRAIN = "dac-py/src/train.rs"
 
 # (name, file, [(original text, mutated text), ...])
 MUTATIONS = [
+    # Issue 24: each algorithm's metrics its own.
+    ("metrics: BRO's optimism written under DAC's name", METRICS, [(
+        '                f("beta_o", Metric::Scalar(b.beta_o));',
+        '                f("beta_ub", Metric::Scalar(b.beta_o));',
+    )]),
+    ("metrics: the optimistic step's KL weight not listed", METRICS, [(
+        "            f(tau, Metric::Scalar(o.tau));\n",
+        "",
+    )]),
+    ("metrics: BRO reports its KL weight as its optimism", BRO, [(
+        "                beta_o: self.beta_o(),",
+        "                beta_o: self.tau(),",
+    )]),
     # The Python package (dac-py/tests/python through python_package.rs).
     ("make_vec: no reset on the step after an episode's end", PY_VEC, [(
         "            Autoreset::NextStep => self.needs_reset = self.ended,",

@@ -345,7 +345,7 @@ fn adjusters_follow_the_kl_against_its_target() {
             let mut a = bro(B::new(1), config, seed);
             let (b0, t0) = (a.beta_o(), a.tau());
             assert!((b0 - 1.0).abs() < 1e-12 && (t0 - 0.25).abs() < 1e-12);
-            let kl = a.update(&random_batch(seed)).kl.unwrap();
+            let kl = a.update(&random_batch(seed)).optimistic().unwrap().kl;
             assert_eq!(kl < 0.05, below, "gain {gain}: KL / |A| = {kl}");
             let (b1, t1) = (a.beta_o(), a.tau());
             if below {

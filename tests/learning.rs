@@ -12,7 +12,7 @@ use dac_core::config::{
     TrainerConfig,
 };
 use dac_core::envs::{Pendulum, pendulum::SOLVED_RETURN};
-use dac_core::{Agent, Dac, Oac, Observer, Redq, Sac, Td3, Trainer, UpdateMetrics};
+use dac_core::{Agent, AlgoMetrics, Dac, Oac, Observer, Redq, Sac, Td3, Trainer, UpdateMetrics};
 use dac_nn::Faer;
 
 const BUDGET: u64 = 10_000;
@@ -25,14 +25,20 @@ fn common() -> CommonConfig {
     }
 }
 
-/// Per gradient step: the agent step, KL / |A|, beta_ub and tau (DAC only).
+/// Per gradient step of an agent with an optimistic actor: the agent step,
+/// KL / |A|, the optimism (DAC's beta_ub, BRO's beta_o) and the KL weight.
 #[derive(Default)]
 struct DacTrace(Vec<(u64, f64, f64, f64)>);
 
 impl Observer for DacTrace {
     fn on_update(&mut self, step: u64, m: &UpdateMetrics) {
-        if let (Some(kl), Some(beta), Some(tau)) = (m.kl, m.beta_ub, m.tau) {
-            self.0.push((step, kl, beta, tau));
+        let optimism = match &m.own {
+            AlgoMetrics::Dac(d) => d.beta_ub,
+            AlgoMetrics::Bro(b) => b.beta_o,
+            _ => return,
+        };
+        if let Some(o) = m.optimistic() {
+            self.0.push((step, o.kl, optimism, o.tau));
         }
     }
 }

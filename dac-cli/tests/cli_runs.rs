@@ -133,7 +133,7 @@ fn resume_steps_extends_a_finished_run_exactly_and_refuses_changed_configs() {
 }
 
 #[test]
-fn logs_have_headers_and_sac_has_null_dac_metrics() {
+fn logs_have_headers_and_each_algorithm_its_own_metrics() {
     let root = scratch("logs");
     for algo in ["sac", "dac"] {
         let dir = root.join(algo);
@@ -142,13 +142,39 @@ fn logs_have_headers_and_sac_has_null_dac_metrics() {
         assert!(episodes.starts_with("step,return\n200,"), "{episodes}");
         let metrics = fs::read_to_string(dir.join("metrics.jsonl")).unwrap();
         let first = metrics.lines().next().unwrap();
-        if algo == "sac" {
-            for k in ["kl_per_dim", "kl", "beta_ub", "tau", "optimistic_loss"] {
-                assert!(first.contains(&format!("\"{k}\":null")), "{k}: {first}");
-            }
+        let keys: Vec<String> =
+            serde_json::from_str::<serde_json::Map<String, serde_json::Value>>(first)
+                .unwrap()
+                .into_iter()
+                .map(|(k, v)| {
+                    assert!(!v.is_null(), "{k} is null: {first}");
+                    k
+                })
+                .collect();
+        let own: &[&str] = if algo == "sac" {
+            &["alpha", "entropy"]
         } else {
-            assert!(first.contains("\"kl_per_dim\":["), "{first}");
-        }
+            &[
+                "alpha",
+                "beta_ub",
+                "entropy",
+                "kl",
+                "kl_per_dim",
+                "optimistic_loss",
+                "tau",
+            ]
+        };
+        let mut want = vec![
+            "actor_loss",
+            "critic_loss",
+            "q_mean",
+            "q_spread",
+            "step",
+            "update",
+        ];
+        want.extend(own);
+        want.sort();
+        assert_eq!(keys, want, "{first}");
     }
     fs::remove_dir_all(&root).unwrap();
 }

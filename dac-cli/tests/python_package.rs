@@ -57,14 +57,9 @@ fn batch(n: usize) -> Batch {
 }
 
 /// Metrics with floats as their exact bits' decimal (JSON's f64 round
-/// trip) and `None` as null.
+/// trip): the keys metrics.jsonl writes.
 fn metrics_json(m: &UpdateMetrics) -> Value {
-    json!({
-        "critic_loss": m.critic_loss, "actor_loss": m.actor_loss, "q_mean": m.q_mean,
-        "q_spread": m.q_spread, "entropy": m.entropy, "alpha": m.alpha,
-        "optimistic_loss": m.optimistic_loss, "beta_ub": m.beta_ub, "tau": m.tau,
-        "kl": m.kl, "kl_per_dim": m.kl_per_dim,
-    })
+    serde_json::to_value(m).unwrap()
 }
 
 /// For every algorithm: `UPDATES` updates on one batch, their metrics, the

@@ -38,7 +38,9 @@ pub mod stats;
 pub mod tanh_normal;
 pub mod trainer;
 
-pub use agents::{Agent, AlgoConfig, Bro, Dac, Oac, Redq, Sac, Td3, UpdateMetrics};
+pub use agents::{
+    Agent, AlgoConfig, AlgoMetrics, Bro, Dac, Metric, Oac, Redq, Sac, Td3, UpdateMetrics,
+};
 pub use backend::{Backend, MlpSpec};
 pub use config::{
     BroConfig, Checked, ConfigError, DacConfig, OacConfig, RedqConfig, SacConfig, Td3Config,

@@ -55,20 +55,35 @@ pub fn bound_mean<T: Real>(
     total / bt
 }
 
+/// The scalars of a TD target (eq. 1): the temperature of its entropy
+/// term, the discount, and the bound `Q_mu + pessimism * Q_sigma` it takes
+/// of the target ensemble (-1: the two-member minimum; 0: the mean).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Bootstrap<T> {
+    /// alpha (0 for TD3).
+    pub alpha: T,
+    /// gamma.
+    pub discount: T,
+    /// beta_lb in eq. 5's `Q_lb = Q_mu + beta_lb Q_sigma`.
+    pub pessimism: T,
+}
+
 /// Eq. 1's TD target `y = r + gamma * mask * (Q_lb(s', a') - alpha log pi(a'|s'))`
 /// from the target critic's `q_next` `[k, batch]`.
-#[allow(clippy::too_many_arguments)]
 pub fn td_target<T: Real>(
     reward: &[f32],
     mask: &[f32],
     q_next: &[T],
     k: usize,
     log_prob_next: &[T],
-    alpha: T,
-    discount: T,
-    pessimism: T,
+    terms: Bootstrap<T>,
     y: &mut [T],
 ) {
+    let Bootstrap {
+        alpha,
+        discount,
+        pessimism,
+    } = terms;
     let batch = y.len();
     for j in 0..batch {
         let (mean, std) = ensemble_stats(q_next, k, batch, j);
@@ -106,24 +121,42 @@ fn kl_element<T: Real>(mo: T, lo: T, mc: T, lc: T) -> (T, T, T, T) {
     (term, dm, inv_var_c, ratio)
 }
 
+/// The base Normals of the optimistic and the conservative actor on one
+/// batch, each `[batch, dim]`: `(m_o, log s_o)` and `(m_c, log s_c)`.
+#[derive(Clone, Copy, Debug)]
+pub struct NormalPair<'a, T> {
+    /// m_o.
+    pub mean_o: &'a [T],
+    /// log s_o.
+    pub log_std_o: &'a [T],
+    /// m_c.
+    pub mean_c: &'a [T],
+    /// log s_c.
+    pub log_std_c: &'a [T],
+    /// |A|.
+    pub dim: usize,
+}
+
 /// Eq. 8's closed-form KL between the optimistic and conservative base
 /// Normals, per state `sum_i [log(s_c/s_o) + (s_o^2 + (m_o - m_c)^2)/(2 s_c^2) - 1/2]`
 /// (the released code's orientation, KL(N_o || N_c)), with unscaled stds.
 /// Returns the batch mean; writes `weight * d mean(KL) / d (m_o, log s_o)`
 /// into `grad_mean`, `grad_log_std`, and the batch mean of each dimension's
 /// term into `per_dim` `[dim]`.
-#[allow(clippy::too_many_arguments)]
 pub fn kl_penalty<T: Real>(
-    mean_o: &[T],
-    log_std_o: &[T],
-    mean_c: &[T],
-    log_std_c: &[T],
-    dim: usize,
+    pair: NormalPair<'_, T>,
     weight: T,
     grad_mean: &mut [T],
     grad_log_std: &mut [T],
     per_dim: &mut [T],
 ) -> T {
+    let NormalPair {
+        mean_o,
+        log_std_o,
+        mean_c,
+        log_std_c,
+        dim,
+    } = pair;
     let batch = mean_o.len() / dim;
     let bt = T::of(batch as f64);
     per_dim.iter_mut().for_each(|x| *x = T::zero());
@@ -146,17 +179,19 @@ pub fn kl_penalty<T: Real>(
 /// KL(N_o || N_c) as [`kl_penalty`], differentiated in pi_c's `(m_c, log s_c)`
 /// instead: `d/dm_c = -(m_o - m_c)/s_c^2`,
 /// `d/dlog s_c = 1 - (s_o^2 + (m_o - m_c)^2)/s_c^2`, times `weight / batch`.
-#[allow(clippy::too_many_arguments)]
 pub fn kl_penalty_conservative<T: Real>(
-    mean_o: &[T],
-    log_std_o: &[T],
-    mean_c: &[T],
-    log_std_c: &[T],
-    dim: usize,
+    pair: NormalPair<'_, T>,
     weight: T,
     grad_mean_c: &mut [T],
     grad_log_std_c: &mut [T],
 ) -> T {
+    let NormalPair {
+        mean_o,
+        log_std_o,
+        mean_c,
+        log_std_c,
+        dim,
+    } = pair;
     let batch = mean_o.len() / dim;
     let bt = T::of(batch as f64);
     let mut total = T::zero();
@@ -229,9 +264,11 @@ mod tests {
             &q_next,
             2,
             &[0.5, 0.5],
-            0.2,
-            0.9,
-            -1.0,
+            Bootstrap {
+                alpha: 0.2,
+                discount: 0.9,
+                pessimism: -1.0,
+            },
             &mut y,
         );
         assert!((y[0] - (1.0 + 0.9 * (2.0 - 0.1))).abs() < 1e-12);
@@ -244,11 +281,37 @@ mod tests {
         let l = [-0.5f64, 0.1];
         let (mut gm, mut gl, mut pd) = ([0.0; 2], [0.0; 2], [0.0; 2]);
         assert_eq!(
-            kl_penalty(&m, &l, &m, &l, 2, 1.0, &mut gm, &mut gl, &mut pd),
+            kl_penalty(
+                NormalPair {
+                    mean_o: &m,
+                    log_std_o: &l,
+                    mean_c: &m,
+                    log_std_c: &l,
+                    dim: 2
+                },
+                1.0,
+                &mut gm,
+                &mut gl,
+                &mut pd
+            ),
             0.0
         );
         let m2 = [0.5f64, -0.2];
-        assert!(kl_penalty(&m2, &l, &m, &l, 2, 1.0, &mut gm, &mut gl, &mut pd) > 0.0);
+        assert!(
+            kl_penalty(
+                NormalPair {
+                    mean_o: &m2,
+                    log_std_o: &l,
+                    mean_c: &m,
+                    log_std_c: &l,
+                    dim: 2
+                },
+                1.0,
+                &mut gm,
+                &mut gl,
+                &mut pd
+            ) > 0.0
+        );
     }
 }
 
@@ -270,7 +333,19 @@ mod checks {
             [0.1f64, -0.4],
         );
         let (mut gm, mut gl, mut pd) = ([0.0; 2], [0.0; 2], [0.0; 2]);
-        let closed = kl_penalty(&mo, &lo, &mc, &lc, 2, 1.0, &mut gm, &mut gl, &mut pd);
+        let closed = kl_penalty(
+            NormalPair {
+                mean_o: &mo,
+                log_std_o: &lo,
+                mean_c: &mc,
+                log_std_c: &lc,
+                dim: 2,
+            },
+            1.0,
+            &mut gm,
+            &mut gl,
+            &mut pd,
+        );
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(5);
         let n = 400_000;
         let mut mc_sum = 0.0;
@@ -331,10 +406,34 @@ mod checks {
         };
         let (mo, lo, mc, lc) = (r(6), r(6), r(6), r(6));
         let (mut gm, mut gl, mut pd) = (vec![0.0; 6], vec![0.0; 6], vec![0.0; 3]);
-        kl_penalty(&mo, &lo, &mc, &lc, 3, 2.5, &mut gm, &mut gl, &mut pd);
+        kl_penalty(
+            NormalPair {
+                mean_o: &mo,
+                log_std_o: &lo,
+                mean_c: &mc,
+                log_std_c: &lc,
+                dim: 3,
+            },
+            2.5,
+            &mut gm,
+            &mut gl,
+            &mut pd,
+        );
         let value = |mo: &[f64], lo: &[f64]| {
             let (mut a, mut b, mut c) = (vec![0.0; 6], vec![0.0; 6], vec![0.0; 3]);
-            2.5 * kl_penalty(mo, lo, &mc, &lc, 3, 1.0, &mut a, &mut b, &mut c)
+            2.5 * kl_penalty(
+                NormalPair {
+                    mean_o: mo,
+                    log_std_o: lo,
+                    mean_c: &mc,
+                    log_std_c: &lc,
+                    dim: 3,
+                },
+                1.0,
+                &mut a,
+                &mut b,
+                &mut c,
+            )
         };
         for i in 0..6 {
             let h = 1e-6;
@@ -361,16 +460,50 @@ mod checks {
         };
         let (mo, lo, mc, lc) = (r(6), r(6), r(6), r(6));
         let (mut gm, mut gl) = (vec![0.0; 6], vec![0.0; 6]);
-        let kl = kl_penalty_conservative(&mo, &lo, &mc, &lc, 3, 2.5, &mut gm, &mut gl);
+        let kl = kl_penalty_conservative(
+            NormalPair {
+                mean_o: &mo,
+                log_std_o: &lo,
+                mean_c: &mc,
+                log_std_c: &lc,
+                dim: 3,
+            },
+            2.5,
+            &mut gm,
+            &mut gl,
+        );
         // The same KL as pi_o's side computes.
         let (mut a, mut b, mut c) = (vec![0.0; 6], vec![0.0; 6], vec![0.0; 3]);
         assert_eq!(
             kl,
-            kl_penalty(&mo, &lo, &mc, &lc, 3, 1.0, &mut a, &mut b, &mut c)
+            kl_penalty(
+                NormalPair {
+                    mean_o: &mo,
+                    log_std_o: &lo,
+                    mean_c: &mc,
+                    log_std_c: &lc,
+                    dim: 3
+                },
+                1.0,
+                &mut a,
+                &mut b,
+                &mut c
+            )
         );
         let value = |mc: &[f64], lc: &[f64]| {
             let (mut a, mut b) = (vec![0.0; 6], vec![0.0; 6]);
-            2.5 * kl_penalty_conservative(&mo, &lo, mc, lc, 3, 1.0, &mut a, &mut b)
+            2.5 * kl_penalty_conservative(
+                NormalPair {
+                    mean_o: &mo,
+                    log_std_o: &lo,
+                    mean_c: mc,
+                    log_std_c: lc,
+                    dim: 3,
+                },
+                1.0,
+                &mut a,
+                &mut b,
+            )
         };
         for i in 0..6 {
             let h = 1e-6;
@@ -491,7 +624,17 @@ mod checks {
         let target = |pessimism: f64| {
             let mut y = [0.0; 2];
             td_target(
-                &r, &mask, &q_next, 2, &logp, alpha, gamma, pessimism, &mut y,
+                &r,
+                &mask,
+                &q_next,
+                2,
+                &logp,
+                Bootstrap {
+                    alpha,
+                    discount: gamma,
+                    pessimism,
+                },
+                &mut y,
             );
             y
         };
@@ -512,7 +655,19 @@ mod checks {
         // Three members, eq. 5 with the population std: mean 2, std sqrt(8/3).
         let q3 = [0.0f64, 2.0, 4.0];
         let mut y = [0.0; 1];
-        td_target(&[0.0], &[1.0], &q3, 3, &[0.0], 0.0, 1.0, -0.5, &mut y);
+        td_target(
+            &[0.0],
+            &[1.0],
+            &q3,
+            3,
+            &[0.0],
+            Bootstrap {
+                alpha: 0.0,
+                discount: 1.0,
+                pessimism: -0.5,
+            },
+            &mut y,
+        );
         assert!((y[0] - (2.0 - 0.5 * (8.0f64 / 3.0).sqrt())).abs() < 1e-12);
     }
 }

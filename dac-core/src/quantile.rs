@@ -7,6 +7,7 @@
 //! Quantile arrays are `[k, batch, N]` row-major (member, row, quantile),
 //! as the backend's ensemble output; targets are `[batch, N]`.
 
+use crate::losses::Bootstrap;
 use crate::real::Real;
 
 /// The quantile fractions `tau_i = (2i + 1) / (2N)`, `i = 0..N-1`, into `out`.
@@ -43,18 +44,20 @@ fn member_stats<T: Real>(z: &[T], k: usize, batch: usize, n: usize, b: usize, j:
 /// the library's convention `Q_mu + beta Q_sigma` (BRO's pessimism `p` is
 /// `beta = -p`; BRO: 0, the members' mean, no min, no sorting). Writes `y`
 /// `[batch, N]`.
-#[allow(clippy::too_many_arguments)]
 pub fn quantile_td_target<T: Real>(
     reward: &[f32],
     mask: &[f32],
     z_next: &[T],
     k: usize,
     log_prob_next: &[T],
-    alpha: T,
-    discount: T,
-    beta: T,
+    terms: Bootstrap<T>,
     y: &mut [T],
 ) {
+    let Bootstrap {
+        alpha,
+        discount,
+        pessimism: beta,
+    } = terms;
     let batch = reward.len();
     let n = y.len() / batch;
     for b in 0..batch {
@@ -215,15 +218,51 @@ mod tests {
         let (k, batch, n) = (2, 1, 3);
         let z = [1.0f64, 2.0, 3.0, 3.0, 0.0, 5.0];
         let mut y = vec![0.0; batch * n];
-        quantile_td_target(&[1.0], &[1.0], &z, k, &[0.5], 0.2, 0.9, 0.0, &mut y);
+        quantile_td_target(
+            &[1.0],
+            &[1.0],
+            &z,
+            k,
+            &[0.5],
+            Bootstrap {
+                alpha: 0.2,
+                discount: 0.9,
+                pessimism: 0.0,
+            },
+            &mut y,
+        );
         for j in 0..n {
             let zbar = (z[j] + z[n + j]) / 2.0;
             assert!((y[j] - (1.0 + 0.9 * (zbar - 0.1))).abs() < 1e-15);
         }
         // Pessimism 1 (beta -1) subtracts |z1 - z2| / 2 quantile by quantile.
-        quantile_td_target(&[1.0], &[0.0], &z, k, &[0.5], 0.2, 0.9, -1.0, &mut y);
+        quantile_td_target(
+            &[1.0],
+            &[0.0],
+            &z,
+            k,
+            &[0.5],
+            Bootstrap {
+                alpha: 0.2,
+                discount: 0.9,
+                pessimism: -1.0,
+            },
+            &mut y,
+        );
         assert_eq!(y, vec![1.0; 3], "mask 0: the reward alone");
-        quantile_td_target(&[0.0], &[1.0], &z, k, &[0.0], 0.2, 1.0, -1.0, &mut y);
+        quantile_td_target(
+            &[0.0],
+            &[1.0],
+            &z,
+            k,
+            &[0.0],
+            Bootstrap {
+                alpha: 0.2,
+                discount: 1.0,
+                pessimism: -1.0,
+            },
+            &mut y,
+        );
         assert_eq!(y, vec![1.0, 0.0, 3.0]);
     }
 

@@ -14,7 +14,7 @@ use rand_xoshiro::Xoshiro256PlusPlus;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use crate::agents::{Agent, UpdateMetrics};
+use crate::agents::{Agent, Metric, UpdateMetrics};
 use crate::config::{Checked, ResetTiming, TrainerConfig};
 use crate::env::{ActionSpec, Env, EnvError, EnvSnapshot};
 use crate::replay::{Batch, ReplayBuffer};
@@ -526,17 +526,17 @@ impl<A: Agent, E: Env> Trainer<A, E> {
     }
 }
 
+/// The first quantity of `m` that is NaN or infinite, if any.
 fn non_finite(m: &UpdateMetrics) -> Option<&'static str> {
-    let checks = [
-        ("critic_loss", m.critic_loss),
-        ("actor_loss", m.actor_loss),
-        ("q_mean", m.q_mean),
-        ("alpha", m.alpha),
-        ("optimistic_loss", m.optimistic_loss.unwrap_or(0.0)),
-        ("kl", m.kl.unwrap_or(0.0)),
-    ];
-    checks
-        .into_iter()
-        .find(|(_, v)| !v.is_finite())
-        .map(|(n, _)| n)
+    let mut first = None;
+    m.visit(|name, value| {
+        let finite = match value {
+            Metric::Scalar(x) => x.is_finite(),
+            Metric::PerDim(xs) => xs.iter().all(|x| x.is_finite()),
+        };
+        if !finite && first.is_none() {
+            first = Some(name);
+        }
+    });
+    first
 }

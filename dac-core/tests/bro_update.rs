@@ -7,7 +7,7 @@
 
 use dac_core::config::{BroConfig, BroNetShape, CommonConfig};
 use dac_core::replay::Batch;
-use dac_core::{Agent, Backend, Bro};
+use dac_core::{Agent, AlgoMetrics, Backend, Bro};
 use dac_nn::Faer;
 use rand::{RngExt, SeedableRng};
 use rand_distr::StandardNormal;
@@ -127,8 +127,11 @@ fn one_update_follows_the_released_order_and_its_kl() {
 
     assert_eq!(m.critic_loss, critic_loss, "critic step");
     assert_eq!(m.actor_loss, actor_loss, "pi_c step");
-    assert_eq!(m.optimistic_loss, Some(optimistic_loss), "pi_o step");
-    assert_eq!(m.kl, Some(kl), "the KL fed to the adjusters");
+    let AlgoMetrics::Bro(own) = &m.own else {
+        panic!("BRO reports BRO's metrics: {:?}", m.own);
+    };
+    assert_eq!(own.optimistic.loss, optimistic_loss, "pi_o step");
+    assert_eq!(own.optimistic.kl, kl, "the KL fed to the adjusters");
     assert!(
         (kl - kl_hand).abs() < 1e-12 * kl_hand,
         "KL / |A| {kl} vs sum shift^2 / (2 std_c^2) = {kl_hand}"
@@ -140,8 +143,11 @@ fn one_update_follows_the_released_order_and_its_kl() {
         (kl_stale - kl).abs() > 1e-9 * kl,
         "pi_c's step does not change the KL: {kl_stale} vs {kl}"
     );
-    assert_eq!((m.beta_ub, m.tau), (Some(twin.beta_o()), Some(twin.tau())));
-    assert_eq!(m.alpha, twin.core.alpha());
+    assert_eq!(
+        (own.beta_o, own.optimistic.tau),
+        (twin.beta_o(), twin.tau())
+    );
+    assert_eq!(own.temperature.alpha, twin.core.alpha());
     assert!(
         a.export_state().tensors == twin.export_state().tensors,
         "the parameters after the update differ from the rebuilt order's"

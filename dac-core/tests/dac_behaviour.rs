@@ -337,11 +337,13 @@ fn kl_per_dim(o: &mut Actor<Faer<f64>>, c: &mut Actor<Faer<f64>>, obs: &[f32]) -
     let n = BATCH * ACT;
     let (mut gm, mut gl, mut pd) = (vec![0.0; n], vec![0.0; n], vec![0.0; ACT]);
     losses::kl_penalty(
-        &os.mean,
-        &os.log_std,
-        &cs.mean,
-        &cs.log_std,
-        ACT,
+        losses::NormalPair {
+            mean_o: &os.mean,
+            log_std_o: &os.log_std,
+            mean_c: &cs.mean,
+            log_std_c: &cs.log_std,
+            dim: ACT,
+        },
         1.0,
         &mut gm,
         &mut gl,
@@ -382,9 +384,11 @@ fn td_loss_with(
         &core.critic.q_target,
         c.num_critics,
         &actor.sample.log_prob,
-        alpha,
-        c.discount,
-        c.pessimism,
+        losses::Bootstrap {
+            alpha,
+            discount: c.discount,
+            pessimism: c.pessimism,
+        },
         &mut y,
     );
     let action: Vec<f64> = batch.action.iter().map(|&x| x as f64).collect();
@@ -424,7 +428,7 @@ fn one_step_follows_eqs_1_2_7_in_algorithm_1s_order() {
 
     // pi_o's KL (eq. 8, reported per dimension) is against pi_c after its
     // update of this step, with pi_o before its own.
-    let kl = m.kl.unwrap();
+    let kl = m.optimistic().unwrap().kl;
     let want_kl = kl_per_dim(&mut pi_o_before, &mut pi_c_after, &batch.obs);
     assert!(
         (kl - want_kl).abs() < 1e-12 * want_kl,
@@ -477,7 +481,7 @@ fn one_step_follows_eqs_1_2_7_in_algorithm_1s_order() {
         .forward(&b, &batch.obs, &pi_o_before.sample.action);
     let q_ub = losses::bound_mean(&dac.core.critic.q, k, BATCH, before.beta_ub(), 1.0, &mut g);
     let want_o = -q_ub + before.tau().min(c.kl_weight_cap) * want_kl * ACT as f64;
-    let got_o = m.optimistic_loss.unwrap();
+    let got_o = m.optimistic().unwrap().loss;
     assert!(
         (got_o - want_o).abs() < 1e-12 * want_o.abs(),
         "optimistic loss {got_o} vs eq. 7 {want_o}"
@@ -532,7 +536,7 @@ struct Adjusters(Vec<(u64, f64)>);
 
 impl Observer for Adjusters {
     fn on_update(&mut self, step: u64, m: &UpdateMetrics) {
-        self.0.push((step, (m.beta_ub.unwrap() + 1.0).ln()));
+        self.0.push((step, (m.dac().unwrap().beta_ub + 1.0).ln()));
     }
 }
 
@@ -638,10 +642,10 @@ fn plus_kl_adds_the_kl_to_pi_cs_loss_and_nothing_else() {
         "pi_c's loss grew by {extra}, want min(tau, 20) KL = {}",
         weight * kl
     );
-    assert_eq!(m0.entropy, m1.entropy);
+    assert_eq!(m0.temperature(), m1.temperature());
     // So pi_c moved differently, and through it pi_o's KL anchor.
     assert_ne!(pi_c(&plain), pi_c(&plus));
-    assert_ne!(m0.kl, m1.kl);
+    assert_ne!(m0.optimistic().unwrap().kl, m1.optimistic().unwrap().kl);
 }
 
 #[test]
@@ -662,8 +666,8 @@ fn minus_pi_keeps_one_actor_at_a_fixed_optimism() {
     let batch = random_batch(22);
     let (_, noise2) = next_step_noise(&single);
     let m = single.update(&batch).clone();
-    assert_eq!((m.kl, m.tau, m.optimistic_loss), (None, None, None));
-    assert_eq!(m.beta_ub, Some(beta));
+    let d = m.dac().unwrap();
+    assert_eq!((d.beta_ub, d.optimistic.as_ref()), (beta, None));
     // pi_c's loss: alpha log pi_c - (Q_mu + beta_ub Q_sigma), through the
     // critic just updated, a ~ pi_c before its step.
     let b = Faer::<f64>::new(1);

@@ -7,7 +7,7 @@
 use std::path::PathBuf;
 
 use dac_core::replay::Batch;
-use dac_core::{Agent as _, UpdateMetrics};
+use dac_core::{Agent as _, Metric, UpdateMetrics};
 use dac_run::RunConfig;
 use dac_run::checkpoint::{self, RunInfo};
 use numpy::{PyArray1, PyArrayMethods, PyUntypedArrayMethods};
@@ -46,22 +46,21 @@ pub fn presets() -> Vec<(&'static str, &'static str, &'static str)> {
         .collect()
 }
 
-/// One gradient step's metrics as a dict (`None` where the algorithm has
-/// no such quantity; NaN stays NaN).
+/// One gradient step's metrics as a dict: exactly the quantities the
+/// algorithm measured (`UpdateMetrics::visit`, the keys of metrics.jsonl);
+/// NaN stays NaN.
 fn metrics_dict<'py>(py: Python<'py>, m: &UpdateMetrics) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
-    d.set_item("critic_loss", m.critic_loss)?;
-    d.set_item("actor_loss", m.actor_loss)?;
-    d.set_item("q_mean", m.q_mean)?;
-    d.set_item("q_spread", m.q_spread)?;
-    d.set_item("entropy", m.entropy)?;
-    d.set_item("alpha", m.alpha)?;
-    d.set_item("optimistic_loss", m.optimistic_loss)?;
-    d.set_item("beta_ub", m.beta_ub)?;
-    d.set_item("tau", m.tau)?;
-    d.set_item("kl", m.kl)?;
-    d.set_item("kl_per_dim", PyList::new(py, &m.kl_per_dim)?)?;
-    Ok(d)
+    let mut result = Ok(());
+    m.visit(|name, value| {
+        if result.is_ok() {
+            result = match value {
+                Metric::Scalar(x) => d.set_item(name, x),
+                Metric::PerDim(xs) => PyList::new(py, xs).and_then(|l| d.set_item(name, l)),
+            };
+        }
+    });
+    result.map(|()| d)
 }
 
 impl Agent {
@@ -119,6 +118,7 @@ impl Agent {
     /// of `dac_rs.presets()`; `seed` seeds its parameters and noise.
     #[new]
     #[pyo3(signature = (algo, obs_dim, action_dim, config=None, seed=0, backend="faer", threads=1, preset=None, task=None))]
+    // One Rust parameter per Python keyword argument: pyo3 maps them one to one.
     #[allow(clippy::too_many_arguments)]
     fn new(
         algo: &str,

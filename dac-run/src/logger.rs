@@ -6,7 +6,7 @@ use std::io::{BufWriter, Write};
 use std::path::Path;
 
 use anyhow::{Context, Result, bail};
-use dac_core::{EvalRecord, Observer, UpdateMetrics};
+use dac_core::{AlgoMetrics, EvalRecord, Observer, UpdateMetrics};
 use indicatif::{ProgressBar, ProgressState, ProgressStyle};
 use serde::Serialize;
 
@@ -61,9 +61,21 @@ impl Logger {
             .map_or("-".to_string(), |r| format!("{r:.1}"));
         let mut msg = format!("eval {eval}");
         if let Some(m) = &self.last_metrics {
-            msg += &format!(" | Q {:.1} alpha {:.3}", m.q_mean, m.alpha);
-            if let (Some(b), Some(kl)) = (m.beta_ub, m.kl) {
-                msg += &format!(" beta_ub {b:.2} KL {kl:.2}");
+            msg += &format!(" | Q {:.1}", m.q_mean);
+            if let Some(t) = m.temperature() {
+                msg += &format!(" alpha {:.3}", t.alpha);
+            }
+            match &m.own {
+                AlgoMetrics::Dac(d) => {
+                    msg += &format!(" beta_ub {:.2}", d.beta_ub);
+                    if let Some(o) = &d.optimistic {
+                        msg += &format!(" KL {:.2}", o.kl);
+                    }
+                }
+                AlgoMetrics::Bro(b) => {
+                    msg += &format!(" beta_o {:.2} KL {:.2}", b.beta_o, b.optimistic.kl);
+                }
+                _ => {}
             }
         }
         if self.divergences > 0 {
@@ -93,19 +105,6 @@ impl Logger {
     }
 }
 
-/// A metrics.jsonl line: SAC has no DAC-only metrics, so they are all
-/// `null` (dac-core reports `kl_per_dim` as an empty list for SAC).
-fn metrics_json(line: &MetricsLine) -> serde_json::Result<serde_json::Value> {
-    let mut v = serde_json::to_value(line)?;
-    if line.metrics.kl.is_none()
-        && line.metrics.kl_per_dim.is_empty()
-        && let Some(o) = v.as_object_mut()
-    {
-        o.insert("kl_per_dim".into(), serde_json::Value::Null);
-    }
-    Ok(v)
-}
-
 impl Observer for Logger {
     fn on_update(&mut self, step: u64, metrics: &UpdateMetrics) {
         self.updates += 1;
@@ -115,7 +114,8 @@ impl Observer for Logger {
                 step,
                 metrics,
             };
-            let r = metrics_json(&line)
+            // Through a `Value`, whose map sorts the keys.
+            let r = serde_json::to_value(&line)
                 .and_then(|v| serde_json::to_writer(&mut self.metrics, &v))
                 .map_err(std::io::Error::other)
                 .and_then(|_| self.metrics.write_all(b"\n"));

@@ -5,7 +5,8 @@
 //! - `eval.csv`: `step,return_0,...,return_{n-1},mean`, one row per evaluation;
 //! - `episodes.csv`: `step,return` (header, then one row per training episode);
 //! - `metrics.jsonl`: every `metrics_every` gradient steps, one JSON object
-//!   with `update`, `step` and every `dac_core::UpdateMetrics` field;
+//!   with `update`, `step` and the quantities the algorithm measured
+//!   (`dac_core::UpdateMetrics::visit`; format 2, docs/cli.md);
 //! - `checkpoint.safetensors`: the latest checkpoint (see [`crate::checkpoint`]);
 //! - `agent.safetensors`: the final agent (parameters, optimiser states);
 //! - `summary.json`: [`Summary`], with `complete = true` once finished;

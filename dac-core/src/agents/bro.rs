@@ -22,10 +22,11 @@ use rand_xoshiro::Xoshiro256PlusPlus;
 use super::adjusters::{Adjust, Adjusters, Scale};
 use super::fill_noise;
 use super::soft_core::SoftCore;
-use super::{Agent, UpdateMetrics, init_rng};
+use super::{Agent, AlgoMetrics, BroMetrics, OptimisticStep, Temperature, UpdateMetrics, init_rng};
 use crate::backend::Backend;
 use crate::config::{BroConfig, Checked, ResetInit};
-use crate::nets::ShiftActor;
+use crate::losses::Bootstrap;
+use crate::nets::{BaseNormal, ShiftActor};
 use crate::optim::AdamHyper;
 use crate::quantile;
 use crate::real::{One, Real, Zero};
@@ -167,9 +168,11 @@ impl<B: Backend> Bro<B> {
             &core.critic.q_target,
             k,
             &core.actor.sample.log_prob,
-            B::Scalar::of(core.alpha()),
-            B::Scalar::of(c.common.discount),
-            B::Scalar::of(c.common.pessimism),
+            Bootstrap {
+                alpha: B::Scalar::of(core.alpha()),
+                discount: B::Scalar::of(c.common.discount),
+                pessimism: B::Scalar::of(c.common.pessimism),
+            },
             &mut self.y,
         );
         for (d, &s) in self.batch_action.iter_mut().zip(&batch.action) {
@@ -379,8 +382,10 @@ impl<B: Backend> Agent for Bro<B> {
         self.optimistic.act(
             &self.core.backend,
             obs,
-            &self.act_mean,
-            &self.act_std,
+            BaseNormal {
+                mean: &self.act_mean,
+                std: &self.act_std,
+            },
             &self.act_noise,
             m,
             action,
@@ -408,23 +413,26 @@ impl<B: Backend> Agent for Bro<B> {
         self.optimistic.model.step(&self.core.backend);
         self.core.temperature_step(entropy);
         self.adjuster_step(kl);
-        let mut metrics = std::mem::take(&mut self.metrics);
-        metrics.kl_per_dim.clear();
-        metrics
-            .kl_per_dim
-            .extend(self.kl_per_dim.iter().map(|x| x.f64()));
+        let mut kl_per_dim = self.metrics.take_kl_buffer();
+        kl_per_dim.extend(self.kl_per_dim.iter().map(|x| x.f64()));
         self.metrics = UpdateMetrics {
             critic_loss,
             actor_loss,
             q_mean,
             q_spread,
-            entropy,
-            alpha: self.core.alpha(),
-            optimistic_loss: Some(optimistic_loss),
-            beta_ub: Some(self.beta_o()),
-            tau: Some(self.tau()),
-            kl: Some(kl),
-            kl_per_dim: metrics.kl_per_dim,
+            own: AlgoMetrics::Bro(BroMetrics {
+                temperature: Temperature {
+                    entropy,
+                    alpha: self.core.alpha(),
+                },
+                beta_o: self.beta_o(),
+                optimistic: OptimisticStep {
+                    loss: optimistic_loss,
+                    tau: self.tau(),
+                    kl,
+                    kl_per_dim,
+                },
+            }),
         };
         &self.metrics
     }

@@ -17,7 +17,7 @@ use rand_xoshiro::Xoshiro256PlusPlus;
 use super::adjusters::{Adjust, Adjusters, Scale};
 use super::fill_noise;
 use super::soft_core::{KlAnchor, SoftCore};
-use super::{Agent, UpdateMetrics, init_rng};
+use super::{Agent, AlgoMetrics, DacMetrics, OptimisticStep, Temperature, UpdateMetrics, init_rng};
 use crate::backend::Backend;
 use crate::config::{Checked, CopySchedule, DacConfig, OptimisticInit, ResetInit};
 use crate::losses;
@@ -212,11 +212,13 @@ impl<B: Backend> Dac<B> {
         core.critic.backward_to_action(b);
         let (o, cons) = (&self.optimistic.sample, &core.actor.sample);
         let kl = losses::kl_penalty(
-            &o.mean,
-            &o.log_std,
-            &cons.mean,
-            &cons.log_std,
-            dim,
+            losses::NormalPair {
+                mean_o: &o.mean,
+                log_std_o: &o.log_std,
+                mean_c: &cons.mean,
+                log_std_c: &cons.log_std,
+                dim,
+            },
             weight,
             &mut self.kl_grad_mean,
             &mut self.kl_grad_log_std,
@@ -250,19 +252,20 @@ impl<B: Backend> Dac<B> {
         q_spread: f64,
         entropy: f64,
     ) -> &UpdateMetrics {
-        let kl_per_dim = std::mem::take(&mut self.metrics.kl_per_dim);
         self.metrics = UpdateMetrics {
             critic_loss,
             actor_loss,
             q_mean,
             q_spread,
-            entropy,
-            alpha: self.core.alpha(),
-            beta_ub: Some(self.beta_ub()),
-            kl_per_dim,
-            ..UpdateMetrics::default()
+            own: AlgoMetrics::Dac(DacMetrics {
+                temperature: Temperature {
+                    entropy,
+                    alpha: self.core.alpha(),
+                },
+                beta_ub: self.beta_ub(),
+                optimistic: None,
+            }),
         };
-        self.metrics.kl_per_dim.clear();
         &self.metrics
     }
 }
@@ -367,23 +370,26 @@ impl<B: Backend> Agent for Dac<B> {
         // Lines 13-15 (eqs. 3, 9, 10): alpha, beta_ub, tau.
         self.core.temperature_step(entropy);
         self.adjuster_step(kl);
-        let mut metrics = std::mem::take(&mut self.metrics);
-        metrics.kl_per_dim.clear();
-        metrics
-            .kl_per_dim
-            .extend(self.kl_per_dim.iter().map(|x| x.f64()));
+        let mut kl_per_dim = self.metrics.take_kl_buffer();
+        kl_per_dim.extend(self.kl_per_dim.iter().map(|x| x.f64()));
         self.metrics = UpdateMetrics {
             critic_loss,
             actor_loss,
             q_mean,
             q_spread,
-            entropy,
-            alpha: self.core.alpha(),
-            optimistic_loss: Some(optimistic_loss),
-            beta_ub: Some(self.beta_ub()),
-            tau: Some(self.tau()),
-            kl: Some(kl),
-            kl_per_dim: metrics.kl_per_dim,
+            own: AlgoMetrics::Dac(DacMetrics {
+                temperature: Temperature {
+                    entropy,
+                    alpha: self.core.alpha(),
+                },
+                beta_ub: self.beta_ub(),
+                optimistic: Some(OptimisticStep {
+                    loss: optimistic_loss,
+                    tau: self.tau(),
+                    kl,
+                    kl_per_dim,
+                }),
+            }),
         };
         &self.metrics
     }

@@ -7,6 +7,7 @@ mod algo_config;
 pub mod bro;
 pub mod dac;
 mod for_env;
+pub mod metrics;
 pub mod oac;
 pub mod redq;
 pub mod sac;
@@ -16,6 +17,9 @@ pub mod td3;
 pub use algo_config::AlgoConfig;
 pub use bro::Bro;
 pub use dac::Dac;
+pub use metrics::{
+    AlgoMetrics, BroMetrics, DacMetrics, Metric, OptimisticStep, Temperature, UpdateMetrics,
+};
 pub use oac::Oac;
 pub use redq::Redq;
 pub use sac::Sac;
@@ -50,33 +54,6 @@ pub(crate) fn fill_noise<T: Real>(rng: &mut Xoshiro256PlusPlus, buf: &mut [T]) {
     for x in buf {
         *x = T::of(rng.sample::<f64, _>(StandardNormal));
     }
-}
-
-/// What one gradient step measured (the quantities of the paper's Figure 3).
-#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct UpdateMetrics {
-    /// Critic TD loss (eq. 1), summed over members.
-    pub critic_loss: f64,
-    /// Conservative actor loss (eq. 2).
-    pub actor_loss: f64,
-    /// Batch mean of the ensemble mean Q_mu on replayed (s, a).
-    pub q_mean: f64,
-    /// Batch mean of the ensemble spread Q_sigma on replayed (s, a).
-    pub q_spread: f64,
-    /// Entropy estimate -mean(log pi_c) before the actor step.
-    pub entropy: f64,
-    /// Temperature alpha after the step.
-    pub alpha: f64,
-    /// Optimistic actor loss (eq. 7); DAC only.
-    pub optimistic_loss: Option<f64>,
-    /// Optimism beta_ub after the step; DAC only.
-    pub beta_ub: Option<f64>,
-    /// KL penalty weight tau after the step; DAC only.
-    pub tau: Option<f64>,
-    /// Empirical KL per action dimension, KL / |A| (eq. 9); DAC only.
-    pub kl: Option<f64>,
-    /// Batch-mean KL of each action dimension; DAC only (empty for SAC).
-    pub kl_per_dim: Vec<f64>,
 }
 
 /// An off-policy agent the [`crate::trainer::Trainer`] can drive.

@@ -15,7 +15,7 @@ use rand_xoshiro::Xoshiro256PlusPlus;
 
 use super::fill_noise;
 use super::soft_core::SoftCore;
-use super::{Agent, UpdateMetrics, init_rng};
+use super::{Agent, AlgoMetrics, Temperature, UpdateMetrics, init_rng};
 use crate::backend::Backend;
 use crate::config::{Checked, RedqConfig, ResetInit};
 use crate::replay::Batch;
@@ -149,9 +149,10 @@ impl<B: Backend> Agent for Redq<B> {
             actor_loss: self.actor_loss,
             q_mean,
             q_spread,
-            entropy: self.entropy,
-            alpha: self.core.alpha(),
-            ..std::mem::take(&mut self.metrics)
+            own: AlgoMetrics::Soft(Temperature {
+                entropy: self.entropy,
+                alpha: self.core.alpha(),
+            }),
         };
         &self.metrics
     }

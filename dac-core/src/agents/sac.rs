@@ -11,7 +11,7 @@ use rand::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 
 use super::soft_core::SoftCore;
-use super::{Agent, UpdateMetrics, fill_noise, init_rng};
+use super::{Agent, AlgoMetrics, Temperature, UpdateMetrics, fill_noise, init_rng};
 use crate::backend::Backend;
 use crate::config::{Checked, ResetInit, SacConfig};
 use crate::replay::Batch;
@@ -126,9 +126,10 @@ impl<B: Backend> Agent for Sac<B> {
             actor_loss,
             q_mean,
             q_spread,
-            entropy,
-            alpha: c.alpha(),
-            ..std::mem::take(&mut self.metrics)
+            own: AlgoMetrics::Soft(Temperature {
+                entropy,
+                alpha: c.alpha(),
+            }),
         };
         &self.metrics
     }

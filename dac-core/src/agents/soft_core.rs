@@ -202,9 +202,11 @@ impl<B: Backend> SoftCore<B> {
             q_next,
             k,
             &self.actor.sample.log_prob,
-            alpha,
-            B::Scalar::of(c.discount),
-            B::Scalar::of(c.pessimism),
+            losses::Bootstrap {
+                alpha,
+                discount: B::Scalar::of(c.discount),
+                pessimism: B::Scalar::of(c.pessimism),
+            },
             &mut self.y,
         );
         // sum_i mean_j (Q_i(s, a) - y)^2, the gradient through Q only.
@@ -266,11 +268,13 @@ impl<B: Backend> SoftCore<B> {
             let s = &self.actor.sample;
             let dim = self.actor.action_dim();
             let kl = losses::kl_penalty_conservative(
-                a.mean,
-                a.log_std,
-                &s.mean,
-                &s.log_std,
-                dim,
+                losses::NormalPair {
+                    mean_o: a.mean,
+                    log_std_o: a.log_std,
+                    mean_c: &s.mean,
+                    log_std_c: &s.log_std,
+                    dim,
+                },
                 a.weight,
                 a.grad_mean,
                 a.grad_log_std,

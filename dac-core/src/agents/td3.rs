@@ -14,7 +14,7 @@ use rand_distr::StandardNormal;
 use rand_xoshiro::Xoshiro256PlusPlus;
 
 use super::fill_noise;
-use super::{Agent, UpdateMetrics, init_rng};
+use super::{Agent, AlgoMetrics, UpdateMetrics, init_rng};
 use crate::backend::Backend;
 use crate::bandit::Bandit;
 use crate::config::{Checked, ResetInit, TargetUpdate, Td3Config, Td3Objective};
@@ -132,9 +132,11 @@ impl<B: Backend> Td3<B> {
             &self.critic.q_target,
             self.critic.members(),
             &self.zeros,
-            B::Scalar::zero(),
-            B::Scalar::of(c.common.discount),
-            B::Scalar::of(self.beta),
+            losses::Bootstrap {
+                alpha: B::Scalar::zero(),
+                discount: B::Scalar::of(c.common.discount),
+                pessimism: B::Scalar::of(self.beta),
+            },
             &mut self.y,
         );
         self.critic.regress(b, batch, &self.y)
@@ -231,7 +233,7 @@ impl<B: Backend> Agent for Td3<B> {
             actor_loss: self.actor_loss,
             q_mean,
             q_spread,
-            ..std::mem::take(&mut self.metrics)
+            own: AlgoMetrics::Deterministic,
         };
         &self.metrics
     }

@@ -5,7 +5,7 @@
 
 pub mod shift_actor;
 
-pub use shift_actor::ShiftActor;
+pub use shift_actor::{BaseNormal, ShiftActor};
 
 use crate::backend::{Backend, MlpSpec};
 use crate::config::CommonConfig;

@@ -13,6 +13,16 @@ use crate::init::{OutputInit, init_mlp};
 use crate::optim::AdamHyper;
 use crate::real::{Float, One, Real, Zero};
 
+/// A base Normal for one observation, `[action_dim]` each: the mean and
+/// the (unscaled) standard deviation.
+#[derive(Clone, Copy, Debug)]
+pub struct BaseNormal<'a, T> {
+    /// mu.
+    pub mean: &'a [T],
+    /// sigma.
+    pub std: &'a [T],
+}
+
 /// The mean-shift network with its optimiser and buffers.
 pub struct ShiftActor<B: Backend> {
     /// Parameters and optimiser.
@@ -141,18 +151,21 @@ impl<B: Backend> ShiftActor<B> {
     }
 
     /// Acts on one observation (its own tape): `tanh(mu_c + shift +
-    /// multiplier * std_c * noise)`, clipped to [-1, 1].
-    #[allow(clippy::too_many_arguments)]
+    /// multiplier * std_c * noise)`, clipped to [-1, 1], around pi_c's base
+    /// Normal `conservative` at that observation.
     pub fn act(
         &mut self,
         backend: &B,
         obs: &[f32],
-        mean_c: &[B::Scalar],
-        std_c: &[B::Scalar],
+        conservative: BaseNormal<'_, B::Scalar>,
         noise: &[B::Scalar],
         multiplier: B::Scalar,
         action: &mut [f32],
     ) {
+        let BaseNormal {
+            mean: mean_c,
+            std: std_c,
+        } = conservative;
         let dim = self.action_dim();
         Self::fill_input(self.obs_dim, dim, obs, mean_c, &mut self.act_input);
         let out = backend.mlp_forward(&self.model.params, &self.act_input, 1, &mut self.act_tape);

@@ -18,21 +18,20 @@ use faer::Accum;
 
 use super::pool::Team;
 use super::{
-    FaerScalar, LayerOffsets, Layout, MemberViews, RowBuf, gemm, kernels, layer_grads, ln_vjp_rows,
-    rm, rm_mut,
+    FaerScalar, LayerOffsets, MemberPass, RowBuf, Vjp, gemm, kernels, layer_grads, ln_vjp_rows, rm,
+    rm_mut,
 };
 
 /// Forward pass of one member over this thread's rows (row-local: no
 /// barrier).
-pub(crate) fn member_forward<T: FaerScalar>(
-    lay: &Layout,
-    p: &[T],
-    input: &[T],
-    batch: usize,
-    mv: &MemberViews<T>,
-    out: RowBuf<T>,
-    team: Team<'_>,
-) {
+pub(crate) fn member_forward<T: FaerScalar>(m: MemberPass<'_, T>, out: RowBuf<T>, team: Team<'_>) {
+    let MemberPass {
+        lay,
+        p,
+        input,
+        batch,
+        mv,
+    } = m;
     let r = team.rows(batch);
     let n = r.len();
     if n == 0 {
@@ -61,14 +60,19 @@ pub(crate) fn member_forward<T: FaerScalar>(
         let (s, t) = lo.ln.expect("a BroNet has LayerNorm on every hidden layer");
         let z = unsafe { mv.xhat[l].rows_mut(fo, r.clone()) };
         gemm(rm_mut(z, n, fo), Accum::Replace, x, w);
-        let (scale, shift) = (&p[s..s + fo], &p[t..t + fo]);
+        let layer = kernels::NormedBias {
+            bias,
+            scale: &p[s..s + fo],
+            shift: &p[t..t + fo],
+            eps,
+        };
         let rstd = unsafe { mv.rstd[l].rows_mut(1, r.clone()) };
         let a = unsafe { mv.act[l].rows_mut(fo, r.clone()) };
         if lay.spec.is_block_end(l) {
             let skip = unsafe { mv.act[l - 2].rows(fo, r.clone()) };
-            kernels::bias_ln_add(z, rstd, a, bias, scale, shift, skip, eps);
+            kernels::bias_ln_add(z, rstd, a, layer, skip);
         } else {
-            kernels::bias_ln_relu(z, rstd, a, bias, scale, shift, eps);
+            kernels::bias_ln_relu(z, rstd, a, layer);
         }
     }
 }
@@ -84,20 +88,22 @@ fn input_grad<T: FaerScalar>(p: &[T], lo: &LayerOffsets, du: &[T], dx: &mut [T],
     );
 }
 
-#[allow(clippy::too_many_arguments)]
 /// VJP of one member, shared by the team. `grads` is this member's
 /// parameter-gradient block, `gin` its input gradient `[batch, input]`.
 pub(crate) fn member_backward<T: FaerScalar>(
-    lay: &Layout,
-    p: &[T],
-    input: &[T],
-    batch: usize,
-    mv: &MemberViews<T>,
+    m: MemberPass<'_, T>,
     gout: &[T],
     grads: Option<RowBuf<T>>,
     gin: Option<RowBuf<T>>,
     team: Team<'_>,
 ) {
+    let MemberPass {
+        lay,
+        p,
+        input,
+        batch,
+        mv,
+    } = m;
     let nl = lay.layers.len();
     let layers = &lay.layers;
     let r = team.rows(batch);
@@ -120,7 +126,14 @@ pub(crate) fn member_backward<T: FaerScalar>(
     let du = &gout[..batch * head.fan_out];
     if let Some(g) = grads {
         let x = unsafe { mv.act[nl - 2].range(0..batch * w) };
-        layer_grads(g, head, x, du, batch, lay.spec.output_bias, None, team);
+        layer_grads(
+            g,
+            head,
+            Vjp { x, du, batch },
+            lay.spec.output_bias,
+            None,
+            team,
+        );
     }
     let du_own = &du[r.start * head.fan_out..r.end * head.fan_out];
     input_grad(p, head, du_own, ga, n);
@@ -130,43 +143,43 @@ pub(crate) fn member_backward<T: FaerScalar>(
         let (second, first) = (&layers[l], &layers[l - 1]);
         gc.copy_from_slice(ga);
         // Second Dense's LayerNorm, then its Dense.
-        ln_vjp_rows(
-            ga,
-            r.start,
-            mv,
-            p,
-            second,
-            l,
-            batch,
-            false,
-            with_params,
-            team,
-        );
+        ln_vjp_rows(ga, r.start, m, l, false, with_params, team);
         team.sync();
         if let Some(g) = grads {
             let x = unsafe { mv.act[l - 1].range(0..batch * w) };
             let part = Some(mv.ln_part[l]);
-            layer_grads(g, second, x, all(mv.ga), batch, true, part, team);
+            layer_grads(
+                g,
+                second,
+                Vjp {
+                    x,
+                    du: all(mv.ga),
+                    batch,
+                },
+                true,
+                part,
+                team,
+            );
         }
         input_grad(p, second, ga, gb, n);
         // First Dense's ReLU and LayerNorm, then its Dense.
-        ln_vjp_rows(
-            gb,
-            r.start,
-            mv,
-            p,
-            first,
-            l - 1,
-            batch,
-            true,
-            with_params,
-            team,
-        );
+        ln_vjp_rows(gb, r.start, m, l - 1, true, with_params, team);
         team.sync();
         if let Some(g) = grads {
             let x = unsafe { mv.act[l - 2].range(0..batch * w) };
             let part = Some(mv.ln_part[l - 1]);
-            layer_grads(g, first, x, all(mv.gb), batch, true, part, team);
+            layer_grads(
+                g,
+                first,
+                Vjp {
+                    x,
+                    du: all(mv.gb),
+                    batch,
+                },
+                true,
+                part,
+                team,
+            );
         }
         input_grad(p, first, gb, ga, n);
         kernels::add_assign(ga, gc);
@@ -174,11 +187,22 @@ pub(crate) fn member_backward<T: FaerScalar>(
     }
     // Input layer: ReLU and LayerNorm, then its Dense.
     let lo = &layers[0];
-    ln_vjp_rows(ga, r.start, mv, p, lo, 0, batch, true, with_params, team);
+    ln_vjp_rows(ga, r.start, m, 0, true, with_params, team);
     team.sync();
     if let Some(g) = grads {
         let part = Some(mv.ln_part[0]);
-        layer_grads(g, lo, input, all(mv.ga), batch, true, part, team);
+        layer_grads(
+            g,
+            lo,
+            Vjp {
+                x: input,
+                du: all(mv.ga),
+                batch,
+            },
+            true,
+            part,
+            team,
+        );
     }
     if let Some(gi) = gin {
         let gi = unsafe { gi.rows_mut(lo.fan_in, r.clone()) };

@@ -63,6 +63,16 @@ pub(crate) fn bias_relu<T: Real>(x: &mut [T], bias: &[T]) {
     }
 }
 
+/// A LayerNorm layer's own parameters over its width: the Dense bias added
+/// before the norm, the norm's scale and shift, and its epsilon.
+#[derive(Clone, Copy)]
+pub(crate) struct NormedBias<'a, T> {
+    pub(crate) bias: &'a [T],
+    pub(crate) scale: &'a [T],
+    pub(crate) shift: &'a [T],
+    pub(crate) eps: T,
+}
+
 /// Bias, LayerNorm and ReLU over rows of width `w = bias.len()`: reads the
 /// GEMM output from `z` and overwrites it with the normalised `xhat`; writes
 /// `1 / sqrt(var + eps)` per row into `rstd` and the activation into `act`.
@@ -71,11 +81,14 @@ pub(crate) fn bias_ln_relu<T: Real>(
     z: &mut [T],
     rstd: &mut [T],
     act: &mut [T],
-    bias: &[T],
-    scale: &[T],
-    shift: &[T],
-    eps: T,
+    layer: NormedBias<'_, T>,
 ) {
+    let NormedBias {
+        bias,
+        scale,
+        shift,
+        eps,
+    } = layer;
     let w = bias.len();
     let (scale, shift) = (&scale[..w], &shift[..w]);
     let inv_w = T::one() / T::of(w as f64);
@@ -272,18 +285,20 @@ pub(crate) fn add_assign<T: Real>(dst: &mut [T], src: &[T]) {
 /// residual stream. Reads the GEMM output from `z` and overwrites it with
 /// the normalised `xhat`; writes `1 / sqrt(var + eps)` per row into `rstd`
 /// and `xhat * scale + shift + skip` into `out`.
-#[allow(clippy::too_many_arguments)]
 #[inline]
 pub(crate) fn bias_ln_add<T: Real>(
     z: &mut [T],
     rstd: &mut [T],
     out: &mut [T],
-    bias: &[T],
-    scale: &[T],
-    shift: &[T],
+    layer: NormedBias<'_, T>,
     skip: &[T],
-    eps: T,
 ) {
+    let NormedBias {
+        bias,
+        scale,
+        shift,
+        eps,
+    } = layer;
     let w = bias.len();
     let (scale, shift) = (&scale[..w], &shift[..w]);
     let inv_w = T::one() / T::of(w as f64);

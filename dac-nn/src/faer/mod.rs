@@ -264,6 +264,31 @@ struct MemberTape<T> {
     views: MemberViews<T>,
 }
 
+/// One member's pass as its layers see it: the layout, this member's
+/// parameters, the pass's input `[batch, input]` and its tape views.
+struct MemberPass<'a, T> {
+    lay: &'a Layout,
+    p: &'a [T],
+    input: &'a [T],
+    batch: usize,
+    mv: &'a MemberViews<T>,
+}
+
+impl<T> Clone for MemberPass<'_, T> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+impl<T> Copy for MemberPass<'_, T> {}
+
+/// What a layer's VJP reads: its input `x` `[batch, fan_in]` and the
+/// gradient `du` at its pre-activation `[batch, fan_out]`, both complete.
+struct Vjp<'a, T> {
+    x: &'a [T],
+    du: &'a [T],
+    batch: usize,
+}
+
 /// Raw views of one member's tape buffers (see [`RowBuf`]).
 #[derive(Debug)]
 struct MemberViews<T> {
@@ -465,15 +490,14 @@ fn rm_mut<T>(s: &mut [T], rows: usize, cols: usize) -> MatMut<'_, T> {
 
 /// Forward pass of one member over this thread's rows of the batch (every
 /// operation is row-local, so the threads need no barrier).
-fn member_forward<T: FaerScalar>(
-    lay: &Layout,
-    p: &[T],
-    input: &[T],
-    batch: usize,
-    mv: &MemberViews<T>,
-    out: RowBuf<T>,
-    team: Team<'_>,
-) {
+fn member_forward<T: FaerScalar>(m: MemberPass<'_, T>, out: RowBuf<T>, team: Team<'_>) {
+    let MemberPass {
+        lay,
+        p,
+        input,
+        batch,
+        mv,
+    } = m;
     let r = team.rows(batch);
     let n = r.len();
     if n == 0 {
@@ -504,10 +528,12 @@ fn member_forward<T: FaerScalar>(
                 z,
                 unsafe { mv.rstd[l].rows_mut(1, r.clone()) },
                 unsafe { mv.act[l].rows_mut(fo, r.clone()) },
-                bias,
-                &p[s..s + fo],
-                &p[t..t + fo],
-                eps,
+                kernels::NormedBias {
+                    bias,
+                    scale: &p[s..s + fo],
+                    shift: &p[t..t + fo],
+                    eps,
+                },
             );
         } else {
             let a = unsafe { mv.act[l].rows_mut(fo, r.clone()) };
@@ -521,17 +547,15 @@ fn member_forward<T: FaerScalar>(
 /// columns of the bias gradient (zero when the bias is held at zero) and,
 /// for a LayerNorm layer, columns of its scale and shift gradients from the
 /// chunk partials `part`. `x` and `du` are complete (after a barrier).
-#[allow(clippy::too_many_arguments)]
 fn layer_grads<T: FaerScalar>(
     g: RowBuf<T>,
     lo: &LayerOffsets,
-    x: &[T],
-    du: &[T],
-    batch: usize,
+    vjp: Vjp<'_, T>,
     bias_trainable: bool,
     part: Option<RowBuf<T>>,
     team: Team<'_>,
 ) {
+    let Vjp { x, du, batch } = vjp;
     let (fi, fo) = (lo.fan_in, lo.fan_out);
     let c = team.part(fo);
     // SAFETY: this thread's own columns and rows of the gradient block.
@@ -564,19 +588,17 @@ fn layer_grads<T: FaerScalar>(
 /// on this thread's rows of `g` (starting at row `r0`), chunk by chunk,
 /// leaving each chunk's scale and shift gradients in the layer's partials
 /// when `with_params`.
-#[allow(clippy::too_many_arguments)]
 fn ln_vjp_rows<T: FaerScalar>(
     g: &mut [T],
     r0: usize,
-    mv: &MemberViews<T>,
-    p: &[T],
-    lo: &LayerOffsets,
+    m: MemberPass<'_, T>,
     l: usize,
-    batch: usize,
     relu: bool,
     with_params: bool,
     team: Team<'_>,
 ) {
+    let MemberPass { p, batch, mv, .. } = m;
+    let lo = &m.lay.layers[l];
     let w = lo.fan_out;
     let s = lo.ln.expect("LayerNorm").0;
     let scale = &p[s..s + w];
@@ -604,7 +626,6 @@ fn ln_vjp_rows<T: FaerScalar>(
     }
 }
 
-#[allow(clippy::too_many_arguments)]
 /// VJP of one member, shared by the team: each thread takes its rows of
 /// every row-local step (`dx = du W^T`, the ReLU and LayerNorm backward) and
 /// its share of the reductions over rows (weight-gradient rows, bias and
@@ -612,16 +633,19 @@ fn ln_vjp_rows<T: FaerScalar>(
 /// is this member's parameter-gradient block, `gin` its input gradient
 /// `[batch, input]`.
 fn member_backward<T: FaerScalar>(
-    lay: &Layout,
-    p: &[T],
-    input: &[T],
-    batch: usize,
-    mv: &MemberViews<T>,
+    m: MemberPass<'_, T>,
     gout: &[T],
     grads: Option<RowBuf<T>>,
     gin: Option<RowBuf<T>>,
     team: Team<'_>,
 ) {
+    let MemberPass {
+        lay,
+        p,
+        input,
+        batch,
+        mv,
+    } = m;
     let nl = lay.layers.len();
     let r = team.rows(batch);
     let n = r.len();
@@ -653,7 +677,7 @@ fn member_backward<T: FaerScalar>(
                 None
             };
             let bias_trainable = hidden || lay.spec.output_bias;
-            layer_grads(g, lo, x, du, batch, bias_trainable, part, team);
+            layer_grads(g, lo, Vjp { x, du, batch }, bias_trainable, part, team);
         }
         let w = rm(&p[lo.weight..], fi, fo);
         let du_own = rm(&du[r.start * fo..r.end * fo], n, fo);
@@ -671,18 +695,7 @@ fn member_backward<T: FaerScalar>(
         match prev.ln {
             Some(_) => {
                 let with_params = grads.is_some();
-                ln_vjp_rows(
-                    dx,
-                    r.start,
-                    mv,
-                    p,
-                    prev,
-                    l - 1,
-                    batch,
-                    true,
-                    with_params,
-                    team,
-                );
+                ln_vjp_rows(dx, r.start, m, l - 1, true, with_params, team);
             }
             None => kernels::relu_backward(dx, unsafe { mv.act[l - 1].rows(fi, r.clone()) }),
         }
@@ -809,9 +822,29 @@ impl<T: FaerScalar> Backend for Faer<T> {
             let oe = out.sub(e * out_len, out_len);
             let mv = &members[e].views;
             if residual {
-                bronet::member_forward(lay, pm, input, batch, mv, oe, team);
+                bronet::member_forward(
+                    MemberPass {
+                        lay,
+                        p: pm,
+                        input,
+                        batch,
+                        mv,
+                    },
+                    oe,
+                    team,
+                );
             } else {
-                member_forward(lay, pm, input, batch, mv, oe, team);
+                member_forward(
+                    MemberPass {
+                        lay,
+                        p: pm,
+                        input,
+                        batch,
+                        mv,
+                    },
+                    oe,
+                    team,
+                );
             }
         });
         &tape.output
@@ -872,9 +905,33 @@ impl<T: FaerScalar> Backend for Faer<T> {
             let mv = &members[e].views;
             let g = member_grads(e);
             if residual {
-                bronet::member_backward(lay, pm, input, batch, mv, go, g, gi, team);
+                bronet::member_backward(
+                    MemberPass {
+                        lay,
+                        p: pm,
+                        input,
+                        batch,
+                        mv,
+                    },
+                    go,
+                    g,
+                    gi,
+                    team,
+                );
             } else {
-                member_backward(lay, pm, input, batch, mv, go, g, gi, team);
+                member_backward(
+                    MemberPass {
+                        lay,
+                        p: pm,
+                        input,
+                        batch,
+                        mv,
+                    },
+                    go,
+                    g,
+                    gi,
+                    team,
+                );
             }
         });
         if has_gin {
