@@ -104,6 +104,7 @@ BANDIT = "dac-core/src/bandit.rs"
 SHIFT = "dac-core/src/nets/shift_actor.rs"
 BRO = "dac-core/src/agents/bro.rs"
 METRICS = "dac-core/src/agents/metrics.rs"
+KERNELS = "dac-nn/src/faer/kernels.rs"
 PRESETS_DAC = "dac-run/src/algorithms/dac.rs"
 NN = "dac-nn/src/faer/mod.rs"
 SWEEP = "dac-run/src/sweep.rs"
@@ -127,6 +128,15 @@ PY_TRAIN = "dac-py/src/train.rs"
 
 # (name, file, [(original text, mutated text), ...])
 MUTATIONS = [
+    # Issue 27: the fused LayerNorm loops.
+    ("fused LayerNorm VJP: scale gradient without the ReLU's mask", KERNELS, [(
+        "            ds[j] += dy * x[j];",
+        "            ds[j] += g[j] * x[j];",
+    )]),
+    ("fused bias and mean: the mean of the row before its bias", KERNELS, [(
+        "            acc[j] += c[j];",
+        "            acc[j] += c[j] - b[j];",
+    )]),
     # Issue 24: each algorithm's metrics its own.
     ("metrics: BRO's optimism written under DAC's name", METRICS, [(
         '                f("beta_o", Metric::Scalar(b.beta_o));',

@@ -7,24 +7,6 @@ use dac_core::Real;
 /// Independent accumulators for horizontal sums (two AVX2 f32 vectors).
 const LANES: usize = 16;
 
-/// `sum(x)` with [`LANES`] independent accumulators.
-#[inline]
-pub(crate) fn sum<T: Real>(x: &[T]) -> T {
-    let mut acc = [T::zero(); LANES];
-    let chunks = x.chunks_exact(LANES);
-    let rest = chunks.remainder();
-    for c in chunks {
-        for (a, &v) in acc.iter_mut().zip(c) {
-            *a += v;
-        }
-    }
-    let mut tail = T::zero();
-    for &v in rest {
-        tail += v;
-    }
-    reduce(acc) + tail
-}
-
 #[inline(always)]
 fn reduce<T: Real>(acc: [T; LANES]) -> T {
     // Pairwise, fixed order.
@@ -98,10 +80,7 @@ pub(crate) fn bias_ln_relu<T: Real>(
         .zip(act.chunks_exact_mut(w))
         .zip(rstd.iter_mut())
     {
-        for (d, &b) in zr.iter_mut().zip(bias) {
-            *d += b;
-        }
-        let mean = sum(zr) * inv_w;
+        let mean = add_bias_sum(zr, bias) * inv_w;
         let var = centered_sq_sum(zr, mean) * inv_w;
         let r = T::one() / (var + eps).sqrt();
         *rs = r;
@@ -112,6 +91,29 @@ pub(crate) fn bias_ln_relu<T: Real>(
             *a = if y > zero { y } else { zero };
         }
     }
+}
+
+/// `x += bias`, then `sum(x)` of the result with [`LANES`] independent
+/// accumulators, in one pass (the bias is added while the row is in
+/// registers).
+#[inline]
+fn add_bias_sum<T: Real>(x: &mut [T], bias: &[T]) -> T {
+    let bias = &bias[..x.len()];
+    let mut acc = [T::zero(); LANES];
+    let mut xc = x.chunks_exact_mut(LANES);
+    let mut bc = bias.chunks_exact(LANES);
+    for (c, b) in (&mut xc).zip(&mut bc) {
+        for j in 0..LANES {
+            c[j] += b[j];
+            acc[j] += c[j];
+        }
+    }
+    let mut tail = T::zero();
+    for (v, &b) in xc.into_remainder().iter_mut().zip(bc.remainder()) {
+        *v += b;
+        tail += *v;
+    }
+    reduce(acc) + tail
 }
 
 /// `sum((x - mean)^2)` with [`LANES`] independent accumulators.
@@ -170,6 +172,70 @@ fn dxhat_sums<T: Real>(g: &mut [T], act: &[T], xhat: &[T], scale: &[T]) -> (T, T
     (reduce(s1) + t1, reduce(s2) + t2)
 }
 
+/// [`dxhat_sums`] and, in the same pass, the LayerNorm parameters'
+/// gradients of the row: `dscale += relu'(act) g xhat`, `dshift +=
+/// relu'(act) g` (each column's sum over rows in row order, as two separate
+/// passes would add them).
+#[inline]
+fn dxhat_sums_and_params<T: Real>(
+    g: &mut [T],
+    act: &[T],
+    xhat: &[T],
+    scale: &[T],
+    dscale: &mut [T],
+    dshift: &mut [T],
+) -> (T, T) {
+    let n = g.len();
+    let (act, xhat, scale) = (&act[..n], &xhat[..n], &scale[..n]);
+    let (dscale, dshift) = (&mut dscale[..n], &mut dshift[..n]);
+    let zero = T::zero();
+    let (mut s1, mut s2) = ([zero; LANES], [zero; LANES]);
+    let mut gc = g.chunks_exact_mut(LANES);
+    let mut ac = act.chunks_exact(LANES);
+    let mut xc = xhat.chunks_exact(LANES);
+    let mut sc = scale.chunks_exact(LANES);
+    let mut dsc = dscale.chunks_exact_mut(LANES);
+    let mut dtc = dshift.chunks_exact_mut(LANES);
+    for (((((g, a), x), s), ds), dt) in (&mut gc)
+        .zip(&mut ac)
+        .zip(&mut xc)
+        .zip(&mut sc)
+        .zip(&mut dsc)
+        .zip(&mut dtc)
+    {
+        for j in 0..LANES {
+            let on = a[j] > zero;
+            let dy = if on { g[j] } else { zero };
+            ds[j] += dy * x[j];
+            dt[j] += dy;
+            let d = if on { g[j] * s[j] } else { zero };
+            g[j] = d;
+            s1[j] += d;
+            s2[j] += d * x[j];
+        }
+    }
+    let (mut t1, mut t2) = (zero, zero);
+    for (((((g, &a), &x), &s), ds), dt) in gc
+        .into_remainder()
+        .iter_mut()
+        .zip(ac.remainder())
+        .zip(xc.remainder())
+        .zip(sc.remainder())
+        .zip(dsc.into_remainder())
+        .zip(dtc.into_remainder())
+    {
+        let on = a > zero;
+        let dy = if on { *g } else { zero };
+        *ds += dy * x;
+        *dt += dy;
+        let d = if on { *g * s } else { zero };
+        *g = d;
+        t1 += d;
+        t2 += d * x;
+    }
+    (reduce(s1) + t1, reduce(s2) + t2)
+}
+
 /// ReLU backward in place: `g <- g * (act > 0)` (a select, no branch).
 #[inline]
 pub(crate) fn relu_backward<T: Real>(g: &mut [T], act: &[T]) {
@@ -194,7 +260,6 @@ pub(crate) fn ln_relu_backward<T: Real>(
 ) {
     let w = scale.len();
     let inv_w = T::one() / T::of(w as f64);
-    let zero = T::zero();
     for (((gr, ar), xr), &r) in g
         .chunks_exact_mut(w)
         .zip(act.chunks_exact(w))
@@ -202,21 +267,10 @@ pub(crate) fn ln_relu_backward<T: Real>(
         .zip(rstd)
     {
         // dy = g * relu'(y) (parameter gradients); dxhat = dy * scale.
-        if let Some((dscale, dshift)) = dparams.as_mut() {
-            let (dscale, dshift) = (&mut dscale[..w], &mut dshift[..w]);
-            for ((((&d, &a), &xh), ds), dt) in gr
-                .iter()
-                .zip(ar)
-                .zip(xr)
-                .zip(dscale.iter_mut())
-                .zip(dshift.iter_mut())
-            {
-                let dy = if a > zero { d } else { zero };
-                *ds += dy * xh;
-                *dt += dy;
-            }
-        }
-        let (s1, s2) = dxhat_sums(gr, ar, xr, scale);
+        let (s1, s2) = match dparams.as_mut() {
+            Some((dscale, dshift)) => dxhat_sums_and_params(gr, ar, xr, scale, dscale, dshift),
+            None => dxhat_sums(gr, ar, xr, scale),
+        };
         let (m1, m2) = (s1 * inv_w, s2 * inv_w);
         for (d, &xh) in gr.iter_mut().zip(xr) {
             *d = r * (*d - m1 - xh * m2);
@@ -308,10 +362,7 @@ pub(crate) fn bias_ln_add<T: Real>(
         .zip(skip.chunks_exact(w))
         .zip(rstd.iter_mut())
     {
-        for (d, &b) in zr.iter_mut().zip(bias) {
-            *d += b;
-        }
-        let mean = sum(zr) * inv_w;
+        let mean = add_bias_sum(zr, bias) * inv_w;
         let var = centered_sq_sum(zr, mean) * inv_w;
         let r = T::one() / (var + eps).sqrt();
         *rs = r;
@@ -382,6 +433,152 @@ pub(crate) fn ln_backward<T: Real>(
         let (m1, m2) = ((reduce(s1) + t1) * inv_w, (reduce(s2) + t2) * inv_w);
         for (d, &xh) in gr.iter_mut().zip(xr) {
             *d = r * (*d - m1 - xh * m2);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    //! The fused loops against the unfused passes they replaced, bit for bit.
+    use super::*;
+
+    /// The separate pass `add_bias_sum` fuses with the bias: `sum(x)` with
+    /// [`LANES`] independent accumulators.
+    fn sum(x: &[f32]) -> f32 {
+        let mut acc = [0.0f32; LANES];
+        let chunks = x.chunks_exact(LANES);
+        let rest = chunks.remainder();
+        for c in chunks {
+            for (a, &v) in acc.iter_mut().zip(c) {
+                *a += v;
+            }
+        }
+        reduce(acc) + rest.iter().fold(0.0, |t, &v| t + v)
+    }
+
+    /// Bias, LayerNorm and ReLU as three passes (bias, mean, the rest).
+    fn bias_ln_relu_unfused(
+        z: &mut [f32],
+        rstd: &mut [f32],
+        act: &mut [f32],
+        l: NormedBias<'_, f32>,
+    ) {
+        let w = l.bias.len();
+        let inv_w = 1.0 / w as f32;
+        for ((zr, ar), rs) in z.chunks_exact_mut(w).zip(act.chunks_exact_mut(w)).zip(rstd) {
+            for (d, &b) in zr.iter_mut().zip(l.bias) {
+                *d += b;
+            }
+            let mean = sum(zr) * inv_w;
+            let var = centered_sq_sum(zr, mean) * inv_w;
+            let r = 1.0 / (var + l.eps).sqrt();
+            *rs = r;
+            for (((d, a), &g), &s) in zr.iter_mut().zip(ar.iter_mut()).zip(l.scale).zip(l.shift) {
+                let xh = (*d - mean) * r;
+                *d = xh;
+                *a = (xh * g + s).max(0.0);
+            }
+        }
+    }
+
+    /// LayerNorm and ReLU backward with the parameter gradients as a pass
+    /// of their own before the input gradient's.
+    fn ln_relu_backward_unfused(
+        g: &mut [f32],
+        act: &[f32],
+        xhat: &[f32],
+        rstd: &[f32],
+        scale: &[f32],
+        (dscale, dshift): (&mut [f32], &mut [f32]),
+    ) {
+        let w = scale.len();
+        let inv_w = 1.0 / w as f32;
+        for (((gr, ar), xr), &r) in g
+            .chunks_exact_mut(w)
+            .zip(act.chunks_exact(w))
+            .zip(xhat.chunks_exact(w))
+            .zip(rstd)
+        {
+            for ((((&d, &a), &xh), ds), dt) in gr
+                .iter()
+                .zip(ar)
+                .zip(xr)
+                .zip(dscale.iter_mut())
+                .zip(dshift.iter_mut())
+            {
+                let dy = if a > 0.0 { d } else { 0.0 };
+                *ds += dy * xh;
+                *dt += dy;
+            }
+            let (s1, s2) = dxhat_sums(gr, ar, xr, scale);
+            let (m1, m2) = (s1 * inv_w, s2 * inv_w);
+            for (d, &xh) in gr.iter_mut().zip(xr) {
+                *d = r * (*d - m1 - xh * m2);
+            }
+        }
+    }
+
+    /// Deterministic values in [-1, 1) with exact zeros and both signs.
+    fn values(n: usize, seed: usize) -> Vec<f32> {
+        (0..n)
+            .map(|i| {
+                let k = (i * 2654435761 + seed * 40503) % 1000;
+                if k % 13 == 0 {
+                    0.0
+                } else {
+                    k as f32 / 500.0 - 1.0
+                }
+            })
+            .collect()
+    }
+
+    fn bits(x: &[f32]) -> Vec<u32> {
+        x.iter().map(|v| v.to_bits()).collect()
+    }
+
+    #[test]
+    fn fused_bias_ln_relu_equals_the_three_passes_bit_for_bit() {
+        for (w, rows) in [(256, 7), (37, 5), (5, 3), (16, 2)] {
+            let (bias, scale, shift) = (values(w, 1), values(w, 2), values(w, 3));
+            let layer = NormedBias {
+                bias: &bias,
+                scale: &scale,
+                shift: &shift,
+                eps: 1e-6,
+            };
+            let z0 = values(rows * w, 4);
+            let (mut z, mut rstd, mut act) = (z0.clone(), vec![0.0; rows], vec![0.0; rows * w]);
+            bias_ln_relu(&mut z, &mut rstd, &mut act, layer);
+            let (mut zr, mut rr, mut ar) = (z0, vec![0.0; rows], vec![0.0; rows * w]);
+            bias_ln_relu_unfused(&mut zr, &mut rr, &mut ar, layer);
+            assert_eq!(
+                (bits(&z), bits(&rstd), bits(&act)),
+                (bits(&zr), bits(&rr), bits(&ar)),
+                "width {w}"
+            );
+        }
+    }
+
+    #[test]
+    fn fused_ln_relu_backward_equals_the_two_passes_bit_for_bit() {
+        for (w, rows) in [(256, 7), (37, 5), (5, 3), (16, 2)] {
+            let (act, xhat, scale) = (values(rows * w, 5), values(rows * w, 6), values(w, 7));
+            let rstd = values(rows, 8);
+            let g0 = values(rows * w, 9);
+            let (ds0, dt0) = (values(w, 10), values(w, 11));
+            let (mut g, mut ds, mut dt) = (g0.clone(), ds0.clone(), dt0.clone());
+            ln_relu_backward(&mut g, &act, &xhat, &rstd, &scale, Some((&mut ds, &mut dt)));
+            let (mut gr, mut dsr, mut dtr) = (g0.clone(), ds0, dt0);
+            ln_relu_backward_unfused(&mut gr, &act, &xhat, &rstd, &scale, (&mut dsr, &mut dtr));
+            assert_eq!(
+                (bits(&g), bits(&ds), bits(&dt)),
+                (bits(&gr), bits(&dsr), bits(&dtr)),
+                "width {w}"
+            );
+            // Without the parameters: the input gradient alone, unchanged.
+            let mut g2 = g0;
+            ln_relu_backward(&mut g2, &act, &xhat, &rstd, &scale, None);
+            assert_eq!(bits(&g2), bits(&gr), "width {w}, no parameters");
         }
     }
 }

@@ -24,6 +24,7 @@
 //!   passes are split the same way.
 
 mod bronet;
+mod floor;
 mod kernels;
 mod pool;
 
@@ -1026,4 +1027,5 @@ pub mod probe {
     pub fn spin_time() -> std::time::Duration {
         super::pool::SPIN_FOR
     }
+    pub use super::floor::{FmaPeak, GemmKind, LayerGemm, VectorUnit, fma_peak, fma_rate};
 }

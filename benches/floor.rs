@@ -1,0 +1,204 @@
+//! The floor an update is measured against, and the updates against it
+//! (docs/performance.md, "The floor"). Prints, on one thread:
+//!
+//! 1. this core's peak f32 FMA throughput on each vector unit it has (AVX-512
+//!    and AVX2), over several counts of independent accumulator chains;
+//! 2. faer's GEMM rate at the shapes the updates multiply (every layer's
+//!    `x W`, `du W^T` and `x^T du` at batch 256 and 128, BRO's 512-wide
+//!    layers and 100-quantile head), through the backend's own row-major
+//!    views, against the 256^3 GEMM and the FMA peak;
+//! 3. the DAC, SAC, TD3 and BRO updates at cheetah-run and humanoid sizes,
+//!    timed in rounds interleaved with the 256^3 GEMM so that a change of
+//!    the host's load hits both alike: each update's median time, its rate
+//!    as a fraction of that round's GEMM rate (median over rounds) and of
+//!    the FMA peak, and the targets of docs/performance.md.
+//!
+//! Run it on a quiet machine: `cargo bench --bench floor` (or `-- --quick`).
+
+mod common;
+
+use std::time::Instant;
+
+use common::*;
+use dac_core::Agent;
+use dac_nn::Faer;
+use dac_nn::probe::{GemmKind, LayerGemm, VectorUnit, fma_peak, fma_rate};
+use dac_run::algorithms::{DAC, SAC, TD3};
+use dac_run::backend::AnyBackend;
+
+/// `(label, rows, fan_in, fan_out)` of the layers the updates multiply.
+const SHAPES: [(&str, usize, usize, usize); 14] = [
+    ("reference 256^3", 256, 256, 256),
+    ("hidden, batch 128", 128, 256, 256),
+    ("critic input, cheetah (17+6)", 256, 23, 256),
+    ("critic input, humanoid (67+21)", 256, 88, 256),
+    ("actor input, cheetah", 256, 17, 256),
+    ("actor input, humanoid", 256, 67, 256),
+    ("critic head", 256, 256, 1),
+    ("actor head, cheetah (2x6)", 256, 256, 12),
+    ("actor head, humanoid (2x21)", 256, 256, 42),
+    ("TD3 actor head, cheetah", 256, 256, 6),
+    ("BRO critic input, cheetah", 128, 23, 512),
+    ("BRO critic hidden 512", 128, 512, 512),
+    ("BRO quantile head (100)", 128, 512, 100),
+    ("BRO actor hidden 256", 128, 256, 256),
+];
+
+/// The update targets (fraction of the 256^3 GEMM rate, one thread).
+fn target(algo: &str) -> f64 {
+    match algo {
+        "dac" => 0.85,
+        "bro" => 0.80,
+        _ => 0.90,
+    }
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+struct Case {
+    name: String,
+    algo: &'static str,
+    flops: u64,
+    agent: Box<dyn Agent>,
+    batch: dac_core::replay::Batch,
+    ms: Vec<f64>,
+    of_gemm: Vec<f64>,
+}
+
+fn cases() -> Vec<Case> {
+    let mut out = Vec::new();
+    for (size, obs, act) in SIZES {
+        for algo in [DAC, SAC, TD3] {
+            let backend = AnyBackend::Faer(Faer::<f32>::new(1));
+            out.push(Case {
+                name: format!("{} update, {size}", algo.name()),
+                algo: algo.name(),
+                flops: update_flops(obs, act, algo),
+                agent: agent(backend, obs, act, algo),
+                batch: random_batch(obs, act),
+                ms: Vec::new(),
+                of_gemm: Vec::new(),
+            });
+        }
+        out.push(Case {
+            name: format!("bro update, {size}"),
+            algo: "bro",
+            flops: bro_update_flops(obs, act),
+            agent: bro_agent(Faer::<f32>::new(1), obs, act),
+            batch: random_batch_of(BRO_BATCH, obs, act),
+            ms: Vec::new(),
+            of_gemm: Vec::new(),
+        });
+    }
+    out
+}
+
+fn main() {
+    let quick = std::env::args().any(|a| a == "--quick");
+    let (seconds, reps) = if quick { (0.005, 1) } else { (0.2, 5) };
+    println!("cpu: {}", cpu_model());
+
+    println!("\n## Peak f32 FMA throughput, one thread (GFLOP/s, 2 per FMA lane)\n");
+    println!("| unit | lanes | chains: GFLOP/s | best |");
+    println!("|---|---|---|---|");
+    let mut peak = None;
+    let mut widest = None;
+    for unit in VectorUnit::available() {
+        let p = fma_peak(unit, seconds, reps).expect("the unit was detected");
+        let row: Vec<String> = p
+            .per_chains
+            .iter()
+            .map(|(c, g)| format!("{c}: {g:.1}"))
+            .collect();
+        let (chains, best) = p.best();
+        println!(
+            "| {} | {} | {} | **{best:.1}** ({chains} chains) |",
+            unit.name(),
+            unit.lanes(),
+            row.join(", ")
+        );
+        // The widest unit is the floor (available() lists it first).
+        peak.get_or_insert(best);
+        widest.get_or_insert((unit, chains));
+    }
+    let peak = peak.unwrap_or(f64::NAN);
+
+    println!("\n## faer GEMM at the updates' shapes, one thread\n");
+    println!(
+        "| layer (rows x in -> out) | product | GFLOP/s | of 256^3 rate (timed just before) | of FMA peak |"
+    );
+    println!("|---|---|---|---|---|");
+    let mut reference = LayerGemm::new(GemmKind::Forward, 256, 256, 256);
+    for (label, rows, fan_in, fan_out) in SHAPES {
+        let ref_rate = reference.rate(seconds, reps);
+        for kind in GemmKind::ALL {
+            let rate = LayerGemm::new(kind, rows, fan_in, fan_out).rate(seconds, reps);
+            println!(
+                "| {label} ({rows} x {fan_in} -> {fan_out}) | {} | {rate:.1} | {:.0}% | {:.0}% |",
+                kind.name(),
+                100.0 * rate / ref_rate,
+                100.0 * rate / peak
+            );
+        }
+    }
+
+    let (rounds, per_round) = if quick { (2, 1) } else { (7, 10) };
+    let mut cases = cases();
+    for c in &mut cases {
+        for _ in 0..if quick { 1 } else { 5 } {
+            c.agent.update(&c.batch);
+        }
+    }
+    let (mut gemm_rates, mut peak_rates) = (Vec::new(), Vec::new());
+    for _ in 0..rounds {
+        let gemm = reference.rate(seconds / 2.0, 1);
+        gemm_rates.push(gemm);
+        // The widest unit at its best chain count, this round.
+        if let Some((unit, chains)) = widest
+            && let Some(p) = fma_rate(unit, chains, seconds / 2.0, 1)
+        {
+            peak_rates.push(p);
+        }
+        for c in &mut cases {
+            let t = Instant::now();
+            for _ in 0..per_round {
+                c.agent.update(&c.batch);
+            }
+            let ms = t.elapsed().as_secs_f64() * 1e3 / per_round as f64;
+            c.ms.push(ms);
+            c.of_gemm.push(c.flops as f64 / (ms * 1e-3) * 1e-9 / gemm);
+        }
+    }
+    let gemm = median(&mut gemm_rates);
+    let peak = if peak_rates.is_empty() {
+        peak
+    } else {
+        median(&mut peak_rates)
+    };
+    println!(
+        "\n## Updates, one thread, {rounds} rounds of {per_round} interleaved with the 256^3 GEMM \
+         (median {gemm:.1} GFLOP/s) and the FMA peak (median {peak:.1} GFLOP/s)\n"
+    );
+    println!(
+        "| update | GFLOP | ms | GFLOP/s | of 256^3 GEMM rate | of FMA peak | target | reached |"
+    );
+    println!("|---|---|---|---|---|---|---|---|");
+    for c in &mut cases {
+        let ms = median(&mut c.ms);
+        let of_gemm = median(&mut c.of_gemm);
+        let rate = c.flops as f64 / (ms * 1e-3) * 1e-9;
+        let goal = target(c.algo);
+        println!(
+            "| {} | {:.3} | {ms:.2} | {rate:.1} | {:.0}% | {:.0}% | {:.0}% | {} |",
+            c.name,
+            c.flops as f64 * 1e-9,
+            100.0 * of_gemm,
+            100.0 * rate / peak,
+            100.0 * goal,
+            if of_gemm >= goal { "yes" } else { "no" }
+        );
+    }
+}
