@@ -1,6 +1,6 @@
 //! Standard output that never panics: `println!` panics when stdout is
 //! closed (`dac tasks | head -1`) or full (`dac tasks > /dev/full`). Every
-//! line the runner prints goes through [`line`] (the crate's `outln!`):
+//! line the runner prints goes through [`line()`] (the crate's `outln!`):
 //! after the first failed write the rest are dropped, the command's work
 //! goes on (a training run is not lost to its log), and [`finish`] turns
 //! the failure into the command's error. A closed pipe is not one: the

@@ -523,7 +523,7 @@ mod tests {
         (0..n)
             .map(|i| {
                 let k = (i * 2654435761 + seed * 40503) % 1000;
-                if k % 13 == 0 {
+                if k.is_multiple_of(13) {
                     0.0
                 } else {
                     k as f32 / 500.0 - 1.0
