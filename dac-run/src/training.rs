@@ -44,8 +44,12 @@ pub type StopHook = Box<dyn FnMut() -> bool + Send>;
 #[derive(Default)]
 pub struct Hooks {
     /// Called with each evaluation's record once it is logged. An error
-    /// writes the checkpoint (where the environment can snapshot itself)
-    /// and ends the run with that error; `dac resume` continues it.
+    /// ends the run at the next safe point, as a stop request does: the
+    /// checkpoint is written there (mid-episode on an environment that
+    /// cannot snapshot itself, at the end of the episode), then the run
+    /// returns that error, with the [`crate::stop::Interrupted`] step as
+    /// its cause; `dac resume` continues it. At the last evaluation the run
+    /// completes first.
     pub on_eval: Option<EvalHook>,
     /// Asked between agent steps, with [`crate::stop::requested`]: `true`
     /// stops the run as a signal does (checkpoint, then
@@ -165,30 +169,36 @@ impl Session {
         let every = self.config.checkpoint_every;
         let mut last = self.trainer.step_count();
         let elapsed = |s: &Self| s.seconds_before + start.elapsed().as_secs_f64();
+        // An evaluation callback's error, ending the session at the next
+        // safe point like a stop request.
+        let mut failed: Option<anyhow::Error> = None;
         while self.trainer.step_count() < total {
             // The safe point: between agent steps. A stop request (SIGTERM,
-            // SIGUSR1; see crate::stop) checkpoints here and ends the
-            // session; mid-episode on an environment that cannot snapshot
-            // itself, the next steps are taken until one can.
-            if crate::stop::requested() || self.hooks.stop_requested() {
+            // SIGUSR1; see crate::stop) or a callback's error checkpoints
+            // here and ends the session; mid-episode on an environment that
+            // cannot snapshot itself, the next steps are taken until one can.
+            if failed.is_some() || crate::stop::requested() || self.hooks.stop_requested() {
                 let t = elapsed(&self);
                 if self.checkpoint(t)? {
                     let step = self.trainer.step_count();
                     self.logger.bar.abandon();
-                    return Err(crate::stop::Interrupted { step: Some(step) }.into());
+                    let stopped = crate::stop::Interrupted { step: Some(step) };
+                    return Err(match failed {
+                        // The callback's error, with where the run stopped.
+                        Some(e) => anyhow::Error::new(stopped).context(format!("{e:#}")),
+                        None => stopped.into(),
+                    });
                 }
             }
             let evaluations = self.trainer.eval_history().len();
             self.trainer.advance(&mut self.logger)?;
-            if self.trainer.eval_history().len() > evaluations
+            if failed.is_none()
+                && self.trainer.eval_history().len() > evaluations
                 && let Some(on_eval) = &mut self.hooks.on_eval
             {
                 let record = self.trainer.eval_history().last().expect("grew").clone();
                 if let Err(e) = on_eval(&record) {
-                    let t = elapsed(&self);
-                    self.checkpoint(t)?;
-                    self.logger.bar.abandon();
-                    return Err(e);
+                    failed = Some(e);
                 }
             }
             let step = self.trainer.step_count();
@@ -218,6 +228,11 @@ impl Session {
             fs::remove_file(self.dir.checkpoint())?;
         }
         self.logger.bar.finish_with_message(self.logger.message());
+        if let Some(e) = failed {
+            // The callback failed at the last evaluation: the run is
+            // complete, and its error still ends the call.
+            return Err(e);
+        }
         if self.logger.console != Console::Quiet {
             outln!(
                 "done in {:.1}s ({:.0} steps/s); final eval {:.2}, best eval {:.2}",

@@ -90,6 +90,49 @@ def test_ctrl_c_then_dac_resume_equals_an_uninterrupted_run(tmp_path, dac_bin):
     assert json.loads((cut / "summary.json").read_text())["resumes"] == 1
 
 
+# A Ctrl-C that lands while the callback runs: the callback raises
+# KeyboardInterrupt at the evaluation of step 300, mid-episode on pendulum
+# (200-step episodes), which snapshots itself.
+CHILD_CTRL_C_IN_CALLBACK = textwrap.dedent(
+    """
+    import json, os, signal, sys
+    import dac_rs
+    config = json.loads(sys.argv[1])
+    def announce(record):
+        os.kill(os.getpid(), signal.SIGINT)
+        for _ in range(10**6):  # Python runs its SIGINT handler here
+            pass
+    try:
+        dac_rs.train(config, sys.argv[2], callback=announce, progress=False)
+    except KeyboardInterrupt as e:
+        print("interrupted:", e, flush=True)
+        sys.exit(42)
+    print("finished", flush=True)
+    """
+)
+
+
+def test_ctrl_c_in_the_callback_stops_like_ctrl_c_in_rust(tmp_path, dac_bin):
+    config = dict(CONFIG, trainer=dict(CONFIG["trainer"], eval_every=300))
+    whole = tmp_path / "whole"
+    dac_rs.train(config, whole, progress=False)
+
+    cut = tmp_path / "cut"
+    child = subprocess.run(
+        [sys.executable, "-c", CHILD_CTRL_C_IN_CALLBACK, json.dumps(config), str(cut)],
+        capture_output=True,
+        text=True,
+    )
+    assert child.returncode == 42, child.stdout + child.stderr
+    # KeyboardInterrupt naming the step of its checkpoint (mid-episode).
+    assert "stopped by a signal at step 300" in child.stdout, child.stdout
+    assert (cut / "checkpoint.safetensors").exists()
+
+    subprocess.run([dac_bin, "resume", str(cut), "--plain"], check=True, capture_output=True)
+    for name in SAME:
+        assert (cut / name).read_bytes() == (whole / name).read_bytes(), name
+
+
 def test_train_takes_a_toml_path(tmp_path):
     path = tmp_path / "run.toml"
     path.write_text(
