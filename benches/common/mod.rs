@@ -92,12 +92,23 @@ pub fn dac_bronet_update_flops(obs: usize, act: usize) -> u64 {
         residual: false,
         output_bias: true,
     };
-    let ((c, c1), (a, a1)) = (pass(&critic), pass(&actor));
-    let with_weights = |f: u64, f1: u64| 2 * f - f1;
-    let critic_step = a + c + c + with_weights(c, c1);
-    let actor_step = a + c + c + with_weights(a, a1);
-    let optimistic_step = a + a + c + c + with_weights(a, a1);
+    let (critic_step, actor_step, optimistic_step) = steps(&critic, &actor);
     critic_step + actor_step + optimistic_step
+}
+
+/// FLOPs of the three steps of a DAC-shaped update (critic, conservative
+/// actor, optimistic actor) on these networks. A VJP with weight gradients
+/// costs one pass for dW plus one for dX without the first layer's.
+pub fn steps(critic: &MlpSpec, actor: &MlpSpec) -> (u64, u64, u64) {
+    let ((c, c1), (a, a1)) = (pass(critic), pass(actor));
+    let with_weights = |f: u64, f1: u64| 2 * f - f1;
+    // Critic step: pi(s') (TD3: the target actor), target Q(s', a'), Q(s, a) and its VJP.
+    let critic_step = a + c + c + with_weights(c, c1);
+    // Conservative actor: pi_c(s), Q(s, a), VJP to a, VJP into pi_c.
+    let actor_step = a + c + c + with_weights(a, a1);
+    // Optimistic actor: pi_c(s), pi_o(s), Q(s, a), VJP to a, VJP into pi_o.
+    let optimistic_step = a + a + c + c + with_weights(a, a1);
+    (critic_step, actor_step, optimistic_step)
 }
 
 /// The algorithms benchmarked, from the registry. OAC's update is SAC's
@@ -127,14 +138,7 @@ pub fn update_flops(obs: usize, act: usize, algo: Algo) -> u64 {
         residual: false,
         output_bias: true,
     };
-    let ((c, c1), (a, a1)) = (pass(&critic), pass(&actor));
-    let with_weights = |f: u64, f1: u64| 2 * f - f1;
-    // Critic step: pi(s') (TD3: the target actor), target Q(s', a'), Q(s, a) and its VJP.
-    let critic_step = a + c + c + with_weights(c, c1);
-    // Conservative actor: pi_c(s), Q(s, a), VJP to a, VJP into pi_c.
-    let actor_step = a + c + c + with_weights(a, a1);
-    // Optimistic actor: pi_c(s), pi_o(s), Q(s, a), VJP to a, VJP into pi_o.
-    let optimistic_step = a + a + c + c + with_weights(a, a1);
+    let (critic_step, actor_step, optimistic_step) = steps(&critic, &actor);
     match algo.name() {
         "dac" => critic_step + actor_step + optimistic_step,
         "td3" => critic_step + actor_step / 2,

@@ -821,31 +821,17 @@ impl<T: FaerScalar> Backend for Faer<T> {
         self.spread(k, macs, &|e, team| {
             let pm = &p[e * lay.per_member..(e + 1) * lay.per_member];
             let oe = out.sub(e * out_len, out_len);
-            let mv = &members[e].views;
+            let m = MemberPass {
+                lay,
+                p: pm,
+                input,
+                batch,
+                mv: &members[e].views,
+            };
             if residual {
-                bronet::member_forward(
-                    MemberPass {
-                        lay,
-                        p: pm,
-                        input,
-                        batch,
-                        mv,
-                    },
-                    oe,
-                    team,
-                );
+                bronet::member_forward(m, oe, team);
             } else {
-                member_forward(
-                    MemberPass {
-                        lay,
-                        p: pm,
-                        input,
-                        batch,
-                        mv,
-                    },
-                    oe,
-                    team,
-                );
+                member_forward(m, oe, team);
             }
         });
         &tape.output
@@ -903,36 +889,18 @@ impl<T: FaerScalar> Backend for Faer<T> {
             };
             let go = &grad_output[e * out_len..(e + 1) * out_len];
             let pm = &p[e * pm_len..(e + 1) * pm_len];
-            let mv = &members[e].views;
+            let m = MemberPass {
+                lay,
+                p: pm,
+                input,
+                batch,
+                mv: &members[e].views,
+            };
             let g = member_grads(e);
             if residual {
-                bronet::member_backward(
-                    MemberPass {
-                        lay,
-                        p: pm,
-                        input,
-                        batch,
-                        mv,
-                    },
-                    go,
-                    g,
-                    gi,
-                    team,
-                );
+                bronet::member_backward(m, go, g, gi, team);
             } else {
-                member_backward(
-                    MemberPass {
-                        lay,
-                        p: pm,
-                        input,
-                        batch,
-                        mv,
-                    },
-                    go,
-                    g,
-                    gi,
-                    team,
-                );
+                member_backward(m, go, g, gi, team);
             }
         });
         if has_gin {

@@ -48,21 +48,23 @@ def test_a_callback_error_stops_the_run_with_that_error(tmp_path):
     assert summary["complete"]
 
 
-CHILD = textwrap.dedent(
-    """
-    import json, sys
-    import dac_rs
-    config = json.loads(sys.argv[1])
-    def announce(record):
-        print("eval", record["step"], flush=True)
-    try:
-        dac_rs.train(config, sys.argv[2], callback=announce, progress=False)
-    except KeyboardInterrupt as e:
-        print("interrupted:", e, flush=True)
-        sys.exit(42)
-    print("finished", flush=True)
-    """
-)
+# A child process training with `callback`'s body, exiting 42 on
+# KeyboardInterrupt after printing its message.
+CHILD_TEMPLATE = """
+import json, os, signal, sys
+import dac_rs
+config = json.loads(sys.argv[1])
+def callback(record):
+{body}
+try:
+    dac_rs.train(config, sys.argv[2], callback=callback, progress=False)
+except KeyboardInterrupt as e:
+    print("interrupted:", e, flush=True)
+    sys.exit(42)
+print("finished", flush=True)
+"""
+
+CHILD = CHILD_TEMPLATE.format(body='    print("eval", record["step"], flush=True)')
 
 
 def test_ctrl_c_then_dac_resume_equals_an_uninterrupted_run(tmp_path, dac_bin):
@@ -93,22 +95,13 @@ def test_ctrl_c_then_dac_resume_equals_an_uninterrupted_run(tmp_path, dac_bin):
 # A Ctrl-C that lands while the callback runs: the callback raises
 # KeyboardInterrupt at the evaluation of step 300, mid-episode on pendulum
 # (200-step episodes), which snapshots itself.
-CHILD_CTRL_C_IN_CALLBACK = textwrap.dedent(
-    """
-    import json, os, signal, sys
-    import dac_rs
-    config = json.loads(sys.argv[1])
-    def announce(record):
-        os.kill(os.getpid(), signal.SIGINT)
-        for _ in range(10**6):  # Python runs its SIGINT handler here
-            pass
-    try:
-        dac_rs.train(config, sys.argv[2], callback=announce, progress=False)
-    except KeyboardInterrupt as e:
-        print("interrupted:", e, flush=True)
-        sys.exit(42)
-    print("finished", flush=True)
-    """
+CHILD_CTRL_C_IN_CALLBACK = CHILD_TEMPLATE.format(
+    body=textwrap.indent(
+        "os.kill(os.getpid(), signal.SIGINT)\n"
+        "for _ in range(10**6):  # Python runs its SIGINT handler here\n"
+        "    pass",
+        "    ",
+    )
 )
 
 
