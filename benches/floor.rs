@@ -3,11 +3,15 @@
 //!
 //! 1. this core's peak f32 FMA throughput on each vector unit it has (AVX-512
 //!    and AVX2), over several counts of independent accumulator chains;
-//! 2. faer's GEMM rate at the shapes the updates multiply (every layer's
+//! 2. the products' rate at the shapes the updates multiply (every layer's
 //!    `x W`, `du W^T` and `x^T du` at batch 256 and 128, BRO's 512-wide
-//!    layers and 100-quantile head), through the backend's own row-major
+//!    layers and 100-quantile head), by faer's GEMM and by the backend's own
+//!    choice (faer or a narrow kernel), through the backend's row-major
 //!    views, against the 256^3 GEMM and the FMA peak;
-//! 3. the DAC, SAC, TD3 and BRO updates at cheetah-run and humanoid sizes,
+//! 3. the 256^3 GEMM and the narrow shapes with their operands in cache and
+//!    out of it (rotating over copies that together exceed the caches), as
+//!    they are inside an update whose other passes evict them;
+//! 4. the DAC, SAC, TD3 and BRO updates at cheetah-run and humanoid sizes,
 //!    timed in rounds interleaved with the 256^3 GEMM so that a change of
 //!    the host's load hits both alike: each update's median time, its rate
 //!    as a fraction of that round's GEMM rate (median over rounds) and of
@@ -42,6 +46,21 @@ const SHAPES: [(&str, usize, usize, usize); 14] = [
     ("BRO critic hidden 512", 128, 512, 512),
     ("BRO quantile head (100)", 128, 512, 100),
     ("BRO actor hidden 256", 128, 256, 256),
+];
+
+/// Operand sets the out-of-cache rows rotate over: 64 sets of a 256^3
+/// product are 48 MiB, more than this class of machine's last-level cache
+/// share.
+const COLD_COPIES: usize = 64;
+
+/// `(label, rows, fan_in, fan_out, product)` timed in and out of cache.
+const COLD_SHAPES: [(&str, usize, usize, usize, GemmKind); 6] = [
+    ("hidden", 256, 256, 256, GemmKind::Forward),
+    ("hidden", 256, 256, 256, GemmKind::InputGrad),
+    ("hidden", 256, 256, 256, GemmKind::WeightGrad),
+    ("critic input, cheetah", 256, 23, 256, GemmKind::Forward),
+    ("critic head", 256, 256, 1, GemmKind::InputGrad),
+    ("actor head, cheetah", 256, 256, 12, GemmKind::InputGrad),
 ];
 
 /// The update targets (fraction of the 256^3 GEMM rate, one thread).
@@ -126,23 +145,59 @@ fn main() {
     }
     let peak = peak.unwrap_or(f64::NAN);
 
-    println!("\n## faer GEMM at the updates' shapes, one thread\n");
+    println!("\n## The products at the updates' shapes, one thread\n");
     println!(
-        "| layer (rows x in -> out) | product | GFLOP/s | of 256^3 rate (timed just before) | of FMA peak |"
+        "Each row: faer's GEMM, then the backend's product where it runs a narrow kernel \
+         instead, as GFLOP/s (of the 256^3 rate timed just before, of the FMA peak).\n"
     );
-    println!("|---|---|---|---|---|");
+    println!("| layer (rows x in -> out) | product | faer | backend |");
+    println!("|---|---|---|---|");
     let mut reference = LayerGemm::new(GemmKind::Forward, 256, 256, 256);
+    let cell = |rate: f64, reference: f64| {
+        format!(
+            "{rate:.1} ({:.0}%, {:.0}%)",
+            100.0 * rate / reference,
+            100.0 * rate / peak
+        )
+    };
     for (label, rows, fan_in, fan_out) in SHAPES {
         let ref_rate = reference.rate(seconds, reps);
         for kind in GemmKind::ALL {
-            let rate = LayerGemm::new(kind, rows, fan_in, fan_out).rate(seconds, reps);
+            let faer = LayerGemm::new(kind, rows, fan_in, fan_out).through_faer();
+            let faer_rate = cell(faer.rate_of(seconds, reps), ref_rate);
+            let ours = LayerGemm::new(kind, rows, fan_in, fan_out);
+            let ours_rate = if ours.runs_faer() {
+                "(faer)".to_string()
+            } else {
+                cell(ours.rate_of(seconds, reps), ref_rate)
+            };
             println!(
-                "| {label} ({rows} x {fan_in} -> {fan_out}) | {} | {rate:.1} | {:.0}% | {:.0}% |",
-                kind.name(),
-                100.0 * rate / ref_rate,
-                100.0 * rate / peak
+                "| {label} ({rows} x {fan_in} -> {fan_out}) | {} | {faer_rate} | {ours_rate} |",
+                kind.name()
             );
         }
+    }
+
+    println!("\n## In cache and out of it, one thread\n");
+    println!(
+        "GFLOP/s with one operand set reused (in cache) and with {COLD_COPIES} sets taken in turn \
+         (out of cache), through the backend's kernels.\n"
+    );
+    println!("| layer | product | set size | in cache | out of cache | out / in |");
+    println!("|---|---|---|---|---|---|");
+    for (label, rows, fan_in, fan_out, kind) in COLD_SHAPES {
+        let hot = LayerGemm::new(kind, rows, fan_in, fan_out);
+        let bytes = hot.bytes();
+        let hot = hot.rate_of(seconds, reps);
+        let cold = LayerGemm::new(kind, rows, fan_in, fan_out)
+            .cold(COLD_COPIES)
+            .rate_of(seconds, reps);
+        println!(
+            "| {label} ({rows} x {fan_in} -> {fan_out}) | {} | {:.0} KiB | {hot:.1} | {cold:.1} | {:.0}% |",
+            kind.name(),
+            bytes as f64 / 1024.0,
+            100.0 * cold / hot
+        );
     }
 
     let (rounds, per_round) = if quick { (2, 1) } else { (7, 10) };

@@ -105,6 +105,7 @@ SHIFT = "dac-core/src/nets/shift_actor.rs"
 BRO = "dac-core/src/agents/bro.rs"
 METRICS = "dac-core/src/agents/metrics.rs"
 KERNELS = "dac-nn/src/faer/kernels.rs"
+NARROW = "dac-nn/src/faer/narrow.rs"
 PRESETS_DAC = "dac-run/src/algorithms/dac.rs"
 NN = "dac-nn/src/faer/mod.rs"
 SWEEP = "dac-run/src/sweep.rs"
@@ -128,6 +129,19 @@ PY_TRAIN = "dac-py/src/train.rs"
 
 # (name, file, [(original text, mutated text), ...])
 MUTATIONS = [
+    # Issue 27: the one-output layer's kernels.
+    ("narrow: the vector dot product drops a row's leftover columns", NARROW, [(
+        "                sum = x.mul_add(v, sum);",
+        "                sum += 0.0 * x * v;",
+    )]),
+    ("narrow: the outer product off by one row", NARROW, [(
+        "    for (row, &s) in c.chunks_exact_mut(w.len().max(1)).zip(a) {",
+        "    for (row, &s) in c.chunks_exact_mut(w.len().max(1)).zip(a.iter().skip(1)) {",
+    )]),
+    ("narrow: the weight gradient skips the first column after the vector spans", NARROW, [(
+        "    portable_weighted_row_sum(g, x, stride, du, done);",
+        "    portable_weighted_row_sum(g, x, stride, du, (done + 1).min(g.len()));",
+    )]),
     # Issue 27: the fused LayerNorm loops.
     ("fused LayerNorm VJP: scale gradient without the ReLU's mask", KERNELS, [(
         "            ds[j] += dy * x[j];",

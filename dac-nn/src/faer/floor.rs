@@ -1,7 +1,8 @@
 //! The hardware floor an update is measured against: this core's peak f32
-//! FMA throughput on its widest vector unit, and faer's GEMM rate at the
+//! FMA throughput on its widest vector unit, and the products' rate at the
 //! shapes the update's layers actually multiply, through the same row-major
-//! views and wrapper the backend's passes use (`benches/floor.rs`,
+//! views and code the backend's passes use, or faer's GEMM alone for
+//! comparison, with the operands in cache or not (`benches/floor.rs`,
 //! docs/performance.md).
 //!
 //! The peak is the best over several counts of independent accumulator
@@ -13,9 +14,7 @@
 use std::hint::black_box;
 use std::time::Instant;
 
-use faer::Accum;
-
-use super::{gemm, rm, rm_mut};
+use super::{Route, forward_product, input_product, narrow_shape, rm, weight_product};
 
 /// The vector units [`fma_peak`] can measure, widest first.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -227,32 +226,79 @@ pub struct LayerGemm {
     rows: usize,
     fan_in: usize,
     fan_out: usize,
+    route: Route,
+    /// `copies` operand sets `a`, `b` and `out` end to end; each product
+    /// takes the next set, so with enough copies every operand is out of
+    /// cache.
     a: Vec<f32>,
     b: Vec<f32>,
     out: Vec<f32>,
+    copies: usize,
+    next: usize,
 }
 
 impl LayerGemm {
     /// A layer of `fan_in -> fan_out` on `rows` rows, for `kind`, with
-    /// deterministic operands.
+    /// deterministic operands, through the backend's own choice of kernel
+    /// for the shape (faer's GEMM or a narrow kernel of `narrow`).
     pub fn new(kind: GemmKind, rows: usize, fan_in: usize, fan_out: usize) -> Self {
         let fill = |n: usize, k: usize| -> Vec<f32> {
             (0..n).map(|i| ((i * k) % 17) as f32 * 0.05 - 0.4).collect()
         };
-        let (a, b, out) = match kind {
-            GemmKind::Forward => (rows * fan_in, fan_in * fan_out, rows * fan_out),
-            GemmKind::InputGrad => (rows * fan_out, fan_in * fan_out, rows * fan_in),
-            GemmKind::WeightGrad => (rows * fan_in, rows * fan_out, fan_in * fan_out),
-        };
+        let (a, b, out) = Self::sizes(kind, rows, fan_in, fan_out);
         Self {
             kind,
             rows,
             fan_in,
             fan_out,
+            route: Route::Backend,
             a: fill(a, 7),
             b: fill(b, 5),
             out: vec![0.0; out],
+            copies: 1,
+            next: 0,
         }
+    }
+
+    fn sizes(kind: GemmKind, rows: usize, fan_in: usize, fan_out: usize) -> (usize, usize, usize) {
+        match kind {
+            GemmKind::Forward => (rows * fan_in, fan_in * fan_out, rows * fan_out),
+            GemmKind::InputGrad => (rows * fan_out, fan_in * fan_out, rows * fan_in),
+            GemmKind::WeightGrad => (rows * fan_in, rows * fan_out, fan_in * fan_out),
+        }
+    }
+
+    /// The same product by faer's GEMM at every shape.
+    pub fn through_faer(mut self) -> Self {
+        self.route = Route::Faer;
+        self
+    }
+
+    /// Whether this product runs faer's GEMM (rather than a narrow kernel).
+    pub fn runs_faer(&self) -> bool {
+        self.route == Route::Faer || !narrow_shape(self.kind, self.fan_out)
+    }
+
+    /// `copies` copies of the operands and output, taken in turn, so that
+    /// each product finds its data where a pass inside an update does: out
+    /// of the caches the other passes' data took (`copies` sets of about
+    /// `bytes()` each).
+    pub fn cold(mut self, copies: usize) -> Self {
+        let copies = copies.max(1);
+        let tile = |v: &Vec<f32>| -> Vec<f32> {
+            v.iter().copied().cycle().take(v.len() * copies).collect()
+        };
+        self.a = tile(&self.a);
+        self.b = tile(&self.b);
+        self.out = tile(&self.out);
+        self.copies = copies;
+        self
+    }
+
+    /// Bytes of one operand set (both inputs and the output).
+    pub fn bytes(&self) -> usize {
+        let (a, b, out) = Self::sizes(self.kind, self.rows, self.fan_in, self.fan_out);
+        4 * (a + b + out)
     }
 
     /// FLOPs of one product (2 per multiply-add).
@@ -260,35 +306,32 @@ impl LayerGemm {
         2.0 * (self.rows * self.fan_in * self.fan_out) as f64
     }
 
-    /// One product, through the backend's wrapper and views.
+    /// One product, through the backend's views and kernels.
     pub fn run(&mut self) {
         let (r, i, o) = (self.rows, self.fan_in, self.fan_out);
-        let (a, b) = (&self.a[..], &self.b[..]);
+        let (na, nb, nout) = Self::sizes(self.kind, r, i, o);
+        let k = self.next;
+        self.next = (self.next + 1) % self.copies;
+        let a = &self.a[k * na..(k + 1) * na];
+        let b = &self.b[k * nb..(k + 1) * nb];
+        let out = &mut self.out[k * nout..(k + 1) * nout];
         match self.kind {
-            GemmKind::Forward => gemm(
-                rm_mut(&mut self.out, r, o),
-                Accum::Replace,
-                rm(a, r, i),
-                rm(b, i, o),
-            ),
-            GemmKind::InputGrad => gemm(
-                rm_mut(&mut self.out, r, i),
-                Accum::Replace,
-                rm(a, r, o),
-                rm(b, i, o).transpose(),
-            ),
-            GemmKind::WeightGrad => gemm(
-                rm_mut(&mut self.out, i, o),
-                Accum::Replace,
-                rm(a, r, i).transpose(),
-                rm(b, r, o),
-            ),
+            GemmKind::Forward => forward_product(out, rm(a, r, i), rm(b, i, o), self.route),
+            GemmKind::InputGrad => input_product(out, rm(a, r, o), rm(b, i, o), self.route),
+            GemmKind::WeightGrad => weight_product(out, rm(a, r, i), rm(b, r, o), self.route),
         }
     }
 
-    /// The product's output (row major).
+    /// The last product's output (row major).
     pub fn output(&self) -> &[f32] {
-        &self.out
+        let n = self.out.len() / self.copies;
+        let last = (self.next + self.copies - 1) % self.copies;
+        &self.out[last * n..(last + 1) * n]
+    }
+
+    /// [`Self::rate`] of a product built for one measurement.
+    pub fn rate_of(mut self, seconds: f64, reps: usize) -> f64 {
+        self.rate(seconds, reps)
     }
 
     /// GFLOP/s over about `seconds` of back-to-back products, best of
@@ -346,28 +389,39 @@ mod tests {
     }
 
     #[test]
-    fn each_layer_product_is_the_one_named() {
-        let (r, i, o) = (3, 2, 4);
-        for kind in GemmKind::ALL {
-            let mut g = LayerGemm::new(kind, r, i, o);
-            g.run();
-            let (a, b) = (g.a.clone(), g.b.clone());
-            let want: Vec<f32> = match kind {
-                GemmKind::Forward => (0..r * o)
-                    .map(|n| (0..i).map(|k| a[n / o * i + k] * b[k * o + n % o]).sum())
-                    .collect(),
-                GemmKind::InputGrad => (0..r * i)
-                    .map(|n| (0..o).map(|k| a[n / i * o + k] * b[n % i * o + k]).sum())
-                    .collect(),
-                GemmKind::WeightGrad => (0..i * o)
-                    .map(|n| (0..r).map(|k| a[k * i + n / o] * b[k * o + n % o]).sum())
-                    .collect(),
-            };
-            for (x, y) in g.output().iter().zip(&want) {
-                assert!((x - y).abs() < 1e-5, "{kind:?}: {x} vs {y}");
+    fn each_layer_product_is_the_one_named_by_either_route() {
+        // Narrow shapes (one output, a 12-wide head) and a general one,
+        // faer's GEMM and the backend's kernels, operands hot and cold.
+        for (r, i, o) in [(3, 2, 4), (7, 33, 1), (6, 40, 12)] {
+            for kind in GemmKind::ALL {
+                for faer in [false, true] {
+                    for copies in [1, 3] {
+                        let mut g = LayerGemm::new(kind, r, i, o).cold(copies);
+                        if faer {
+                            g = g.through_faer();
+                        }
+                        assert_eq!(g.runs_faer(), faer || !narrow_shape(kind, o));
+                        g.run();
+                        let (a, b) = (g.a.clone(), g.b.clone());
+                        let want: Vec<f32> = match kind {
+                            GemmKind::Forward => (0..r * o)
+                                .map(|n| (0..i).map(|k| a[n / o * i + k] * b[k * o + n % o]).sum())
+                                .collect(),
+                            GemmKind::InputGrad => (0..r * i)
+                                .map(|n| (0..o).map(|k| a[n / i * o + k] * b[n % i * o + k]).sum())
+                                .collect(),
+                            GemmKind::WeightGrad => (0..i * o)
+                                .map(|n| (0..r).map(|k| a[k * i + n / o] * b[k * o + n % o]).sum())
+                                .collect(),
+                        };
+                        assert_eq!(g.output().len(), want.len());
+                        for (x, y) in g.output().iter().zip(&want) {
+                            assert!((x - y).abs() < 1e-5, "{kind:?} {r}x{i}x{o}: {x} vs {y}");
+                        }
+                        assert!(g.rate(1e-3, 1) > 0.0);
+                    }
+                }
             }
-            assert_eq!(g.output().len(), want.len());
-            assert!(g.rate(1e-3, 1) > 0.0);
         }
     }
 }

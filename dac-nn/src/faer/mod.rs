@@ -26,6 +26,7 @@
 mod bronet;
 mod floor;
 mod kernels;
+mod narrow;
 mod pool;
 
 use std::marker::PhantomData;
@@ -38,6 +39,7 @@ use dac_core::{Backend, MlpSpec, Real};
 use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par};
 
+use floor::GemmKind;
 use pool::{Pool, ROW_CHUNKS, Team, chunk_rows};
 
 /// Scalars the faer backend computes in (`f32` and `f64`).
@@ -489,6 +491,109 @@ fn rm_mut<T>(s: &mut [T], rows: usize, cols: usize) -> MatMut<'_, T> {
     MatMut::from_row_major_slice_mut(&mut s[..rows * cols], rows, cols)
 }
 
+/// Which code computes a layer's products: the backend's choice per shape,
+/// or faer's GEMM always (the floor benchmark compares the two).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Route {
+    /// The narrow kernels where faer's GEMM is slow at the shape, faer's
+    /// GEMM elsewhere: what the passes run.
+    Backend,
+    /// faer's GEMM at every shape.
+    Faer,
+}
+
+/// Whether the backend computes the product `kind` of a layer with
+/// `fan_out` outputs by a kernel of [`narrow`] rather than faer's GEMM:
+/// for a one-output layer, where the floor benchmark shows faer far below
+/// its large-shape rate. (At the other narrow shapes, the heads of a few
+/// actions and the inputs of a few features, faer's GEMM in cache beat
+/// the kernels tried.)
+fn narrow_shape(kind: GemmKind, fan_out: usize) -> bool {
+    match kind {
+        GemmKind::Forward | GemmKind::InputGrad | GemmKind::WeightGrad => fan_out == 1,
+    }
+}
+
+/// `out = x W` for row-major `x` `[n, fan_in]` and `W` `[fan_in, fan_out]`:
+/// a one-output layer (the critic head) by [`narrow::dot_rows`].
+fn forward_product<T: FaerScalar>(out: &mut [T], x: MatRef<'_, T>, w: MatRef<'_, T>, route: Route) {
+    let (n, fo) = (x.nrows(), w.ncols());
+    if route == Route::Backend && narrow_shape(GemmKind::Forward, fo) {
+        narrow::dot_rows(out, row_major(x), col(w));
+    } else {
+        gemm(rm_mut(out, n, fo), Accum::Replace, x, w);
+    }
+}
+
+/// `dx = du W^T`, the input gradient of the layer of [`forward_product`]:
+/// a one-output layer by [`narrow::outer`].
+fn input_product<T: FaerScalar>(dx: &mut [T], du: MatRef<'_, T>, w: MatRef<'_, T>, route: Route) {
+    let (n, fi, fo) = (du.nrows(), w.nrows(), w.ncols());
+    if route == Route::Backend && narrow_shape(GemmKind::InputGrad, fo) {
+        narrow::outer(dx, col(du), col(w));
+    } else {
+        gemm(rm_mut(dx, n, fi), Accum::Replace, du, w.transpose());
+    }
+}
+
+/// `g = x^T du` into row-major `g` `[x.ncols(), du.ncols()]`, `x` a block
+/// of columns of a row-major matrix, `du` row-major: a one-output layer's
+/// weight gradient by [`narrow::weighted_row_sum`].
+fn weight_product<T: FaerScalar>(g: &mut [T], x: MatRef<'_, T>, du: MatRef<'_, T>, route: Route) {
+    let (fi, fo) = (x.ncols(), du.ncols());
+    if route == Route::Backend && narrow_shape(GemmKind::WeightGrad, fo) {
+        let (x, stride) = strided_rows(x);
+        narrow::weighted_row_sum(g, x, stride, col(du));
+    } else {
+        gemm(rm_mut(g, fi, fo), Accum::Replace, x.transpose(), du);
+    }
+}
+
+/// The elements of a row-major matrix with unit column stride and rows
+/// `ncols` apart, as one slice.
+fn row_major<'a, T>(m: MatRef<'a, T>) -> &'a [T] {
+    assert!(
+        m.col_stride() == 1 && (m.nrows() <= 1 || m.row_stride() == m.ncols() as isize),
+        "row_major: not a contiguous row-major matrix"
+    );
+    // SAFETY: the checks above make the matrix's elements one contiguous run.
+    unsafe { std::slice::from_raw_parts(m.as_ptr(), m.nrows() * m.ncols()) }
+}
+
+/// A matrix with unit column stride as the slice from its first to its
+/// last element and its row stride.
+fn strided_rows<'a, T>(m: MatRef<'a, T>) -> (&'a [T], usize) {
+    let stride = if m.nrows() <= 1 {
+        m.ncols()
+    } else {
+        m.row_stride() as usize
+    };
+    assert!(
+        m.col_stride() == 1 && stride >= m.ncols(),
+        "strided_rows: columns not adjacent"
+    );
+    let len = if m.nrows() == 0 {
+        0
+    } else {
+        (m.nrows() - 1) * stride + m.ncols()
+    };
+    // SAFETY: the matrix's elements all lie in this run, which it spans.
+    (
+        unsafe { std::slice::from_raw_parts(m.as_ptr(), len) },
+        stride,
+    )
+}
+
+/// The one column of a `[n, 1]` matrix with rows adjacent, as a slice.
+fn col<'a, T>(m: MatRef<'a, T>) -> &'a [T] {
+    assert!(
+        m.ncols() == 1 && (m.nrows() <= 1 || m.row_stride() == 1),
+        "col: not a contiguous column"
+    );
+    // SAFETY: the check above makes the column one contiguous run.
+    unsafe { std::slice::from_raw_parts(m.as_ptr(), m.nrows()) }
+}
+
 /// Forward pass of one member over this thread's rows of the batch (every
 /// operation is row-local, so the threads need no barrier).
 fn member_forward<T: FaerScalar>(m: MemberPass<'_, T>, out: RowBuf<T>, team: Team<'_>) {
@@ -517,14 +622,13 @@ fn member_forward<T: FaerScalar>(m: MemberPass<'_, T>, out: RowBuf<T>, team: Tea
         } else {
             unsafe { mv.act[l - 1].rows(fi, r.clone()) }
         };
-        let x = rm(x, n, fi);
         if l + 1 == nl {
             let o = unsafe { out.rows_mut(fo, r.clone()) };
-            gemm(rm_mut(o, n, fo), Accum::Replace, x, w);
+            forward_product(o, rm(x, n, fi), w, Route::Backend);
             kernels::add_bias(o, bias);
         } else if let Some((s, t)) = lo.ln {
             let z = unsafe { mv.xhat[l].rows_mut(fo, r.clone()) };
-            gemm(rm_mut(z, n, fo), Accum::Replace, x, w);
+            forward_product(z, rm(x, n, fi), w, Route::Backend);
             kernels::bias_ln_relu(
                 z,
                 unsafe { mv.rstd[l].rows_mut(1, r.clone()) },
@@ -538,7 +642,7 @@ fn member_forward<T: FaerScalar>(m: MemberPass<'_, T>, out: RowBuf<T>, team: Tea
             );
         } else {
             let a = unsafe { mv.act[l].rows_mut(fo, r.clone()) };
-            gemm(rm_mut(a, n, fo), Accum::Replace, x, w);
+            forward_product(a, rm(x, n, fi), w, Route::Backend);
             kernels::bias_relu(a, bias);
         }
     }
@@ -567,15 +671,11 @@ fn layer_grads<T: FaerScalar>(
         gb.fill(T::zero());
     }
     let i = team.part(fi);
-    gemm(
-        rm_mut(
-            unsafe { g.range_mut(lo.weight + i.start * fo..lo.weight + i.end * fo) },
-            i.len(),
-            fo,
-        ),
-        Accum::Replace,
-        rm(x, batch, fi).subcols(i.start, i.len()).transpose(),
+    weight_product(
+        unsafe { g.range_mut(lo.weight + i.start * fo..lo.weight + i.end * fo) },
+        rm(x, batch, fi).subcols(i.start, i.len()),
         rm(du, batch, fo),
+        Route::Backend,
     );
     if let (Some(part), Some((s, t))) = (part, lo.ln) {
         let part = unsafe { part.range(0..ROW_CHUNKS * 2 * fo) };
@@ -685,12 +785,12 @@ fn member_backward<T: FaerScalar>(
         if l == 0 {
             if let Some(gi) = gin {
                 let gi = unsafe { gi.rows_mut(fi, r.clone()) };
-                gemm(rm_mut(gi, n, fi), Accum::Replace, du_own, w.transpose());
+                input_product(gi, du_own, w, Route::Backend);
             }
             break;
         }
         let dx = unsafe { next.rows_mut(fi, r.clone()) };
-        gemm(rm_mut(dx, n, fi), Accum::Replace, du_own, w.transpose());
+        input_product(dx, du_own, w, Route::Backend);
         // Through layer l-1's activation (and LayerNorm) to its pre-activation.
         let prev = &lay.layers[l - 1];
         match prev.ln {
