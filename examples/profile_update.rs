@@ -1,9 +1,11 @@
-//! Runs DAC updates at cheetah-run sizes in a loop, for profilers:
-//! `cargo build --release --example profile_update && perf record target/release/examples/profile_update`.
+//! Runs updates at cheetah-run sizes in a loop, for profilers:
+//! `cargo build --release --example profile_update && perf record target/release/examples/profile_update`
+//! (arguments: updates, threads; `DAC_PROFILE_SIZES=humanoid` for humanoid
+//! sizes, `DAC_PROFILE_ALGO=bro` for BRO at its released sizes, batch 128).
 
-use dac_core::config::DacConfig;
+use dac_core::config::{BroConfig, DacConfig};
 use dac_core::replay::Batch;
-use dac_core::{Agent, Dac};
+use dac_core::{Agent, Bro, Dac};
 use dac_nn::Faer;
 
 fn main() {
@@ -19,14 +21,16 @@ fn main() {
         .nth(2)
         .and_then(|s| s.parse().ok())
         .unwrap_or(1);
-    let mut agent = Dac::new(
-        Faer::<f32>::new(threads),
-        DacConfig::default().check().unwrap(),
-        obs,
-        act,
-        0,
-    );
-    let mut batch = Batch::new(256, obs, act);
+    let backend = Faer::<f32>::new(threads);
+    let bro = std::env::var("DAC_PROFILE_ALGO").as_deref() == Ok("bro");
+    let (mut agent, batch_size, name): (Box<dyn Agent>, usize, &str) = if bro {
+        let config = BroConfig::default().check().unwrap();
+        (Box::new(Bro::new(backend, config, obs, act, 0)), 128, "BRO")
+    } else {
+        let config = DacConfig::default().check().unwrap();
+        (Box::new(Dac::new(backend, config, obs, act, 0)), 256, "DAC")
+    };
+    let mut batch = Batch::new(batch_size, obs, act);
     for (i, x) in batch
         .obs
         .iter_mut()
@@ -44,5 +48,5 @@ fn main() {
         agent.update(&batch);
     }
     let dt = start.elapsed().as_secs_f64() / n as f64;
-    println!("{:.3} ms per DAC update", dt * 1e3);
+    println!("{:.3} ms per {name} update", dt * 1e3);
 }

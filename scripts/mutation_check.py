@@ -129,6 +129,15 @@ PY_TRAIN = "dac-py/src/train.rs"
 
 # (name, file, [(original text, mutated text), ...])
 MUTATIONS = [
+    # Issue 27: the quantile Huber loss in interleaved partial sums.
+    ("quantile Huber loss: the leftover targets dropped", QUANTILE, [(
+        "                for &yj in &yb[body..] {",
+        "                for &yj in &yb[n..] {",
+    )]),
+    ("quantile Huber loss: the clipped error not clipped", QUANTILE, [(
+        "    let clip = if small {\n        d\n    } else if neg {",
+        "    let clip = if small || true {\n        d\n    } else if neg {",
+    )]),
     # Issue 27: the one-output layer's kernels.
     ("narrow: the vector dot product drops a row's leftover columns", NARROW, [(
         "                sum = x.mul_add(v, sum);",
@@ -377,8 +386,8 @@ MUTATIONS = [
         "",
     )]),
     ("threads: every thread takes the first weight-gradient rows (MLP and BroNet)", NN, [(
-        "rm(x, batch, fi).subcols(i.start, i.len()).transpose(),",
-        "rm(x, batch, fi).subcols(0, i.len()).transpose(),",
+        "rm(x, batch, fi).subcols(i.start, i.len()),",
+        "rm(x, batch, fi).subcols(0, i.len()),",
     )]),
     ("threads: BroNet's residual read from the first rows on every thread", BRONET, [(
         "let skip = unsafe { mv.act[l - 2].rows(fo, r.clone()) };",
@@ -389,8 +398,8 @@ MUTATIONS = [
         "",
     )]),
     ("threads: one thread's rows of dx skipped", NN, [(
-        "        let dx = unsafe { next.rows_mut(fi, r.clone()) };\n        gemm(rm_mut(dx, n, fi), Accum::Replace, du_own, w.transpose());",
-        "        let dx = unsafe { next.rows_mut(fi, r.clone()) };\n        if team.id == 0 { gemm(rm_mut(dx, n, fi), Accum::Replace, du_own, w.transpose()); }",
+        "        let dx = unsafe { next.rows_mut(fi, r.clone()) };\n        input_product(dx, du_own, w, Route::Backend);",
+        "        let dx = unsafe { next.rows_mut(fi, r.clone()) };\n        if team.id == 0 { input_product(dx, du_own, w, Route::Backend); }",
     )]),
     ("BRO: quantile loss averaged over the batch only", QUANTILE, [(
         "let inv = T::one() / (T::of((batch * n) as f64) * kappa);",

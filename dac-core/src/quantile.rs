@@ -71,11 +71,57 @@ pub fn quantile_td_target<T: Real>(
     }
 }
 
+/// Interleaved partial sums of the quantile Huber loss's inner sum.
+const LANES: usize = 16;
+
+/// One target's terms of the quantile Huber loss at TD error `d`: the
+/// weighted loss `|tau - 1{d < 0}| H_kappa(d)` and its weighted clipped
+/// error `|tau - 1{d < 0}| clamp(d, -kappa, kappa)`, branch-free so that a
+/// row's targets vectorise.
+#[inline(always)]
+fn huber_terms<T: Real>(d: T, tau: T, kappa: T) -> (T, T) {
+    let half = T::of(0.5);
+    let neg = d < T::zero();
+    let w = if neg { T::one() - tau } else { tau };
+    let a = d.abs();
+    let small = a <= kappa;
+    let h = if small {
+        half * d * d
+    } else {
+        kappa * (a - half * kappa)
+    };
+    let clip = if small {
+        d
+    } else if neg {
+        -kappa
+    } else {
+        kappa
+    };
+    (w * h, w * clip)
+}
+
+/// `sum_l acc[l]`, pairwise in a fixed order.
+#[inline(always)]
+fn pairwise<T: Real>(mut acc: [T; LANES]) -> T {
+    let mut width = LANES;
+    while width > 1 {
+        width /= 2;
+        for l in 0..width {
+            acc[l] += acc[l + width];
+        }
+    }
+    acc[0]
+}
+
 /// The quantile Huber loss summed over the `k` members, each member's
 /// `(1 / (B N)) sum_b sum_i sum_j |tau_i - 1{d_bij < 0}| H_kappa(d_bij) / kappa`
 /// with `d_bij = y_bj - q_bi` (sum over the predicted index `i`, mean over
 /// the target index `j` and the batch, as QR-DQN and BRO's code). Writes
 /// `d loss / d q` into `grad_q` `[k, batch, N]` and returns the loss.
+///
+/// This is the `N^2` part of BRO's critic step: the sum over targets `j`
+/// runs in [`LANES`] interleaved partial sums (added pairwise, then the
+/// leftover targets in order), one branch-free pass per predicted quantile.
 pub fn quantile_huber_loss<T: Real>(
     q: &[T],
     y: &[T],
@@ -87,8 +133,8 @@ pub fn quantile_huber_loss<T: Real>(
     let n = taus.len();
     let batch = y.len() / n;
     let inv = T::one() / (T::of((batch * n) as f64) * kappa);
-    let half = T::of(0.5);
     let zero = T::zero();
+    let body = n - n % LANES;
     let mut total = T::zero();
     for m in 0..k {
         for b in 0..batch {
@@ -97,21 +143,19 @@ pub fn quantile_huber_loss<T: Real>(
             for i in 0..n {
                 let qi = q[row + i];
                 let tau = taus[i];
-                let (mut loss, mut grad) = (zero, zero);
-                for &yj in yb {
-                    let d = yj - qi;
-                    let w = if d < zero { T::one() - tau } else { tau };
-                    let a = d.abs();
-                    let (h, clip) = if a <= kappa {
-                        (half * d * d, d)
-                    } else {
-                        (
-                            kappa * (a - half * kappa),
-                            if d < zero { -kappa } else { kappa },
-                        )
-                    };
-                    loss += w * h;
-                    grad += w * clip;
+                let (mut loss, mut grad) = ([zero; LANES], [zero; LANES]);
+                for ys in yb[..body].chunks_exact(LANES) {
+                    for ((l, g), &yj) in loss.iter_mut().zip(grad.iter_mut()).zip(ys) {
+                        let (h, c) = huber_terms(yj - qi, tau, kappa);
+                        *l += h;
+                        *g += c;
+                    }
+                }
+                let (mut loss, mut grad) = (pairwise(loss), pairwise(grad));
+                for &yj in &yb[body..] {
+                    let (h, c) = huber_terms(yj - qi, tau, kappa);
+                    loss += h;
+                    grad += c;
                 }
                 total += loss;
                 // d d_bij / d q_bi = -1.
@@ -173,6 +217,62 @@ mod tests {
         midpoint_fractions(&mut t);
         assert!((t[0] - 0.005).abs() < 1e-15 && (t[99] - 0.995).abs() < 1e-15);
         assert!((t[1] - 0.015).abs() < 1e-15);
+    }
+
+    /// The loss and gradient as the plain sequential sums over targets.
+    fn huber_reference(
+        q: &[f64],
+        y: &[f64],
+        taus: &[f64],
+        k: usize,
+        kappa: f64,
+    ) -> (f64, Vec<f64>) {
+        let n = taus.len();
+        let batch = y.len() / n;
+        let inv = 1.0 / ((batch * n) as f64 * kappa);
+        let mut g = vec![0.0; q.len()];
+        let mut total = 0.0;
+        for m in 0..k {
+            for b in 0..batch {
+                for (i, &tau) in taus.iter().enumerate() {
+                    let at = (m * batch + b) * n + i;
+                    for &yj in &y[b * n..(b + 1) * n] {
+                        let d = yj - q[at];
+                        let w = (tau - if d < 0.0 { 1.0 } else { 0.0 }).abs();
+                        let h = if d.abs() <= kappa {
+                            0.5 * d * d
+                        } else {
+                            kappa * (d.abs() - 0.5 * kappa)
+                        };
+                        total += w * h;
+                        g[at] -= w * d.clamp(-kappa, kappa) * inv;
+                    }
+                }
+            }
+        }
+        (total * inv, g)
+    }
+
+    #[test]
+    fn huber_loss_is_the_sum_over_every_target() {
+        // 100 quantiles: the interleaved partial sums and the leftover
+        // targets; errors on both sides of kappa and of zero.
+        let (k, batch, n, kappa) = (2, 3, 100, 0.8);
+        let q: Vec<f64> = (0..k * batch * n)
+            .map(|i| ((i * 7 % 23) as f64 - 11.0) * 0.13)
+            .collect();
+        let y: Vec<f64> = (0..batch * n)
+            .map(|i| ((i * 5 % 19) as f64 - 9.0) * 0.17)
+            .collect();
+        let mut taus = vec![0.0; n];
+        midpoint_fractions(&mut taus);
+        let mut g = vec![0.0; q.len()];
+        let loss = quantile_huber_loss(&q, &y, &taus, k, kappa, &mut g);
+        let (want, want_g) = huber_reference(&q, &y, &taus, k, kappa);
+        assert!((loss - want).abs() < 1e-12 * want.abs(), "{loss} vs {want}");
+        for (i, (a, b)) in g.iter().zip(&want_g).enumerate() {
+            assert!((a - b).abs() < 1e-14, "{i}: {a} vs {b}");
+        }
     }
 
     #[test]

@@ -14,12 +14,11 @@
 //! added to what the branch returns for the block's input.
 
 use dac_core::backend::LAYER_NORM_EPS;
-use faer::Accum;
 
 use super::pool::Team;
 use super::{
-    FaerScalar, LayerOffsets, MemberPass, RowBuf, Vjp, gemm, kernels, layer_grads, ln_vjp_rows, rm,
-    rm_mut,
+    FaerScalar, LayerOffsets, MemberPass, Route, RowBuf, Vjp, forward_product, input_product,
+    kernels, layer_grads, ln_vjp_rows, rm,
 };
 
 /// Forward pass of one member over this thread's rows (row-local: no
@@ -53,13 +52,13 @@ pub(crate) fn member_forward<T: FaerScalar>(m: MemberPass<'_, T>, out: RowBuf<T>
         let x = rm(x, n, fi);
         if l + 1 == nl {
             let o = unsafe { out.rows_mut(fo, r.clone()) };
-            gemm(rm_mut(o, n, fo), Accum::Replace, x, w);
+            forward_product(o, x, w, Route::Backend);
             kernels::add_bias(o, bias);
             continue;
         }
         let (s, t) = lo.ln.expect("a BroNet has LayerNorm on every hidden layer");
         let z = unsafe { mv.xhat[l].rows_mut(fo, r.clone()) };
-        gemm(rm_mut(z, n, fo), Accum::Replace, x, w);
+        forward_product(z, x, w, Route::Backend);
         let layer = kernels::NormedBias {
             bias,
             scale: &p[s..s + fo],
@@ -80,12 +79,8 @@ pub(crate) fn member_forward<T: FaerScalar>(m: MemberPass<'_, T>, out: RowBuf<T>
 /// `dx = du W^T` for layer `lo` on `n` rows.
 fn input_grad<T: FaerScalar>(p: &[T], lo: &LayerOffsets, du: &[T], dx: &mut [T], n: usize) {
     let (fi, fo) = (lo.fan_in, lo.fan_out);
-    gemm(
-        rm_mut(dx, n, fi),
-        Accum::Replace,
-        rm(du, n, fo),
-        rm(&p[lo.weight..], fi, fo).transpose(),
-    );
+    let w = rm(&p[lo.weight..], fi, fo);
+    input_product(dx, rm(du, n, fo), w, Route::Backend);
 }
 
 /// VJP of one member, shared by the team. `grads` is this member's
