@@ -143,10 +143,6 @@ MUTATIONS = [
         "                sum = x.mul_add(v, sum);",
         "                sum += 0.0 * x * v;",
     )]),
-    ("narrow: the outer product off by one row", NARROW, [(
-        "    for (row, &s) in c.chunks_exact_mut(w.len().max(1)).zip(a) {",
-        "    for (row, &s) in c.chunks_exact_mut(w.len().max(1)).zip(a.iter().skip(1)) {",
-    )]),
     ("narrow: the weight gradient skips the first column after the vector spans", NARROW, [(
         "    portable_weighted_row_sum(g, x, stride, du, done);",
         "    portable_weighted_row_sum(g, x, stride, du, (done + 1).min(g.len()));",

@@ -504,13 +504,15 @@ pub(crate) enum Route {
 
 /// Whether the backend computes the product `kind` of a layer with
 /// `fan_out` outputs by a kernel of [`narrow`] rather than faer's GEMM:
-/// for a one-output layer, where the floor benchmark shows faer far below
-/// its large-shape rate. (At the other narrow shapes, the heads of a few
-/// actions and the inputs of a few features, faer's GEMM in cache beat
-/// the kernels tried.)
+/// the forward product and the weight gradient of a one-output layer, where
+/// the floor benchmark shows faer at a quarter to a third of its
+/// large-shape rate. (Kernels tried at the other narrow shapes, the
+/// one-output layer's input gradient, the heads of a few actions and the
+/// inputs of a few features, did not beat faer's GEMM in cache.)
 fn narrow_shape(kind: GemmKind, fan_out: usize) -> bool {
     match kind {
-        GemmKind::Forward | GemmKind::InputGrad | GemmKind::WeightGrad => fan_out == 1,
+        GemmKind::Forward | GemmKind::WeightGrad => fan_out == 1,
+        GemmKind::InputGrad => false,
     }
 }
 
@@ -525,15 +527,13 @@ fn forward_product<T: FaerScalar>(out: &mut [T], x: MatRef<'_, T>, w: MatRef<'_,
     }
 }
 
-/// `dx = du W^T`, the input gradient of the layer of [`forward_product`]:
-/// a one-output layer by [`narrow::outer`].
+/// `dx = du W^T`, the input gradient of the layer of [`forward_product`],
+/// by faer's GEMM at every shape (the route is for symmetry with the
+/// other products and the floor benchmark).
 fn input_product<T: FaerScalar>(dx: &mut [T], du: MatRef<'_, T>, w: MatRef<'_, T>, route: Route) {
-    let (n, fi, fo) = (du.nrows(), w.nrows(), w.ncols());
-    if route == Route::Backend && narrow_shape(GemmKind::InputGrad, fo) {
-        narrow::outer(dx, col(du), col(w));
-    } else {
-        gemm(rm_mut(dx, n, fi), Accum::Replace, du, w.transpose());
-    }
+    debug_assert!(route == Route::Faer || !narrow_shape(GemmKind::InputGrad, w.ncols()));
+    let (n, fi) = (du.nrows(), w.nrows());
+    gemm(rm_mut(dx, n, fi), Accum::Replace, du, w.transpose());
 }
 
 /// `g = x^T du` into row-major `g` `[x.ncols(), du.ncols()]`, `x` a block

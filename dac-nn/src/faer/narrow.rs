@@ -1,14 +1,15 @@
 //! The products of a one-output layer (the critic's scalar head), where
-//! faer's general GEMM runs at a fifth to a third of its large-shape rate
+//! faer's general GEMM runs at a quarter to a third of its large-shape rate
 //! (docs/performance.md, "The floor"):
 //!
 //! * [`dot_rows`]: the forward product `c = a w`, a dot product per row;
-//! * [`outer`]: the input gradient `dx = du w^T`, an outer product;
 //! * [`weighted_row_sum`]: the weight gradient `g = x^T du`, a sum of rows.
+//!
+//! (Its input gradient, an outer product, is as fast through faer's GEMM.)
 //!
 //! Each output element is one fixed sequence of multiply-adds whatever the
 //! blocking, so results do not depend on how rows are split among threads.
-//! In f32 on x86-64 with AVX2 and FMA (the workspace's build) the two
+//! In f32 on x86-64 with AVX2 and FMA (the workspace's build) both
 //! reductions are written with the vector instructions themselves
 //! (`simd`), since the compiler does not keep their partial sums in
 //! registers; in f64, and in other builds, portable loops compute the same
@@ -52,18 +53,6 @@ fn simd_f32_mut<T: Real>(s: &mut [T]) -> Option<&mut [f32]> {
     (simd::BUILT && TypeId::of::<T>() == TypeId::of::<f32>())
         // SAFETY: T is f32, so the cast is the identity.
         .then(|| unsafe { std::slice::from_raw_parts_mut(s.as_mut_ptr().cast::<f32>(), s.len()) })
-}
-
-/// `c[i, j] = a[i] w[j]` for row-major `c` `[a.len(), w.len()]`: a
-/// one-output layer's input gradient `du W^T` (the rounded products, as
-/// a sum of one fused multiply-add from zero gives).
-pub(crate) fn outer<T: Real>(c: &mut [T], a: &[T], w: &[T]) {
-    assert_eq!(c.len(), a.len() * w.len(), "outer: c");
-    for (row, &s) in c.chunks_exact_mut(w.len().max(1)).zip(a) {
-        for (x, &v) in row.iter_mut().zip(w) {
-            *x = s * v;
-        }
-    }
 }
 
 /// `c[i] = a[i, :] . w` for row-major `a` `[rows, w.len()]`: a one-output
@@ -287,21 +276,6 @@ mod tests {
     /// In f64 every kernel must match the sum in order to a few ulps.
     fn close(x: f64, y: f64) -> bool {
         (x - y).abs() <= 1e-13 * (1.0 + y.abs())
-    }
-
-    #[test]
-    fn outer_is_the_outer_product() {
-        for (rows, cols) in [(1, 1), (3, 7), (17, 256)] {
-            let a = values(rows, 1);
-            let w = values(cols, 2);
-            let mut c = vec![f64::NAN; rows * cols];
-            outer(&mut c, &a, &w);
-            for i in 0..rows {
-                for j in 0..cols {
-                    assert_eq!(c[i * cols + j], a[i] * w[j], "({i}, {j})");
-                }
-            }
-        }
     }
 
     #[test]
