@@ -49,9 +49,12 @@ def test_a_callback_error_stops_the_run_with_that_error(tmp_path):
 
 
 # A child process training with `callback`'s body, exiting 42 on
-# KeyboardInterrupt after printing its message.
+# KeyboardInterrupt after printing its message. It restores Python's own
+# SIGINT handler first: a child of a shell's background job starts with
+# SIGINT ignored, and Python then leaves it ignored.
 CHILD_TEMPLATE = """
 import json, os, signal, sys
+signal.signal(signal.SIGINT, signal.default_int_handler)
 import dac_rs
 config = json.loads(sys.argv[1])
 def callback(record):
