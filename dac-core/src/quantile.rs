@@ -120,7 +120,7 @@ fn pairwise<T: Real>(mut acc: [T; LANES]) -> T {
 /// `d loss / d q` into `grad_q` `[k, batch, N]` and returns the loss.
 ///
 /// This is the `N^2` part of BRO's critic step: the sum over targets `j`
-/// runs in [`LANES`] interleaved partial sums (added pairwise, then the
+/// runs in 16 interleaved partial sums (added pairwise, then the
 /// leftover targets in order), one branch-free pass per predicted quantile.
 pub fn quantile_huber_loss<T: Real>(
     q: &[T],
