@@ -8,9 +8,11 @@
 //!    layers and 100-quantile head), by faer's GEMM and by the backend's own
 //!    choice (faer or a narrow kernel), through the backend's row-major
 //!    views, against the 256^3 GEMM and the FMA peak;
-//! 3. the 256^3 GEMM and the narrow shapes with their operands in cache and
-//!    out of it (rotating over copies that together exceed the caches), as
-//!    they are inside an update whose other passes evict them;
+//! 3. the hidden layer's products, the critic's input layer and the heads
+//!    with their operands in cache, out of L2 (rotating over copies that
+//!    together fill 16 MiB, about an update's working set) and out of the
+//!    last-level cache (96 MiB), as they are inside an update whose other
+//!    passes evict them;
 //! 4. the DAC, SAC, TD3 and BRO updates at cheetah-run and humanoid sizes,
 //!    timed in rounds interleaved with the 256^3 GEMM so that a change of
 //!    the host's load hits both alike: each update's median time, its rate
@@ -48,18 +50,23 @@ const SHAPES: [(&str, usize, usize, usize); 14] = [
     ("BRO actor hidden 256", 128, 256, 256),
 ];
 
-/// Operand sets the out-of-cache rows rotate over: 64 sets of a 256^3
-/// product are 48 MiB, more than this class of machine's last-level cache
-/// share.
-const COLD_COPIES: usize = 64;
+/// Bytes the "past L2" rows rotate over: about one DAC update's working
+/// set (docs/performance.md), more than a core's L2, within a last-level
+/// cache of 32 MiB.
+const PAST_L2: usize = 16 << 20;
+
+/// Bytes the "past L3" rows rotate over: more than the last-level cache.
+const PAST_L3: usize = 96 << 20;
 
 /// `(label, rows, fan_in, fan_out, product)` timed in and out of cache.
-const COLD_SHAPES: [(&str, usize, usize, usize, GemmKind); 6] = [
+const COLD_SHAPES: [(&str, usize, usize, usize, GemmKind); 8] = [
     ("hidden", 256, 256, 256, GemmKind::Forward),
     ("hidden", 256, 256, 256, GemmKind::InputGrad),
     ("hidden", 256, 256, 256, GemmKind::WeightGrad),
     ("critic input, cheetah", 256, 23, 256, GemmKind::Forward),
+    ("critic head", 256, 256, 1, GemmKind::Forward),
     ("critic head", 256, 256, 1, GemmKind::InputGrad),
+    ("critic head", 256, 256, 1, GemmKind::WeightGrad),
     ("actor head, cheetah", 256, 256, 12, GemmKind::InputGrad),
 ];
 
@@ -180,23 +187,32 @@ fn main() {
 
     println!("\n## In cache and out of it, one thread\n");
     println!(
-        "GFLOP/s with one operand set reused (in cache) and with {COLD_COPIES} sets taken in turn \
-         (out of cache), through the backend's kernels.\n"
+        "GFLOP/s through the backend's kernels with one operand set reused (in cache), and \
+         with copies taken in turn that together fill {} MiB (past L2: about an update's \
+         working set) or {} MiB (past the last-level cache).\n",
+        PAST_L2 >> 20,
+        PAST_L3 >> 20
     );
-    println!("| layer | product | set size | in cache | out of cache | out / in |");
-    println!("|---|---|---|---|---|---|");
+    println!("| layer | product | kernel | set size | in cache | past L2 | past L3 |");
+    println!("|---|---|---|---|---|---|---|");
     for (label, rows, fan_in, fan_out, kind) in COLD_SHAPES {
         let hot = LayerGemm::new(kind, rows, fan_in, fan_out);
         let bytes = hot.bytes();
+        let kernel = if hot.runs_faer() { "faer" } else { "backend" };
         let hot = hot.rate_of(seconds, reps);
-        let cold = LayerGemm::new(kind, rows, fan_in, fan_out)
-            .cold(COLD_COPIES)
-            .rate_of(seconds, reps);
+        let rate_over = |total: usize| {
+            LayerGemm::new(kind, rows, fan_in, fan_out)
+                .cold_over(total)
+                .rate_of(seconds, reps)
+        };
+        let (l2, l3) = (rate_over(PAST_L2), rate_over(PAST_L3));
         println!(
-            "| {label} ({rows} x {fan_in} -> {fan_out}) | {} | {:.0} KiB | {hot:.1} | {cold:.1} | {:.0}% |",
+            "| {label} ({rows} x {fan_in} -> {fan_out}) | {} | {kernel} | {:.0} KiB | {hot:.1} | \
+             {l2:.1} ({:.0}%) | {l3:.1} ({:.0}%) |",
             kind.name(),
             bytes as f64 / 1024.0,
-            100.0 * cold / hot
+            100.0 * l2 / hot,
+            100.0 * l3 / hot
         );
     }
 

@@ -1,11 +1,12 @@
 //! Runs updates at cheetah-run sizes in a loop, for profilers:
 //! `cargo build --release --example profile_update && perf record target/release/examples/profile_update`
 //! (arguments: updates, threads; `DAC_PROFILE_SIZES=humanoid` for humanoid
-//! sizes, `DAC_PROFILE_ALGO=bro` for BRO at its released sizes, batch 128).
+//! sizes; `DAC_PROFILE_ALGO=sac`, `td3` or `bro` for those updates at their
+//! default configurations, BRO at its released sizes).
 
-use dac_core::config::{BroConfig, DacConfig};
+use dac_core::config::{BroConfig, DacConfig, SacConfig, Td3Config};
 use dac_core::replay::Batch;
-use dac_core::{Agent, Bro, Dac};
+use dac_core::{Agent, Bro, Dac, Sac, Td3};
 use dac_nn::Faer;
 
 fn main() {
@@ -22,13 +23,29 @@ fn main() {
         .and_then(|s| s.parse().ok())
         .unwrap_or(1);
     let backend = Faer::<f32>::new(threads);
-    let bro = std::env::var("DAC_PROFILE_ALGO").as_deref() == Ok("bro");
-    let (mut agent, batch_size, name): (Box<dyn Agent>, usize, &str) = if bro {
-        let config = BroConfig::default().check().unwrap();
-        (Box::new(Bro::new(backend, config, obs, act, 0)), 128, "BRO")
-    } else {
-        let config = DacConfig::default().check().unwrap();
-        (Box::new(Dac::new(backend, config, obs, act, 0)), 256, "DAC")
+    let algo = std::env::var("DAC_PROFILE_ALGO").unwrap_or_else(|_| "dac".into());
+    let (mut agent, batch_size, name): (Box<dyn Agent>, usize, &str) = match algo.as_str() {
+        "bro" => {
+            let config = BroConfig::default().check().unwrap();
+            let b = config.common.batch_size;
+            (Box::new(Bro::new(backend, config, obs, act, 0)), b, "BRO")
+        }
+        "sac" => {
+            let config = SacConfig::default().check().unwrap();
+            let b = config.common.batch_size;
+            (Box::new(Sac::new(backend, config, obs, act, 0)), b, "SAC")
+        }
+        "td3" => {
+            let config = Td3Config::default().check().unwrap();
+            let b = config.common.batch_size;
+            (Box::new(Td3::new(backend, config, obs, act, 0)), b, "TD3")
+        }
+        "dac" => {
+            let config = DacConfig::default().check().unwrap();
+            let b = config.common.batch_size;
+            (Box::new(Dac::new(backend, config, obs, act, 0)), b, "DAC")
+        }
+        other => panic!("DAC_PROFILE_ALGO: {other:?} is not one of dac, sac, td3, bro"),
     };
     let mut batch = Batch::new(batch_size, obs, act);
     for (i, x) in batch

@@ -139,9 +139,9 @@ MUTATIONS = [
         "    let clip = if small || true {\n        d\n    } else if neg {",
     )]),
     # Issue 27: the one-output layer's kernels.
-    ("narrow: the vector dot product drops a row's leftover columns", NARROW, [(
-        "                sum = x.mul_add(v, sum);",
-        "                sum += 0.0 * x * v;",
+    ("narrow: the dot product drops a row's leftover columns", NARROW, [(
+        "        for (&x, &v) in row[body..].iter().zip(&w[body..]) {",
+        "        for (&x, &v) in row[inner..].iter().zip(&w[inner..]) {",
     )]),
     ("narrow: the weight gradient skips the first column after the vector spans", NARROW, [(
         "    portable_weighted_row_sum(g, x, stride, du, done);",

@@ -1,6 +1,6 @@
 //! `examples/profile_update.rs`, the program docs/performance.md profiles
 //! (`perf record ... target/release/examples/profile_update 400 1`), in a
-//! tiny version: DAC at both sizes and BRO, on one and two threads.
+//! tiny version: each of its updates at both sizes, on one and two threads.
 
 use std::path::PathBuf;
 use std::process::Command;
@@ -30,8 +30,13 @@ fn run(algo: &str, sizes: &str, threads: &str) -> String {
 }
 
 #[test]
-fn profile_update_runs_dac_and_bro_updates() {
-    for (algo, name) in [("dac", "DAC"), ("bro", "BRO")] {
+fn profile_update_runs_every_update_it_names() {
+    for (algo, name) in [
+        ("dac", "DAC"),
+        ("sac", "SAC"),
+        ("td3", "TD3"),
+        ("bro", "BRO"),
+    ] {
         for (sizes, threads) in [("cheetah", "1"), ("humanoid", "2")] {
             let line = run(algo, sizes, threads);
             let ms: f64 = line

@@ -282,17 +282,27 @@ impl LayerGemm {
     /// `copies` copies of the operands and output, taken in turn, so that
     /// each product finds its data where a pass inside an update does: out
     /// of the caches the other passes' data took (`copies` sets of about
-    /// `bytes()` each).
+    /// `bytes()` each). Copy `k` of an operand is the first plus `k / 1024`
+    /// per element, so a product that read the wrong copy would show.
     pub fn cold(mut self, copies: usize) -> Self {
         let copies = copies.max(1);
         let tile = |v: &Vec<f32>| -> Vec<f32> {
-            v.iter().copied().cycle().take(v.len() * copies).collect()
+            (0..copies)
+                .flat_map(|k| v.iter().map(move |&x| x + k as f32 / 1024.0))
+                .collect()
         };
         self.a = tile(&self.a);
         self.b = tile(&self.b);
-        self.out = tile(&self.out);
+        self.out = vec![0.0; self.out.len() * copies];
         self.copies = copies;
         self
+    }
+
+    /// [`Self::cold`] with as many copies as make `total` bytes (at least
+    /// one).
+    pub fn cold_over(self, total: usize) -> Self {
+        let copies = total.div_ceil(self.bytes().max(1));
+        self.cold(copies)
     }
 
     /// Bytes of one operand set (both inputs and the output).
@@ -390,8 +400,9 @@ mod tests {
 
     #[test]
     fn each_layer_product_is_the_one_named_by_either_route() {
-        // Narrow shapes (one output, a 12-wide head) and a general one,
-        // faer's GEMM and the backend's kernels, operands hot and cold.
+        // A one-output layer (the backend's own kernels for two of its
+        // products), a 12-wide head and a general shape, by faer's GEMM
+        // and by the backend, operands hot and over copies that differ.
         for (r, i, o) in [(3, 2, 4), (7, 33, 1), (6, 40, 12)] {
             for kind in GemmKind::ALL {
                 for faer in [false, true] {

@@ -566,7 +566,7 @@ fn strided_rows<'a, T>(m: MatRef<'a, T>) -> (&'a [T], usize) {
     let stride = if m.nrows() <= 1 {
         m.ncols()
     } else {
-        m.row_stride() as usize
+        usize::try_from(m.row_stride()).expect("strided_rows: negative row stride")
     };
     assert!(
         m.col_stride() == 1 && stride >= m.ncols(),

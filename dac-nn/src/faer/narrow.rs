@@ -5,7 +5,7 @@
 //! * [`dot_rows`]: the forward product `c = a w`, a dot product per row;
 //! * [`weighted_row_sum`]: the weight gradient `g = x^T du`, a sum of rows.
 //!
-//! (Its input gradient, an outer product, is as fast through faer's GEMM.)
+//! (Its input gradient, an outer product, is faster through faer's GEMM.)
 //!
 //! Each output element is one fixed sequence of multiply-adds whatever the
 //! blocking, so results do not depend on how rows are split among threads.
@@ -70,6 +70,10 @@ pub(crate) fn dot_rows<T: Real>(c: &mut [T], a: &[T], w: &[T]) {
 /// [`dot_rows`] in portable loops.
 fn portable_dot_rows<T: Real>(c: &mut [T], a: &[T], w: &[T]) {
     let inner = w.len();
+    if inner == 0 {
+        c.fill(T::zero());
+        return;
+    }
     let body = inner - inner % LANES;
     for (ci, row) in c.iter_mut().zip(a.chunks_exact(inner)) {
         let mut acc = [T::zero(); LANES];
@@ -302,7 +306,16 @@ mod tests {
         if !simd::BUILT {
             return;
         }
-        for &(rows, inner) in &[(1, 1), (7, 15), (13, 16), (6, 17), (256, 256), (5, 300)] {
+        for &(rows, inner) in &[
+            (0, 3),
+            (4, 0),
+            (1, 1),
+            (7, 15),
+            (13, 16),
+            (6, 17),
+            (256, 256),
+            (5, 300),
+        ] {
             let a = values_f32(rows * inner, 7);
             let w = values_f32(inner, 8);
             let mut fast = vec![f32::NAN; rows];
@@ -311,7 +324,14 @@ mod tests {
             portable_dot_rows(&mut slow, &a, &w);
             assert_eq!(bits(&fast), bits(&slow), "dot_rows {rows}x{inner}");
         }
-        for &(rows, stride, width) in &[(9, 37, 37), (256, 256, 128), (5, 200, 130), (3, 64, 1)] {
+        for &(rows, stride, width) in &[
+            (0, 8, 8),
+            (3, 8, 0),
+            (9, 37, 37),
+            (256, 256, 128),
+            (5, 200, 130),
+            (3, 64, 1),
+        ] {
             let x = values_f32(rows * stride, 9);
             let du = values_f32(rows, 10);
             let mut fast = vec![f32::NAN; width];
@@ -328,7 +348,16 @@ mod tests {
 
     #[test]
     fn dot_rows_is_the_matrix_vector_product() {
-        for &(rows, inner) in &[(1, 1), (3, 15), (5, 16), (7, 17), (13, 256), (2, 300)] {
+        for &(rows, inner) in &[
+            (0, 5),
+            (3, 0),
+            (1, 1),
+            (3, 15),
+            (5, 16),
+            (7, 17),
+            (13, 256),
+            (2, 300),
+        ] {
             let a = values(rows * inner, 11);
             let w = values(inner, 12);
             let mut c = vec![f64::NAN; rows];
