@@ -505,10 +505,9 @@ pub(crate) enum Route {
 /// Whether the backend computes the product `kind` of a layer with
 /// `fan_out` outputs by a kernel of [`narrow`] rather than faer's GEMM:
 /// the forward product and the weight gradient of a one-output layer, where
-/// the floor benchmark shows faer at a quarter to a third of its
-/// large-shape rate. (Kernels tried at the other narrow shapes, the
-/// one-output layer's input gradient, the heads of a few actions and the
-/// inputs of a few features, did not beat faer's GEMM in cache.)
+/// the floor benchmark shows faer at a fifth to a third of its
+/// large-shape rate. (Its input gradient, an outer product, is faster
+/// through faer's GEMM.)
 fn narrow_shape(kind: GemmKind, fan_out: usize) -> bool {
     match kind {
         GemmKind::Forward | GemmKind::WeightGrad => fan_out == 1,

@@ -1,5 +1,5 @@
 //! The products of a one-output layer (the critic's scalar head), where
-//! faer's general GEMM runs at a quarter to a third of its large-shape rate
+//! faer's general GEMM runs at a fifth to a third of its large-shape rate
 //! (docs/performance.md, "The floor"):
 //!
 //! * [`dot_rows`]: the forward product `c = a w`, a dot product per row;
