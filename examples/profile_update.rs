@@ -1,13 +1,14 @@
 //! Runs updates at cheetah-run sizes in a loop, for profilers:
 //! `cargo build --release --example profile_update && perf record target/release/examples/profile_update`
 //! (arguments: updates, threads; `DAC_PROFILE_SIZES=humanoid` for humanoid
-//! sizes; `DAC_PROFILE_ALGO=sac`, `td3` or `bro` for those updates at their
-//! default configurations, BRO at its released sizes).
+//! sizes; `DAC_PROFILE_ALGO=sac`, `td3`, `bro` or any other registered
+//! algorithm for its update at its default configuration, BRO at its
+//! released sizes).
 
-use dac_core::config::{BroConfig, DacConfig, SacConfig, Td3Config};
 use dac_core::replay::Batch;
-use dac_core::{Agent, Bro, Dac, Sac, Td3};
 use dac_nn::Faer;
+use dac_run::backend::AnyBackend;
+use dac_run::registry::Registry;
 
 fn main() {
     let (obs, act) = match std::env::var("DAC_PROFILE_SIZES").as_deref() {
@@ -22,31 +23,22 @@ fn main() {
         .nth(2)
         .and_then(|s| s.parse().ok())
         .unwrap_or(1);
-    let backend = Faer::<f32>::new(threads);
-    let algo = std::env::var("DAC_PROFILE_ALGO").unwrap_or_else(|_| "dac".into());
-    let (mut agent, batch_size, name): (Box<dyn Agent>, usize, &str) = match algo.as_str() {
-        "bro" => {
-            let config = BroConfig::default().check().unwrap();
-            let b = config.common.batch_size;
-            (Box::new(Bro::new(backend, config, obs, act, 0)), b, "BRO")
-        }
-        "sac" => {
-            let config = SacConfig::default().check().unwrap();
-            let b = config.common.batch_size;
-            (Box::new(Sac::new(backend, config, obs, act, 0)), b, "SAC")
-        }
-        "td3" => {
-            let config = Td3Config::default().check().unwrap();
-            let b = config.common.batch_size;
-            (Box::new(Td3::new(backend, config, obs, act, 0)), b, "TD3")
-        }
-        "dac" => {
-            let config = DacConfig::default().check().unwrap();
-            let b = config.common.batch_size;
-            (Box::new(Dac::new(backend, config, obs, act, 0)), b, "DAC")
-        }
-        other => panic!("DAC_PROFILE_ALGO: {other:?} is not one of dac, sac, td3, bro"),
-    };
+    let name = std::env::var("DAC_PROFILE_ALGO").unwrap_or_else(|_| "dac".into());
+    let registry = Registry::builtin();
+    let algo = registry.algorithm_named(&name).unwrap_or_else(|| {
+        let known: Vec<_> = registry.algorithms().iter().map(|a| a.name()).collect();
+        panic!(
+            "DAC_PROFILE_ALGO: {name:?} is not one of {}",
+            known.join(", ")
+        )
+    });
+    let recipe = algo
+        .recipe(&algo.defaults())
+        .expect("an algorithm's defaults check");
+    let batch_size = recipe.common().batch_size;
+    let backend = AnyBackend::Faer(Faer::<f32>::new(threads));
+    let mut agent = recipe.build(backend, obs, act, 0);
+    let name = name.to_uppercase();
     let mut batch = Batch::new(batch_size, obs, act);
     for (i, x) in batch
         .obs

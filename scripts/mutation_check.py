@@ -394,8 +394,8 @@ MUTATIONS = [
         "",
     )]),
     ("threads: one thread's rows of dx skipped", NN, [(
-        "        let dx = unsafe { next.rows_mut(fi, r.clone()) };\n        input_product(dx, du_own, w, Route::Backend);",
-        "        let dx = unsafe { next.rows_mut(fi, r.clone()) };\n        if team.id == 0 { input_product(dx, du_own, w, Route::Backend); }",
+        "        let dx = unsafe { next.rows_mut(fi, r.clone()) };\n        input_product(dx, du_own, w);",
+        "        let dx = unsafe { next.rows_mut(fi, r.clone()) };\n        if team.id == 0 { input_product(dx, du_own, w); }",
     )]),
     ("BRO: quantile loss averaged over the batch only", QUANTILE, [(
         "let inv = T::one() / (T::of((batch * n) as f64) * kappa);",

@@ -5,21 +5,14 @@
 //! with `sweep status` and `aggregate` over the result; the plain `dac`
 //! binary does not know the task.
 
+mod example_bin;
+
 use std::fs;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-fn example(name: &str) -> PathBuf {
-    // target/<profile>/deps/<this test> -> target/<profile>/examples/<name>
-    let exe = std::env::current_exe().unwrap();
-    exe.parent()
-        .unwrap()
-        .parent()
-        .unwrap()
-        .join("examples")
-        .join(name)
-}
+use example_bin::example;
 
 fn runner() -> Command {
     let bin = example("custom_runner");

@@ -2,19 +2,11 @@
 //! (`perf record ... target/release/examples/profile_update 400 1`), in a
 //! tiny version: each of its updates at both sizes, on one and two threads.
 
-use std::path::PathBuf;
+mod example_bin;
+
 use std::process::Command;
 
-fn example(name: &str) -> PathBuf {
-    // target/<profile>/deps/<this test> -> target/<profile>/examples/<name>
-    let exe = std::env::current_exe().unwrap();
-    exe.parent()
-        .unwrap()
-        .parent()
-        .unwrap()
-        .join("examples")
-        .join(name)
-}
+use example_bin::example;
 
 fn run(algo: &str, sizes: &str, threads: &str) -> String {
     let bin = example("profile_update");

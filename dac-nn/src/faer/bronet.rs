@@ -80,7 +80,7 @@ pub(crate) fn member_forward<T: FaerScalar>(m: MemberPass<'_, T>, out: RowBuf<T>
 fn input_grad<T: FaerScalar>(p: &[T], lo: &LayerOffsets, du: &[T], dx: &mut [T], n: usize) {
     let (fi, fo) = (lo.fan_in, lo.fan_out);
     let w = rm(&p[lo.weight..], fi, fo);
-    input_product(dx, rm(du, n, fo), w, Route::Backend);
+    input_product(dx, rm(du, n, fo), w);
 }
 
 /// VJP of one member, shared by the team. `grads` is this member's

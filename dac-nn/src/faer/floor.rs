@@ -327,7 +327,7 @@ impl LayerGemm {
         let out = &mut self.out[k * nout..(k + 1) * nout];
         match self.kind {
             GemmKind::Forward => forward_product(out, rm(a, r, i), rm(b, i, o), self.route),
-            GemmKind::InputGrad => input_product(out, rm(a, r, o), rm(b, i, o), self.route),
+            GemmKind::InputGrad => input_product(out, rm(a, r, o), rm(b, i, o)),
             GemmKind::WeightGrad => weight_product(out, rm(a, r, i), rm(b, r, o), self.route),
         }
     }

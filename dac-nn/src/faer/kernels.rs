@@ -5,11 +5,11 @@
 use dac_core::Real;
 
 /// Independent accumulators for horizontal sums (two AVX2 f32 vectors).
-const LANES: usize = 16;
+pub(crate) const LANES: usize = 16;
 
+/// `sum_l acc[l]`, added pairwise in a fixed order.
 #[inline(always)]
-fn reduce<T: Real>(acc: [T; LANES]) -> T {
-    // Pairwise, fixed order.
+pub(crate) fn reduce<T: Real>(acc: [T; LANES]) -> T {
     let mut a = acc;
     let mut w = LANES;
     while w > 1 {

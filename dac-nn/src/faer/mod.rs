@@ -277,6 +277,27 @@ struct MemberPass<'a, T> {
     mv: &'a MemberViews<T>,
 }
 
+impl<'a, T> MemberPass<'a, T> {
+    /// Member `e`'s pass: its block of the ensemble's parameters `params`
+    /// and its buffers of the tape's `members`.
+    fn of(
+        lay: &'a Layout,
+        params: &'a [T],
+        input: &'a [T],
+        batch: usize,
+        members: &'a [MemberTape<T>],
+        e: usize,
+    ) -> Self {
+        Self {
+            lay,
+            p: &params[e * lay.per_member..(e + 1) * lay.per_member],
+            input,
+            batch,
+            mv: &members[e].views,
+        }
+    }
+}
+
 impl<T> Clone for MemberPass<'_, T> {
     fn clone(&self) -> Self {
         *self
@@ -527,10 +548,8 @@ fn forward_product<T: FaerScalar>(out: &mut [T], x: MatRef<'_, T>, w: MatRef<'_,
 }
 
 /// `dx = du W^T`, the input gradient of the layer of [`forward_product`],
-/// by faer's GEMM at every shape (the route is for symmetry with the
-/// other products and the floor benchmark).
-fn input_product<T: FaerScalar>(dx: &mut [T], du: MatRef<'_, T>, w: MatRef<'_, T>, route: Route) {
-    debug_assert!(route == Route::Faer || !narrow_shape(GemmKind::InputGrad, w.ncols()));
+/// by faer's GEMM at every shape ([`narrow_shape`] names none for it).
+fn input_product<T: FaerScalar>(dx: &mut [T], du: MatRef<'_, T>, w: MatRef<'_, T>) {
     let (n, fi) = (du.nrows(), w.nrows());
     gemm(rm_mut(dx, n, fi), Accum::Replace, du, w.transpose());
 }
@@ -784,12 +803,12 @@ fn member_backward<T: FaerScalar>(
         if l == 0 {
             if let Some(gi) = gin {
                 let gi = unsafe { gi.rows_mut(fi, r.clone()) };
-                input_product(gi, du_own, w, Route::Backend);
+                input_product(gi, du_own, w);
             }
             break;
         }
         let dx = unsafe { next.rows_mut(fi, r.clone()) };
-        input_product(dx, du_own, w, Route::Backend);
+        input_product(dx, du_own, w);
         // Through layer l-1's activation (and LayerNorm) to its pre-activation.
         let prev = &lay.layers[l - 1];
         match prev.ln {
@@ -918,15 +937,8 @@ impl<T: FaerScalar> Backend for Faer<T> {
         let out = tape.output_view;
         let residual = lay.spec.residual;
         self.spread(k, macs, &|e, team| {
-            let pm = &p[e * lay.per_member..(e + 1) * lay.per_member];
             let oe = out.sub(e * out_len, out_len);
-            let m = MemberPass {
-                lay,
-                p: pm,
-                input,
-                batch,
-                mv: &members[e].views,
-            };
+            let m = MemberPass::of(lay, p, input, batch, members, e);
             if residual {
                 bronet::member_forward(m, oe, team);
             } else {
@@ -987,14 +999,7 @@ impl<T: FaerScalar> Backend for Faer<T> {
                 (Some(_), _) => Some(members[e].views.gin),
             };
             let go = &grad_output[e * out_len..(e + 1) * out_len];
-            let pm = &p[e * pm_len..(e + 1) * pm_len];
-            let m = MemberPass {
-                lay,
-                p: pm,
-                input,
-                batch,
-                mv: &members[e].views,
-            };
+            let m = MemberPass::of(lay, p, input, batch, members, e);
             let g = member_grads(e);
             if residual {
                 bronet::member_backward(m, go, g, gi, team);

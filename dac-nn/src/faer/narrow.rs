@@ -19,11 +19,10 @@ use std::any::TypeId;
 
 use dac_core::Real;
 
+use super::kernels::{LANES, reduce};
+
 /// Rows [`dot_rows`] computes at once.
 const ROWS: usize = 6;
-
-/// Interleaved partial sums of one [`dot_rows`] dot product.
-const LANES: usize = 16;
 
 /// Output columns [`weighted_row_sum`] keeps in registers over all rows.
 const SPAN: usize = 64;
@@ -85,14 +84,7 @@ fn portable_dot_rows<T: Real>(c: &mut [T], a: &[T], w: &[T]) {
                 *s = mul_add(x, v, *s);
             }
         }
-        let mut width = LANES;
-        while width > 1 {
-            width /= 2;
-            for l in 0..width {
-                acc[l] += acc[l + width];
-            }
-        }
-        let mut sum = acc[0];
+        let mut sum = reduce(acc);
         for (&x, &v) in row[body..].iter().zip(&w[body..]) {
             sum = mul_add(x, v, sum);
         }
