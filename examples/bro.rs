@@ -66,7 +66,7 @@ fn main() -> anyhow::Result<()> {
     // BRO's paper reports its scores at 1M env steps: the last evaluation.
     let args = Args::parse_scored(
         "two-hour",
-        dac_run::aggregate::Point::Final,
+        dac_run::analysis::aggregate::Point::Final,
         &["--env-steps", "--override"],
         &[],
         USAGE,

@@ -24,7 +24,7 @@ use dac_core::config::{CommonConfig, DacConfig, TrainerConfig};
 use dac_core::envs::Pendulum;
 use dac_core::{Agent, Dac, Env, Trainer};
 use dac_nn::Faer;
-use dac_run::plot::{HeatPanel, heatmaps_png};
+use dac_run::analysis::plot::{HeatPanel, heatmaps_png};
 
 const USAGE: &str = "figure2 [--steps N] [--seed S] [--out DIR]";
 /// Grid cells along theta and along the action.

@@ -82,10 +82,10 @@ fn main() -> anyhow::Result<()> {
     }
     .run(&args)?;
     if let Some(out) = out {
-        let d = dac_run::dynamics::collect(&out)?;
-        dac_run::dynamics::write_csv(&d, &out.join("dynamics.csv"))?;
+        let d = dac_run::analysis::dynamics::collect(&out)?;
+        dac_run::analysis::dynamics::write_csv(&d, &out.join("dynamics.csv"))?;
         let picture = out.join("figure3.png");
-        dac_run::plot::dynamics_png(&d, &picture)?;
+        dac_run::analysis::plot::dynamics_png(&d, &picture)?;
         println!("wrote {}", picture.display());
     }
     Ok(())

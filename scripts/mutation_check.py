@@ -108,19 +108,19 @@ KERNELS = "dac-nn/src/faer/kernels.rs"
 NARROW = "dac-nn/src/faer/narrow.rs"
 PRESETS_DAC = "dac-run/src/algorithms/dac.rs"
 NN = "dac-nn/src/faer/mod.rs"
-SWEEP = "dac-run/src/sweep.rs"
+SWEEP = "dac-run/src/sweep/grid.rs"
 BRONET = "dac-nn/src/faer/bronet.rs"
 RENDER = "dac-env/src/render.rs"
 GL = "dac-env/src/gl.rs"
 CLI_RENDER = "dac-run/src/render.rs"
-AGGREGATE = "dac-run/src/aggregate.rs"
-PLOT = "dac-run/src/plot.rs"
-RUN = "dac-run/src/training.rs"
+AGGREGATE = "dac-run/src/analysis/aggregate.rs"
+PLOT = "dac-run/src/analysis/plot.rs"
+RUN = "dac-run/src/run/training.rs"
 BUILD = "dac-run/src/build.rs"
 THREADS = "dac-run/src/threads.rs"
 OUTPUT = "dac-run/src/output.rs"
-SWEEPFILE = "dac-run/src/sweepfile.rs"
-SLURM = "dac-run/src/slurm.rs"
+SWEEPFILE = "dac-run/src/sweep/sweepfile.rs"
+SLURM = "dac-run/src/sweep/slurm.rs"
 CLI_MOD = "dac-run/src/cli/mod.rs"
 
 PY_VEC = "dac-py/src/vec_env.rs"
@@ -244,9 +244,9 @@ MUTATIONS = [
         "    if false {\n",
     )]),
     ("sweep: a cell locked by another worker counts as failed", SWEEP, [
-        ("                    } else if crate::lock::is_held(&c.dir) {\n",
+        ("                    } else if crate::run::lock::is_held(&c.dir) {\n",
          "                    } else if false {\n"),
-        ("                            Err(_) if crate::lock::is_held(&c.dir) => Outcome::RunningElsewhere,\n",
+        ("                            Err(_) if crate::run::lock::is_held(&c.dir) => Outcome::RunningElsewhere,\n",
          ""),
     ]),
     ("integers: a seed above i64::MAX cast to a negative", CLI_MOD, [(

@@ -3,7 +3,7 @@
 //! to the trainer's exact state.
 
 use dac_run::build::make_trainer;
-use dac_run::checkpoint::{self, RunInfo};
+use dac_run::run::checkpoint::{self, RunInfo};
 use dac_run::config::{RunConfig, parse_override};
 
 #[test]

@@ -381,7 +381,7 @@ fn cells_locked_by_another_worker_are_running_elsewhere_not_failed() {
         format!("{BASE}[axes]\nalgo = [\"dac\"]\ntask = [\"pendulum\"]\nseed = 4\n"),
     )
     .unwrap();
-    let s = dac_run::sweepfile::SweepFile::read(&file, Some(&root.join("runs"))).unwrap();
+    let s = dac_run::sweep::sweepfile::SweepFile::read(&file, Some(&root.join("runs"))).unwrap();
     let cells = s.cells().unwrap();
     // Hold cell 1's lock, as a worker training it would.
     let held = &cells[1].cell.dir;
@@ -430,7 +430,7 @@ fn cells_locked_by_another_worker_are_running_elsewhere_not_failed() {
     }
     for c in &cells {
         assert!(
-            dac_run::run_dir::RunDir::new(&c.cell.dir).is_complete(),
+            dac_run::run::run_dir::RunDir::new(&c.cell.dir).is_complete(),
             "cell {} incomplete",
             c.index
         );

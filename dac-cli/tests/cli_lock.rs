@@ -109,7 +109,7 @@ fn a_starting_writer_is_in_use_not_missing() {
     let root = scratch("lock-starting");
     let dir = root.join("run");
     fs::create_dir_all(&dir).unwrap();
-    let held = dac_run::lock::RunLock::acquire(&dir).unwrap();
+    let held = dac_run::run::lock::RunLock::acquire(&dir).unwrap();
     let e = fails(dac().arg("resume").arg(&dir).output().unwrap());
     let pid = format!("PID {}", std::process::id());
     assert!(

@@ -15,7 +15,7 @@ use dac_core::env::Env;
 use dac_core::replay::Batch;
 use dac_core::{ActionRepeat, UpdateMetrics};
 use dac_run::RunConfig;
-use dac_run::checkpoint::{self, RunInfo};
+use dac_run::run::checkpoint::{self, RunInfo};
 use serde_json::{Value, json};
 use toml::Value as T;
 

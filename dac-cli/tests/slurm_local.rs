@@ -209,7 +209,7 @@ fn a_sweep_runs_as_a_slurm_array_survives_a_requeue_and_equals_the_local_run() {
                             !s["complete"].as_bool().unwrap_or(true)
                                 && (1000..=10_000).contains(&st)
                         })
-                        && dac_run::lock::is_held(&cells[i])
+                        && dac_run::run::lock::is_held(&cells[i])
                 });
                 target.is_some()
             },

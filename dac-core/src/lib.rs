@@ -34,7 +34,6 @@ pub mod quantile;
 pub mod real;
 pub mod replay;
 pub mod state;
-pub mod stats;
 pub mod tanh_normal;
 pub mod trainer;
 

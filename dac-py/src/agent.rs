@@ -9,7 +9,7 @@ use std::path::PathBuf;
 use dac_core::replay::Batch;
 use dac_core::{Agent as _, Metric, UpdateMetrics};
 use dac_run::RunConfig;
-use dac_run::checkpoint::{self, RunInfo};
+use dac_run::run::checkpoint::{self, RunInfo};
 use numpy::{PyArray1, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyKeyError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
@@ -152,7 +152,7 @@ impl Agent {
     fn load(path: PathBuf, backend: Option<&str>, threads: Option<usize>) -> PyResult<Self> {
         guard(|| {
             let (mut config, state, file) =
-                dac_run::evaluate::saved_agent(&path, None).map_err(runtime_error)?;
+                dac_run::run::evaluate::saved_agent(&path, None).map_err(runtime_error)?;
             let (_, info) = checkpoint::load_agent(&file).map_err(runtime_error)?;
             if let Some(b) = backend {
                 config.backend = match b {
@@ -170,7 +170,7 @@ impl Agent {
                 config.check().map_err(|e| value_error(e.into()))?;
             }
             let mut agent = Agent::build(config, info.obs_dim, info.action_dim)?;
-            dac_run::evaluate::import_agent(&mut *agent.agent, &state, &file, &agent.config.task)
+            dac_run::run::evaluate::import_agent(&mut *agent.agent, &state, &file, &agent.config.task)
                 .map_err(runtime_error)?;
             agent.updates = info.updates;
             Ok(agent)

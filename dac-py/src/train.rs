@@ -9,7 +9,7 @@ use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 
 use dac_run::Console;
-use dac_run::training::{EvalHook, Hooks, StopHook};
+use dac_run::run::training::{EvalHook, Hooks, StopHook};
 use pyo3::exceptions::{PyKeyboardInterrupt, PyRuntimeError};
 use pyo3::prelude::*;
 
@@ -69,7 +69,7 @@ fn finish(
             Ok(json_to_py(py, &value)?.unbind())
         }
         Err(e) => {
-            let stopped = dac_run::stop::is_interrupted(&e);
+            let stopped = dac_run::run::stop::is_interrupted(&e);
             if let Some(err) = caught.lock().expect("not poisoned").take() {
                 // Ctrl-C: say where the checkpoint stands (Python's own
                 // KeyboardInterrupt carries no message).
@@ -111,7 +111,7 @@ pub fn train(
         let caught = Caught::default();
         let hooks = hooks(callback, &caught);
         let result =
-            py.detach(|| dac_run::training::train_with(&run_dir, config, console(progress), hooks));
+            py.detach(|| dac_run::run::training::train_with(&run_dir, config, console(progress), hooks));
         finish(py, result, &caught)
     })
 }
@@ -131,7 +131,7 @@ pub fn resume(
         let caught = Caught::default();
         let hooks = hooks(callback, &caught);
         let result = py.detach(|| {
-            dac_run::resume::resume_with(&run_dir, None, steps, console(progress), hooks)
+            dac_run::run::resume::resume_with(&run_dir, None, steps, console(progress), hooks)
         });
         finish(py, result, &caught)
     })

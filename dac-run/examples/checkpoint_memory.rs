@@ -22,8 +22,8 @@ use anyhow::{Context, Result, bail};
 use dac_core::replay::ReplayBuffer;
 use dac_core::state::{TensorData, TensorMap};
 use dac_run::build::make_trainer;
-use dac_run::checkpoint::{self, RunInfo};
 use dac_run::config::{RunConfig, parse_override};
+use dac_run::run::checkpoint::{self, RunInfo};
 use safetensors::tensor::{Dtype, TensorView};
 
 const ROWS: usize = 1_000_000;

@@ -368,7 +368,7 @@ impl RunConfig {
 
     /// A key of what the run computes: 12 hex digits of the 64-bit FNV-1a
     /// hash of [`Self::to_toml`] with `threads` set to 1 (a resumed run may
-    /// change its threads, see `crate::resume::RESUMABLE_CHANGES`). Sweep
+    /// change its threads, see `crate::run::resume::RESUMABLE_CHANGES`). Sweep
     /// files name each cell's directory with it, so that a changed base
     /// config never lands in the directory of an old result. FNV-1a, not
     /// std's hasher: its value is fixed by its definition, so keys stay

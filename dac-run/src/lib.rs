@@ -8,15 +8,12 @@
 //! - [`config`]: run configs, resolved from defaults, a preset, a TOML file
 //!   and overrides, and checked.
 //! - [`build`]: the environments, the agent and the trainer of a config.
-//! - A run directory ([`run_dir`]) trained ([`training`]),
-//!   logged ([`logger`]), checkpointed atomically ([`checkpoint`]) under a
-//!   one-writer lock ([`lock`]), resumed exactly ([`resume`]), stopped on a
-//!   scheduler's signal ([`stop`]); saved agents evaluated ([`evaluate`]) and
-//!   rendered ([`render`]).
-//! - Grids: sweeps over arms x tasks x seeds ([`sweep`]), sweep files of any
-//!   axes run locally or as Slurm job arrays ([`sweepfile`], [`slurm`]).
-//! - Results: RLiable statistics ([`aggregate`]), training dynamics
-//!   ([`dynamics`]), PNG plots ([`plot`]).
+//! - [`run`]: a run directory trained, logged, checkpointed atomically under
+//!   a one-writer lock, resumed exactly, stopped on a scheduler's signal;
+//!   saved agents evaluated; [`render`]: their episodes drawn.
+//! - [`sweep`]: sweeps over arms x tasks x seeds, sweep files of any axes
+//!   run locally or as Slurm job arrays.
+//! - [`analysis`]: RLiable statistics, training dynamics, PNG plots.
 //! - [`cli`]: the `dac` command line over the installed registry.
 //!
 //! A user's own environment gets all of it from a binary of its own:
@@ -42,34 +39,23 @@ macro_rules! outln {
     };
 }
 
-pub mod aggregate;
 pub mod algorithm;
 pub mod algorithms;
+pub mod analysis;
 pub mod backend;
 pub mod build;
-pub mod checkpoint;
 pub mod cli;
 pub mod config;
-pub mod dynamics;
-pub mod evaluate;
-pub mod lock;
-pub mod logger;
 pub mod output;
-pub mod plot;
 pub mod preset;
 pub mod registry;
 pub mod render;
-pub mod resume;
-pub mod run_dir;
-pub mod slurm;
-pub mod stop;
+pub mod run;
 pub mod sweep;
-pub mod sweepfile;
 pub mod threads;
-pub mod training;
 
 pub use algorithm::{Algo, Algorithm, Entry};
 pub use config::RunConfig;
-pub use logger::Console;
 pub use registry::Registry;
-pub use run_dir::{RunDir, Summary};
+pub use run::logger::Console;
+pub use run::run_dir::{RunDir, Summary};

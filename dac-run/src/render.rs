@@ -255,12 +255,12 @@ impl GifSink {
 
 /// Plays the saved agent of run directory `dir` and writes the video.
 pub fn render_run(dir: &Path, o: &RenderOptions) -> Result<Rendered> {
-    let (config, state, file) = crate::evaluate::saved_agent(dir, o.checkpoint.as_deref())?;
+    let (config, state, file) = crate::run::evaluate::saved_agent(dir, o.checkpoint.as_deref())?;
     let out = o.out.clone().unwrap_or_else(|| dir.join("episode.gif"));
     let mut agent = None;
     render_with(&config, o, &out, |obs_dim, action_dim| {
         let mut a = crate::build::make_agent(&config, obs_dim, action_dim)?;
-        crate::evaluate::import_agent(&mut a, &state, &file, &config.task)?;
+        crate::run::evaluate::import_agent(&mut a, &state, &file, &config.task)?;
         Ok(&mut **agent.insert(a))
     })
 }

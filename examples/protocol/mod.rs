@@ -10,8 +10,8 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use dac_run::aggregate::{self, Options, Point};
-use dac_run::plot;
+use dac_run::analysis::aggregate::{self, Options, Point};
+use dac_run::analysis::plot;
 use dac_run::sweep::{self, Arm, Outcome, Sweep};
 use toml::Value;
 

@@ -5,19 +5,20 @@
 
 use std::path::PathBuf;
 
-use crate::aggregate::{self, Point};
 use crate::algorithm::Algo;
+use crate::analysis::aggregate::{self, Point};
+use crate::analysis::plot;
+use crate::build;
 use crate::config::{BackendKind, RunConfig, Threads, parse_override};
-use crate::logger::Console;
-use crate::plot;
-use crate::stop;
+use crate::run::logger::Console;
+use crate::run::stop;
+use crate::run::{evaluate, resume, training};
 use crate::sweep::{self, Outcome, Sweep};
-use crate::{build, evaluate, resume, training};
 use anyhow::{Result, bail};
 use clap::{Args, Parser, Subcommand};
 
 mod sweepfile_cmd;
-use dac_core::stats::Bootstrap;
+use crate::analysis::stats::Bootstrap;
 use toml::Value;
 
 #[derive(Parser)]
@@ -418,7 +419,7 @@ struct SweepSlurmArgs {
     cells_per_task: usize,
     /// The cluster's MaxArraySize: an array needing task ids from it on is
     /// refused with the --cells-per-task that fits.
-    #[arg(long, default_value_t = crate::slurm::DEFAULT_MAX_ARRAY_SIZE)]
+    #[arg(long, default_value_t = crate::sweep::slurm::DEFAULT_MAX_ARRAY_SIZE)]
     max_array_size: usize,
     /// sbatch --account.
     #[arg(long)]
@@ -899,10 +900,10 @@ fn aggregate_cmd(a: AggregateArgs) -> Result<()> {
 fn plot_cmd(a: PlotArgs) -> Result<()> {
     if a.dynamics {
         let out = a.out.unwrap_or_else(|| a.dir.clone());
-        let d = crate::dynamics::collect(&a.dir)?;
+        let d = crate::analysis::dynamics::collect(&a.dir)?;
         std::fs::create_dir_all(&out)?;
-        crate::dynamics::write_csv(&d, &out.join("dynamics.csv"))?;
-        crate::plot::dynamics_png(&d, &out.join("dynamics.png"))?;
+        crate::analysis::dynamics::write_csv(&d, &out.join("dynamics.csv"))?;
+        crate::analysis::plot::dynamics_png(&d, &out.join("dynamics.png"))?;
         outln!(
             "wrote {} and {}",
             out.join("dynamics.png").display(),

@@ -1,14 +1,14 @@
 //! `dac sweep plan|run|slurm|status FILE` and `dac aggregate FILE`: the
-//! commands of a sweep file ([`crate::sweepfile`]).
+//! commands of a sweep file ([`crate::sweep::sweepfile`]).
 
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use crate::aggregate::{self, Excluded, Found};
-use crate::run_dir::RunDir;
-use crate::slurm;
+use crate::analysis::aggregate::{self, Excluded, Found};
+use crate::run::run_dir::RunDir;
 use crate::sweep;
-use crate::sweepfile::{
+use crate::sweep::slurm;
+use crate::sweep::sweepfile::{
     self, ARM, CellState, PlanCell, SweepFile, cell_state, format_indices, parse_indices,
 };
 use anyhow::{Result, anyhow, bail};
@@ -164,7 +164,7 @@ fn slurm_cmd(a: &SweepSlurmArgs) -> Result<()> {
     if let Some(d) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(d)?;
     }
-    crate::checkpoint::write_atomic(&path, text.as_bytes())?;
+    crate::run::checkpoint::write_atomic(&path, text.as_bytes())?;
     let tasks = slurm::task_ids(cells.len(), a.cells_per_task, opts.only.as_deref());
     outln!(
         "wrote {} ({} cells, {} array tasks of {} cells, {} CPUs each)",

@@ -1,6 +1,6 @@
 //! One training session over a run directory: holds its lock, drives the
 //! trainer, writes logs, checkpoints, videos, the summary and the final
-//! agent. [`train`] starts a fresh run; [`crate::resume`] continues one.
+//! agent. [`train`] starts a fresh run; [`crate::run::resume`] continues one.
 
 use std::fs;
 use std::io::Write;
@@ -11,11 +11,11 @@ use anyhow::{Context, Result, anyhow, bail};
 use dac_core::{Agent, EvalRecord, StateError};
 
 use crate::build::{RunTrainer, VIDEO_SIZE, make_trainer};
-use crate::checkpoint::{self, RunInfo};
 use crate::config::RunConfig;
-use crate::lock::RunLock;
-use crate::logger::{Console, Logger, bar, open_log};
-use crate::run_dir::{RunDir, Summary};
+use crate::run::checkpoint::{self, RunInfo};
+use crate::run::lock::RunLock;
+use crate::run::logger::{Console, Logger, bar, open_log};
+use crate::run::run_dir::{RunDir, Summary};
 
 /// A run directory being trained.
 pub(crate) struct Session {
@@ -47,13 +47,13 @@ pub struct Hooks {
     /// ends the run at the next safe point, as a stop request does: the
     /// checkpoint is written there (mid-episode on an environment that
     /// cannot snapshot itself, at the end of the episode), then the run
-    /// returns that error, with the [`crate::stop::Interrupted`] step as
+    /// returns that error, with the [`crate::run::stop::Interrupted`] step as
     /// its cause; `dac resume` continues it. At the last evaluation the run
     /// completes first.
     pub on_eval: Option<EvalHook>,
-    /// Asked between agent steps, with [`crate::stop::requested`]: `true`
+    /// Asked between agent steps, with [`crate::run::stop::requested`]: `true`
     /// stops the run as a signal does (checkpoint, then
-    /// [`crate::stop::Interrupted`]).
+    /// [`crate::run::stop::Interrupted`]).
     pub stop: Option<StopHook>,
 }
 
@@ -174,15 +174,15 @@ impl Session {
         let mut failed: Option<anyhow::Error> = None;
         while self.trainer.step_count() < total {
             // The safe point: between agent steps. A stop request (SIGTERM,
-            // SIGUSR1; see crate::stop) or a callback's error checkpoints
+            // SIGUSR1; see crate::run::stop) or a callback's error checkpoints
             // here and ends the session; mid-episode on an environment that
             // cannot snapshot itself, the next steps are taken until one can.
-            if failed.is_some() || crate::stop::requested() || self.hooks.stop_requested() {
+            if failed.is_some() || crate::run::stop::requested() || self.hooks.stop_requested() {
                 let t = elapsed(&self);
                 if self.checkpoint(t)? {
                     let step = self.trainer.step_count();
                     self.logger.bar.abandon();
-                    let stopped = crate::stop::Interrupted { step: Some(step) };
+                    let stopped = crate::run::stop::Interrupted { step: Some(step) };
                     return Err(match failed {
                         // The callback's error, with where the run stopped.
                         Some(e) => anyhow::Error::new(stopped).context(format!("{e:#}")),

@@ -30,7 +30,7 @@ use toml::{Table, Value};
 
 use crate::algorithm::Algo;
 use crate::config::{RunConfig, fnv1a, merge};
-use crate::run_dir::RunDir;
+use crate::run::run_dir::RunDir;
 use crate::sweep::{self, Arm, Cell};
 
 /// The axis name of the arms (algorithms, or algorithms with a preset).
@@ -548,7 +548,7 @@ pub fn cell_state(dir: &Path) -> CellState {
     let rd = RunDir::new(dir);
     if rd.is_complete() {
         CellState::Complete
-    } else if crate::lock::is_held(dir) {
+    } else if crate::run::lock::is_held(dir) {
         CellState::Running
     } else if rd.config().exists() {
         CellState::Interrupted

@@ -18,8 +18,8 @@ use crate::algorithm::Algo;
 use crate::algorithms::{DAC, SAC};
 use crate::config::RunConfig;
 
-use crate::logger::Console;
-use crate::run_dir::{RunDir, Summary};
+use crate::run::logger::Console;
+use crate::run::run_dir::{RunDir, Summary};
 
 /// The ten tasks of the paper's Table 2.
 pub const TABLE2: [&str; 10] = [
@@ -267,7 +267,7 @@ pub enum Outcome {
     Done(Summary),
     /// Failed, with the error.
     Failed(String),
-    /// Stopped by SIGTERM or SIGUSR1 ([`crate::stop`]): checkpointed if it
+    /// Stopped by SIGTERM or SIGUSR1 ([`crate::run::stop`]): checkpointed if it
     /// had started, not started otherwise; the next sweep resumes it.
     Interrupted,
     /// Its run directory is locked by another live process (a second
@@ -323,26 +323,26 @@ pub fn run(cells: &[Cell], workers: usize, quiet: bool) -> Result<Vec<Outcome>> 
                     );
                     let outcome = if rd.is_complete() {
                         Outcome::Skipped
-                    } else if crate::stop::requested() {
+                    } else if crate::run::stop::requested() {
                         Outcome::Interrupted
-                    } else if crate::lock::is_held(&c.dir) {
+                    } else if crate::run::lock::is_held(&c.dir) {
                         Outcome::RunningElsewhere
                     } else {
                         if !quiet {
                             outln!("[{:>4}/{n}] start {name}", i + 1);
                         }
                         let r = if rd.config().exists() {
-                            crate::resume::resume(&c.dir, None, None, Console::Quiet)
+                            crate::run::resume::resume(&c.dir, None, None, Console::Quiet)
                         } else {
-                            crate::training::train(&c.dir, c.config.clone(), Console::Quiet)
+                            crate::run::training::train(&c.dir, c.config.clone(), Console::Quiet)
                         };
                         match r {
                             Ok(s) => Outcome::Done(s),
-                            Err(e) if crate::stop::is_interrupted(&e) => Outcome::Interrupted,
+                            Err(e) if crate::run::stop::is_interrupted(&e) => Outcome::Interrupted,
                             // Another worker took the cell between the
                             // check above and this one's start, or has
                             // finished it since.
-                            Err(_) if crate::lock::is_held(&c.dir) => Outcome::RunningElsewhere,
+                            Err(_) if crate::run::lock::is_held(&c.dir) => Outcome::RunningElsewhere,
                             Err(_) if rd.is_complete() => Outcome::Skipped,
                             Err(e) => Outcome::Failed(format!("{e:#}")),
                         }

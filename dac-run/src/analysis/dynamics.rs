@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use serde::Serialize;
 
-use crate::run_dir::RunDir;
+use crate::run::run_dir::RunDir;
 
 /// The four panels: metric key and the axis title.
 pub const METRICS: [(&str, &str); 4] = [

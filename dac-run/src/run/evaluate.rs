@@ -7,9 +7,9 @@ use dac_core::{Agent, EvalRecord};
 
 use crate::backend::BackendKind;
 use crate::build::make_trainer;
-use crate::checkpoint;
 use crate::config::RunConfig;
-use crate::run_dir::RunDir;
+use crate::run::checkpoint;
+use crate::run::run_dir::RunDir;
 
 /// The agent a run directory saved, with the run's config: `file` when
 /// given, else its `agent.safetensors`, else (an unfinished run) its

@@ -1,4 +1,4 @@
-//! PNG figures from [`crate::aggregate`]'s output: learning curves (mean
+//! PNG figures from [`crate::analysis::aggregate`]'s output: learning curves (mean
 //! with 95% bootstrap bands) per task and aggregated over tasks, and an
 //! RLiable-style chart of the aggregates with their intervals (the paper's
 //! Figure 6). Text is drawn with the DejaVu Sans font embedded in the binary
@@ -12,9 +12,9 @@ use anyhow::{Result, anyhow};
 use plotters::prelude::*;
 use plotters::style::FontStyle;
 
-use crate::aggregate::{CurveRow, StatRow};
+use crate::analysis::aggregate::{CurveRow, StatRow};
 
-static FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
+static FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
 static REGISTER: Once = Once::new();
 
 fn register_font() {
@@ -294,20 +294,20 @@ pub fn aggregate_chart(rows: &[StatRow], path: &Path) -> Result<()> {
     Ok(())
 }
 
-/// The paper's Figure 3 from [`crate::dynamics::collect`]: a 2 x 2 grid of
+/// The paper's Figure 3 from [`crate::analysis::dynamics::collect`]: a 2 x 2 grid of
 /// Q_sigma / Q_mu, beta_ub, log10 tau and KL / |A| (with each arm's target
 /// dashed) against agent steps, one line per (arm, task) with the
 /// seeds' min-max band.
-pub fn dynamics_png(d: &crate::dynamics::Dynamics, path: &Path) -> Result<()> {
+pub fn dynamics_png(d: &crate::analysis::dynamics::Dynamics, path: &Path) -> Result<()> {
     register_font();
     let root = BitMapBackend::new(path, (1400, 1000)).into_drawing_area();
     root.fill(&WHITE).map_err(err)?;
     let panels = root.split_evenly((2, 2));
     let arms: std::collections::BTreeSet<&str> = d.rows.iter().map(|r| r.arm.as_str()).collect();
-    for (panel, (metric, title)) in panels.iter().zip(crate::dynamics::METRICS) {
+    for (panel, (metric, title)) in panels.iter().zip(crate::analysis::dynamics::METRICS) {
         let log = metric == "tau";
         let y = |x: f64| if log { x.max(1e-12).log10() } else { x };
-        let mut series: BTreeMap<(&str, &str), Vec<&crate::dynamics::DynamicsRow>> =
+        let mut series: BTreeMap<(&str, &str), Vec<&crate::analysis::dynamics::DynamicsRow>> =
             BTreeMap::new();
         for r in d.rows.iter().filter(|r| r.metric == metric) {
             series.entry((&r.arm, &r.task)).or_default().push(r);
@@ -517,8 +517,8 @@ pub fn heatmaps_png(panels: &[HeatPanel], path: &Path) -> Result<()> {
 
 /// Draws every figure of an aggregate folder into `out`; returns the paths.
 pub fn all(agg_dir: &Path, out: &Path) -> Result<Vec<PathBuf>> {
-    let (curves, stats) = crate::aggregate::read(agg_dir)?;
-    let x_label = if crate::aggregate::read_options(agg_dir)?.env_steps {
+    let (curves, stats) = crate::analysis::aggregate::read(agg_dir)?;
+    let x_label = if crate::analysis::aggregate::read_options(agg_dir)?.env_steps {
         "environment steps"
     } else {
         "agent steps"

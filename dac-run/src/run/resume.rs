@@ -5,12 +5,12 @@ use std::path::Path;
 use anyhow::{Context, Result, anyhow, bail};
 
 use crate::build::make_trainer;
-use crate::checkpoint;
 use crate::config::RunConfig;
-use crate::lock::RunLock;
-use crate::logger::Console;
-use crate::run_dir::{RunDir, Summary};
-use crate::training::{Hooks, session};
+use crate::run::checkpoint;
+use crate::run::lock::RunLock;
+use crate::run::logger::Console;
+use crate::run::run_dir::{RunDir, Summary};
+use crate::run::training::{Hooks, session};
 
 /// Keys a resumed run may change in `config.toml`: they decide how the run
 /// is computed or logged to disk, not what it computes (`trainer.total_steps`
@@ -51,7 +51,7 @@ pub fn resume_with(
     // A `dac train` that is still starting holds the lock before it writes
     // config.toml: where a lock file exists, ask the lock first, so that
     // such a directory is reported as in use, not as no run at all.
-    if !rd.config().exists() && !dir.join(crate::lock::LOCK_FILE).exists() {
+    if !rd.config().exists() && !dir.join(crate::run::lock::LOCK_FILE).exists() {
         return Err(not_a_run());
     }
     let lock = RunLock::acquire(dir)?;

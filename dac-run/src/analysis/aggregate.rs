@@ -22,11 +22,11 @@ use std::collections::BTreeMap;
 use std::fs;
 use std::path::{Path, PathBuf};
 
+use crate::analysis::stats::{self, Aggregate, Bootstrap, Interval};
 use anyhow::{Context, Result, bail};
-use dac_core::stats::{self, Aggregate, Bootstrap, Interval};
 use serde::{Deserialize, Serialize};
 
-use crate::run_dir::RunDir;
+use crate::run::run_dir::RunDir;
 
 /// One run's evaluation curve.
 #[derive(Clone, Debug)]
@@ -173,7 +173,7 @@ pub fn read_run(rd: &RunDir, include_incomplete: bool) -> Result<RunCurve, Strin
     let (steps, returns) = read_eval(&rd.eval()).map_err(|e| format!("{e:#}"))?;
     let complete = match fs::read_to_string(rd.summary()) {
         Err(_) => false,
-        Ok(text) => match serde_json::from_str::<crate::run_dir::Summary>(&text) {
+        Ok(text) => match serde_json::from_str::<crate::run::run_dir::Summary>(&text) {
             Ok(s) => s.complete,
             Err(e) => return Err(format!("summary.json is unreadable ({e})")),
         },

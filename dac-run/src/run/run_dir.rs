@@ -7,10 +7,10 @@
 //! - `metrics.jsonl`: every `metrics_every` gradient steps, one JSON object
 //!   with `update`, `step` and the quantities the algorithm measured
 //!   (`dac_core::UpdateMetrics::visit`; format 2, docs/cli.md);
-//! - `checkpoint.safetensors`: the latest checkpoint (see [`crate::checkpoint`]);
+//! - `checkpoint.safetensors`: the latest checkpoint (see [`crate::run::checkpoint`]);
 //! - `agent.safetensors`: the final agent (parameters, optimiser states);
 //! - `summary.json`: [`Summary`], with `complete = true` once finished;
-//! - `.lock`: the writer's lock ([`crate::lock`]), holding its PID;
+//! - `.lock`: the writer's lock ([`crate::run::lock`]), holding its PID;
 //! - `videos/`: evaluation-episode GIFs (`video_every`).
 
 use std::fs;

@@ -9,7 +9,7 @@
 //! gets SIGUSR1 two minutes before the time limit) and `--requeue`. Its trap
 //! forwards SIGUSR1 and SIGTERM (what `scontrol requeue`, `scancel` and
 //! preemption send) to the running `dac`, which checkpoints at its next
-//! safe point and exits with [`crate::stop::EXIT_REQUEUE`]. After SIGUSR1
+//! safe point and exits with [`crate::run::stop::EXIT_REQUEUE`]. After SIGUSR1
 //! the script then runs `scontrol requeue` on its own job; after SIGTERM it
 //! does not, as the scheduler is already requeueing the job (preemption,
 //! `scontrol requeue`) or ending it (`scancel`), and a second requeue
@@ -22,8 +22,8 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 
-use crate::stop::EXIT_REQUEUE;
-use crate::sweepfile::{PlanCell, SweepFile, format_indices};
+use crate::run::stop::EXIT_REQUEUE;
+use crate::sweep::sweepfile::{PlanCell, SweepFile, format_indices};
 
 /// The sbatch settings of [`script`].
 #[derive(Clone, Debug, Default)]

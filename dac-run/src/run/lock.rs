@@ -103,7 +103,7 @@ impl Drop for RunLock {
     }
 }
 
-/// Deletes the `.<name>.tmp` files of [`crate::checkpoint::write_atomic`]
+/// Deletes the `.<name>.tmp` files of [`crate::run::checkpoint::write_atomic`]
 /// (and its unique-suffixed variants) in `dir`.
 fn remove_stale_temporaries(dir: &Path) -> Result<()> {
     for entry in fs::read_dir(dir).with_context(|| format!("reading {}", dir.display()))? {
