@@ -18,9 +18,10 @@
 
 use std::time::Instant;
 
-use dac_core::config::{CommonConfig, DacConfig, SacConfig};
+use dac_core::config::CommonConfig;
 use dac_core::replay::Batch;
 use dac_core::{Agent, Dac, Sac};
+use dac_core::{DacConfig, SacConfig};
 use dac_nn::Faer;
 use rand::{RngExt, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;

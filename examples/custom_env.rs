@@ -7,7 +7,8 @@
 //!
 //! Run: `cargo run --release --example custom_env`
 
-use dac_core::config::{CommonConfig, DacConfig, TrainerConfig};
+use dac_core::DacConfig;
+use dac_core::config::{CommonConfig, TrainerConfig};
 use dac_core::{Dac, EvalRecord, Observer, Trainer};
 use dac_nn::Faer;
 

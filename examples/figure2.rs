@@ -20,7 +20,8 @@ use std::f64::consts::PI;
 use std::io::Write;
 use std::path::PathBuf;
 
-use dac_core::config::{CommonConfig, DacConfig, TrainerConfig};
+use dac_core::DacConfig;
+use dac_core::config::{CommonConfig, TrainerConfig};
 use dac_core::envs::Pendulum;
 use dac_core::{Agent, Dac, Env, Trainer};
 use dac_nn::Faer;

@@ -87,8 +87,8 @@ def test_cmd(path):
     return TEST_CMD
 
 
-DAC = "dac-core/src/agents/dac.rs"
-SAC = "dac-core/src/agents/sac.rs"
+DAC = "dac-core/src/agents/dac/mod.rs"
+SAC = "dac-core/src/agents/sac/mod.rs"
 SOFT_CORE = "dac-core/src/agents/soft_core.rs"
 LOSSES = "dac-core/src/losses.rs"
 TRAINER = "dac-core/src/trainer.rs"
@@ -96,13 +96,17 @@ FAST = "dac-core/src/fast_f32.rs"
 QUANTILE = "dac-core/src/quantile.rs"
 BOUNDED = "dac-core/src/bounded.rs"
 OPTIM = "dac-core/src/optim.rs"
-CONFIG = "dac-core/src/config.rs"
-TD3 = "dac-core/src/agents/td3.rs"
-OAC = "dac-core/src/agents/oac.rs"
-REDQ = "dac-core/src/agents/redq.rs"
+CONFIG = "dac-core/src/config/common.rs"
+TD3_CONFIG = "dac-core/src/agents/td3/config.rs"
+OAC_CONFIG = "dac-core/src/agents/oac/config.rs"
+REDQ_CONFIG = "dac-core/src/agents/redq/config.rs"
+BRO_CONFIG = "dac-core/src/agents/bro/config.rs"
+TD3 = "dac-core/src/agents/td3/mod.rs"
+OAC = "dac-core/src/agents/oac/mod.rs"
+REDQ = "dac-core/src/agents/redq/mod.rs"
 BANDIT = "dac-core/src/bandit.rs"
 SHIFT = "dac-core/src/nets/shift_actor.rs"
-BRO = "dac-core/src/agents/bro.rs"
+BRO = "dac-core/src/agents/bro/mod.rs"
 METRICS = "dac-core/src/agents/metrics.rs"
 KERNELS = "dac-nn/src/faer/kernels.rs"
 NARROW = "dac-nn/src/faer/narrow.rs"
@@ -288,17 +292,17 @@ MUTATIONS = [
         'script\'s reset list",\n        toml: &[\n            "[trainer]\\ntotal_steps = 3000000\\ninitial_steps = 25000\\nreplay_ratio = 15\\n\\\n',
     )]),
     # Defaults against Table 1 and BRO's code (defaults.rs).
-    ("TD3: exploration sigma 0.1 (TD3's code, not Table 1)", CONFIG, [(
+    ("TD3: exploration sigma 0.1 (TD3's code, not Table 1)", TD3_CONFIG, [(
         "            exploration_std: 0.5,", "            exploration_std: 0.1,")]),
-    ("OAC: beta_UB 4.66 (OAC's script, not Table 1)", CONFIG, [(
+    ("OAC: beta_UB 4.66 (OAC's script, not Table 1)", OAC_CONFIG, [(
         "            optimism: 4.36,", "            optimism: 4.66,")]),
-    ("RedQ: subset of 3", CONFIG, [(
+    ("RedQ: subset of 3", REDQ_CONFIG, [(
         "            target_subset: 2,", "            target_subset: 3,")]),
     ("bandit: learning rate 0.01", BANDIT, [(
         "            learning_rate: 0.1,", "            learning_rate: 0.01,")]),
     ("alpha's Adam beta1 0.5 for every algorithm", CONFIG, [(
         "            temperature_beta1: 0.9,", "            temperature_beta1: 0.5,")]),
-    ("BRO: kappa 0.5", CONFIG, [(
+    ("BRO: kappa 0.5", BRO_CONFIG, [(
         "            kappa: 1.0,", "            kappa: 0.5,")]),
     # Mechanisms (baselines.rs).
     ("TD3: exploration noise of TD3's 0.1 whatever the config", TD3, [(
@@ -323,7 +327,7 @@ MUTATIONS = [
         "action.iter_mut().zip(&self.shifted_mean).zip(&self.std)",
         "action.iter_mut().zip(&self.mean).zip(&self.std)",
     )]),
-    ("OAC: shift of length delta (the released code's rule) by default", CONFIG, [(
+    ("OAC: shift of length delta (the released code's rule) by default", OAC_CONFIG, [(
         "            OacShift::Sqrt2Delta => (2.0 * self.kl_bound).sqrt(),",
         "            OacShift::Sqrt2Delta => self.kl_bound,",
     )]),

@@ -6,7 +6,8 @@
 //! 0.75 of its std, and at init (shift near 0, KL below k*) beta_o rises
 //! while the KL weight falls.
 
-use dac_core::config::{BroConfig, BroNetShape, CommonConfig};
+use dac_core::BroConfig;
+use dac_core::config::{BroNetShape, CommonConfig};
 use dac_core::replay::Batch;
 use dac_core::state::TensorData;
 use dac_core::{Agent, Backend, Bro};

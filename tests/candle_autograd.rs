@@ -31,10 +31,11 @@
 //! through the mean-shift network) are written the same way over BroNets
 //! (module `bro`), checked on faer, candle's manual VJP and candle autograd.
 
-use dac_core::config::{CommonConfig, CopySchedule, DacConfig, Td3Config, Td3Objective};
+use dac_core::config::CommonConfig;
 use dac_core::losses::{OPTIMISM_FLOOR, kl_weight_loss, optimism_loss, temperature_loss};
 use dac_core::replay::Batch;
 use dac_core::{Backend, Dac, MlpSpec, Oac, OacConfig, Redq, RedqConfig, Td3};
+use dac_core::{CopySchedule, DacConfig, Td3Config, Td3Objective};
 use dac_nn::candle::candle_core::{Device, Result, Tensor, Var};
 use dac_nn::{Candle, Faer, Vjp};
 use rand::{RngExt, SeedableRng};
@@ -810,7 +811,8 @@ fn comparison_rejects_a_perturbed_gradient() {
 
 mod bro {
     use super::*;
-    use dac_core::config::{BroConfig, BroNetShape};
+    use dac_core::BroConfig;
+    use dac_core::config::BroNetShape;
     use dac_core::{Agent, Bro};
 
     const N: usize = 5;

@@ -1,8 +1,9 @@
 //! One seed, one backend, one thread count: the same run, bit for bit.
 
-use dac_core::config::{CommonConfig, DacConfig, SacConfig, TrainerConfig};
+use dac_core::config::{CommonConfig, TrainerConfig};
 use dac_core::envs::Pendulum;
 use dac_core::{Agent, Dac, Sac, Trainer};
+use dac_core::{DacConfig, SacConfig};
 use dac_nn::Faer;
 
 fn common() -> CommonConfig {
@@ -35,7 +36,7 @@ fn trainer_config(seed: u64) -> dac_core::Checked<TrainerConfig> {
 fn dac_run(seed: u64, threads: usize) -> (Vec<f32>, Vec<f64>, u64) {
     let config = DacConfig {
         common: common(),
-        copy_schedule: dac_core::config::CopySchedule::Every { every: 250 },
+        copy_schedule: dac_core::CopySchedule::Every { every: 250 },
         ..DacConfig::default()
     }
     .check()

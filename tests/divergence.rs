@@ -1,7 +1,8 @@
 //! A diverging simulation is reported, the environment reset, training
 //! goes on, and nothing non-finite reaches the replay buffer.
 
-use dac_core::config::{CommonConfig, SacConfig, TrainerConfig};
+use dac_core::SacConfig;
+use dac_core::config::{CommonConfig, TrainerConfig};
 use dac_core::envs::Pendulum;
 use dac_core::replay::Batch;
 use dac_core::{

@@ -3,9 +3,10 @@
 //! inputs. Criterion: the largest deviation between the analytic and the
 //! numerical gradient, relative to the largest gradient entry, is < 1e-4.
 
-use dac_core::config::{CommonConfig, CopySchedule, DacConfig, SacConfig};
+use dac_core::config::CommonConfig;
 use dac_core::replay::Batch;
 use dac_core::{Backend, Dac, Sac};
+use dac_core::{CopySchedule, DacConfig, SacConfig};
 use dac_nn::Faer;
 use rand::{RngExt, SeedableRng};
 use rand_distr::StandardNormal;
@@ -247,7 +248,7 @@ fn ablated_conservative_actor_loss_gradients() {
 #[test]
 fn td3_critic_and_actor_loss_gradients() {
     use dac_core::Td3;
-    use dac_core::config::{Td3Config, Td3Objective};
+    use dac_core::{Td3Config, Td3Objective};
     for objective in [Td3Objective::FirstCritic, Td3Objective::Bound] {
         let config = Td3Config {
             common: small(false),

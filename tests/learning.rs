@@ -7,12 +7,10 @@
 //! the solved level of -200. A random policy scores about -1,200.
 //! Release mode only: in debug it would take minutes.
 
-use dac_core::config::{
-    CommonConfig, CopySchedule, DacConfig, OacConfig, RedqConfig, SacConfig, Td3Config,
-    TrainerConfig,
-};
+use dac_core::config::{CommonConfig, TrainerConfig};
 use dac_core::envs::{Pendulum, pendulum::SOLVED_RETURN};
 use dac_core::{Agent, AlgoMetrics, Dac, Oac, Observer, Redq, Sac, Td3, Trainer, UpdateMetrics};
+use dac_core::{CopySchedule, DacConfig, OacConfig, RedqConfig, SacConfig, Td3Config};
 use dac_nn::Faer;
 
 const BUDGET: u64 = 10_000;
@@ -335,7 +333,8 @@ fn top_solves_pendulum_on_three_seeds_with_a_learning_bandit() {
 #[cfg_attr(debug_assertions, ignore = "trains agents: run with --release")]
 fn bro_solves_pendulum_on_three_seeds_exploring_with_its_shift() {
     use dac_core::Bro;
-    use dac_core::config::{BroConfig, BroNetShape};
+    use dac_core::BroConfig;
+    use dac_core::config::BroNetShape;
     let shape = BroNetShape {
         width: 64,
         blocks: 1,

@@ -3,8 +3,9 @@
 //! random target subset; OAC's optimistic shift of the exploration mean;
 //! DAC's ablation switches (fixed beta_ub and tau, no KL penalty).
 
-use dac_core::config::{CommonConfig, OacConfig, OacShift, RedqConfig, TargetUpdate, Td3Config};
+use dac_core::config::CommonConfig;
 use dac_core::{Agent, Oac, Redq, Td3};
+use dac_core::{OacConfig, OacShift, RedqConfig, TargetUpdate, Td3Config};
 use dac_nn::Faer;
 use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
@@ -268,7 +269,7 @@ fn oac_shift_has_the_kl_bound_length_along_sigma_g() {
 #[test]
 fn dac_ablation_switches_fix_the_adjusters_and_drop_the_penalty() {
     use dac_core::Dac;
-    use dac_core::config::DacConfig;
+    use dac_core::DacConfig;
     let make = |f: fn(&mut DacConfig)| {
         let mut c = DacConfig {
             common: CommonConfig {

@@ -8,13 +8,13 @@
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use dac_core::config::{BroConfig, BroNetShape};
-use dac_core::config::{
-    CommonConfig, DacConfig, OacConfig, RedqConfig, SacConfig, Td3Config, TrainerConfig,
-};
+use dac_core::BroConfig;
+use dac_core::config::BroNetShape;
+use dac_core::config::{CommonConfig, TrainerConfig};
 use dac_core::envs::Pendulum;
 use dac_core::replay::Batch;
 use dac_core::{Agent, Bro, Dac, Oac, Redq, Sac, Td3, Trainer};
+use dac_core::{DacConfig, OacConfig, RedqConfig, SacConfig, Td3Config};
 use dac_nn::Faer;
 
 struct Counting;

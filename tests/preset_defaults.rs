@@ -5,7 +5,8 @@
 //! Each preset's fragment is read on top of the dac-core defaults, as the
 //! CLI applies it (the resolution itself is tested with the presets).
 
-use dac_core::config::{CopySchedule, DacConfig, OptimisticInit, ResetInit, ResetTiming};
+use dac_core::config::{ResetInit, ResetTiming};
+use dac_core::{CopySchedule, DacConfig, OptimisticInit};
 use dac_core::{RedqConfig, TrainerConfig};
 use dac_run::registry;
 use toml::Table;

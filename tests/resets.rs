@@ -5,15 +5,15 @@
 //! released `train_parallel.py`) without touching the replay buffer or its
 //! counters.
 
-use dac_core::config::{
-    CommonConfig, CopySchedule, DacConfig, OacConfig, OptimisticInit, RedqConfig, ResetInit,
-    SacConfig, Td3Config, TrainerConfig,
-};
+use dac_core::config::{CommonConfig, ResetInit, TrainerConfig};
 use dac_core::envs::Pendulum;
 use dac_core::replay::Batch;
 use dac_core::state::TensorMap;
 use dac_core::{
     Agent, AgentState, Bro, Dac, Oac, Redq, Sac, StateError, Td3, Trainer, UpdateMetrics,
+};
+use dac_core::{
+    CopySchedule, DacConfig, OacConfig, OptimisticInit, RedqConfig, SacConfig, Td3Config,
 };
 use dac_nn::Faer;
 

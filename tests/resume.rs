@@ -2,11 +2,12 @@
 //! environment that snapshots itself, and restored into fresh objects
 //! continues bit for bit; mismatched snapshots are refused.
 
-use dac_core::config::{CommonConfig, DacConfig, ResetInit, ResetTiming, SacConfig, TrainerConfig};
+use dac_core::config::{CommonConfig, ResetInit, ResetTiming, TrainerConfig};
 use dac_core::env::{ActionSpec, EnvError, ObservationSpec, StepOutcome};
 use dac_core::envs::Pendulum;
 use dac_core::state::StateError;
 use dac_core::{Agent, Dac, Env, Observer, Sac, Trainer};
+use dac_core::{DacConfig, SacConfig};
 use dac_nn::Faer;
 
 const TOTAL: u64 = 1_200;
@@ -23,7 +24,7 @@ fn common(hidden: usize) -> CommonConfig {
 fn dac(hidden: usize) -> Dac<Faer<f32>> {
     let config = DacConfig {
         common: common(hidden),
-        copy_schedule: dac_core::config::CopySchedule::Every { every: 500 },
+        copy_schedule: dac_core::CopySchedule::Every { every: 500 },
         ..DacConfig::default()
     };
     Dac::new(Faer::new(1), config.check().unwrap(), 3, 1, 11)

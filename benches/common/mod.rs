@@ -3,9 +3,10 @@
 //! uses part of it.
 #![allow(dead_code)]
 
-use dac_core::config::{BroConfig, BroNetShape, CommonConfig, DacConfig};
+use dac_core::config::{BroNetShape, CommonConfig};
 use dac_core::replay::Batch;
 use dac_core::{Agent, Backend, Bro, Dac, MlpSpec};
+use dac_core::{BroConfig, DacConfig};
 use dac_run::Algo;
 use dac_run::algorithms::{DAC, REDQ, SAC, TD3};
 use dac_run::backend::AnyBackend;

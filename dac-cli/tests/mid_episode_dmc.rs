@@ -4,7 +4,8 @@
 //! repeat, snapshotted mid-episode and restored into a fresh trainer and
 //! fresh environments, continues bit for bit. Needs the DMC models.
 
-use dac_core::config::{CommonConfig, DacConfig, TrainerConfig};
+use dac_core::DacConfig;
+use dac_core::config::{CommonConfig, TrainerConfig};
 use dac_core::{ActionRepeat, Agent, Dac, Env, Observer, Trainer};
 use dac_nn::Faer;
 

@@ -17,13 +17,11 @@
 //! f64 backend throughout.
 
 use dac_core::bandit::{Bandit, BanditConfig};
-use dac_core::config::{
-    BroConfig, BroNetShape, CommonConfig, OacConfig, RedqConfig, TargetUpdate, Td3Config,
-    Td3Objective,
-};
+use dac_core::config::{BroNetShape, CommonConfig};
 use dac_core::replay::Batch;
 use dac_core::state::{TensorData, TensorMap};
 use dac_core::{Agent, Backend, Bro, Oac, Redq, Td3};
+use dac_core::{BroConfig, OacConfig, RedqConfig, TargetUpdate, Td3Config, Td3Objective};
 use dac_nn::Faer;
 use rand::{RngExt, SeedableRng};
 use rand_distr::StandardNormal;

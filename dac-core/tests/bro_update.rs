@@ -5,7 +5,8 @@
 //! `sum_k shift_k^2 / (2 std_c_k^2)` per state, against a hand computation.
 //! f64 backend.
 
-use dac_core::config::{BroConfig, BroNetShape, CommonConfig};
+use dac_core::BroConfig;
+use dac_core::config::{BroNetShape, CommonConfig};
 use dac_core::replay::Batch;
 use dac_core::{Agent, AlgoMetrics, Backend, Bro};
 use dac_nn::Faer;

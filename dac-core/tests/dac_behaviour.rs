@@ -7,13 +7,14 @@
 //! f64 backend throughout, so the hand-built references can be compared
 //! tightly with what the agent computed.
 
-use dac_core::config::{CommonConfig, CopySchedule, DacConfig, OptimisticInit, TrainerConfig};
+use dac_core::config::{CommonConfig, TrainerConfig};
 use dac_core::envs::Pendulum;
 use dac_core::losses;
 use dac_core::nets::Actor;
 use dac_core::replay::Batch;
 use dac_core::state::TensorData;
 use dac_core::{Agent, Dac, MlpSpec, Observer, Trainer, UpdateMetrics};
+use dac_core::{CopySchedule, DacConfig, OptimisticInit};
 use dac_nn::Faer;
 use rand::{RngExt, SeedableRng};
 use rand_distr::StandardNormal;

@@ -7,12 +7,14 @@
 
 use dac_core::bandit::BanditConfig;
 use dac_core::config::{
-    BRO_FAST_RESET_STEPS, BRO_RESET_STEPS, BroConfig, BroNetShape, CommonConfig, CopySchedule,
-    DacConfig, HIGH_REPLAY_COPY_STEPS, OacConfig, OacShift, OptimisticInit, PAPER_RESET_STEPS,
-    RELEASED_RESET_STEPS, RedqConfig, ResetInit, ResetTiming, SacConfig, TargetUpdate, Td3Config,
-    Td3Objective, TrainerConfig,
+    BRO_FAST_RESET_STEPS, BRO_RESET_STEPS, BroNetShape, CommonConfig, HIGH_REPLAY_COPY_STEPS,
+    PAPER_RESET_STEPS, RELEASED_RESET_STEPS, ResetInit, ResetTiming, TrainerConfig,
 };
 use dac_core::optim::AdamHyper;
+use dac_core::{
+    BroConfig, CopySchedule, DacConfig, OacConfig, OacShift, OptimisticInit, RedqConfig, SacConfig,
+    TargetUpdate, Td3Config, Td3Objective,
+};
 
 /// Table 1 "shared" as it applies to every algorithm but BRO; `layer_norm`
 /// and `critics` are the two per-algorithm entries (DAC's LayerNorm, RedQ's

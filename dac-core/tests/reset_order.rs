@@ -7,14 +7,13 @@
 //! re-initialises inside `update(batches, i)`, before that step's gradient
 //! steps ([`ResetTiming::BeforeUpdates`]).
 
-use dac_core::config::{
-    CommonConfig, CopySchedule, DacConfig, ResetInit, ResetTiming, SacConfig, TrainerConfig,
-};
+use dac_core::config::{CommonConfig, ResetInit, ResetTiming, TrainerConfig};
 use dac_core::envs::Pendulum;
 use dac_core::replay::Batch;
 use dac_core::{
     Agent, AgentState, Dac, EvalRecord, Observer, Sac, StateError, Trainer, UpdateMetrics,
 };
+use dac_core::{CopySchedule, DacConfig, SacConfig};
 use dac_nn::Faer;
 
 const RESET_AT: u64 = 300;

@@ -32,10 +32,11 @@
 mod common;
 
 use common::{Rng, init_params, spec};
-use dac_core::config::{CommonConfig, DacConfig, SacConfig};
+use dac_core::config::CommonConfig;
 use dac_core::real::Zero;
 use dac_core::replay::Batch;
 use dac_core::{Agent, Backend, Dac, MlpSpec, Real, Sac};
+use dac_core::{DacConfig, SacConfig};
 use dac_nn::{Candle, Faer, Vjp};
 
 const OBS: usize = 17;

@@ -6,12 +6,9 @@ use serde::Serialize;
 use serde::de::DeserializeOwned;
 
 use crate::backend::Backend;
-use crate::config::{
-    BroConfig, Checked, CommonConfig, ConfigError, DacConfig, OacConfig, RedqConfig, SacConfig,
-    Td3Config,
-};
+use crate::config::{Checked, CommonConfig, ConfigError};
 
-use super::{Agent, Bro, Dac, Oac, Redq, Sac, Td3};
+use super::Agent;
 
 /// One algorithm's hyperparameters: validated by [`Self::check`], turned
 /// into its agent by [`Self::build`] on any [`Backend`].
@@ -47,66 +44,4 @@ pub trait AlgoConfig:
         action_dim: usize,
         seed: u64,
     ) -> Self::Agent<B>;
-}
-
-/// The `check` and `common` of a config type whose inherent `check` and
-/// `common` field exist.
-macro_rules! algo_config {
-    ($config:ty, $agent:ident) => {
-        fn check(self) -> Result<Checked<Self>, ConfigError> {
-            <$config>::check(self)
-        }
-        fn common(&self) -> &CommonConfig {
-            &self.common
-        }
-        fn build<B: Backend + 'static>(
-            backend: B,
-            config: Checked<Self>,
-            obs_dim: usize,
-            action_dim: usize,
-            seed: u64,
-        ) -> $agent<B> {
-            $agent::new(backend, config, obs_dim, action_dim, seed)
-        }
-    };
-}
-
-impl AlgoConfig for DacConfig {
-    type Agent<B: Backend + 'static> = Dac<B>;
-    algo_config!(DacConfig, Dac);
-    fn actors(&self) -> usize {
-        2
-    }
-}
-
-impl AlgoConfig for SacConfig {
-    type Agent<B: Backend + 'static> = Sac<B>;
-    algo_config!(SacConfig, Sac);
-}
-
-/// TD3, and ND-TOP (TD3 with a bandit over beta, `Td3Config::nd_top`).
-impl AlgoConfig for Td3Config {
-    type Agent<B: Backend + 'static> = Td3<B>;
-    algo_config!(Td3Config, Td3);
-}
-
-impl AlgoConfig for RedqConfig {
-    type Agent<B: Backend + 'static> = Redq<B>;
-    algo_config!(RedqConfig, Redq);
-}
-
-impl AlgoConfig for OacConfig {
-    type Agent<B: Backend + 'static> = Oac<B>;
-    algo_config!(OacConfig, Oac);
-}
-
-impl AlgoConfig for BroConfig {
-    type Agent<B: Backend + 'static> = Bro<B>;
-    algo_config!(BroConfig, Bro);
-    fn actors(&self) -> usize {
-        2
-    }
-    fn critic_outputs(&self) -> usize {
-        self.quantiles
-    }
 }

@@ -2,10 +2,10 @@
 //! seed)` instead of typing the observation and action widths by hand.
 
 use crate::backend::Backend;
-use crate::config::{Checked, DacConfig, SacConfig};
+use crate::config::Checked;
 use crate::env::Env;
 
-use super::{Dac, Sac};
+use super::{Dac, DacConfig, Sac, SacConfig};
 
 impl<B: Backend> Dac<B> {
     /// [`Dac::new`] with the observation and action widths of `env`.

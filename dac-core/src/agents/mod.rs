@@ -4,26 +4,30 @@
 
 pub mod adjusters;
 mod algo_config;
-pub mod bro;
-pub mod dac;
 mod for_env;
-pub mod metrics;
-pub mod oac;
-pub mod redq;
-pub mod sac;
+mod metrics;
 pub mod soft_core;
-pub mod td3;
+
+// One line per algorithm: its folder (the agent in `mod.rs`, its config and
+// `impl AlgoConfig` in `config.rs`) and the names it exports, which the
+// crate root re-exports.
+mod bro;
+pub use bro::{Bro, BroConfig};
+mod dac;
+pub use dac::{CopySchedule, Dac, DacConfig, OptimisticInit};
+mod oac;
+pub use oac::{Oac, OacConfig, OacShift};
+mod redq;
+pub use redq::{Redq, RedqConfig};
+mod sac;
+pub use sac::{Sac, SacConfig};
+mod td3;
+pub use td3::{TargetUpdate, Td3, Td3Config, Td3Objective};
 
 pub use algo_config::AlgoConfig;
-pub use bro::Bro;
-pub use dac::Dac;
 pub use metrics::{
     AlgoMetrics, BroMetrics, DacMetrics, Metric, OptimisticStep, Temperature, UpdateMetrics,
 };
-pub use oac::Oac;
-pub use redq::Redq;
-pub use sac::Sac;
-pub use td3::Td3;
 
 use rand::{RngExt, SeedableRng};
 use rand_distr::StandardNormal;

@@ -1,6 +1,6 @@
 //! BRO, the authors' follow-up; it runs DMC at its native control step (action repeat 1, as its released code).
 
-use dac_core::config::BroConfig;
+use dac_core::BroConfig;
 
 use crate::algorithm::{Algo, Entry};
 use crate::preset::Preset;

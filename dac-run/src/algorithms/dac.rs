@@ -1,6 +1,6 @@
 //! DAC, the paper's algorithm, with its ablations (Fig. 4), its high replay variants (App. E, G.2) and the released script's settings as presets.
 
-use dac_core::config::DacConfig;
+use dac_core::DacConfig;
 
 use crate::algorithm::{Algo, Entry};
 use crate::preset::{HIGH_REPLAY, Preset};

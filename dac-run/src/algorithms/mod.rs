@@ -29,9 +29,9 @@ mod tests {
     use crate::config::RunConfig;
     use crate::registry;
     use dac_core::config::{
-        CopySchedule, HIGH_REPLAY_COPY_STEPS, OptimisticInit, PAPER_RESET_STEPS,
-        RELEASED_RESET_STEPS, ResetInit,
+        HIGH_REPLAY_COPY_STEPS, PAPER_RESET_STEPS, RELEASED_RESET_STEPS, ResetInit,
     };
+    use dac_core::{CopySchedule, OptimisticInit};
 
     fn preset(name: &str) -> RunConfig {
         let o = [("preset".to_string(), toml::Value::String(name.into()))];

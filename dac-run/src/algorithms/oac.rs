@@ -1,6 +1,6 @@
 //! OAC.
 
-use dac_core::config::OacConfig;
+use dac_core::OacConfig;
 
 use crate::algorithm::{Algo, Entry};
 use crate::preset::{HIGH_REPLAY, Preset};

@@ -1,6 +1,6 @@
 //! RedQ.
 
-use dac_core::config::RedqConfig;
+use dac_core::RedqConfig;
 
 use crate::algorithm::{Algo, Entry};
 use crate::preset::Preset;

@@ -1,6 +1,6 @@
 //! SAC, the paper's main baseline.
 
-use dac_core::config::SacConfig;
+use dac_core::SacConfig;
 
 use crate::algorithm::{Algo, Entry};
 use crate::preset::{HIGH_REPLAY, Preset};

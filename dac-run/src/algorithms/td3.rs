@@ -1,6 +1,6 @@
 //! TD3.
 
-use dac_core::config::Td3Config;
+use dac_core::Td3Config;
 
 use crate::algorithm::{Algo, Entry};
 

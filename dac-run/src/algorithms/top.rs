@@ -1,6 +1,6 @@
 //! ND-TOP: TD3's agent and config type with the bandit on (`Td3Config::nd_top`).
 
-use dac_core::config::Td3Config;
+use dac_core::Td3Config;
 
 use crate::algorithm::{Algo, Entry};
 use crate::preset::{HIGH_REPLAY, Preset};

@@ -10,6 +10,10 @@
 //!    (1/N) sum_i Q_i(s, a))` with the critic just updated, then the
 //!    temperature.
 
+mod config;
+
+pub use config::RedqConfig;
+
 use rand::{RngExt, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 
@@ -17,7 +21,7 @@ use super::fill_noise;
 use super::soft_core::SoftCore;
 use super::{Agent, AlgoMetrics, Temperature, UpdateMetrics, init_rng};
 use crate::backend::Backend;
-use crate::config::{Checked, RedqConfig, ResetInit};
+use crate::config::{Checked, ResetInit};
 use crate::replay::Batch;
 use crate::state::{AgentState, StateError};
 

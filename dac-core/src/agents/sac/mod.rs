@@ -7,13 +7,17 @@
 //! 3. actor: `alpha log pi(a|s) - Q_lb(s, a)` with the critic just updated;
 //! 4. temperature: `alpha (H - H*)`.
 
+mod config;
+
+pub use config::SacConfig;
+
 use rand::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 
 use super::soft_core::SoftCore;
 use super::{Agent, AlgoMetrics, Temperature, UpdateMetrics, fill_noise, init_rng};
 use crate::backend::Backend;
-use crate::config::{Checked, ResetInit, SacConfig};
+use crate::config::{Checked, ResetInit};
 use crate::replay::Batch;
 use crate::state::{AgentState, StateError};
 

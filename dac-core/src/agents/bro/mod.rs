@@ -16,6 +16,10 @@
 //! 5. beta_o and tau_kl (bounded, [`crate::bounded`]), from pi_o's
 //!    pre-update `KL / |A|` against k* = 0.05.
 
+mod config;
+
+pub use config::BroConfig;
+
 use rand::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 
@@ -24,7 +28,7 @@ use super::fill_noise;
 use super::soft_core::SoftCore;
 use super::{Agent, AlgoMetrics, BroMetrics, OptimisticStep, Temperature, UpdateMetrics, init_rng};
 use crate::backend::Backend;
-use crate::config::{BroConfig, Checked, ResetInit};
+use crate::config::{Checked, ResetInit};
 use crate::losses::Bootstrap;
 use crate::nets::{BaseNormal, ShiftActor};
 use crate::optim::AdamHyper;

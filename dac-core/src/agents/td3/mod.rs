@@ -9,6 +9,10 @@
 //!    bound, [`Td3Objective::Bound`]) with the critic just updated, Adam
 //!    step, then Polyak on both targets ([`TargetUpdate::WithActor`]).
 
+mod config;
+
+pub use config::{TargetUpdate, Td3Config, Td3Objective};
+
 use rand::{RngExt, SeedableRng};
 use rand_distr::StandardNormal;
 use rand_xoshiro::Xoshiro256PlusPlus;
@@ -17,7 +21,7 @@ use super::fill_noise;
 use super::{Agent, AlgoMetrics, UpdateMetrics, init_rng};
 use crate::backend::Backend;
 use crate::bandit::Bandit;
-use crate::config::{Checked, ResetInit, TargetUpdate, Td3Config, Td3Objective};
+use crate::config::{Checked, ResetInit};
 use crate::losses;
 use crate::nets::{Critic, DetActor};
 

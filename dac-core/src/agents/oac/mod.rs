@@ -12,14 +12,19 @@
 //!
 //! Evaluation is pi's deterministic `tanh(mu_T)`, never shifted.
 
+mod config;
+
+pub use config::{OacConfig, OacShift};
+
 use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
 use rand_xoshiro::Xoshiro256PlusPlus;
 
 use super::sac::Sac;
 use super::{Agent, UpdateMetrics};
+use crate::SacConfig;
 use crate::backend::Backend;
-use crate::config::{Checked, OacConfig, ResetInit, SacConfig};
+use crate::config::{Checked, ResetInit};
 use crate::real::{Real, Zero};
 use crate::replay::Batch;
 use crate::state::{AgentState, StateError};

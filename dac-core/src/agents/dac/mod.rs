@@ -11,6 +11,10 @@
 //! 4. alpha (eq. 3), beta_ub (eq. 9) and tau (eq. 10), each one Adam step on
 //!    its log-parameter, from the pre-update entropy and KL.
 
+mod config;
+
+pub use config::{CopySchedule, DacConfig, OptimisticInit};
+
 use rand::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 
@@ -19,7 +23,7 @@ use super::fill_noise;
 use super::soft_core::{KlAnchor, SoftCore};
 use super::{Agent, AlgoMetrics, DacMetrics, OptimisticStep, Temperature, UpdateMetrics, init_rng};
 use crate::backend::Backend;
-use crate::config::{Checked, CopySchedule, DacConfig, OptimisticInit, ResetInit};
+use crate::config::{Checked, ResetInit};
 use crate::losses;
 use crate::nets::Actor;
 use crate::optim::AdamHyper;
