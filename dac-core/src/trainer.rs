@@ -274,20 +274,7 @@ impl<A: Agent, E: Env> Trainer<A, E> {
         if self.needs_reset {
             self.reset_env()?;
         }
-        if self.step < self.config.initial_steps {
-            for a in &mut self.action {
-                *a = self.rng.random_range(-1.0f32..=1.0);
-            }
-        } else {
-            self.agent.explore(&self.obs, &mut self.action);
-            // A diverged policy is a network failure, not a bad env input.
-            if !self.action.iter().all(|a| a.is_finite()) {
-                return Err(TrainError::NonFinite {
-                    step: self.step,
-                    what: "exploration action",
-                });
-            }
-        }
+        self.choose_action()?;
         self.spec
             .rescale_from_unit(&self.action, &mut self.env_action);
         let outcome = match self.env.step(&self.env_action, &mut self.next_obs) {
@@ -329,17 +316,7 @@ impl<A: Agent, E: Env> Trainer<A, E> {
         // after BUFFER.ADD and before this step's gradient steps.
         self.agent.on_agent_step(self.step);
         if self.step > self.config.initial_steps {
-            for _ in 0..self.config.replay_ratio {
-                self.buffer.sample(&mut self.rng, &mut self.batch);
-                let m = self.agent.update(&self.batch);
-                if let Some(what) = non_finite(m) {
-                    return Err(TrainError::NonFinite {
-                        step: self.step,
-                        what,
-                    });
-                }
-                observer.on_update(self.step, m);
-            }
+            self.learn(observer)?;
         }
         observer.on_step(self.step);
         if self.step.is_multiple_of(self.config.eval_every) || self.step == self.config.total_steps
@@ -354,6 +331,42 @@ impl<A: Agent, E: Env> Trainer<A, E> {
         // to it; the next step acts with the re-initialised one.
         if reset && self.config.reset_timing == ResetTiming::AfterEvaluation {
             self.agent.reset(self.config.reset_init, self.step);
+        }
+        Ok(())
+    }
+
+    /// The step's action in `[-1, 1]`: uniform before `initial_steps`, the
+    /// agent's exploration action after.
+    fn choose_action(&mut self) -> Result<(), TrainError> {
+        if self.step < self.config.initial_steps {
+            for a in &mut self.action {
+                *a = self.rng.random_range(-1.0f32..=1.0);
+            }
+        } else {
+            self.agent.explore(&self.obs, &mut self.action);
+            // A diverged policy is a network failure, not a bad env input.
+            if !self.action.iter().all(|a| a.is_finite()) {
+                return Err(TrainError::NonFinite {
+                    step: self.step,
+                    what: "exploration action",
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// The step's `replay_ratio` gradient steps, each on a fresh minibatch.
+    fn learn(&mut self, observer: &mut impl Observer) -> Result<(), TrainError> {
+        for _ in 0..self.config.replay_ratio {
+            self.buffer.sample(&mut self.rng, &mut self.batch);
+            let m = self.agent.update(&self.batch);
+            if let Some(what) = non_finite(m) {
+                return Err(TrainError::NonFinite {
+                    step: self.step,
+                    what,
+                });
+            }
+            observer.on_update(self.step, m);
         }
         Ok(())
     }
