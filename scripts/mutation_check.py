@@ -111,7 +111,8 @@ METRICS = "dac-core/src/agents/metrics.rs"
 KERNELS = "dac-nn/src/faer/kernels.rs"
 NARROW = "dac-nn/src/faer/narrow.rs"
 PRESETS_DAC = "dac-run/src/algorithms/dac.rs"
-NN = "dac-nn/src/faer/mod.rs"
+NN_LAYER = "dac-nn/src/faer/layer.rs"
+NN_MLP = "dac-nn/src/faer/mlp.rs"
 SWEEP = "dac-run/src/sweep/grid.rs"
 BRONET = "dac-nn/src/faer/bronet.rs"
 RENDER = "dac-env/src/render.rs"
@@ -385,7 +386,7 @@ MUTATIONS = [
         "    crate::config::share_cores(workers.min(cells.len().max(1)));\n",
         "",
     )]),
-    ("threads: every thread takes the first weight-gradient rows (MLP and BroNet)", NN, [(
+    ("threads: every thread takes the first weight-gradient rows (MLP and BroNet)", NN_LAYER, [(
         "rm(x, batch, fi).subcols(i.start, i.len()),",
         "rm(x, batch, fi).subcols(0, i.len()),",
     )]),
@@ -393,11 +394,11 @@ MUTATIONS = [
         "let skip = unsafe { mv.act[l - 2].rows(fo, r.clone()) };",
         "let skip = unsafe { mv.act[l - 2].rows(fo, 0..n) };",
     )]),
-    ("threads: LayerNorm chunk partials not cleared", NN, [(
+    ("threads: LayerNorm chunk partials not cleared", NN_LAYER, [(
         "            part.fill(T::zero());\n",
         "",
     )]),
-    ("threads: one thread's rows of dx skipped", NN, [(
+    ("threads: one thread's rows of dx skipped", NN_MLP, [(
         "        let dx = unsafe { next.rows_mut(fi, r.clone()) };\n        input_product(dx, du_own, w);",
         "        let dx = unsafe { next.rows_mut(fi, r.clone()) };\n        if team.id == 0 { input_product(dx, du_own, w); }",
     )]),

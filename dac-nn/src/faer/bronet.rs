@@ -15,11 +15,13 @@
 
 use dac_core::backend::LAYER_NORM_EPS;
 
+use super::FaerScalar;
+use super::kernels;
+use super::layer::{Vjp, layer_grads, ln_vjp_rows};
+use super::layout::LayerOffsets;
 use super::pool::Team;
-use super::{
-    FaerScalar, LayerOffsets, MemberPass, Route, RowBuf, Vjp, forward_product, input_product,
-    kernels, layer_grads, ln_vjp_rows, rm,
-};
+use super::products::{Route, forward_product, input_product, rm};
+use super::tape::{MemberPass, RowBuf};
 
 /// Forward pass of one member over this thread's rows (row-local: no
 /// barrier).

@@ -14,7 +14,7 @@
 use std::hint::black_box;
 use std::time::Instant;
 
-use super::{Route, forward_product, input_product, narrow_shape, rm, weight_product};
+use super::products::{Route, forward_product, input_product, narrow_shape, rm, weight_product};
 
 /// The vector units [`fma_peak`] can measure, widest first.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

@@ -1,0 +1,97 @@
+//! The per-layer backward steps the MLP and BroNet passes share: a layer's
+//! parameter gradients (this thread's share of the reductions over rows)
+//! and the LayerNorm VJP on this thread's rows.
+
+use super::FaerScalar;
+use super::kernels;
+use super::layout::LayerOffsets;
+use super::pool::{ROW_CHUNKS, Team, chunk_rows};
+use super::products::{Route, rm, weight_product};
+use super::tape::{MemberPass, RowBuf};
+
+/// What a layer's VJP reads: its input `x` `[batch, fan_in]` and the
+/// gradient `du` at its pre-activation `[batch, fan_out]`, both complete.
+pub(super) struct Vjp<'a, T> {
+    pub(super) x: &'a [T],
+    pub(super) du: &'a [T],
+    pub(super) batch: usize,
+}
+
+/// This thread's share of layer `lo`'s gradients: rows of `x^T du` and
+/// columns of the bias gradient (zero when the bias is held at zero) and,
+/// for a LayerNorm layer, columns of its scale and shift gradients from the
+/// chunk partials `part`. `x` and `du` are complete (after a barrier).
+pub(super) fn layer_grads<T: FaerScalar>(
+    g: RowBuf<T>,
+    lo: &LayerOffsets,
+    vjp: Vjp<'_, T>,
+    bias_trainable: bool,
+    part: Option<RowBuf<T>>,
+    team: Team<'_>,
+) {
+    let Vjp { x, du, batch } = vjp;
+    let (fi, fo) = (lo.fan_in, lo.fan_out);
+    let c = team.part(fo);
+    // SAFETY: this thread's own columns and rows of the gradient block.
+    let gb = unsafe { g.range_mut(lo.bias + c.start..lo.bias + c.end) };
+    if bias_trainable {
+        kernels::col_sum_cols(du, fo, c.start, gb);
+    } else {
+        gb.fill(T::zero());
+    }
+    let i = team.part(fi);
+    weight_product(
+        unsafe { g.range_mut(lo.weight + i.start * fo..lo.weight + i.end * fo) },
+        rm(x, batch, fi).subcols(i.start, i.len()),
+        rm(du, batch, fo),
+        Route::Backend,
+    );
+    if let (Some(part), Some((s, t))) = (part, lo.ln) {
+        let part = unsafe { part.range(0..ROW_CHUNKS * 2 * fo) };
+        let gs = unsafe { g.range_mut(s + c.start..s + c.end) };
+        let gt = unsafe { g.range_mut(t + c.start..t + c.end) };
+        kernels::sum_chunks(part, fo, c.start, gs, gt);
+    }
+}
+
+/// The LayerNorm (`relu`: with the ReLU after it) VJP of hidden layer `l`
+/// on this thread's rows of `g` (starting at row `r0`), chunk by chunk,
+/// leaving each chunk's scale and shift gradients in the layer's partials
+/// when `with_params`.
+pub(super) fn ln_vjp_rows<T: FaerScalar>(
+    g: &mut [T],
+    r0: usize,
+    m: MemberPass<'_, T>,
+    l: usize,
+    relu: bool,
+    with_params: bool,
+    team: Team<'_>,
+) {
+    let MemberPass { p, batch, mv, .. } = m;
+    let lo = &m.lay.layers[l];
+    let w = lo.fan_out;
+    let s = lo.ln.expect("LayerNorm").0;
+    let scale = &p[s..s + w];
+    for ch in team.chunks() {
+        let rc = chunk_rows(batch, ch);
+        let local = (rc.start - r0) * w..(rc.end - r0) * w;
+        // SAFETY: this thread's own chunk of the partials and rows.
+        let dparams = with_params.then(|| {
+            let part = unsafe { mv.ln_part[l].range_mut(ch * 2 * w..(ch + 1) * 2 * w) };
+            part.fill(T::zero());
+            part.split_at_mut(w)
+        });
+        let (xhat, rstd) = unsafe {
+            (
+                mv.xhat[l].rows(w, rc.clone()),
+                mv.rstd[l].rows(1, rc.clone()),
+            )
+        };
+        if relu {
+            let act = unsafe { mv.act[l].rows(w, rc.clone()) };
+            kernels::ln_relu_backward(&mut g[local], act, xhat, rstd, scale, dparams);
+        } else {
+            kernels::ln_backward(&mut g[local], xhat, rstd, scale, dparams);
+        }
+    }
+}

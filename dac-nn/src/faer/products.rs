@@ -1,0 +1,143 @@
+//! The products of a dense layer (`x W`, `du W^T`, `x^T du`) and which code
+//! computes each: faer's GEMM, or a kernel of [`narrow`] at the shapes where
+//! faer's GEMM is slow.
+
+use faer::linalg::matmul::matmul;
+use faer::{Accum, MatMut, MatRef, Par};
+
+use super::FaerScalar;
+use super::floor::GemmKind;
+use super::narrow;
+
+#[inline(always)]
+fn gemm<T: FaerScalar>(dst: MatMut<'_, T>, beta: Accum, lhs: MatRef<'_, T>, rhs: MatRef<'_, T>) {
+    matmul(dst, beta, lhs, rhs, T::one(), Par::Seq);
+    // faer's x86 kernels run AVX-512 and may return with the upper vector
+    // state dirty; clear it so the element-wise AVX2 code that follows pays
+    // no transition penalty (one instruction).
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
+    // SAFETY: the `avx` target feature is statically enabled.
+    unsafe {
+        std::arch::x86_64::_mm256_zeroupper()
+    };
+}
+
+#[inline(always)]
+pub(super) fn rm<T>(s: &[T], rows: usize, cols: usize) -> MatRef<'_, T> {
+    MatRef::from_row_major_slice(&s[..rows * cols], rows, cols)
+}
+
+#[inline(always)]
+fn rm_mut<T>(s: &mut [T], rows: usize, cols: usize) -> MatMut<'_, T> {
+    MatMut::from_row_major_slice_mut(&mut s[..rows * cols], rows, cols)
+}
+
+/// Which code computes a layer's products: the backend's choice per shape,
+/// or faer's GEMM always (the floor benchmark compares the two).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(super) enum Route {
+    /// The narrow kernels where faer's GEMM is slow at the shape, faer's
+    /// GEMM elsewhere: what the passes run.
+    Backend,
+    /// faer's GEMM at every shape.
+    Faer,
+}
+
+/// Whether the backend computes the product `kind` of a layer with
+/// `fan_out` outputs by a kernel of [`narrow`] rather than faer's GEMM:
+/// the forward product and the weight gradient of a one-output layer, where
+/// the floor benchmark shows faer at a fifth to a third of its
+/// large-shape rate. (Its input gradient, an outer product, is faster
+/// through faer's GEMM.)
+pub(super) fn narrow_shape(kind: GemmKind, fan_out: usize) -> bool {
+    match kind {
+        GemmKind::Forward | GemmKind::WeightGrad => fan_out == 1,
+        GemmKind::InputGrad => false,
+    }
+}
+
+/// `out = x W` for row-major `x` `[n, fan_in]` and `W` `[fan_in, fan_out]`:
+/// a one-output layer (the critic head) by [`narrow::dot_rows`].
+pub(super) fn forward_product<T: FaerScalar>(
+    out: &mut [T],
+    x: MatRef<'_, T>,
+    w: MatRef<'_, T>,
+    route: Route,
+) {
+    let (n, fo) = (x.nrows(), w.ncols());
+    if route == Route::Backend && narrow_shape(GemmKind::Forward, fo) {
+        narrow::dot_rows(out, row_major(x), col(w));
+    } else {
+        gemm(rm_mut(out, n, fo), Accum::Replace, x, w);
+    }
+}
+
+/// `dx = du W^T`, the input gradient of the layer of [`forward_product`],
+/// by faer's GEMM at every shape ([`narrow_shape`] names none for it).
+pub(super) fn input_product<T: FaerScalar>(dx: &mut [T], du: MatRef<'_, T>, w: MatRef<'_, T>) {
+    let (n, fi) = (du.nrows(), w.nrows());
+    gemm(rm_mut(dx, n, fi), Accum::Replace, du, w.transpose());
+}
+
+/// `g = x^T du` into row-major `g` `[x.ncols(), du.ncols()]`, `x` a block
+/// of columns of a row-major matrix, `du` row-major: a one-output layer's
+/// weight gradient by [`narrow::weighted_row_sum`].
+pub(super) fn weight_product<T: FaerScalar>(
+    g: &mut [T],
+    x: MatRef<'_, T>,
+    du: MatRef<'_, T>,
+    route: Route,
+) {
+    let (fi, fo) = (x.ncols(), du.ncols());
+    if route == Route::Backend && narrow_shape(GemmKind::WeightGrad, fo) {
+        let (x, stride) = strided_rows(x);
+        narrow::weighted_row_sum(g, x, stride, col(du));
+    } else {
+        gemm(rm_mut(g, fi, fo), Accum::Replace, x.transpose(), du);
+    }
+}
+
+/// The elements of a row-major matrix with unit column stride and rows
+/// `ncols` apart, as one slice.
+fn row_major<'a, T>(m: MatRef<'a, T>) -> &'a [T] {
+    assert!(
+        m.col_stride() == 1 && (m.nrows() <= 1 || m.row_stride() == m.ncols() as isize),
+        "row_major: not a contiguous row-major matrix"
+    );
+    // SAFETY: the checks above make the matrix's elements one contiguous run.
+    unsafe { std::slice::from_raw_parts(m.as_ptr(), m.nrows() * m.ncols()) }
+}
+
+/// A matrix with unit column stride as the slice from its first to its
+/// last element and its row stride.
+fn strided_rows<'a, T>(m: MatRef<'a, T>) -> (&'a [T], usize) {
+    let stride = if m.nrows() <= 1 {
+        m.ncols()
+    } else {
+        usize::try_from(m.row_stride()).expect("strided_rows: negative row stride")
+    };
+    assert!(
+        m.col_stride() == 1 && stride >= m.ncols(),
+        "strided_rows: columns not adjacent"
+    );
+    let len = if m.nrows() == 0 {
+        0
+    } else {
+        (m.nrows() - 1) * stride + m.ncols()
+    };
+    // SAFETY: the matrix's elements all lie in this run, which it spans.
+    (
+        unsafe { std::slice::from_raw_parts(m.as_ptr(), len) },
+        stride,
+    )
+}
+
+/// The one column of a `[n, 1]` matrix with rows adjacent, as a slice.
+fn col<'a, T>(m: MatRef<'a, T>) -> &'a [T] {
+    assert!(
+        m.ncols() == 1 && (m.nrows() <= 1 || m.row_stride() == 1),
+        "col: not a contiguous column"
+    );
+    // SAFETY: the check above makes the column one contiguous run.
+    unsafe { std::slice::from_raw_parts(m.as_ptr(), m.nrows()) }
+}
