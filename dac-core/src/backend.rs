@@ -177,6 +177,25 @@ impl MlpSpec {
         self.tensors().iter().map(TensorInfo::len).sum()
     }
 
+    /// [`Self::num_params`] counted in `u128` from the widths alone, so that
+    /// the memory check can size a shape too large to allocate.
+    pub fn parameter_count(&self) -> u128 {
+        let w: Vec<u128> = self.widths().iter().map(|&x| x as u128).collect();
+        let dense: u128 = w.windows(2).map(|p| p[0] * p[1] + p[1]).sum();
+        let norm: u128 = if self.layer_norm {
+            self.hidden.iter().map(|&h| 2 * h as u128).sum()
+        } else {
+            0
+        };
+        self.ensemble as u128 * (dense + norm)
+    }
+
+    /// Hidden units of all members: the activations one batch row keeps
+    /// per pass.
+    pub fn hidden_units(&self) -> u128 {
+        self.ensemble as u128 * self.hidden.iter().map(|&h| h as u128).sum::<u128>()
+    }
+
     /// Multiply-adds of one forward pass over `batch` rows (all members).
     pub fn forward_macs(&self, batch: usize) -> usize {
         let w = self.widths();

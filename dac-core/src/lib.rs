@@ -48,5 +48,6 @@ pub use backend::{Backend, MlpSpec};
 pub use config::{Checked, CommonConfig, ConfigError, TrainerConfig};
 pub use env::{ActionRepeat, ActionSpec, Env, EnvError, EnvSnapshot, ObservationSpec, StepOutcome};
 pub use real::Real;
+pub use replay::Batch;
 pub use state::{AgentState, StateError};
 pub use trainer::{EvalRecord, Observer, TrainError, Trainer, TrainerState};

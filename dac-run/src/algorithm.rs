@@ -4,6 +4,7 @@
 //! [`crate::algorithms`], one file each.
 
 use dac_core::config::{Checked, CommonConfig};
+use dac_core::nets::Footprint;
 use dac_core::{Agent, AlgoConfig, ConfigError};
 use serde::de::{DeserializeSeed, IgnoredAny, MapAccess, Visitor};
 use toml::{Table, Value};
@@ -47,10 +48,9 @@ pub trait Algorithm: Send + Sync + 'static {
 pub trait Recipe {
     /// The hyperparameters every agent shares.
     fn common(&self) -> &CommonConfig;
-    /// Actors the agent trains.
-    fn actors(&self) -> usize;
-    /// Outputs of each critic member.
-    fn critic_outputs(&self) -> usize;
+    /// The networks the agent trains, for the memory check
+    /// ([`AlgoConfig::footprint`]).
+    fn footprint(&self, obs_dim: usize, action_dim: usize) -> Footprint;
     /// The agent on `backend`, initial parameters drawn from `seed`.
     fn build(
         &self,
@@ -130,11 +130,8 @@ impl<C: AlgoConfig> Recipe for Checked<C> {
     fn common(&self) -> &CommonConfig {
         (**self).common()
     }
-    fn actors(&self) -> usize {
-        (**self).actors()
-    }
-    fn critic_outputs(&self) -> usize {
-        (**self).critic_outputs()
+    fn footprint(&self, obs_dim: usize, action_dim: usize) -> Footprint {
+        (**self).footprint(obs_dim, action_dim)
     }
     fn build(
         &self,

@@ -5,6 +5,7 @@
 //! allocated.
 
 use anyhow::{Context, Result, anyhow, bail};
+use dac_core::nets::Footprint;
 use dac_core::{ActionRepeat, Agent, Env, Trainer};
 
 use crate::config::RunConfig;
@@ -27,53 +28,26 @@ pub fn make_env(task: &str, seed: u64, repeat: usize) -> Result<RunEnv> {
     ActionRepeat::new(env, repeat).map_err(|e| anyhow!("{e}"))
 }
 
-/// Parameters of an MLP `input -> hidden.. -> output` (weights, biases and,
-/// with `layer_norm`, a gain and a bias per hidden unit).
-fn mlp_parameters(input: usize, hidden: &[usize], output: usize, layer_norm: bool) -> u128 {
-    let mut widths = vec![input as u128];
-    widths.extend(hidden.iter().map(|&h| h as u128));
-    widths.push(output as u128);
-    let dense: u128 = widths.windows(2).map(|w| w[0] * w[1] + w[1]).sum();
-    let norm: u128 = if layer_norm {
-        hidden.iter().map(|&h| 2 * h as u128).sum()
-    } else {
-        0
-    };
-    dense + norm
-}
-
-/// Parameters of a BroNet (`dac_core::MlpSpec::bronet`): input layer,
-/// `blocks` residual blocks of two LayerNorm'd dense layers, head.
-fn bronet_parameters(input: usize, shape: dac_core::config::BroNetShape, output: usize) -> u128 {
-    let (w, b) = (shape.width as u128, shape.blocks as u128);
-    let layer = |fan_in: u128| fan_in * w + 3 * w;
-    layer(input as u128) + 2 * b * layer(w) + w * output as u128 + output as u128
+/// The networks the run's agent trains: its algorithm's
+/// ([`dac_core::AlgoConfig::footprint`]), or, for a config that does not
+/// check, the default of its shared hyperparameters (one actor and the
+/// critic ensemble).
+fn footprint(config: &RunConfig, obs_dim: usize, action_dim: usize) -> Footprint {
+    match config.recipe() {
+        Ok(r) => r.footprint(obs_dim, action_dim),
+        Err(_) => Footprint::actor_and_critic(&config.common(), obs_dim, action_dim, 1),
+    }
 }
 
 /// A lower bound of the bytes the agent's networks take: per trained
 /// parameter the value, its gradient and two Adam moments in f32, plus the
-/// target critics.
+/// target copies.
 pub fn network_bytes(config: &RunConfig, obs_dim: usize, action_dim: usize) -> u128 {
-    let c = config.common();
-    let actor = match c.actor_bronet {
-        Some(b) => bronet_parameters(obs_dim, b, 2 * action_dim),
-        None => mlp_parameters(obs_dim, &c.actor_hidden, 2 * action_dim, false),
-    };
-    let recipe = config.recipe().ok();
-    let outputs = recipe.as_ref().map_or(1, |r| r.critic_outputs()) as u128;
-    let member = match c.critic_bronet {
-        Some(b) => bronet_parameters(obs_dim + action_dim, b, outputs as usize),
-        None => mlp_parameters(
-            obs_dim + action_dim,
-            &c.critic_hidden,
-            outputs as usize,
-            c.critic_layer_norm,
-        ),
-    };
-    let critic = c.num_critics as u128 * member;
-    // DAC and BRO train a second (optimistic) actor (BRO's about as large).
-    let actors = recipe.as_ref().map_or(1, |r| r.actors()) as u128;
-    16 * (actors * actor + critic) + 4 * critic
+    footprint(config, obs_dim, action_dim)
+        .networks
+        .iter()
+        .map(|n| 16 * n.parameters + if n.target { 4 * n.parameters } else { 0 })
+        .sum()
 }
 
 /// The bytes of the replay rows the run writes: per transition the f32
@@ -92,19 +66,13 @@ pub fn replay_bytes(config: &RunConfig, obs_dim: usize, action_dim: usize) -> u1
 /// the networks keep per batch row (a lower bound: every hidden unit of
 /// every actor and critic once forward, once backward, in f32).
 pub fn batch_bytes(config: &RunConfig, obs_dim: usize, action_dim: usize) -> u128 {
-    let c = config.common();
-    let widths = |hidden: &[usize], bronet: Option<dac_core::config::BroNetShape>| -> u128 {
-        match bronet {
-            Some(b) => (2 * b.blocks as u128 + 1) * b.width as u128,
-            None => hidden.iter().map(|&h| h as u128).sum(),
-        }
-    };
-    let recipe = config.recipe().ok();
-    let actors = recipe.as_ref().map_or(1, |r| r.actors()) as u128;
-    let units = actors * widths(&c.actor_hidden, c.actor_bronet)
-        + c.num_critics as u128 * widths(&c.critic_hidden, c.critic_bronet);
+    let units: u128 = footprint(config, obs_dim, action_dim)
+        .networks
+        .iter()
+        .map(|n| n.hidden_units)
+        .sum();
     let row = 4 * (2 * obs_dim as u128 + action_dim as u128 + 2) + 2 * 4 * units;
-    c.batch_size as u128 * row
+    config.common().batch_size as u128 * row
 }
 
 /// Bytes an evaluation keeps per episode: its return, and its column of

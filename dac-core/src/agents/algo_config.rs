@@ -7,6 +7,7 @@ use serde::de::DeserializeOwned;
 
 use crate::backend::Backend;
 use crate::config::{Checked, CommonConfig, ConfigError};
+use crate::nets::Footprint;
 
 use super::Agent;
 
@@ -24,16 +25,11 @@ pub trait AlgoConfig:
     /// The hyperparameters every agent shares (networks, optimiser, batch).
     fn common(&self) -> &CommonConfig;
 
-    /// Actors the agent trains (DAC and BRO: a conservative and an
-    /// optimistic one), for memory estimates.
-    fn actors(&self) -> usize {
-        1
-    }
-
-    /// Outputs of each critic member (BRO: its quantiles), for memory
-    /// estimates.
-    fn critic_outputs(&self) -> usize {
-        1
+    /// The networks the agent trains, for the memory check: by default one
+    /// Tanh-Normal actor and the critic ensemble of [`Self::common`] (DAC
+    /// and BRO add their optimistic actor, BRO's critic has its quantiles).
+    fn footprint(&self, obs_dim: usize, action_dim: usize) -> Footprint {
+        Footprint::actor_and_critic(self.common(), obs_dim, action_dim, 1)
     }
 
     /// The agent, with its initial parameters drawn from `seed`.

@@ -9,6 +9,27 @@ use crate::optim::AdamHyper;
 use crate::real::{Real, Zero};
 use crate::tanh_normal::{HeadGrads, TanhNormalBatch};
 
+/// [`Actor::spec_for`], without a backend (the memory footprint's).
+pub(crate) fn actor_spec(config: &CommonConfig, obs_dim: usize, action_dim: usize) -> MlpSpec {
+    match config.actor_bronet {
+        Some(b) => MlpSpec::bronet(1, obs_dim, b.width, b.blocks, 2 * action_dim),
+        None => actor_mlp(obs_dim, action_dim, &config.actor_hidden),
+    }
+}
+
+/// [`Actor::spec`], without a backend.
+fn actor_mlp(obs_dim: usize, action_dim: usize, hidden: &[usize]) -> MlpSpec {
+    MlpSpec {
+        ensemble: 1,
+        input: obs_dim,
+        hidden: hidden.to_vec(),
+        output: 2 * action_dim,
+        layer_norm: false,
+        residual: false,
+        output_bias: true,
+    }
+}
+
 /// A Tanh-Normal actor: MLP from observation to (mean, raw log-std).
 pub struct Actor<B: Backend> {
     /// Parameters and optimiser.
@@ -28,24 +49,13 @@ pub struct Actor<B: Backend> {
 impl<B: Backend> Actor<B> {
     /// The actor's MLP shape.
     pub fn spec(obs_dim: usize, action_dim: usize, hidden: &[usize]) -> MlpSpec {
-        MlpSpec {
-            ensemble: 1,
-            input: obs_dim,
-            hidden: hidden.to_vec(),
-            output: 2 * action_dim,
-            layer_norm: false,
-            residual: false,
-            output_bias: true,
-        }
+        actor_mlp(obs_dim, action_dim, hidden)
     }
 
     /// The actor's shape under `config`: the MLP of `actor_hidden`, or a
     /// BroNet of `actor_bronet`.
     pub fn spec_for(config: &CommonConfig, obs_dim: usize, action_dim: usize) -> MlpSpec {
-        match config.actor_bronet {
-            Some(b) => MlpSpec::bronet(1, obs_dim, b.width, b.blocks, 2 * action_dim),
-            None => Self::spec(obs_dim, action_dim, &config.actor_hidden),
-        }
+        actor_spec(config, obs_dim, action_dim)
     }
 
     /// Initial parameters: orthogonal, gain sqrt(2) for hidden layers and

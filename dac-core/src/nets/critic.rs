@@ -11,6 +11,48 @@ use crate::real::{One, Real, Zero};
 use crate::replay::Batch;
 use crate::state::{AgentMeta, StateError, TensorMap};
 
+/// [`Critic::spec_for`], without a backend (the memory footprint's).
+pub(crate) fn critic_spec(
+    config: &CommonConfig,
+    obs_dim: usize,
+    action_dim: usize,
+    outputs: usize,
+) -> MlpSpec {
+    let (k, input) = (config.num_critics, obs_dim + action_dim);
+    match config.critic_bronet {
+        Some(b) => MlpSpec::bronet(k, input, b.width, b.blocks, outputs),
+        None => MlpSpec {
+            output: outputs,
+            ..critic_mlp(
+                obs_dim,
+                action_dim,
+                &config.critic_hidden,
+                k,
+                config.critic_layer_norm,
+            )
+        },
+    }
+}
+
+/// [`Critic::spec`], without a backend.
+fn critic_mlp(
+    obs_dim: usize,
+    action_dim: usize,
+    hidden: &[usize],
+    k: usize,
+    layer_norm: bool,
+) -> MlpSpec {
+    MlpSpec {
+        ensemble: k,
+        input: obs_dim + action_dim,
+        hidden: hidden.to_vec(),
+        output: 1,
+        layer_norm,
+        residual: false,
+        output_bias: true,
+    }
+}
+
 /// The critic ensemble Q(s, a) of k members, computed as one batched call,
 /// with its Polyak-averaged target copy.
 pub struct Critic<B: Backend> {
@@ -54,15 +96,7 @@ impl<B: Backend> Critic<B> {
         k: usize,
         layer_norm: bool,
     ) -> MlpSpec {
-        MlpSpec {
-            ensemble: k,
-            input: obs_dim + action_dim,
-            hidden: hidden.to_vec(),
-            output: 1,
-            layer_norm,
-            residual: false,
-            output_bias: true,
-        }
+        critic_mlp(obs_dim, action_dim, hidden, k, layer_norm)
     }
 
     /// The ensemble's shape under `config` with `outputs` outputs per
@@ -74,20 +108,7 @@ impl<B: Backend> Critic<B> {
         action_dim: usize,
         outputs: usize,
     ) -> MlpSpec {
-        let (k, input) = (config.num_critics, obs_dim + action_dim);
-        match config.critic_bronet {
-            Some(b) => MlpSpec::bronet(k, input, b.width, b.blocks, outputs),
-            None => MlpSpec {
-                output: outputs,
-                ..Self::spec(
-                    obs_dim,
-                    action_dim,
-                    &config.critic_hidden,
-                    k,
-                    config.critic_layer_norm,
-                )
-            },
-        }
+        critic_spec(config, obs_dim, action_dim, outputs)
     }
 
     /// Initial parameters: orthogonal with gain sqrt(2) everywhere, members

@@ -3,12 +3,14 @@
 //! its tapes and host buffers, sized on first use, so an update allocates
 //! nothing after warm-up. One file each: [`Model`] (`model.rs`), [`Actor`]
 //! (`actor.rs`), [`Critic`] (`critic.rs`), [`DetActor`] (`det_actor.rs`),
-//! the checkpoint helpers (`params.rs`); BRO's mean-shift actor is
+//! the checkpoint helpers (`params.rs`), the memory check's [`Footprint`]
+//! (`footprint.rs`); BRO's mean-shift actor is
 //! [`shift_actor`].
 
 mod actor;
 mod critic;
 mod det_actor;
+mod footprint;
 mod model;
 mod params;
 pub mod shift_actor;
@@ -16,6 +18,7 @@ pub mod shift_actor;
 pub use actor::Actor;
 pub use critic::Critic;
 pub use det_actor::DetActor;
+pub use footprint::{Footprint, NetworkFootprint};
 pub use model::Model;
 pub use params::{export_params, import_params};
 pub use shift_actor::{BaseNormal, ShiftActor};

@@ -6,6 +6,7 @@ use serde::{Deserialize, Serialize};
 use crate::agents::AlgoConfig;
 use crate::backend::Backend;
 use crate::config::{BroNetShape, Checked, CommonConfig, ConfigError, err, positive};
+use crate::nets::Footprint;
 
 use super::Bro;
 
@@ -134,12 +135,13 @@ impl AlgoConfig for BroConfig {
         &self.common
     }
 
-    fn actors(&self) -> usize {
-        2
-    }
-
-    fn critic_outputs(&self) -> usize {
-        self.quantiles
+    /// pi_c and the quantile critic (`quantiles` outputs per member), and
+    /// the optimistic actor, sized as pi_c.
+    fn footprint(&self, obs_dim: usize, action_dim: usize) -> Footprint {
+        let mut f = Footprint::actor_and_critic(&self.common, obs_dim, action_dim, self.quantiles);
+        f.networks
+            .push(Footprint::actor(&self.common, obs_dim, action_dim));
+        f
     }
     fn build<B: Backend + 'static>(
         backend: B,

@@ -7,6 +7,7 @@ use serde::{Deserialize, Serialize};
 use crate::agents::AlgoConfig;
 use crate::backend::Backend;
 use crate::config::{Checked, CommonConfig, ConfigError, err, positive};
+use crate::nets::Footprint;
 
 use super::Dac;
 
@@ -180,8 +181,13 @@ impl AlgoConfig for DacConfig {
         &self.common
     }
 
-    fn actors(&self) -> usize {
-        2
+    /// The default's actor and critic, and the optimistic actor pi_o (the
+    /// same shape as pi_c).
+    fn footprint(&self, obs_dim: usize, action_dim: usize) -> Footprint {
+        let mut f = Footprint::actor_and_critic(&self.common, obs_dim, action_dim, 1);
+        f.networks
+            .push(Footprint::actor(&self.common, obs_dim, action_dim));
+        f
     }
     fn build<B: Backend + 'static>(
         backend: B,
