@@ -255,13 +255,9 @@ impl Renderer {
         self.draw(sim, camera, Some(&text), rgb)
     }
 
-    fn draw(
-        &mut self,
-        sim: &mut Sim,
-        camera: Camera,
-        text: Option<&CString>,
-        rgb: &mut [u8],
-    ) -> Result<(), RenderError> {
+    /// Refuses an `rgb` buffer of the wrong size, another model than this
+    /// renderer's, and a simulation that failed.
+    fn check(&self, sim: &Sim, rgb: &[u8]) -> Result<(), RenderError> {
         let n = self.width * self.height * 3;
         if rgb.len() != n {
             return Err(RenderError::Invalid(format!(
@@ -282,6 +278,11 @@ impl Renderer {
                 "the simulation failed earlier: {e}"
             )));
         }
+        Ok(())
+    }
+
+    /// MuJoCo's camera for `camera` (a fixed camera's id checked).
+    fn camera(&self, sim: &Sim, camera: Camera) -> Result<mr::MjvCamera, RenderError> {
         let mut cam = mr::MjvCamera::default();
         match camera {
             // SAFETY: valid model, camera storage of the right layout.
@@ -301,6 +302,18 @@ impl Renderer {
                 )));
             }
         }
+        Ok(cam)
+    }
+
+    fn draw(
+        &mut self,
+        sim: &mut Sim,
+        camera: Camera,
+        text: Option<&CString>,
+        rgb: &mut [u8],
+    ) -> Result<(), RenderError> {
+        self.check(sim, rgb)?;
+        let mut cam = self.camera(sim, camera)?;
         self.context.make_current().map_err(RenderError::Gl)?;
         let viewport = mr::MjrRect {
             left: 0,

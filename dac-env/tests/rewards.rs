@@ -520,6 +520,8 @@ fn walker_rewards_by_hand() {
     }
 }
 
+// Long: one dog instance (slow to load) carries every term of the reward and
+// observation, each checked in a few lines against its formula.
 #[test]
 fn dog_rewards_and_observations_by_hand() {
     // One instance per speed; the stand factors are shared.

@@ -94,24 +94,13 @@ pub(crate) fn member_backward<T: FaerScalar>(
     gin: Option<RowBuf<T>>,
     team: Team<'_>,
 ) {
-    let MemberPass {
-        lay,
-        p,
-        input,
-        batch,
-        mv,
-    } = m;
+    let MemberPass { lay, batch, mv, .. } = m;
     let nl = lay.layers.len();
-    let layers = &lay.layers;
     let r = team.rows(batch);
-    let n = r.len();
-    let with_params = grads.is_some();
-    let head = &layers[nl - 1];
-    let w = head.fan_in;
-    let all = |b: RowBuf<T>| unsafe { b.range(0..batch * w) };
-    // SAFETY (all views below): rows `r` of ga, gb and gc are this thread's
-    // alone; a buffer is read whole only between the barrier after its last
-    // write and the barrier before its next one.
+    let w = lay.layers[nl - 1].fan_in;
+    // SAFETY (all views below and in the steps): rows `r` of ga, gb and gc
+    // are this thread's alone; a buffer is read whole only between the
+    // barrier after its last write and the barrier before its next one.
     let (ga, gb, gc) = unsafe {
         (
             mv.ga.rows_mut(w, r.clone()),
@@ -119,7 +108,32 @@ pub(crate) fn member_backward<T: FaerScalar>(
             mv.gc.rows_mut(w, r.clone()),
         )
     };
-    // Head: dL/d h_N into `ga`.
+    head_backward(m, gout, grads, ga, team);
+    // Blocks, last first: `ga` holds dL/d(residual stream after the block).
+    let mut l = nl - 2;
+    while l >= 2 {
+        block_backward(m, l, grads, [&mut *ga, &mut *gb, &mut *gc], team);
+        l -= 2;
+    }
+    input_backward(m, grads, gin, ga, team);
+}
+
+/// The head's gradients and dL/d h_N into this thread's rows `ga`.
+fn head_backward<T: FaerScalar>(
+    m: MemberPass<'_, T>,
+    gout: &[T],
+    grads: Option<RowBuf<T>>,
+    ga: &mut [T],
+    team: Team<'_>,
+) {
+    let MemberPass {
+        lay, p, batch, mv, ..
+    } = m;
+    let nl = lay.layers.len();
+    let r = team.rows(batch);
+    let n = r.len();
+    let head = &lay.layers[nl - 1];
+    let w = head.fan_in;
     let du = &gout[..batch * head.fan_out];
     if let Some(g) = grads {
         let x = unsafe { mv.act[nl - 2].range(0..batch * w) };
@@ -134,57 +148,95 @@ pub(crate) fn member_backward<T: FaerScalar>(
     }
     let du_own = &du[r.start * head.fan_out..r.end * head.fan_out];
     input_grad(p, head, du_own, ga, n);
-    // Blocks, last first: `ga` holds dL/d(residual stream after the block).
-    let mut l = nl - 2;
-    while l >= 2 {
-        let (second, first) = (&layers[l], &layers[l - 1]);
-        gc.copy_from_slice(ga);
-        // Second Dense's LayerNorm, then its Dense.
-        ln_vjp_rows(ga, r.start, m, l, false, with_params, team);
-        team.sync();
-        if let Some(g) = grads {
-            let x = unsafe { mv.act[l - 1].range(0..batch * w) };
-            let part = Some(mv.ln_part[l]);
-            layer_grads(
-                g,
-                second,
-                Vjp {
-                    x,
-                    du: all(mv.ga),
-                    batch,
-                },
-                true,
-                part,
-                team,
-            );
-        }
-        input_grad(p, second, ga, gb, n);
-        // First Dense's ReLU and LayerNorm, then its Dense.
-        ln_vjp_rows(gb, r.start, m, l - 1, true, with_params, team);
-        team.sync();
-        if let Some(g) = grads {
-            let x = unsafe { mv.act[l - 2].range(0..batch * w) };
-            let part = Some(mv.ln_part[l - 1]);
-            layer_grads(
-                g,
-                first,
-                Vjp {
-                    x,
-                    du: all(mv.gb),
-                    batch,
-                },
-                true,
-                part,
-                team,
-            );
-        }
-        input_grad(p, first, gb, ga, n);
-        kernels::add_assign(ga, gc);
-        l -= 2;
+}
+
+/// The residual block ending at hidden layer `l`: dL/d(stream after it) in
+/// this thread's rows `g[0]` becomes dL/d(stream before it); `g[1]` and
+/// `g[2]` are the branch's and the skip's scratch rows.
+fn block_backward<T: FaerScalar>(
+    m: MemberPass<'_, T>,
+    l: usize,
+    grads: Option<RowBuf<T>>,
+    g: [&mut [T]; 3],
+    team: Team<'_>,
+) {
+    let MemberPass {
+        lay, p, batch, mv, ..
+    } = m;
+    let [ga, gb, gc] = g;
+    let layers = &lay.layers;
+    let r = team.rows(batch);
+    let n = r.len();
+    let with_params = grads.is_some();
+    let w = layers[layers.len() - 1].fan_in;
+    let all = |b: RowBuf<T>| unsafe { b.range(0..batch * w) };
+    let (second, first) = (&layers[l], &layers[l - 1]);
+    gc.copy_from_slice(ga);
+    // Second Dense's LayerNorm, then its Dense.
+    ln_vjp_rows(ga, r.start, m, l, false, with_params, team);
+    team.sync();
+    if let Some(g) = grads {
+        let x = unsafe { mv.act[l - 1].range(0..batch * w) };
+        let part = Some(mv.ln_part[l]);
+        layer_grads(
+            g,
+            second,
+            Vjp {
+                x,
+                du: all(mv.ga),
+                batch,
+            },
+            true,
+            part,
+            team,
+        );
     }
-    // Input layer: ReLU and LayerNorm, then its Dense.
-    let lo = &layers[0];
-    ln_vjp_rows(ga, r.start, m, 0, true, with_params, team);
+    input_grad(p, second, ga, gb, n);
+    // First Dense's ReLU and LayerNorm, then its Dense.
+    ln_vjp_rows(gb, r.start, m, l - 1, true, with_params, team);
+    team.sync();
+    if let Some(g) = grads {
+        let x = unsafe { mv.act[l - 2].range(0..batch * w) };
+        let part = Some(mv.ln_part[l - 1]);
+        layer_grads(
+            g,
+            first,
+            Vjp {
+                x,
+                du: all(mv.gb),
+                batch,
+            },
+            true,
+            part,
+            team,
+        );
+    }
+    input_grad(p, first, gb, ga, n);
+    kernels::add_assign(ga, gc);
+}
+
+/// The input layer: its ReLU and LayerNorm, then its Dense, from
+/// dL/d h_0 in this thread's rows `ga`.
+fn input_backward<T: FaerScalar>(
+    m: MemberPass<'_, T>,
+    grads: Option<RowBuf<T>>,
+    gin: Option<RowBuf<T>>,
+    ga: &mut [T],
+    team: Team<'_>,
+) {
+    let MemberPass {
+        lay,
+        p,
+        input,
+        batch,
+        mv,
+    } = m;
+    let r = team.rows(batch);
+    let n = r.len();
+    let w = lay.layers[lay.layers.len() - 1].fan_in;
+    let all = |b: RowBuf<T>| unsafe { b.range(0..batch * w) };
+    let lo = &lay.layers[0];
+    ln_vjp_rows(ga, r.start, m, 0, true, grads.is_some(), team);
     team.sync();
     if let Some(g) = grads {
         let part = Some(mv.ln_part[0]);
