@@ -37,7 +37,7 @@ use dac_core::real::Zero;
 use dac_core::replay::Batch;
 use dac_core::{Agent, Backend, Dac, MlpSpec, Real, Sac};
 use dac_core::{DacConfig, SacConfig};
-use dac_nn::{Candle, Faer, Vjp};
+use dac_nn::{Candle, CandleScalar, Faer, FaerScalar, Vjp};
 
 const OBS: usize = 17;
 const ACT: usize = 6;
@@ -160,112 +160,120 @@ fn params<B: Backend>(be: &B, p: &B::Params) -> Vec<f64> {
     to_f64(&out)
 }
 
-fn run_dac<B: Backend>(be: B, steps: u64) -> Snapshot {
-    let config = DacConfig {
-        common: common(),
-        ..DacConfig::default()
-    }
-    .check()
-    .unwrap();
-    let mut agent = Dac::new(be, config, OBS, ACT, 42);
-    for t in 0..steps {
-        agent.update(&batch(t));
-    }
-    let c = &agent.core;
-    let be = &c.backend;
-    Snapshot {
-        nets: vec![
-            ("critic", params(be, &c.critic.model.params)),
-            ("target critic", params(be, &c.critic.target)),
-            ("conservative actor", params(be, &c.actor.model.params)),
-            (
-                "optimistic actor",
-                params(be, &agent.optimistic.model.params),
-            ),
-        ],
-        scalars: vec![
-            c.log_alpha.value,
-            agent.adjusters.optimism.value,
-            agent.adjusters.kl_weight.value,
-        ],
+/// The agents the parity runs compare.
+#[derive(Clone, Copy, Debug)]
+enum Algo {
+    Dac,
+    Sac,
+    Td3,
+    Redq,
+}
+
+impl Algo {
+    fn name(self) -> &'static str {
+        match self {
+            Algo::Dac => "DAC",
+            Algo::Sac => "SAC",
+            Algo::Td3 => "TD3",
+            Algo::Redq => "RedQ",
+        }
     }
 }
 
-fn run_sac<B: Backend>(be: B, steps: u64) -> Snapshot {
-    let config = SacConfig {
-        common: CommonConfig {
-            critic_layer_norm: false,
-            ..common()
-        },
-    }
-    .check()
-    .unwrap();
-    let mut agent = Sac::new(be, config, OBS, ACT, 42);
+/// `agent` after `steps` updates on the seeded batches.
+fn trained<A: Agent>(mut agent: A, steps: u64) -> A {
     for t in 0..steps {
         agent.update(&batch(t));
     }
-    let c = &agent.core;
-    let be = &c.backend;
-    Snapshot {
-        nets: vec![
-            ("critic", params(be, &c.critic.model.params)),
-            ("target critic", params(be, &c.critic.target)),
-            ("actor", params(be, &c.actor.model.params)),
-        ],
-        scalars: vec![c.log_alpha.value],
-    }
+    agent
 }
 
-fn run_td3<B: Backend>(be: B, steps: u64) -> Snapshot {
-    let config = dac_core::Td3Config {
-        common: CommonConfig {
-            critic_layer_norm: false,
-            ..common()
-        },
-        ..dac_core::Td3Config::default()
-    }
-    .check()
-    .unwrap();
-    let mut agent = dac_core::Td3::new(be, config, OBS, ACT, 42);
-    for t in 0..steps {
-        agent.update(&batch(t));
-    }
-    let be = &agent.backend;
-    Snapshot {
-        nets: vec![
-            ("critic", params(be, &agent.critic.model.params)),
-            ("target critic", params(be, &agent.critic.target)),
-            ("actor", params(be, &agent.actor.model.params)),
-            ("target actor", params(be, &agent.actor.target)),
-        ],
-        scalars: vec![],
-    }
-}
-
-fn run_redq<B: Backend>(be: B, steps: u64) -> Snapshot {
-    let config = dac_core::RedqConfig {
-        common: CommonConfig {
-            critic_layer_norm: false,
-            num_critics: 10,
-            ..common()
-        },
-        ..dac_core::RedqConfig::default()
-    }
-    .check()
-    .unwrap();
-    let mut agent = dac_core::Redq::new(be, config, OBS, ACT, 42);
-    for t in 0..steps {
-        agent.update(&batch(t));
-    }
-    let c = &agent.core;
-    let be = &c.backend;
-    Snapshot {
-        nets: vec![
-            ("critic", params(be, &c.critic.model.params)),
-            ("target critic", params(be, &c.critic.target)),
-            ("actor", params(be, &c.actor.model.params)),
-        ],
-        scalars: vec![c.log_alpha.value],
+/// What `algo` on `be` learned in `steps` updates (the paper's DAC defaults;
+/// the baselines without critic LayerNorm, RedQ with 10 critics).
+fn run<B: Backend>(algo: Algo, be: B, steps: u64) -> Snapshot {
+    let plain = CommonConfig {
+        critic_layer_norm: false,
+        ..common()
+    };
+    match algo {
+        Algo::Dac => {
+            let config = DacConfig {
+                common: common(),
+                ..DacConfig::default()
+            };
+            let agent = trained(Dac::new(be, config.check().unwrap(), OBS, ACT, 42), steps);
+            let c = &agent.core;
+            let be = &c.backend;
+            Snapshot {
+                nets: vec![
+                    ("critic", params(be, &c.critic.model.params)),
+                    ("target critic", params(be, &c.critic.target)),
+                    ("conservative actor", params(be, &c.actor.model.params)),
+                    (
+                        "optimistic actor",
+                        params(be, &agent.optimistic.model.params),
+                    ),
+                ],
+                scalars: vec![
+                    c.log_alpha.value,
+                    agent.adjusters.optimism.value,
+                    agent.adjusters.kl_weight.value,
+                ],
+            }
+        }
+        Algo::Sac => {
+            let config = SacConfig { common: plain };
+            let agent = trained(Sac::new(be, config.check().unwrap(), OBS, ACT, 42), steps);
+            let c = &agent.core;
+            let be = &c.backend;
+            Snapshot {
+                nets: vec![
+                    ("critic", params(be, &c.critic.model.params)),
+                    ("target critic", params(be, &c.critic.target)),
+                    ("actor", params(be, &c.actor.model.params)),
+                ],
+                scalars: vec![c.log_alpha.value],
+            }
+        }
+        Algo::Td3 => {
+            let config = dac_core::Td3Config {
+                common: plain,
+                ..dac_core::Td3Config::default()
+            };
+            let agent = dac_core::Td3::new(be, config.check().unwrap(), OBS, ACT, 42);
+            let agent = trained(agent, steps);
+            let be = &agent.backend;
+            Snapshot {
+                nets: vec![
+                    ("critic", params(be, &agent.critic.model.params)),
+                    ("target critic", params(be, &agent.critic.target)),
+                    ("actor", params(be, &agent.actor.model.params)),
+                    ("target actor", params(be, &agent.actor.target)),
+                ],
+                scalars: vec![],
+            }
+        }
+        Algo::Redq => {
+            let config = dac_core::RedqConfig {
+                common: CommonConfig {
+                    num_critics: 10,
+                    ..plain
+                },
+                ..dac_core::RedqConfig::default()
+            };
+            let agent = dac_core::Redq::new(be, config.check().unwrap(), OBS, ACT, 42);
+            let agent = trained(agent, steps);
+            let c = &agent.core;
+            let be = &c.backend;
+            Snapshot {
+                nets: vec![
+                    ("critic", params(be, &c.critic.model.params)),
+                    ("target critic", params(be, &c.critic.target)),
+                    ("actor", params(be, &c.actor.model.params)),
+                ],
+                scalars: vec![c.log_alpha.value],
+            }
+        }
     }
 }
 
@@ -305,84 +313,60 @@ fn compare(what: &str, start: &Snapshot, a: &Snapshot, b: &Snapshot, tol: f64, t
     assert!(ds < tol, "{what}: scalars differ by {ds:.2e} >= {tol:.0e}");
 }
 
+/// Faer and Candle in scalar `T` after 100 updates of `algo` on the same
+/// batches, within `tol` of scale and `tol_moved` of the distance moved.
+fn updates_agree<T: FaerScalar + CandleScalar>(algo: Algo, tol: f64, tol_moved: f64) {
+    let start = run(algo, Faer::<T>::new(1), 0);
+    let (a, b) = (
+        run(algo, Faer::<T>::new(1), 100),
+        run(algo, Candle::<T>::cpu(), 100),
+    );
+    let what = format!(
+        "{} {}, 100 updates",
+        algo.name(),
+        std::any::type_name::<T>()
+    );
+    compare(&what, &start, &a, &b, tol, tol_moved);
+}
+
 #[test]
 fn dac_100_updates_f64() {
-    let start = run_dac(Faer::<f64>::new(1), 0);
-    let (a, b) = (
-        run_dac(Faer::<f64>::new(1), 100),
-        run_dac(Candle::<f64>::cpu(), 100),
-    );
-    compare("DAC f64, 100 updates", &start, &a, &b, 1e-9, 1e-7);
+    updates_agree::<f64>(Algo::Dac, 1e-9, 1e-7);
 }
 
 #[test]
 fn sac_100_updates_f64() {
-    let start = run_sac(Faer::<f64>::new(1), 0);
-    let (a, b) = (
-        run_sac(Faer::<f64>::new(1), 100),
-        run_sac(Candle::<f64>::cpu(), 100),
-    );
-    compare("SAC f64, 100 updates", &start, &a, &b, 1e-9, 1e-7);
+    updates_agree::<f64>(Algo::Sac, 1e-9, 1e-7);
 }
 
 #[test]
 fn dac_100_updates_f32() {
-    let start = run_dac(Faer::<f32>::new(1), 0);
-    let (a, b) = (
-        run_dac(Faer::<f32>::new(1), 100),
-        run_dac(Candle::<f32>::cpu(), 100),
-    );
-    compare("DAC f32, 100 updates", &start, &a, &b, 1e-6, 1e-4);
+    updates_agree::<f32>(Algo::Dac, 1e-6, 1e-4);
 }
 
 #[test]
 fn sac_100_updates_f32() {
-    let start = run_sac(Faer::<f32>::new(1), 0);
-    let (a, b) = (
-        run_sac(Faer::<f32>::new(1), 100),
-        run_sac(Candle::<f32>::cpu(), 100),
-    );
-    compare("SAC f32, 100 updates", &start, &a, &b, 1e-6, 1e-4);
+    updates_agree::<f32>(Algo::Sac, 1e-6, 1e-4);
 }
 
 #[test]
 fn td3_100_updates_f64() {
-    let start = run_td3(Faer::<f64>::new(1), 0);
-    let (a, b) = (
-        run_td3(Faer::<f64>::new(1), 100),
-        run_td3(Candle::<f64>::cpu(), 100),
-    );
-    compare("TD3 f64, 100 updates", &start, &a, &b, 1e-9, 1e-7);
+    updates_agree::<f64>(Algo::Td3, 1e-9, 1e-7);
 }
 
 #[test]
 fn td3_100_updates_f32() {
-    let start = run_td3(Faer::<f32>::new(1), 0);
-    let (a, b) = (
-        run_td3(Faer::<f32>::new(1), 100),
-        run_td3(Candle::<f32>::cpu(), 100),
-    );
-    compare("TD3 f32, 100 updates", &start, &a, &b, 1e-6, 1e-4);
+    updates_agree::<f32>(Algo::Td3, 1e-6, 1e-4);
 }
 
 #[test]
 fn redq_100_updates_f64() {
-    let start = run_redq(Faer::<f64>::new(1), 0);
-    let (a, b) = (
-        run_redq(Faer::<f64>::new(1), 100),
-        run_redq(Candle::<f64>::cpu(), 100),
-    );
-    compare("RedQ f64, 100 updates", &start, &a, &b, 1e-9, 1e-7);
+    updates_agree::<f64>(Algo::Redq, 1e-9, 1e-7);
 }
 
 #[test]
 fn redq_100_updates_f32() {
-    let start = run_redq(Faer::<f32>::new(1), 0);
-    let (a, b) = (
-        run_redq(Faer::<f32>::new(1), 100),
-        run_redq(Candle::<f32>::cpu(), 100),
-    );
-    compare("RedQ f32, 100 updates", &start, &a, &b, 1e-6, 1e-4);
+    updates_agree::<f32>(Algo::Redq, 1e-6, 1e-4);
 }
 
 /// OAC trains as SAC (compared above); its exploration step, the shifted
@@ -432,16 +416,16 @@ fn oac_shift_f64() {
 #[test]
 fn updates_move_the_parameters() {
     let (a, b) = (
-        run_dac(Faer::<f64>::new(1), 0),
-        run_dac(Faer::<f64>::new(1), 100),
+        run(Algo::Dac, Faer::<f64>::new(1), 0),
+        run(Algo::Dac, Faer::<f64>::new(1), 100),
     );
     for ((name, x), (_, y)) in a.nets.iter().zip(&b.nets) {
         let d = rel_diff(x, y);
         assert!(d > 1e-3, "{name} moved only {d:.2e}");
     }
     let (a, b) = (
-        run_td3(Faer::<f64>::new(1), 0),
-        run_td3(Faer::<f64>::new(1), 100),
+        run(Algo::Td3, Faer::<f64>::new(1), 0),
+        run(Algo::Td3, Faer::<f64>::new(1), 100),
     );
     for ((name, x), (_, y)) in a.nets.iter().zip(&b.nets) {
         let d = rel_diff(x, y);
@@ -452,10 +436,10 @@ fn updates_move_the_parameters() {
 /// The autograd VJP drives the agents to the same place.
 #[test]
 fn dac_autograd_vjp_f64() {
-    let start = run_dac(Faer::<f64>::new(1), 0);
+    let start = run(Algo::Dac, Faer::<f64>::new(1), 0);
     let (a, b) = (
-        run_dac(Faer::<f64>::new(1), 20),
-        run_dac(Candle::<f64>::cpu().with_vjp(Vjp::Autograd), 20),
+        run(Algo::Dac, Faer::<f64>::new(1), 20),
+        run(Algo::Dac, Candle::<f64>::cpu().with_vjp(Vjp::Autograd), 20),
     );
     compare(
         "DAC f64, autograd VJP, 20 updates",

@@ -1,5 +1,8 @@
-//! Shared test helpers: a tiny deterministic RNG and spec builders.
+//! Shared test helpers: a tiny deterministic RNG, spec builders and the
+//! finite-difference gradient checks (`gradcheck`).
 #![allow(dead_code)]
+
+pub mod gradcheck;
 
 use dac_core::{MlpSpec, Real};
 
