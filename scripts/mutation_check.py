@@ -78,7 +78,7 @@ def test_cmd(path):
     if path in (CLI_RENDER, RUN):
         # training.rs also starts runs: cli_limits' full-disk start.
         return CLI_RENDER_TESTS + ["--test", "cli_limits"]
-    if path == AGGREGATE:
+    if path in (AGGREGATE, AGGREGATE_SCORE, AGGREGATE_WRITE):
         return AGGREGATE_TESTS
     if path.startswith("dac-nn/"):
         return NN_TEST_CMD
@@ -118,15 +118,19 @@ BRONET = "dac-nn/src/faer/bronet.rs"
 RENDER = "dac-env/src/render.rs"
 GL = "dac-env/src/gl.rs"
 CLI_RENDER = "dac-run/src/render.rs"
-AGGREGATE = "dac-run/src/analysis/aggregate.rs"
-PLOT = "dac-run/src/analysis/plot.rs"
+AGGREGATE = "dac-run/src/analysis/aggregate/read.rs"
+AGGREGATE_SCORE = "dac-run/src/analysis/aggregate/score.rs"
+AGGREGATE_WRITE = "dac-run/src/analysis/aggregate/write.rs"
+PLOT = "dac-run/src/analysis/plot/mod.rs"
 RUN = "dac-run/src/run/training.rs"
 BUILD = "dac-run/src/build.rs"
 THREADS = "dac-run/src/threads.rs"
 OUTPUT = "dac-run/src/output.rs"
-SWEEPFILE = "dac-run/src/sweep/sweepfile.rs"
+SWEEPFILE = "dac-run/src/sweep/sweepfile/mod.rs"
+SWEEPFILE_AXES = "dac-run/src/sweep/sweepfile/axes.rs"
 SLURM = "dac-run/src/sweep/slurm.rs"
 CLI_MOD = "dac-run/src/cli/mod.rs"
+CLI_ARGS = "dac-run/src/cli/args.rs"
 
 PY_VEC = "dac-py/src/vec_env.rs"
 PY_AGENT = "dac-py/src/agent.rs"
@@ -204,11 +208,11 @@ MUTATIONS = [
         "    found.check_unique()?;\n",
         "",
     )]),
-    ("aggregate: --normalizer 1e-320 accepted", AGGREGATE, [(
+    ("aggregate: --normalizer 1e-320 accepted", AGGREGATE_SCORE, [(
         "(NORMALIZER_MIN..=NORMALIZER_MAX).contains(&n)",
         "n > 0.0",
     )]),
-    ("plot: a cut curves.csv is drawn", AGGREGATE, [(
+    ("plot: a cut curves.csv is drawn", AGGREGATE_WRITE, [(
         '        if !bytes.ends_with(b"\\n") {\n',
         "        if false {\n",
     )]),
@@ -232,7 +236,7 @@ MUTATIONS = [
         "            State::Failed(e.to_string())\n",
         "            State::Closed\n",
     )]),
-    ("sweep file: a key given twice keeps the last list", SWEEPFILE, [(
+    ("sweep file: a key given twice keeps the last list", SWEEPFILE_AXES, [(
         "                if out.insert(key.clone(), v.clone()).is_some() {\n",
         "                if out.insert(key.clone(), v.clone()).is_some() && false {\n",
     )]),
@@ -240,21 +244,21 @@ MUTATIONS = [
         "            if has_key(&raw.base, key) {\n",
         "            if false {\n",
     )]),
-    ("sweep file: another algorithm's key accepted as an axis", SWEEPFILE, [(
-        "            if let Some(arm) = arms.iter().find(|a| other_algo(&key, a.algo)) {\n",
-        "            if let Some(arm) = arms.iter().find(|_| false) {\n",
+    ("sweep file: another algorithm's key accepted as an axis", SWEEPFILE_AXES, [(
+        "        if let Some(arm) = arms.iter().find(|a| other_algo(&key, a.algo)) {\n",
+        "        if let Some(arm) = arms.iter().find(|_| false) {\n",
     )]),
     ("slurm: an array above MaxArraySize written as is", SLURM, [(
         "    if top >= o.max_array_size {\n",
         "    if false {\n",
     )]),
     ("sweep: a cell locked by another worker counts as failed", SWEEP, [
-        ("                    } else if crate::run::lock::is_held(&c.dir) {\n",
+        ("    } else if crate::run::lock::is_held(&c.dir) {\n",
          "                    } else if false {\n"),
-        ("                            Err(_) if crate::run::lock::is_held(&c.dir) => Outcome::RunningElsewhere,\n",
+        ("            Err(_) if crate::run::lock::is_held(&c.dir) => Outcome::RunningElsewhere,\n",
          ""),
     ]),
-    ("integers: a seed above i64::MAX cast to a negative", CLI_MOD, [(
+    ("integers: a seed above i64::MAX cast to a negative", CLI_ARGS, [(
         "        Err(_) => bail!(\n            \"invalid {flag} {x}; allowed: an integer from 0 to {}\",\n",
         "        Err(_) if true => Ok(Value::Integer(x as i64)),\n        Err(_) => bail!(\n            \"invalid {flag} {x}; allowed: an integer from 0 to {}\",\n",
     )]),

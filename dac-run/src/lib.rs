@@ -10,7 +10,7 @@
 //! - [`build`]: the environments, the agent and the trainer of a config.
 //! - [`run`]: a run directory trained, logged, checkpointed atomically under
 //!   a one-writer lock, resumed exactly, stopped on a scheduler's signal;
-//!   saved agents evaluated; [`render`]: their episodes drawn.
+//!   saved agents evaluated, and their episodes drawn (`dac render`).
 //! - [`sweep`]: sweeps over arms x tasks x seeds, sweep files of any axes
 //!   run locally or as Slurm job arrays.
 //! - [`analysis`]: RLiable statistics, training dynamics, PNG plots.
@@ -46,10 +46,11 @@ pub mod backend;
 pub mod build;
 pub mod cli;
 pub mod config;
+mod fnv;
 pub mod output;
 pub mod preset;
 pub mod registry;
-pub mod render;
+mod render;
 pub mod run;
 pub mod sweep;
 pub mod threads;

@@ -29,7 +29,7 @@ type RenderEnv = ActionRepeat<RewardVariant<DmcEnv>>;
 
 /// What `dac render` draws and where it writes it.
 #[derive(Clone, Debug)]
-pub struct RenderOptions {
+pub(crate) struct RenderOptions {
     /// Agent file to play (default: the run's agent, else its checkpoint).
     pub checkpoint: Option<PathBuf>,
     /// Episodes to play, one after the other in the video.
@@ -51,7 +51,7 @@ pub struct RenderOptions {
 
 /// What was written.
 #[derive(Clone, Debug)]
-pub struct Rendered {
+pub(crate) struct Rendered {
     /// The video file.
     pub path: PathBuf,
     /// Frames written.
@@ -254,7 +254,7 @@ impl GifSink {
 }
 
 /// Plays the saved agent of run directory `dir` and writes the video.
-pub fn render_run(dir: &Path, o: &RenderOptions) -> Result<Rendered> {
+pub(crate) fn render_run(dir: &Path, o: &RenderOptions) -> Result<Rendered> {
     let (config, state, file) = crate::run::evaluate::saved_agent(dir, o.checkpoint.as_deref())?;
     let out = o.out.clone().unwrap_or_else(|| dir.join("episode.gif"));
     let mut agent = None;
@@ -268,7 +268,7 @@ pub fn render_run(dir: &Path, o: &RenderOptions) -> Result<Rendered> {
 /// Plays `agent` (a run's agent, for example the one a training run is
 /// training: acting uses its own tape and no random numbers, so the
 /// training is untouched) on `config`'s task and writes the video to `out`.
-pub fn render_agent(
+pub(crate) fn render_agent(
     config: &RunConfig,
     agent: &mut dyn Agent,
     o: &RenderOptions,
@@ -280,7 +280,7 @@ pub fn render_agent(
 /// Checks, before a run starts, that `config`'s task can be rendered (a
 /// MuJoCo task, and the GL libraries load), so that `--video-every` fails
 /// at once and not after hours of training.
-pub fn check_renderable(config: &RunConfig) -> Result<()> {
+pub(crate) fn check_renderable(config: &RunConfig) -> Result<()> {
     let mut env = render_env(config, 0)?.0;
     Renderer::new(sim(&mut env), 8, 8)?;
     Ok(())
@@ -319,6 +319,30 @@ fn render_env(config: &RunConfig, seed: u64) -> Result<(RenderEnv, f64)> {
     Ok((env, control_dt * config.action_repeat as f64))
 }
 
+/// Where the episodes are written before they are complete: `out` with
+/// `.partial` appended, in `out`'s folder (created if missing).
+fn partial_file(out: &Path) -> Result<PathBuf> {
+    if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        fs::create_dir_all(parent).with_context(|| format!("creating {}", parent.display()))?;
+    }
+    let mut tmp = out.to_path_buf().into_os_string();
+    tmp.push(".partial");
+    Ok(PathBuf::from(tmp))
+}
+
+impl RenderOptions {
+    /// Refuses zero episodes or zero steps.
+    fn check_counts(&self) -> Result<()> {
+        if self.episodes == 0 {
+            bail!("--episodes 0: at least one episode is needed");
+        }
+        if self.max_steps == Some(0) {
+            bail!("--max-steps 0: at least one step is needed");
+        }
+        Ok(())
+    }
+}
+
 /// The episodes of [`RenderOptions`] with the agent `agent_for(obs_dim,
 /// action_dim)` gives, written to `out`.
 fn render_with<'a>(
@@ -327,12 +351,7 @@ fn render_with<'a>(
     out: &Path,
     agent_for: impl FnOnce(usize, usize) -> Result<&'a mut dyn Agent>,
 ) -> Result<Rendered> {
-    if o.episodes == 0 {
-        bail!("--episodes 0: at least one episode is needed");
-    }
-    if o.max_steps == Some(0) {
-        bail!("--max-steps 0: at least one step is needed");
-    }
+    o.check_counts()?;
     let out = out.to_path_buf();
     let format = format_of(&out)?;
     let (mut env, frame_seconds) = render_env(config, o.seed)?;
@@ -344,12 +363,7 @@ fn render_with<'a>(
         Some(c) => Camera::parse(sim(&mut env), c).map_err(|e| anyhow!("--camera: {e}"))?,
         None => Camera::Fixed(0),
     };
-    if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
-        fs::create_dir_all(parent).with_context(|| format!("creating {}", parent.display()))?;
-    }
-    let mut tmp = out.clone().into_os_string();
-    tmp.push(".partial");
-    let tmp = PathBuf::from(tmp);
+    let tmp = partial_file(&out)?;
     let mut sink = Sink::open(format, &tmp, o.width, o.height, frame_seconds)?;
 
     let mut rgb = vec![0u8; o.width * o.height * 3];

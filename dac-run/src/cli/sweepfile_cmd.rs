@@ -2,7 +2,7 @@
 //! commands of a sweep file ([`crate::sweep::sweepfile`]).
 
 use std::collections::BTreeMap;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use crate::analysis::aggregate::{self, Excluded, Found};
 use crate::run::run_dir::RunDir;
@@ -12,11 +12,106 @@ use crate::sweep::sweepfile::{
     self, ARM, CellState, PlanCell, SweepFile, cell_state, format_indices, parse_indices,
 };
 use anyhow::{Result, anyhow, bail};
+use clap::{Args, Subcommand};
 
-use super::{SweepFileArgs, SweepFileCmd, SweepRunArgs, SweepSlurmArgs, report_outcomes};
+use super::sweep::report_outcomes;
+
+/// The subcommands of a sweep file (docs/cluster.md).
+#[derive(Subcommand)]
+pub(super) enum SweepFileCmd {
+    /// Print the number of cells of a sweep file and a table of them.
+    Plan(SweepFileArgs),
+    /// Run cells of a sweep file: all (on --workers), one (--index), a list,
+    /// or a shard. Complete cells are skipped, interrupted ones resumed.
+    Run(SweepRunArgs),
+    /// Write an sbatch job-array script for a sweep file (and submit it).
+    Slurm(SweepSlurmArgs),
+    /// Complete / running / interrupted / missing cells, from the run
+    /// directories alone, and the indices to resubmit.
+    Status(SweepFileArgs),
+}
+
+#[derive(Args)]
+pub(super) struct SweepFileArgs {
+    /// The sweep file (TOML; see docs/cluster.md).
+    file: PathBuf,
+    /// Root of the run directories, instead of the file's `out`.
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+#[derive(Args)]
+pub(super) struct SweepRunArgs {
+    #[command(flatten)]
+    sweep: SweepFileArgs,
+    /// Cells to run: `I`, `A..B` (B excluded), `A-B` (B included) or a
+    /// comma list of these.
+    #[arg(long, conflicts_with = "shard")]
+    index: Option<String>,
+    /// Run the cells `c` with `c % n == i` (`--shard i/n`), e.g. one shard
+    /// per machine.
+    #[arg(long, value_name = "i/n")]
+    shard: Option<String>,
+    /// Cells trained at once.
+    #[arg(long, default_value_t = 1)]
+    workers: usize,
+    /// Backend threads of each cell started here (not part of a cell's key;
+    /// default: the sweep file's `threads`).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Refuse to run unless the plan's key is this (the Slurm script passes
+    /// the key of the plan it was written for, so an edited sweep file
+    /// cannot make its indices name other cells).
+    #[arg(long, value_name = "KEY")]
+    plan: Option<String>,
+}
+
+#[derive(Args)]
+pub(super) struct SweepSlurmArgs {
+    #[command(flatten)]
+    sweep: SweepFileArgs,
+    /// sbatch --partition.
+    #[arg(long)]
+    partition: Option<String>,
+    /// sbatch --time, the limit of one array task (`HH:MM:SS`, `D-HH:MM`).
+    #[arg(long)]
+    time: Option<String>,
+    /// sbatch --cpus-per-task, also each cell's backend threads.
+    #[arg(long, default_value_t = 1)]
+    cpus_per_task: usize,
+    /// sbatch --mem per array task (`4G`).
+    #[arg(long)]
+    mem: Option<String>,
+    /// Array tasks running at once (the `%K` of --array).
+    #[arg(long)]
+    max_concurrent: Option<usize>,
+    /// Cells per array task, run one after the other.
+    #[arg(long, default_value_t = 1)]
+    cells_per_task: usize,
+    /// The cluster's MaxArraySize: an array needing task ids from it on is
+    /// refused with the --cells-per-task that fits.
+    #[arg(long, default_value_t = crate::sweep::slurm::DEFAULT_MAX_ARRAY_SIZE)]
+    max_array_size: usize,
+    /// sbatch --account.
+    #[arg(long)]
+    account: Option<String>,
+    /// Another sbatch option, verbatim (repeatable), e.g. `--extra '--qos=long'`.
+    #[arg(long, value_name = "SBATCH LINE", allow_hyphen_values = true)]
+    extra: Vec<String>,
+    /// Only the array tasks holding these cells (the indices `dac sweep
+    /// status` prints to resubmit).
+    #[arg(long, value_name = "INDICES")]
+    only: Option<String>,
+    /// Where to write the script (default: {out}/slurm/sweep.sbatch).
+    #[arg(long)]
+    script: Option<PathBuf>,
+    /// Submit it with sbatch.
+    #[arg(long)]
+    submit: bool,
+}
 
 /// Runs one subcommand.
-pub fn run(c: SweepFileCmd) -> Result<()> {
+pub(super) fn run(c: SweepFileCmd) -> Result<()> {
     match c {
         SweepFileCmd::Plan(a) => plan(&a),
         SweepFileCmd::Run(a) => run_cells(&a),
@@ -239,40 +334,16 @@ fn status(a: &SweepFileArgs) -> Result<()> {
 /// group (its `algo` column) is its values on the `by` axes; a cell that is
 /// not aggregated is listed as excluded, with its index. Returns them and
 /// the default output folder, `{out}/aggregate`.
-pub fn find_cells(
+pub(super) fn find_cells(
     file: &Path,
     runs: Option<&Path>,
     by: &[String],
     include_incomplete: bool,
-) -> Result<(Found, std::path::PathBuf)> {
+) -> Result<(Found, PathBuf)> {
     let s = SweepFile::read(file, runs)?;
     let cells = s.cells()?;
     let axes: Vec<String> = s.axes().into_iter().map(|(k, _)| k).collect();
-    let by: Vec<String> = if by.is_empty() {
-        axes.iter()
-            .filter(|k| *k != sweepfile::TASK && *k != sweepfile::SEED)
-            .cloned()
-            .collect()
-    } else {
-        by.iter()
-            .map(|k| {
-                if k == "algo" || k == "preset" {
-                    ARM.to_string()
-                } else {
-                    k.clone()
-                }
-            })
-            .collect()
-    };
-    for k in &by {
-        if !axes.contains(k) {
-            bail!(
-                "invalid --by {k:?}; allowed: the axes of {}: {}",
-                file.display(),
-                axes.join(", ")
-            );
-        }
-    }
+    let by = group_axes(file, &axes, by)?;
     let mut found = Found::default();
     let mut missing = Vec::new();
     for c in &cells {
@@ -324,4 +395,36 @@ pub fn find_cells(
         .runs
         .sort_by(|a, b| (&a.algo, &a.task, a.seed).cmp(&(&b.algo, &b.task, b.seed)));
     Ok((found, s.out.join("aggregate")))
+}
+
+/// The axes whose values name a group of `dac aggregate FILE`: `--by`
+/// (`algo` and `preset` meaning the arm), by default every axis but the
+/// task and the seed; an error for a name that is not an axis of `file`.
+fn group_axes(file: &Path, axes: &[String], by: &[String]) -> Result<Vec<String>> {
+    let by: Vec<String> = if by.is_empty() {
+        axes.iter()
+            .filter(|k| *k != sweepfile::TASK && *k != sweepfile::SEED)
+            .cloned()
+            .collect()
+    } else {
+        by.iter()
+            .map(|k| {
+                if k == "algo" || k == "preset" {
+                    ARM.to_string()
+                } else {
+                    k.clone()
+                }
+            })
+            .collect()
+    };
+    for k in &by {
+        if !axes.contains(k) {
+            bail!(
+                "invalid --by {k:?}; allowed: the axes of {}: {}",
+                file.display(),
+                axes.join(", ")
+            );
+        }
+    }
+    Ok(by)
 }

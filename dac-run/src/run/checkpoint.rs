@@ -30,6 +30,8 @@ use dac_core::trainer::{TrainerMeta, TrainerState};
 use safetensors::tensor::{Dtype, SafeTensors};
 use serde::{Deserialize, Serialize};
 
+use crate::fnv;
+
 /// The one safetensors header metadata key; its value is a JSON object of
 /// the keys below.
 pub const HEADER_KEY: &str = "dac-rs";
@@ -92,7 +94,7 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
 
 /// [`write_atomic`] with the content written by `write` into the temporary
 /// file (so that large content can be streamed rather than built in memory).
-pub fn write_atomic_with(
+fn write_atomic_with(
     path: &Path,
     write: impl FnOnce(&mut File) -> std::io::Result<()>,
 ) -> Result<()> {
@@ -117,13 +119,6 @@ pub fn write_atomic_with(
         .and_then(|d| d.sync_all())
         .with_context(|| format!("syncing folder {}", dir.display()))?;
     Ok(())
-}
-
-fn fnv1a(hash: &mut u64, bytes: &[u8]) {
-    for &b in bytes {
-        *hash ^= b as u64;
-        *hash = hash.wrapping_mul(0x0000_0100_0000_01B3);
-    }
 }
 
 /// Borrowed values of one tensor to write.
@@ -203,23 +198,23 @@ fn finish_checksum(mut h: u64, meta: &HashMap<String, String>) -> String {
     let mut keys: Vec<_> = meta.keys().filter(|k| *k != "checksum").collect();
     keys.sort();
     for k in keys {
-        fnv1a(&mut h, k.as_bytes());
-        fnv1a(&mut h, meta[k].as_bytes());
+        fnv::extend(&mut h, k.as_bytes());
+        fnv::extend(&mut h, meta[k].as_bytes());
     }
     format!("{h:016x}")
 }
 
 fn checksum_entries(entries: &[Entry<'_>], meta: &HashMap<String, String>) -> String {
-    let mut h = 0xcbf2_9ce4_8422_2325u64;
+    let mut h = fnv::OFFSET_BASIS;
     for e in entries {
-        fnv1a(&mut h, e.name.as_bytes());
+        fnv::extend(&mut h, e.name.as_bytes());
         for s in &e.shape {
-            fnv1a(&mut h, &(*s as u64).to_le_bytes());
+            fnv::extend(&mut h, &(*s as u64).to_le_bytes());
         }
-        fnv1a(&mut h, format!("{:?}", e.values.dtype()).as_bytes());
+        fnv::extend(&mut h, format!("{:?}", e.values.dtype()).as_bytes());
         e.values
             .for_each_chunk(|b| {
-                fnv1a(&mut h, b);
+                fnv::extend(&mut h, b);
                 Ok(())
             })
             .expect("hashing cannot fail");
@@ -231,14 +226,14 @@ fn checksum<'a>(
     tensors: impl Iterator<Item = (&'a str, &'a [usize], Dtype, &'a [u8])>,
     meta: &HashMap<String, String>,
 ) -> String {
-    let mut h = 0xcbf2_9ce4_8422_2325u64;
+    let mut h = fnv::OFFSET_BASIS;
     for (name, shape, dtype, bytes) in tensors {
-        fnv1a(&mut h, name.as_bytes());
+        fnv::extend(&mut h, name.as_bytes());
         for s in shape {
-            fnv1a(&mut h, &(*s as u64).to_le_bytes());
+            fnv::extend(&mut h, &(*s as u64).to_le_bytes());
         }
-        fnv1a(&mut h, format!("{dtype:?}").as_bytes());
-        fnv1a(&mut h, bytes);
+        fnv::extend(&mut h, format!("{dtype:?}").as_bytes());
+        fnv::extend(&mut h, bytes);
     }
     finish_checksum(h, meta)
 }

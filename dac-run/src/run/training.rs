@@ -216,6 +216,12 @@ impl Session {
             }
         }
         let seconds = elapsed(&self);
+        self.finish(seconds, failed)
+    }
+
+    /// Ends a session whose run reached its last step: the agent file, the
+    /// summary, the checkpoint kept or removed, the closing line.
+    fn finish(mut self, seconds: f64, failed: Option<anyhow::Error>) -> Result<Summary> {
         // No wall-clock time in the agent file: equal runs give equal bytes.
         let info = self.info()?;
         checkpoint::save_agent(&self.dir.agent(), &self.trainer.agent.export_state(), &info)?;

@@ -12,6 +12,7 @@ use std::sync::Mutex;
 use std::time::Instant;
 
 use anyhow::{Result, anyhow, bail};
+use dac_env::PaperSet;
 use toml::Value;
 
 use crate::algorithm::Algo;
@@ -21,41 +22,34 @@ use crate::config::RunConfig;
 use crate::run::logger::Console;
 use crate::run::run_dir::{RunDir, Summary};
 
-/// The ten tasks of the paper's Table 2.
-pub const TABLE2: [&str; 10] = [
-    "cartpole-swingup_sparse",
-    "cheetah-run",
-    "fish-swim",
-    "hopper-hop",
-    "humanoid-run",
-    "humanoid-stand",
-    "humanoid-walk",
-    "pendulum-swingup",
-    "quadruped-run",
-    "swimmer-swimmer6",
-];
+/// The ten tasks of the paper's Table 2, as dac-env tags them.
+pub const TABLE2: [&str; 10] = tasks_in(PaperSet::Table2);
 
 /// The paper's Table 3 tasks (DreamerV3's proprioceptive DMC set without
-/// cheetah-run, which is in Table 2).
-pub const TABLE3: [&str; 17] = [
-    "acrobot-swingup",
-    "ball_in_cup-catch",
-    "cartpole-balance",
-    "cartpole-balance_sparse",
-    "cartpole-swingup",
-    "cartpole-swingup_sparse",
-    "finger-spin",
-    "finger-turn_easy",
-    "finger-turn_hard",
-    "hopper-hop",
-    "hopper-stand",
-    "pendulum-swingup",
-    "reacher-easy",
-    "reacher-hard",
-    "walker-run",
-    "walker-stand",
-    "walker-walk",
-];
+/// cheetah-run, which is in Table 2), as dac-env tags them.
+pub const TABLE3: [&str; 17] = tasks_in(PaperSet::Table3);
+
+/// The `N` tasks of dac-env's task table in `set`, in the table's order (a
+/// compile error if `set` has another number of tasks).
+const fn tasks_in<const N: usize>(set: PaperSet) -> [&'static str; N] {
+    let mut out = [""; N];
+    let (mut n, mut i) = (0, 0);
+    while i < dac_env::TASKS.len() {
+        let t = &dac_env::TASKS[i];
+        let mut j = 0;
+        while j < t.sets.len() {
+            if t.sets[j] as u8 == set as u8 {
+                assert!(n < N, "more tasks in the set than the list holds");
+                out[n] = t.name;
+                n += 1;
+            }
+            j += 1;
+        }
+        i += 1;
+    }
+    assert!(n == N, "fewer tasks in the set than the list holds");
+    out
+}
 
 /// The dog tasks of the TD-MPC comparison (Figures 7 and 12).
 pub const DOG: [&str; 4] = ["dog-stand", "dog-walk", "dog-trot", "dog-run"];
@@ -90,7 +84,7 @@ impl Arm {
 }
 
 /// `--presets`' name for "the algorithms of `--algos` with their defaults".
-pub const NO_PRESET: &str = "none";
+const NO_PRESET: &str = "none";
 
 /// The arms of `--algos` and `--presets`. Without presets: the algorithms
 /// (default DAC and SAC). With presets: one arm per preset, of the
@@ -282,21 +276,7 @@ pub fn run(cells: &[Cell], workers: usize, quiet: bool) -> Result<Vec<Outcome>> 
     if workers == 0 {
         bail!("invalid --workers 0; allowed: an integer >= 1");
     }
-    for c in cells {
-        let rd = RunDir::new(&c.dir);
-        if rd.config().exists() {
-            let stored = rd.read_config()?;
-            // Threads may differ (a cell first run on a cluster node with
-            // more cores): they change how a run is computed, not what.
-            if stored.key() != c.config.key() {
-                bail!(
-                    "{} holds a run with another config than this sweep's; \
-                     use another --out or delete it",
-                    c.dir.display()
-                );
-            }
-        }
-    }
+    refuse_other_configs(cells)?;
     let configs: Vec<&RunConfig> = cells.iter().map(|c| &c.config).collect();
     crate::build::check_sweep_memory(&configs, workers)?;
     // `threads = "auto"` cells share the cores among the workers.
@@ -314,61 +294,15 @@ pub fn run(cells: &[Cell], workers: usize, quiet: bool) -> Result<Vec<Outcome>> 
                         break;
                     };
                     let c = &cells[i];
-                    let rd = RunDir::new(&c.dir);
                     let name = format!(
                         "{}/{}/seed{}",
                         c.config.label(),
                         c.config.task,
                         c.config.trainer.seed
                     );
-                    let outcome = if rd.is_complete() {
-                        Outcome::Skipped
-                    } else if crate::run::stop::requested() {
-                        Outcome::Interrupted
-                    } else if crate::run::lock::is_held(&c.dir) {
-                        Outcome::RunningElsewhere
-                    } else {
-                        if !quiet {
-                            outln!("[{:>4}/{n}] start {name}", i + 1);
-                        }
-                        let r = if rd.config().exists() {
-                            crate::run::resume::resume(&c.dir, None, None, Console::Quiet)
-                        } else {
-                            crate::run::training::train(&c.dir, c.config.clone(), Console::Quiet)
-                        };
-                        match r {
-                            Ok(s) => Outcome::Done(s),
-                            Err(e) if crate::run::stop::is_interrupted(&e) => Outcome::Interrupted,
-                            // Another worker took the cell between the
-                            // check above and this one's start, or has
-                            // finished it since.
-                            Err(_) if crate::run::lock::is_held(&c.dir) => Outcome::RunningElsewhere,
-                            Err(_) if rd.is_complete() => Outcome::Skipped,
-                            Err(e) => Outcome::Failed(format!("{e:#}")),
-                        }
-                    };
+                    let outcome = run_cell(c, &name, i, n, quiet);
                     if !quiet {
-                        let t = start.elapsed().as_secs_f64();
-                        match &outcome {
-                            Outcome::Skipped => {
-                                outln!("[{:>4}/{n}] skip  {name} (complete)", i + 1)
-                            }
-                            Outcome::Done(s) => outln!(
-                                "[{:>4}/{n}] done  {name}: final eval {:.1}, {:.0} steps/s ({t:.0}s into the sweep)",
-                                i + 1,
-                                s.final_eval.unwrap_or(f64::NAN),
-                                s.steps_per_second
-                            ),
-                            Outcome::Failed(e) => outln!("[{:>4}/{n}] FAIL  {name}: {e}", i + 1),
-                            Outcome::RunningElsewhere => outln!(
-                                "[{:>4}/{n}] busy  {name} (running elsewhere: another dac process holds its lock)",
-                                i + 1
-                            ),
-                            Outcome::Interrupted => outln!(
-                                "[{:>4}/{n}] stop  {name} (signal; checkpointed where started, resumes on the next run)",
-                                i + 1
-                            ),
-                        }
+                        report_cell(&outcome, &name, i, n, start);
                     }
                     outcomes.lock().expect("outcomes")[i] = Some(outcome);
                 }
@@ -390,6 +324,84 @@ pub fn run(cells: &[Cell], workers: usize, quiet: bool) -> Result<Vec<Outcome>> 
         .into_iter()
         .map(|o| o.expect("every cell ran"))
         .collect())
+}
+
+/// Refuses a sweep whose output already holds, in a cell's directory, a run
+/// of another config than the cell's.
+fn refuse_other_configs(cells: &[Cell]) -> Result<()> {
+    for c in cells {
+        let rd = RunDir::new(&c.dir);
+        if rd.config().exists() {
+            let stored = rd.read_config()?;
+            // Threads may differ (a cell first run on a cluster node with
+            // more cores): they change how a run is computed, not what.
+            if stored.key() != c.config.key() {
+                bail!(
+                    "{} holds a run with another config than this sweep's; \
+                     use another --out or delete it",
+                    c.dir.display()
+                );
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Trains (or resumes) cell `i` of `n`, named `name`, unless it is
+/// complete, a signal asked the sweep to stop, or another process holds it.
+fn run_cell(c: &Cell, name: &str, i: usize, n: usize, quiet: bool) -> Outcome {
+    let rd = RunDir::new(&c.dir);
+    if rd.is_complete() {
+        Outcome::Skipped
+    } else if crate::run::stop::requested() {
+        Outcome::Interrupted
+    } else if crate::run::lock::is_held(&c.dir) {
+        Outcome::RunningElsewhere
+    } else {
+        if !quiet {
+            outln!("[{:>4}/{n}] start {name}", i + 1);
+        }
+        let r = if rd.config().exists() {
+            crate::run::resume::resume(&c.dir, None, None, Console::Quiet)
+        } else {
+            crate::run::training::train(&c.dir, c.config.clone(), Console::Quiet)
+        };
+        match r {
+            Ok(s) => Outcome::Done(s),
+            Err(e) if crate::run::stop::is_interrupted(&e) => Outcome::Interrupted,
+            // Another worker took the cell between the
+            // check above and this one's start, or has
+            // finished it since.
+            Err(_) if crate::run::lock::is_held(&c.dir) => Outcome::RunningElsewhere,
+            Err(_) if rd.is_complete() => Outcome::Skipped,
+            Err(e) => Outcome::Failed(format!("{e:#}")),
+        }
+    }
+}
+
+/// Prints the line of cell `i` of `n`'s outcome.
+fn report_cell(outcome: &Outcome, name: &str, i: usize, n: usize, start: Instant) {
+    let t = start.elapsed().as_secs_f64();
+    match outcome {
+        Outcome::Skipped => {
+            outln!("[{:>4}/{n}] skip  {name} (complete)", i + 1)
+        }
+        Outcome::Done(s) => outln!(
+            "[{:>4}/{n}] done  {name}: final eval {:.1}, {:.0} steps/s ({t:.0}s into the sweep)",
+            i + 1,
+            s.final_eval.unwrap_or(f64::NAN),
+            s.steps_per_second
+        ),
+        Outcome::Failed(e) => outln!("[{:>4}/{n}] FAIL  {name}: {e}", i + 1),
+        Outcome::RunningElsewhere => outln!(
+            "[{:>4}/{n}] busy  {name} (running elsewhere: another dac process holds its lock)",
+            i + 1
+        ),
+        Outcome::Interrupted => outln!(
+            "[{:>4}/{n}] stop  {name} (signal; checkpointed where started, resumes on the next run)",
+            i + 1
+        ),
+    }
 }
 
 #[cfg(test)]

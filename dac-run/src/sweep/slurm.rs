@@ -56,11 +56,11 @@ pub struct Options {
 }
 
 /// Slurm's default `MaxArraySize` (array task ids 0 to 1000).
-pub const DEFAULT_MAX_ARRAY_SIZE: usize = 1001;
+pub(crate) const DEFAULT_MAX_ARRAY_SIZE: usize = 1001;
 
 /// Refuses a `--time` that is not one of Slurm's formats: `M`, `M:S`,
 /// `H:M:S`, `D-H`, `D-H:M`, `D-H:M:S`, or `infinite` / `unlimited`.
-pub fn check_time(t: &str) -> Result<()> {
+fn check_time(t: &str) -> Result<()> {
     let num = |p: &str| !p.is_empty() && p.bytes().all(|b| b.is_ascii_digit());
     let ok = if t.eq_ignore_ascii_case("infinite") || t.eq_ignore_ascii_case("unlimited") {
         true
@@ -82,7 +82,7 @@ pub fn check_time(t: &str) -> Result<()> {
 
 /// Refuses a `--mem` that is not Slurm's: an integer with an optional unit
 /// `K`, `M`, `G` or `T` (`0`: all of a node's memory).
-pub fn check_mem(m: &str) -> Result<()> {
+fn check_mem(m: &str) -> Result<()> {
     let digits = m.trim_end_matches(['K', 'M', 'G', 'T', 'k', 'm', 'g', 't']);
     let unit = m.len() - digits.len();
     if digits.is_empty() || unit > 1 || !digits.bytes().all(|b| b.is_ascii_digit()) {
@@ -108,7 +108,7 @@ fn abs(p: &Path, workdir: &Path) -> PathBuf {
 }
 
 /// The array task ids covering `cells` (all of the sweep's when `None`).
-pub fn task_ids(n: usize, per_task: usize, cells: Option<&[usize]>) -> Vec<usize> {
+pub(crate) fn task_ids(n: usize, per_task: usize, cells: Option<&[usize]>) -> Vec<usize> {
     let mut t: Vec<usize> = match cells {
         None => (0..n.div_ceil(per_task)).collect(),
         Some(c) => c.iter().map(|i| i / per_task).collect(),
@@ -119,46 +119,8 @@ pub fn task_ids(n: usize, per_task: usize, cells: Option<&[usize]>) -> Vec<usize
 
 /// The sbatch script of the sweep (`cells` = `sweep.cells()`).
 pub fn script(sweep: &SweepFile, cells: &[PlanCell], o: &Options) -> Result<String> {
-    if o.cpus_per_task == 0 {
-        bail!("invalid --cpus-per-task 0; allowed: an integer >= 1");
-    }
-    if o.cells_per_task == 0 {
-        bail!("invalid --cells-per-task 0; allowed: an integer >= 1");
-    }
-    if o.max_concurrent == Some(0) {
-        bail!("invalid --max-concurrent 0; allowed: an integer >= 1");
-    }
-    for e in &o.extra {
-        if e.contains('\n') {
-            bail!("invalid --extra {e:?}: one sbatch option per --extra, on one line");
-        }
-    }
-    if let Some(t) = &o.time {
-        check_time(t)?;
-    }
-    if let Some(m) = &o.mem {
-        check_mem(m)?;
-    }
-    if o.max_array_size == 0 {
-        bail!("invalid --max-array-size 0; allowed: an integer >= 1 (Slurm's default 1001)");
-    }
-    let tasks = task_ids(cells.len(), o.cells_per_task, o.only.as_deref());
-    if tasks.is_empty() {
-        bail!("no cells to submit");
-    }
-    let top = *tasks.last().expect("not empty");
-    if top >= o.max_array_size {
-        // The task ids of all cells fit with this many cells per task.
-        let per = cells.len().div_ceil(o.max_array_size);
-        bail!(
-            "the job array would need task ids up to {top}, and Slurm refuses ids from \
-             --max-array-size {} on (its MaxArraySize; 1001 unless the cluster sets it, see \
-             `scontrol show config | grep MaxArraySize`); allowed: --cells-per-task {per} \
-             ({} array tasks of {per} cells), or --max-array-size N where the cluster allows more",
-            o.max_array_size,
-            cells.len().div_ceil(per)
-        );
-    }
+    check_options(o)?;
+    let tasks = array_tasks(cells.len(), o)?;
     let out = abs(&sweep.out, &o.workdir);
     let file = abs(&sweep.path, &o.workdir);
     let name = sweep
@@ -223,6 +185,57 @@ pub fn script(sweep: &SweepFile, cells: &[PlanCell], o: &Options) -> Result<Stri
     writeln!(w, ")")?;
     s.push_str(BODY);
     Ok(s)
+}
+
+/// Refuses options sbatch would refuse or misread.
+fn check_options(o: &Options) -> Result<()> {
+    if o.cpus_per_task == 0 {
+        bail!("invalid --cpus-per-task 0; allowed: an integer >= 1");
+    }
+    if o.cells_per_task == 0 {
+        bail!("invalid --cells-per-task 0; allowed: an integer >= 1");
+    }
+    if o.max_concurrent == Some(0) {
+        bail!("invalid --max-concurrent 0; allowed: an integer >= 1");
+    }
+    for e in &o.extra {
+        if e.contains('\n') {
+            bail!("invalid --extra {e:?}: one sbatch option per --extra, on one line");
+        }
+    }
+    if let Some(t) = &o.time {
+        check_time(t)?;
+    }
+    if let Some(m) = &o.mem {
+        check_mem(m)?;
+    }
+    if o.max_array_size == 0 {
+        bail!("invalid --max-array-size 0; allowed: an integer >= 1 (Slurm's default 1001)");
+    }
+    Ok(())
+}
+
+/// The array task ids holding the `cells` cells (those of `--only`, if
+/// given); an error if none, or if one passes the cluster's MaxArraySize.
+fn array_tasks(cells: usize, o: &Options) -> Result<Vec<usize>> {
+    let tasks = task_ids(cells, o.cells_per_task, o.only.as_deref());
+    if tasks.is_empty() {
+        bail!("no cells to submit");
+    }
+    let top = *tasks.last().expect("not empty");
+    if top >= o.max_array_size {
+        // The task ids of all cells fit with this many cells per task.
+        let per = cells.div_ceil(o.max_array_size);
+        bail!(
+            "the job array would need task ids up to {top}, and Slurm refuses ids from \
+             --max-array-size {} on (its MaxArraySize; 1001 unless the cluster sets it, see \
+             `scontrol show config | grep MaxArraySize`); allowed: --cells-per-task {per} \
+             ({} array tasks of {per} cells), or --max-array-size N where the cluster allows more",
+            o.max_array_size,
+            cells.div_ceil(per)
+        );
+    }
+    Ok(tasks)
 }
 
 /// The part of the script that does not depend on the sweep.

@@ -29,12 +29,18 @@ use serde::Deserialize;
 use toml::{Table, Value};
 
 use crate::algorithm::Algo;
-use crate::config::{RunConfig, fnv1a, merge};
-use crate::run::run_dir::RunDir;
+use crate::config::{RunConfig, merge};
+use crate::fnv::fnv1a;
 use crate::sweep::{self, Arm, Cell};
 
+mod axes;
+mod cells;
+
+use axes::{config_axes, distinct, flatten, has_key, other_algo, seeds, strings, task_axis};
+pub(crate) use cells::{CellState, cell_state, format_indices, parse_indices};
+
 /// The axis name of the arms (algorithms, or algorithms with a preset).
-pub const ARM: &str = "arm";
+pub(crate) const ARM: &str = "arm";
 /// The axis name of the tasks.
 pub const TASK: &str = "task";
 /// The axis name of the seeds.
@@ -83,7 +89,7 @@ pub struct PlanCell {
 
 /// A value as it appears in a directory name and a table: strings bare,
 /// arrays and tables flattened (`kind=every,every=20000`), and no `/`.
-pub fn value_label(v: &Value) -> String {
+fn value_label(v: &Value) -> String {
     let s = match v {
         Value::String(s) => s.clone(),
         Value::Array(a) => a.iter().map(value_label).collect::<Vec<_>>().join(","),
@@ -95,113 +101,6 @@ pub fn value_label(v: &Value) -> String {
         other => other.to_string(),
     };
     s.replace(['/', ' ', '\\'], "_")
-}
-
-/// Collects the axes under `table` (dotted keys arrive as nested tables):
-/// every non-table value is an axis named by its path.
-/// A key written twice (`dac.target_kl` and `"dac.target_kl"`, which TOML
-/// keeps apart) is refused: one of the two lists would be dropped.
-fn flatten(prefix: &str, table: &Table, out: &mut BTreeMap<String, Value>) -> Result<()> {
-    for (k, v) in table {
-        let key = if prefix.is_empty() {
-            k.clone()
-        } else {
-            format!("{prefix}.{k}")
-        };
-        match v {
-            Value::Table(t) => flatten(&key, t, out)?,
-            v => {
-                if out.insert(key.clone(), v.clone()).is_some() {
-                    bail!(
-                        "invalid sweep axis `{key}`: it is given twice (as a dotted and as a \
-                         quoted key); allowed: each axis once"
-                    );
-                }
-            }
-        }
-    }
-    Ok(())
-}
-
-/// Whether the dotted `key` is set in `table` (a key of `[base]`).
-fn has_key(table: &Table, key: &str) -> bool {
-    if table.contains_key(key) {
-        return true;
-    }
-    let mut parts = key.splitn(2, '.');
-    let (Some(head), Some(rest)) = (parts.next(), parts.next()) else {
-        return false;
-    };
-    match table.get(head) {
-        Some(Value::Table(t)) => has_key(t, rest),
-        _ => false,
-    }
-}
-
-/// Refuses a value listed twice on the axis `key` (it would train one cell
-/// twice, or fail as two cells of one run).
-fn distinct(key: &str, labels: &[String]) -> Result<()> {
-    for (i, l) in labels.iter().enumerate() {
-        if labels[..i].contains(l) {
-            bail!("invalid sweep axis `{key}`: {l} is listed twice; allowed: each value once");
-        }
-    }
-    Ok(())
-}
-
-fn strings(key: &str, v: &Value) -> Result<Vec<String>> {
-    let bad = || anyhow!("invalid sweep axis `{key}` = {v}; allowed: a non-empty list of names");
-    let names: Vec<String> = match v {
-        Value::String(s) => vec![s.clone()],
-        Value::Array(a) => a
-            .iter()
-            .map(|x| x.as_str().map(str::to_string).ok_or_else(bad))
-            .collect::<Result<_>>()?,
-        _ => return Err(bad()),
-    };
-    if names.is_empty() {
-        return Err(bad());
-    }
-    distinct(key, &names)?;
-    Ok(names)
-}
-
-/// The most seeds of a sweep file's `seed` axis.
-const MAX_SEEDS: u64 = 100_000;
-
-fn seeds(v: &Value) -> Result<Vec<u64>> {
-    let bad = || {
-        anyhow!(
-            "invalid sweep axis `seed` = {v}; allowed: a count N, \"A..B\" or a list of \
-             distinct seeds, at most {MAX_SEEDS} seeds from 0 to {}",
-            i64::MAX
-        )
-    };
-    let seeds: Vec<u64> = match v {
-        Value::Integer(n) if *n > 0 && *n as u64 <= MAX_SEEDS => (0..*n as u64).collect(),
-        Value::String(s) => {
-            let (a, b) = s.split_once("..").ok_or_else(bad)?;
-            let (a, b): (u64, u64) = (
-                a.trim().parse().map_err(|_| bad())?,
-                b.trim().parse().map_err(|_| bad())?,
-            );
-            if a >= b || b - a > MAX_SEEDS || i64::try_from(b - 1).is_err() {
-                return Err(bad());
-            }
-            (a..b).collect()
-        }
-        Value::Array(a) => a
-            .iter()
-            .map(|x| x.as_integer().filter(|&n| n >= 0).map(|n| n as u64))
-            .collect::<Option<Vec<u64>>>()
-            .ok_or_else(bad)?,
-        _ => return Err(bad()),
-    };
-    if seeds.is_empty() {
-        return Err(bad());
-    }
-    distinct(SEED, &seeds.iter().map(u64::to_string).collect::<Vec<_>>())?;
-    Ok(seeds)
 }
 
 impl SweepFile {
@@ -248,51 +147,13 @@ impl SweepFile {
             .unwrap_or_default();
         let arms = sweep::arms(algos.as_deref(), &presets)
             .map_err(|e| anyhow!("{}", e.to_string().replace("--", "axis ")))?;
-        let tasks: Vec<String> = strings(
-            TASK,
-            &axes.remove(TASK).ok_or_else(|| {
-                anyhow!("no `task` axis; add e.g. `task = [\"cheetah-run\"]` under [axes]")
-            })?,
-        )?
-        .iter()
-        .flat_map(|t| match sweep::task_set(t) {
-            Some(set) => set.iter().map(|s| s.to_string()).collect(),
-            None => vec![t.clone()],
-        })
-        .collect();
+        let tasks = task_axis(&mut axes)?;
         distinct(TASK, &tasks)?;
         let seeds = match axes.remove(SEED) {
             Some(v) => seeds(&v)?,
             None => bail!("no `seed` axis; add e.g. `seed = 3` (seeds 0, 1, 2) under [axes]"),
         };
-        let mut config_axes = Vec::new();
-        for (key, v) in axes {
-            if ["trainer.seed", "algo", "task", "preset"].contains(&key.as_str()) {
-                bail!(
-                    "invalid sweep axis `{key}`; allowed: `seed`, `task`, `algo`, `preset` and config keys"
-                );
-            }
-            let values = match v {
-                Value::Array(a) if !a.is_empty() => a,
-                v => bail!(
-                    "invalid sweep axis `{key}` = {v}; allowed: a non-empty list of values \
-                     (e.g. `{key} = [0.1, 0.5]`; a fixed value belongs in [base])"
-                ),
-            };
-            distinct(
-                &key,
-                &values.iter().map(|v| v.to_string()).collect::<Vec<_>>(),
-            )?;
-            if let Some(arm) = arms.iter().find(|a| other_algo(&key, a.algo)) {
-                bail!(
-                    "invalid sweep axis `{key}`: it does not apply to arm {} (a key of another \
-                     algorithm's table); allowed: keys of every arm's algorithm, or one sweep \
-                     file per algorithm",
-                    arm_label(arm)
-                );
-            }
-            config_axes.push((key, values));
-        }
+        let config_axes = config_axes(axes, &arms)?;
         for (k, _) in &raw.base {
             if k == "algo" || k == "task" || k == "preset" {
                 bail!("invalid [base] key `{k}`: it is an axis; allowed: set it under [axes]");
@@ -453,107 +314,11 @@ impl SweepFile {
     }
 }
 
-/// Whether the config key `k` is in the table of an algorithm other than
-/// `algo` (`sac.common.batch_size` for DAC).
-fn other_algo(k: &str, algo: Algo) -> bool {
-    let head = k.split('.').next().unwrap_or_default();
-    Algo::all().iter().any(|a| *a != algo && a.name() == head)
-}
-
 /// An arm's name: the algorithm, or `<algo>+<preset>`.
-pub fn arm_label(arm: &Arm) -> String {
+pub(crate) fn arm_label(arm: &Arm) -> String {
     match &arm.preset {
         None => arm.algo.name().to_string(),
         Some(p) => format!("{}+{p}", arm.algo.name()),
-    }
-}
-
-/// Parses a list of cell indices: `I`, `A..B` (B excluded), `A-B` (B
-/// included, as Slurm writes them) and comma lists of these.
-pub fn parse_indices(s: &str, n: usize) -> Result<Vec<usize>> {
-    let bad = |part: &str| {
-        anyhow!(
-            "invalid cell index {part:?} in {s:?}; allowed: I, A..B, A-B or a comma list of \
-             these, within 0..{n}"
-        )
-    };
-    let mut out = Vec::new();
-    for part in s.split(',').map(str::trim) {
-        let num = |x: &str| x.trim().parse::<usize>().map_err(|_| bad(part));
-        let range = if let Some((a, b)) = part.split_once("..") {
-            num(a)?..num(b)?
-        } else if let Some((a, b)) = part.split_once('-') {
-            num(a)?..num(b)? + 1
-        } else {
-            let i = num(part)?;
-            i..i + 1
-        };
-        if range.is_empty() || range.end > n {
-            return Err(bad(part));
-        }
-        out.extend(range);
-    }
-    out.sort_unstable();
-    out.dedup();
-    Ok(out)
-}
-
-/// Writes indices compactly, Slurm's way: `0-3,7,9-10`.
-pub fn format_indices(ix: &[usize]) -> String {
-    let mut parts = Vec::new();
-    let mut i = 0;
-    while i < ix.len() {
-        let mut j = i;
-        while j + 1 < ix.len() && ix[j + 1] == ix[j] + 1 {
-            j += 1;
-        }
-        parts.push(if i == j {
-            ix[i].to_string()
-        } else {
-            format!("{}-{}", ix[i], ix[j])
-        });
-        i = j + 1;
-    }
-    parts.join(",")
-}
-
-/// Where a cell stands, read from its run directory alone.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
-pub enum CellState {
-    /// `summary.json` says complete.
-    Complete,
-    /// A live process holds its lock.
-    Running,
-    /// Started (a `config.toml`), not complete, not running: resumes from
-    /// its checkpoint when run again.
-    Interrupted,
-    /// Not started.
-    Missing,
-}
-
-impl CellState {
-    /// Its name in `dac sweep status`.
-    pub fn name(self) -> &'static str {
-        match self {
-            CellState::Complete => "complete",
-            CellState::Running => "running",
-            CellState::Interrupted => "interrupted",
-            CellState::Missing => "missing",
-        }
-    }
-}
-
-/// The state of the cell in `dir`.
-pub fn cell_state(dir: &Path) -> CellState {
-    let rd = RunDir::new(dir);
-    if rd.is_complete() {
-        CellState::Complete
-    } else if crate::run::lock::is_held(dir) {
-        CellState::Running
-    } else if rd.config().exists() {
-        CellState::Interrupted
-    } else {
-        CellState::Missing
     }
 }
 
