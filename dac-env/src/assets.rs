@@ -17,7 +17,7 @@ pub const DM_CONTROL_VERSION: &str = "1.0.9";
 pub const FETCH_COMMAND: &str = "scripts/fetch-dmc-models.sh";
 
 /// The cache root: `$DAC_DMC_MODELS`, else `$HOME/.cache/dac-rs/dmc-1.0.9`.
-pub fn models_root() -> PathBuf {
+pub(crate) fn models_root() -> PathBuf {
     if let Some(dir) = std::env::var_os(MODELS_ENV).filter(|d| !d.is_empty()) {
         return PathBuf::from(dir);
     }
@@ -35,7 +35,7 @@ pub fn suite_dir() -> PathBuf {
 }
 
 /// Path of one suite file, or an error that names the fetch command.
-pub fn suite_file(file: &str) -> Result<PathBuf, String> {
+pub(crate) fn suite_file(file: &str) -> Result<PathBuf, String> {
     let dir = suite_dir();
     let path = dir.join(file);
     if path.is_file() && dir.join("common").join("materials.xml").is_file() {

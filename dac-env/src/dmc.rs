@@ -42,7 +42,7 @@ impl PaperSet {
 pub type ObsKeyLen = (&'static str, usize);
 
 /// The total length of an observation made of `keys` (for `const` task tables).
-pub const fn obs_len(keys: &[ObsKeyLen]) -> usize {
+pub(crate) const fn obs_len(keys: &[ObsKeyLen]) -> usize {
     let mut i = 0;
     let mut n = 0;
     while i < keys.len() {

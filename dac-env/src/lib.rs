@@ -33,7 +33,7 @@ pub mod dmc;
 mod domains;
 pub mod ffi;
 pub mod gl;
-pub mod randomizers;
+mod randomizers;
 pub mod render;
 pub mod sim;
 pub mod state;

@@ -1,26 +1,28 @@
 //! Initial-state draws: uniform/normal helpers and dm_control's
-//! `randomize_limited_and_rotational_joints`.
+//! `randomize_limited_and_rotational_joints`, and the rejection loop that
+//! redraws them until the model is free of contacts.
 
+use dac_core::env::EnvError;
 use rand::RngExt;
 use rand_distr::{Distribution, StandardNormal};
 
-use crate::dmc::TaskRng;
+use crate::dmc::{TaskRng, sim_err};
 use crate::sim::{JointType, Sim};
 
 /// `U(lo, hi)` as numpy draws it: `lo + (hi - lo) * U[0, 1)`.
 #[inline]
-pub fn uniform(rng: &mut TaskRng, lo: f64, hi: f64) -> f64 {
+pub(crate) fn uniform(rng: &mut TaskRng, lo: f64, hi: f64) -> f64 {
     lo + (hi - lo) * rng.random::<f64>()
 }
 
 /// A standard normal draw.
 #[inline]
-pub fn normal(rng: &mut TaskRng) -> f64 {
+pub(crate) fn normal(rng: &mut TaskRng) -> f64 {
     StandardNormal.sample(rng)
 }
 
 /// A unit quaternion from 4 draws of `draw`, normalised.
-pub fn normalised_quat(rng: &mut TaskRng, draw: fn(&mut TaskRng) -> f64) -> [f64; 4] {
+pub(crate) fn normalised_quat(rng: &mut TaskRng, draw: fn(&mut TaskRng) -> f64) -> [f64; 4] {
     let mut q = [draw(rng), draw(rng), draw(rng), draw(rng)];
     let norm = q.iter().map(|x| x * x).sum::<f64>().sqrt();
     for x in &mut q {
@@ -50,7 +52,7 @@ fn limited_quat(rng: &mut TaskRng, limit: f64) -> [f64; 4] {
 /// ball ← random limited quaternion; unlimited hinge ← U(−π, π); unlimited
 /// ball ← normalised N⁴; free joint quaternion ← normalised U(0,1)⁴.
 /// Unlimited slides and free-joint positions are left as they are.
-pub fn randomize_limited_and_rotational_joints(sim: &mut Sim, rng: &mut TaskRng) {
+pub(crate) fn randomize_limited_and_rotational_joints(sim: &mut Sim, rng: &mut TaskRng) {
     use std::f64::consts::PI;
     for j in 0..sim.njnt() {
         let kind = sim.joint_type(j);
@@ -71,4 +73,26 @@ pub fn randomize_limited_and_rotational_joints(sim: &mut Sim, rng: &mut TaskRng)
             (JointType::Slide, false) => {}
         }
     }
+}
+
+/// dm_control's rejection loop: joints drawn by
+/// [`randomize_limited_and_rotational_joints`] (and a forward pass without
+/// actuation) until the model has no contact, at most `attempts` draws;
+/// `domain` names the task in the error.
+pub(crate) fn contact_free_joints(
+    sim: &mut Sim,
+    rng: &mut TaskRng,
+    attempts: usize,
+    domain: &str,
+) -> Result<(), EnvError> {
+    for _ in 0..attempts {
+        randomize_limited_and_rotational_joints(sim, rng);
+        sim.forward_without_actuation().map_err(sim_err)?;
+        if sim.ncon() == 0 {
+            return Ok(());
+        }
+    }
+    Err(EnvError::Other(format!(
+        "{domain}: no contact-free initial state in {attempts} attempts"
+    )))
 }

@@ -30,7 +30,7 @@ pub enum Sigmoid {
 /// Parameter ranges are those dm_control asserts; they are fixed constants
 /// in the tasks, and are checked by [`check_value_at_margin`] in the tests.
 #[inline]
-pub fn sigmoid(d: f64, v: f64, kind: Sigmoid) -> f64 {
+pub(crate) fn sigmoid(d: f64, v: f64, kind: Sigmoid) -> f64 {
     match kind {
         Sigmoid::Gaussian => {
             let k = (-2.0 * v.ln()).sqrt();
@@ -119,6 +119,6 @@ pub fn tolerance(
 
 /// Gaussian tolerance with dm_control's default `value_at_margin` 0.1.
 #[inline]
-pub fn gaussian(x: f64, lo: f64, hi: f64, margin: f64) -> f64 {
+pub(crate) fn gaussian(x: f64, lo: f64, hi: f64, margin: f64) -> f64 {
     tolerance(x, lo, hi, margin, Sigmoid::Gaussian, 0.1)
 }

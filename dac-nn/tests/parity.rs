@@ -188,6 +188,7 @@ fn trained<A: Agent>(mut agent: A, steps: u64) -> A {
     agent
 }
 
+// Long: one short arm per algorithm (its config, its agent, its networks).
 /// What `algo` on `be` learned in `steps` updates (the paper's DAC defaults;
 /// the baselines without critic LayerNorm, RedQ with 10 critics).
 fn run<B: Backend>(algo: Algo, be: B, steps: u64) -> Snapshot {

@@ -5,7 +5,7 @@
 use dac_core::env::EnvError;
 
 use crate::dmc::{ObsKeyLen, PaperSet, Task, TaskInfo, TaskRng, obs_len, sim_err};
-use crate::randomizers::{randomize_limited_and_rotational_joints, uniform};
+use crate::randomizers::{contact_free_joints, uniform};
 use crate::sim::{ObjKind, SensorSlot, Sim, vec3};
 use crate::state::{ModelEdit, ModelField};
 
@@ -156,16 +156,7 @@ impl Task for Finger {
                 sim.site_size_mut()[3 * t] = radius;
             }
         }
-        for _ in 0..MAX_INIT_ATTEMPTS {
-            randomize_limited_and_rotational_joints(sim, rng);
-            sim.forward_without_actuation().map_err(sim_err)?;
-            if sim.ncon() == 0 {
-                return Ok(());
-            }
-        }
-        Err(EnvError::Other(format!(
-            "finger: no contact-free initial state in {MAX_INIT_ATTEMPTS} attempts"
-        )))
+        contact_free_joints(sim, rng, MAX_INIT_ATTEMPTS, "finger")
     }
 
     fn observe(&self, sim: &Sim, out: &mut [f64]) {

@@ -3,7 +3,7 @@
 use dac_core::env::EnvError;
 
 use crate::dmc::{ObsKeyLen, PaperSet, Task, TaskInfo, TaskRng, obs_len, sim_err};
-use crate::randomizers::randomize_limited_and_rotational_joints;
+use crate::randomizers::contact_free_joints;
 use crate::sim::{ObjKind, SensorSlot, Sim, mat, to_local, vec3};
 use crate::tolerance::{Sigmoid, gaussian, tolerance};
 
@@ -88,16 +88,7 @@ impl Humanoid {
 
 impl Task for Humanoid {
     fn initialize_episode(&mut self, sim: &mut Sim, rng: &mut TaskRng) -> Result<(), EnvError> {
-        for _ in 0..MAX_INIT_ATTEMPTS {
-            randomize_limited_and_rotational_joints(sim, rng);
-            sim.forward_without_actuation().map_err(sim_err)?;
-            if sim.ncon() == 0 {
-                return Ok(());
-            }
-        }
-        Err(EnvError::Other(format!(
-            "humanoid: no contact-free initial state in {MAX_INIT_ATTEMPTS} attempts"
-        )))
+        contact_free_joints(sim, rng, MAX_INIT_ATTEMPTS, "humanoid")
     }
 
     fn observe(&self, sim: &Sim, out: &mut [f64]) {

@@ -26,7 +26,7 @@ pub use frames::{mat, to_local, vec3};
 pub use types::{JointType, ObjKind, SensorSlot, SimError};
 
 /// Number of MuJoCo warning kinds (`mjNWARNING`).
-pub const N_WARNINGS: usize = mj::mjNWARNING as usize;
+pub(crate) const N_WARNINGS: usize = mj::mjNWARNING as usize;
 
 /// One compiled MuJoCo model with its simulation data. Owns both; freed on drop.
 #[derive(Debug)]
@@ -114,7 +114,7 @@ impl Sim {
     /// Compiles MJCF text as if it were a file in folder `dir` (so relative
     /// includes and asset paths resolve there). The text is written to a
     /// uniquely named temporary file in `dir`, loaded and removed.
-    pub fn load_xml_str(xml: &str, dir: &Path, stem: &str) -> Result<Sim, SimError> {
+    pub(crate) fn load_xml_str(xml: &str, dir: &Path, stem: &str) -> Result<Sim, SimError> {
         let unique = format!(
             ".dac-env-{stem}-{}-{}.xml",
             std::process::id(),

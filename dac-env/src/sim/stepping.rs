@@ -8,7 +8,7 @@ use crate::ffi::{self, bindings as mj};
 
 impl Sim {
     /// `data.warning[i].number` for every warning kind.
-    pub fn warning_counts(&self) -> [i32; N_WARNINGS] {
+    pub(crate) fn warning_counts(&self) -> [i32; N_WARNINGS] {
         let mut out = [0; N_WARNINGS];
         for (o, w) in out.iter_mut().zip(self.data().warning.iter()) {
             *o = w.number;
@@ -18,7 +18,7 @@ impl Sim {
 
     /// Sum of `mjData.warning[i].number` changes against `before`, as a
     /// reason string if any counter changed.
-    pub fn new_warning(&self, before: &[i32; N_WARNINGS]) -> Option<String> {
+    pub(crate) fn new_warning(&self, before: &[i32; N_WARNINGS]) -> Option<String> {
         let now = self.warning_counts();
         let i = (0..N_WARNINGS).find(|&i| now[i] != before[i])?;
         let info = self.data().warning[i].lastinfo;
@@ -32,7 +32,7 @@ impl Sim {
     }
 
     /// Whether qpos, qvel, qacc and act are all finite.
-    pub fn state_is_finite(&self) -> Option<&'static str> {
+    pub(crate) fn state_is_finite(&self) -> Option<&'static str> {
         if !self.qpos().iter().all(|x| x.is_finite()) {
             return Some("non-finite qpos");
         }
@@ -83,7 +83,7 @@ impl Sim {
     }
     /// `mj_forward` with `mjDSBL_ACTUATION` set for the call (dm_control's
     /// reset-time forward).
-    pub fn forward_without_actuation(&mut self) -> Result<(), SimError> {
+    pub(crate) fn forward_without_actuation(&mut self) -> Result<(), SimError> {
         let flags = self.model().opt.disableflags;
         self.model_mut().opt.disableflags = flags | mj::mjDSBL_ACTUATION as c_int;
         let r = self.call(mj::mj_forward);

@@ -163,12 +163,7 @@ impl<T: CandleScalar> Candle<T> {
                         grads[s] = Some((&dy * xhat)?.sum(1)?);
                         grads[t] = Some(dy.sum(1)?);
                     }
-                    let dxh = dy.broadcast_mul(&params[s].detach().reshape((e, 1, fi))?)?;
-                    let m1 = dxh.mean_keepdim(2)?;
-                    let m2 = (&dxh * xhat)?.mean_keepdim(2)?;
-                    dxh.broadcast_sub(&m1)?
-                        .sub(&xhat.broadcast_mul(&m2)?)?
-                        .broadcast_mul(rstd)?
+                    ln_input_grad(&dy, xhat, rstd, &params[s], (e, fi))?
                 }
                 None => dy,
             };
@@ -220,12 +215,7 @@ impl<T: CandleScalar> Candle<T> {
                 ln_grads.push((s, (&dy * xhat)?.sum(1)?));
                 ln_grads.push((t, dy.sum(1)?));
             }
-            let dxh = dy.broadcast_mul(&params[s].detach().reshape((e, 1, fo))?)?;
-            let m1 = dxh.mean_keepdim(2)?;
-            let m2 = (&dxh * xhat)?.mean_keepdim(2)?;
-            dxh.broadcast_sub(&m1)?
-                .sub(&xhat.broadcast_mul(&m2)?)?
-                .broadcast_mul(rstd)
+            ln_input_grad(&dy, xhat, rstd, &params[s], (e, fo))
         };
         let relu = |g: Tensor, l: usize| -> candle_core::Result<Tensor> {
             g * tape.acts[l].gt(0.0)?.to_dtype(T::DTYPE)?
@@ -253,4 +243,22 @@ impl<T: CandleScalar> Candle<T> {
         }
         Ok((grads, gin))
     }
+}
+
+/// LayerNorm's VJP from dL/d(its output) `dy` to dL/d(its input), from the
+/// saved normalised input `xhat` and `rstd` and its `scale`, for `(ensemble,
+/// width)`.
+fn ln_input_grad(
+    dy: &Tensor,
+    xhat: &Tensor,
+    rstd: &Tensor,
+    scale: &Tensor,
+    (e, width): (usize, usize),
+) -> candle_core::Result<Tensor> {
+    let dxh = dy.broadcast_mul(&scale.detach().reshape((e, 1, width))?)?;
+    let m1 = dxh.mean_keepdim(2)?;
+    let m2 = (&dxh * xhat)?.mean_keepdim(2)?;
+    dxh.broadcast_sub(&m1)?
+        .sub(&xhat.broadcast_mul(&m2)?)?
+        .broadcast_mul(rstd)
 }

@@ -14,7 +14,9 @@
 use std::hint::black_box;
 use std::time::Instant;
 
-use super::products::{Route, forward_product, input_product, narrow_shape, rm, weight_product};
+use super::products::{
+    GemmKind, Route, forward_product, input_product, narrow_shape, rm, weight_product,
+};
 
 /// The vector units [`fma_peak`] can measure, widest first.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -61,7 +63,7 @@ impl VectorUnit {
 
     /// The accumulator-chain counts measured: up to what its registers hold
     /// besides the two operands.
-    pub fn chain_counts(self) -> &'static [usize] {
+    pub(crate) fn chain_counts(self) -> &'static [usize] {
         match self {
             VectorUnit::Avx512 => &[4, 8, 10, 12, 16, 20, 24],
             VectorUnit::Avx2 => &[4, 8, 10, 12, 14],
@@ -73,7 +75,7 @@ impl VectorUnit {
     /// returns the sum of all lanes of all accumulators at the end; `None`
     /// for a chain count not in [`Self::chain_counts`] or a unit this CPU
     /// lacks.
-    pub fn fma_chains(self, chains: usize, iters: u64, x: f32, y: f32) -> Option<f32> {
+    pub(crate) fn fma_chains(self, chains: usize, iters: u64, x: f32, y: f32) -> Option<f32> {
         if !Self::available().contains(&self) {
             return None;
         }
@@ -194,32 +196,6 @@ pub fn fma_rate(unit: VectorUnit, chains: usize, seconds: f64, reps: usize) -> O
     Some(best)
 }
 
-/// Which product of a dense layer `[rows, fan_in] -> [rows, fan_out]` (row
-/// major, as the backend stores them).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum GemmKind {
-    /// `out = x W` (the forward pass).
-    Forward,
-    /// `dx = du W^T` (the VJP to the layer's input).
-    InputGrad,
-    /// `dW = x^T du` (the VJP to the weights; the batch is the inner dimension).
-    WeightGrad,
-}
-
-impl GemmKind {
-    /// All three.
-    pub const ALL: [GemmKind; 3] = [GemmKind::Forward, GemmKind::InputGrad, GemmKind::WeightGrad];
-
-    /// `x W`, `du W^T` or `x^T du`.
-    pub fn name(self) -> &'static str {
-        match self {
-            GemmKind::Forward => "x W",
-            GemmKind::InputGrad => "du W^T",
-            GemmKind::WeightGrad => "x^T du",
-        }
-    }
-}
-
 /// The buffers of one layer's products, allocated once.
 pub struct LayerGemm {
     kind: GemmKind,
@@ -312,7 +288,7 @@ impl LayerGemm {
     }
 
     /// FLOPs of one product (2 per multiply-add).
-    pub fn flops(&self) -> f64 {
+    pub(crate) fn flops(&self) -> f64 {
         2.0 * (self.rows * self.fan_in * self.fan_out) as f64
     }
 
@@ -333,7 +309,8 @@ impl LayerGemm {
     }
 
     /// The last product's output (row major).
-    pub fn output(&self) -> &[f32] {
+    #[cfg(test)]
+    pub(crate) fn output(&self) -> &[f32] {
         let n = self.out.len() / self.copies;
         let last = (self.next + self.copies - 1) % self.copies;
         &self.out[last * n..(last + 1) * n]

@@ -1,12 +1,11 @@
 //! The products of a dense layer (`x W`, `du W^T`, `x^T du`) and which code
 //! computes each: faer's GEMM, or a kernel of [`narrow`] at the shapes where
-//! faer's GEMM is slow.
+//! faer's GEMM is slow; [`GemmKind`] names the three.
 
 use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par};
 
 use super::FaerScalar;
-use super::floor::GemmKind;
 use super::narrow;
 
 #[inline(always)]
@@ -30,6 +29,32 @@ pub(super) fn rm<T>(s: &[T], rows: usize, cols: usize) -> MatRef<'_, T> {
 #[inline(always)]
 fn rm_mut<T>(s: &mut [T], rows: usize, cols: usize) -> MatMut<'_, T> {
     MatMut::from_row_major_slice_mut(&mut s[..rows * cols], rows, cols)
+}
+
+/// Which product of a dense layer `[rows, fan_in] -> [rows, fan_out]` (row
+/// major, as the backend stores them).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum GemmKind {
+    /// `out = x W` (the forward pass).
+    Forward,
+    /// `dx = du W^T` (the VJP to the layer's input).
+    InputGrad,
+    /// `dW = x^T du` (the VJP to the weights; the batch is the inner dimension).
+    WeightGrad,
+}
+
+impl GemmKind {
+    /// All three.
+    pub const ALL: [GemmKind; 3] = [GemmKind::Forward, GemmKind::InputGrad, GemmKind::WeightGrad];
+
+    /// `x W`, `du W^T` or `x^T du`.
+    pub fn name(self) -> &'static str {
+        match self {
+            GemmKind::Forward => "x W",
+            GemmKind::InputGrad => "du W^T",
+            GemmKind::WeightGrad => "x^T du",
+        }
+    }
 }
 
 /// Which code computes a layer's products: the backend's choice per shape,
