@@ -13,7 +13,8 @@
 //!    together fill 16 MiB, about an update's working set) and out of the
 //!    last-level cache (96 MiB), as they are inside an update whose other
 //!    passes evict them;
-//! 4. the DAC, SAC, TD3 and BRO updates at cheetah-run and humanoid sizes,
+//! 4. every registered algorithm's update (its registry defaults; FLOPs
+//!    counted by the backend) at cheetah-run and humanoid sizes,
 //!    timed in rounds interleaved with the 256^3 GEMM so that a change of
 //!    the host's load hits both alike: each update's median time, its rate
 //!    as a fraction of that round's GEMM rate (median over rounds) and of
@@ -29,7 +30,6 @@ use common::*;
 use dac_core::Agent;
 use dac_nn::Faer;
 use dac_nn::probe::{GemmKind, LayerGemm, VectorUnit, fma_peak, fma_rate};
-use dac_run::algorithms::{DAC, SAC, TD3};
 use dac_run::backend::AnyBackend;
 
 /// `(label, rows, fan_in, fan_out)` of the layers the updates multiply.
@@ -97,27 +97,19 @@ struct Case {
 fn cases() -> Vec<Case> {
     let mut out = Vec::new();
     for (size, obs, act) in SIZES {
-        for algo in [DAC, SAC, TD3] {
-            let backend = AnyBackend::Faer(Faer::<f32>::new(1));
+        for &algo in algorithms() {
+            let make = |backend| agent(backend, obs, act, algo);
+            let agent = make(AnyBackend::Faer(Faer::<f32>::new(1)));
             out.push(Case {
                 name: format!("{} update, {size}", algo.name()),
                 algo: algo.name(),
-                flops: update_flops(obs, act, algo),
-                agent: agent(backend, obs, act, algo),
-                batch: random_batch(obs, act),
+                flops: update_flops(make, obs, act),
+                batch: random_batch_of(agent.batch_size(), obs, act),
+                agent,
                 ms: Vec::new(),
                 of_gemm: Vec::new(),
             });
         }
-        out.push(Case {
-            name: format!("bro update, {size}"),
-            algo: "bro",
-            flops: bro_update_flops(obs, act),
-            agent: bro_agent(Faer::<f32>::new(1), obs, act),
-            batch: random_batch_of(BRO_BATCH, obs, act),
-            ms: Vec::new(),
-            of_gemm: Vec::new(),
-        });
     }
     out
 }

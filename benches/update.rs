@@ -1,10 +1,15 @@
-//! One DAC, SAC, TD3 and RedQ (10 critics, every actor step) gradient step (batch 256, hidden (256, 256)),
-//! one BRO step (batch 128, BroNet critics 512 x 2 blocks with 100 quantiles, BroNet actors 256 x 1,
-//! AdamW) and one DAC step with BRO's critic and AdamW (preset `dac-bronet`, batch 256) at
-//! cheetah-run sizes (obs 17, action 6) and humanoid sizes (obs 67, action
-//! 21) on one and two threads, next to faer's own 256x256x256 GEMM, all
-//! reported as FLOP/s ("elem/s" in criterion's output is FLOP/s) so that
-//! each update reads as a fraction of the GEMM rate. See docs/performance.md.
+//! One gradient step of every algorithm of the registry at its defaults
+//! (DAC, SAC, TD3, ND-TOP and OAC at batch 256 with (256, 256) networks,
+//! RedQ with 10 critics and an actor step per update, BRO at batch 128 with
+//! BroNet critics 512 x 2 blocks of 100 quantiles, BroNet actors 256 x 1
+//! and AdamW) and of the preset `dac-bronet` (DAC with BRO's critic and
+//! AdamW, batch 256), at cheetah-run sizes (obs 17, action 6) and humanoid
+//! sizes (obs 67, action 21), on one and two threads, next to faer's own
+//! 256x256x256 GEMM. Each update's FLOPs are the products the faer backend
+//! counts while it runs them (`common::update_flops`), so an algorithm
+//! added to the registry is benchmarked with no line here; all are reported
+//! as FLOP/s ("elem/s" in criterion's output is FLOP/s) so that each update
+//! reads as a fraction of the GEMM rate. See docs/performance.md.
 //! The `*_candle` groups run the same updates on the candle CPU backend
 //! (see docs/backends.md).
 
@@ -20,66 +25,51 @@ use faer::{Accum, Mat, Par};
 
 fn updates(c: &mut Criterion) {
     for (name, obs, act) in SIZES {
-        for kind in ALGOS {
-            let algo = kind.name();
-            let flops = update_flops(obs, act, kind);
-            println!(
-                "{algo} update at {name} sizes: {:.3} GFLOP",
-                flops as f64 * 1e-9
-            );
-            let mut group = c.benchmark_group(format!("{algo}_update_{name}"));
-            group.throughput(Throughput::Elements(flops));
-            for threads in [1, 2] {
-                let backend = AnyBackend::Faer(Faer::<f32>::new(threads));
-                let mut agent = agent(backend, obs, act, kind);
-                let batch = random_batch(obs, act);
-                group.bench_function(BenchmarkId::new("threads", threads), |b| {
-                    b.iter(|| {
-                        agent.update(&batch);
-                    })
-                });
-            }
-            group.finish();
+        for &algo in algorithms() {
+            let make = |backend| agent(backend, obs, act, algo);
+            bench_update(c, &format!("{}_update_{name}", algo.name()), make, obs, act);
         }
     }
 }
 
-/// BRO's update (batch 128) and DAC's with BRO's critic (batch 256), on
-/// one and two threads. Two threads split the two critic members (faer's
-/// split is over ensemble members), not the layers.
-fn bro_updates(c: &mut Criterion) {
-    type Make = fn(Faer<f32>, usize, usize) -> Box<dyn Agent>;
-    type Flops = fn(usize, usize) -> u64;
-    let cases: [(&str, Make, Flops, usize); 2] = [
-        ("bro", bro_agent::<Faer<f32>>, bro_update_flops, BRO_BATCH),
-        (
-            "dac_bronet",
-            dac_bronet_agent::<Faer<f32>>,
-            dac_bronet_update_flops,
-            BATCH,
-        ),
-    ];
+/// The presets benchmarked beside the algorithms' defaults: DAC with BRO's
+/// critic and AdamW.
+const PRESETS: [&str; 1] = ["dac-bronet"];
+
+fn preset_updates(c: &mut Criterion) {
     for (name, obs, act) in SIZES {
-        for (algo, make, flops_of, batch_size) in cases {
-            let flops = flops_of(obs, act);
-            println!(
-                "{algo} update at {name} sizes: {:.3} GFLOP",
-                flops as f64 * 1e-9
-            );
-            let mut group = c.benchmark_group(format!("{algo}_update_{name}"));
-            group.throughput(Throughput::Elements(flops));
-            for threads in [1, 2] {
-                let mut agent = make(Faer::<f32>::new(threads), obs, act);
-                let batch = random_batch_of(batch_size, obs, act);
-                group.bench_function(BenchmarkId::new("threads", threads), |b| {
-                    b.iter(|| {
-                        agent.update(&batch);
-                    })
-                });
-            }
-            group.finish();
+        for preset in PRESETS {
+            let make = |backend| preset_agent(backend, obs, act, preset);
+            let group = format!("{}_update_{name}", preset.replace('-', "_"));
+            bench_update(c, &group, make, obs, act);
         }
     }
+}
+
+/// The update of the agent `make` builds, on one and two faer threads, its
+/// FLOPs counted by the backend. Two threads split the critic members
+/// (faer's split is over ensemble members), not the layers.
+fn bench_update(
+    c: &mut Criterion,
+    group_name: &str,
+    make: impl Fn(AnyBackend) -> Box<dyn Agent>,
+    obs: usize,
+    act: usize,
+) {
+    let flops = update_flops(&make, obs, act);
+    println!("{group_name}: {:.3} GFLOP", flops as f64 * 1e-9);
+    let mut group = c.benchmark_group(group_name);
+    group.throughput(Throughput::Elements(flops));
+    for threads in [1, 2] {
+        let mut agent = make(AnyBackend::Faer(Faer::<f32>::new(threads)));
+        let batch = random_batch_of(agent.batch_size(), obs, act);
+        group.bench_function(BenchmarkId::new("threads", threads), |b| {
+            b.iter(|| {
+                agent.update(&batch);
+            })
+        });
+    }
+    group.finish();
 }
 
 /// The same updates on the candle CPU backend: its default (hand-written
@@ -89,10 +79,10 @@ fn bro_updates(c: &mut Criterion) {
 /// run on the calling thread.
 fn candle_updates(c: &mut Criterion) {
     for (name, obs, act) in SIZES {
-        for kind in ALGOS {
-            let algo = kind.name();
-            let flops = update_flops(obs, act, kind);
-            let mut group = c.benchmark_group(format!("{algo}_update_{name}_candle"));
+        for &algo in algorithms() {
+            let make = |backend| agent(backend, obs, act, algo);
+            let flops = update_flops(make, obs, act);
+            let mut group = c.benchmark_group(format!("{}_update_{name}_candle", algo.name()));
             group.throughput(Throughput::Elements(flops));
             let variants = [
                 ("manual_vjp", Candle::<f32>::cpu()),
@@ -104,8 +94,8 @@ fn candle_updates(c: &mut Criterion) {
             ]
             .map(|(v, b)| (v, AnyBackend::Candle(b)));
             for (variant, backend) in variants {
-                let mut agent = agent(backend, obs, act, kind);
-                let batch = random_batch(obs, act);
+                let mut agent = agent(backend, obs, act, algo);
+                let batch = random_batch_of(agent.batch_size(), obs, act);
                 group.bench_function(variant, |b| {
                     b.iter(|| {
                         agent.update(&batch);
@@ -142,6 +132,6 @@ fn gemm(c: &mut Criterion) {
 criterion_group! {
     name = benches;
     config = Criterion::default().without_plots().sample_size(30);
-    targets = gemm, updates, bro_updates, candle_updates
+    targets = gemm, updates, preset_updates, candle_updates
 }
 criterion_main!(benches);

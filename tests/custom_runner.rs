@@ -6,13 +6,13 @@
 //! binary does not know the task.
 
 mod example_bin;
+mod runner_bin;
 
 use std::fs;
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
-use std::time::{Duration, Instant};
+use std::process::Command;
 
 use example_bin::example;
+use runner_bin::{kill_resume_matches, ok, scratch};
 
 fn runner() -> Command {
     let bin = example("custom_runner");
@@ -20,25 +20,9 @@ fn runner() -> Command {
     Command::new(bin)
 }
 
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("dac-custom-{name}-{}", std::process::id()));
-    let _ = fs::remove_dir_all(&d);
-    fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn ok(out: Output) -> String {
-    let t = format!(
-        "{}{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    assert!(out.status.success(), "failed:\n{t}");
-    t
-}
-
-/// A small run on the user's task, long enough to be killed mid-run.
-fn train_args(dir: &Path) -> Vec<String> {
+/// A small run on the user's task, long enough to be killed mid-run
+/// (the run directory follows).
+fn train_args() -> Vec<String> {
     [
         "train",
         "--task",
@@ -66,7 +50,6 @@ fn train_args(dir: &Path) -> Vec<String> {
     ]
     .iter()
     .map(|s| s.to_string())
-    .chain([dir.display().to_string()])
     .collect()
 }
 
@@ -93,64 +76,17 @@ fn a_registered_env_is_listed_and_unknown_to_plain_dac() {
 #[test]
 fn a_registered_env_trains_is_killed_resumes_exactly() {
     let root = scratch("resume");
-    let whole = root.join("whole");
-    ok(runner().args(train_args(&whole)).output().unwrap());
-    let config = fs::read_to_string(whole.join("config.toml")).unwrap();
-    assert!(config.contains("task = \"point-mass\""), "{config}");
-    // Not a DMC task: no action repeat by default.
-    assert!(config.contains("action_repeat = 1"), "{config}");
-
-    let cut = root.join("cut");
-    let mut child = runner()
-        .args(train_args(&cut))
-        .stdout(Stdio::null())
-        .spawn()
-        .unwrap();
-    // The second checkpoint (mid-episode: checkpoints every 150 steps,
-    // episodes of 100 need the env's snapshot), then SIGKILL.
-    let ckpt = cut.join("checkpoint.safetensors");
-    let start = Instant::now();
-    let (mut seen, mut stamp) = (0, None);
-    while seen < 2 {
-        if let Ok(m) = fs::metadata(&ckpt)
-            && stamp != Some(m.modified().ok())
-        {
-            seen += 1;
-            stamp = Some(m.modified().ok());
-        }
-        assert!(start.elapsed() < Duration::from_secs(120), "no checkpoint");
-        assert!(
-            child.try_wait().unwrap().is_none(),
-            "the run ended before it could be killed"
-        );
-        std::thread::sleep(Duration::from_millis(5));
-    }
-    child.kill().unwrap();
-    child.wait().unwrap();
-    assert!(
-        !cut.join("agent.safetensors").exists(),
-        "finished before the kill"
-    );
-
-    let text = ok(runner()
-        .args(["resume", cut.to_str().unwrap(), "--plain"])
-        .output()
-        .unwrap());
+    // Checkpoints every 150 steps, episodes of 100: the kill lands
+    // mid-episode and the resume needs the env's snapshot.
+    let text = kill_resume_matches(runner, &train_args(), &root);
     assert!(
         text.contains("resuming dac on point-mass at step"),
         "{text}"
     );
-    for f in [
-        "eval.csv",
-        "episodes.csv",
-        "metrics.jsonl",
-        "config.toml",
-        "agent.safetensors",
-    ] {
-        let a = fs::read(whole.join(f)).unwrap();
-        let b = fs::read(cut.join(f)).unwrap();
-        assert!(a == b, "{f} differs between the whole and the resumed run");
-    }
+    let config = fs::read_to_string(root.join("whole/config.toml")).unwrap();
+    assert!(config.contains("task = \"point-mass\""), "{config}");
+    // Not a DMC task: no action repeat by default.
+    assert!(config.contains("action_repeat = 1"), "{config}");
     fs::remove_dir_all(&root).unwrap();
 }
 

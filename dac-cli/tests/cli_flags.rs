@@ -60,10 +60,15 @@ fn networks_too_large_for_memory_are_refused_with_their_size() {
 fn missing_models_are_named_and_leave_no_run_directory() {
     let root = scratch("models");
     let real = dac_env::assets::suite_dir().join("cheetah.xml");
-    if !real.is_file() {
-        eprintln!("DMC models not fetched; skipping");
-        return;
-    }
+    // The test needs a real task file to copy: without the models it
+    // would check nothing, so it fails and says how to fetch them.
+    assert!(
+        real.is_file(),
+        "DMC models not found at {}: run `{}` (or set {})",
+        real.display(),
+        dac_env::assets::FETCH_COMMAND,
+        dac_env::assets::MODELS_ENV
+    );
     // The task file without the common/ folder it includes.
     let models = root.join("models");
     let suite = models.join("dm_control/suite");

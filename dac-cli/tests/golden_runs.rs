@@ -1,9 +1,12 @@
 //! Golden runs: a tiny run of every algorithm (and BRO, a reset, DAC's
 //! copy, the candle backend and a DMC task) with fixed seeds, whose
-//! `config.toml`, `eval.csv`, `episodes.csv`, `metrics.jsonl` and saved
-//! tensors must stay byte-identical to the fingerprints recorded in
-//! `tests/golden/runs.txt`. They pin what the code computes across
-//! refactors: a change that alters any number of any run fails here.
+//! outputs (`eval.csv`, `episodes.csv`, `metrics.jsonl` and the saved
+//! agent's tensors and tensor table) must stay byte-identical to the
+//! fingerprints recorded in `tests/golden/runs.txt`. They pin what the code
+//! computes across refactors: a change that alters any number of any run
+//! fails here. The run's `config.toml` is an input, not a result, and is
+//! not fingerprinted: a refactor may reorder or rename its keys (the
+//! config tests check its contents).
 //!
 //! A deliberate change of behaviour re-records the fingerprints with
 //! `DAC_BLESS_GOLDEN=1 cargo test --release -p dac-cli --test golden_runs`,
@@ -107,7 +110,7 @@ fn fnv1a(bytes: &[u8]) -> u64 {
 
 /// One line per file of the run: `name file bytes fingerprint`.
 fn fingerprint(name: &str, run: &Path, out: &mut String) {
-    for file in ["config.toml", "eval.csv", "episodes.csv", "metrics.jsonl"] {
+    for file in ["eval.csv", "episodes.csv", "metrics.jsonl"] {
         let b = fs::read(run.join(file)).unwrap_or_else(|e| panic!("{name}: {file}: {e}"));
         writeln!(out, "{name} {file} {} {:016x}", b.len(), fnv1a(&b)).unwrap();
     }

@@ -17,7 +17,7 @@
 #![warn(missing_docs)]
 
 pub mod faer;
-pub use self::faer::{Faer, FaerParams, FaerScalar, FaerTape, probe};
+pub use self::faer::{Faer, FaerParams, FaerScalar, FaerTape, MacCounter, probe};
 
 /// The candle backend ([`Candle`]); see the module docs.
 #[cfg(feature = "candle")]

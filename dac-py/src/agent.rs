@@ -155,23 +155,21 @@ impl Agent {
                 dac_run::run::evaluate::saved_agent(&path, None).map_err(runtime_error)?;
             let (_, info) = checkpoint::load_agent(&file).map_err(runtime_error)?;
             if let Some(b) = backend {
-                config.backend = match b {
-                    "faer" => dac_run::config::BackendKind::Faer,
-                    "candle" => dac_run::config::BackendKind::Candle,
-                    _ => {
-                        return Err(PyValueError::new_err(format!(
-                            "backend: {b:?}; allowed: faer, candle"
-                        )));
-                    }
-                };
+                config.backend =
+                    dac_run::backend::BackendKind::parse(b).map_err(PyValueError::new_err)?;
             }
             if let Some(t) = threads {
                 config.threads = dac_run::config::Threads::Count(t);
                 config.check().map_err(|e| value_error(e.into()))?;
             }
             let mut agent = Agent::build(config, info.obs_dim, info.action_dim)?;
-            dac_run::run::evaluate::import_agent(&mut *agent.agent, &state, &file, &agent.config.task)
-                .map_err(runtime_error)?;
+            dac_run::run::evaluate::import_agent(
+                &mut *agent.agent,
+                &state,
+                &file,
+                &agent.config.task,
+            )
+            .map_err(runtime_error)?;
             agent.updates = info.updates;
             Ok(agent)
         })

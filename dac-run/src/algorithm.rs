@@ -5,11 +5,11 @@
 
 use dac_core::config::{Checked, CommonConfig};
 use dac_core::nets::Footprint;
-use dac_core::{Agent, AlgoConfig, ConfigError};
+use dac_core::{Agent, AlgoConfig, Backend, ConfigError};
 use serde::de::{DeserializeSeed, IgnoredAny, MapAccess, Visitor};
 use toml::{Table, Value};
 
-use crate::backend::AnyBackend;
+use crate::backend::{AnyBackend, OnBackend};
 use crate::preset::Preset;
 
 /// One algorithm of the registry: its name (also the name of its config
@@ -140,11 +140,34 @@ impl<C: AlgoConfig> Recipe for Checked<C> {
         action_dim: usize,
         seed: u64,
     ) -> Box<dyn Agent> {
-        let c = self.clone();
-        match backend {
-            AnyBackend::Faer(b) => Box::new(C::build(b, c, obs_dim, action_dim, seed)),
-            AnyBackend::Candle(b) => Box::new(C::build(b, c, obs_dim, action_dim, seed)),
-        }
+        backend.run(BuildAgent {
+            config: self.clone(),
+            obs_dim,
+            action_dim,
+            seed,
+        })
+    }
+}
+
+/// [`Recipe::build`]'s work, on whichever backend the run chose.
+struct BuildAgent<C: AlgoConfig> {
+    config: Checked<C>,
+    obs_dim: usize,
+    action_dim: usize,
+    seed: u64,
+}
+
+impl<C: AlgoConfig> OnBackend for BuildAgent<C> {
+    type Output = Box<dyn Agent>;
+    fn run<B: Backend + 'static>(self, backend: B) -> Box<dyn Agent> {
+        let agent = C::build(
+            backend,
+            self.config,
+            self.obs_dim,
+            self.action_dim,
+            self.seed,
+        );
+        Box::new(agent)
     }
 }
 

@@ -38,6 +38,7 @@ mod floor;
 mod kernels;
 mod layer;
 mod layout;
+mod macs;
 mod mlp;
 mod narrow;
 mod pool;
@@ -51,6 +52,7 @@ use dac_core::optim::AdamHyper;
 use dac_core::{Backend, MlpSpec, Real};
 
 pub use layout::FaerParams;
+pub use macs::MacCounter;
 use pool::Pool;
 pub use tape::FaerTape;
 
@@ -66,6 +68,7 @@ const PARALLEL_MIN_MACS: usize = 1 << 18;
 pub struct Faer<T = f32> {
     pool: Pool,
     min_parallel_macs: usize,
+    macs: MacCounter,
     _scalar: PhantomData<fn() -> T>,
 }
 
@@ -85,6 +88,7 @@ impl<T: FaerScalar> Faer<T> {
         Ok(Self {
             pool: Pool::try_new(threads)?,
             min_parallel_macs: PARALLEL_MIN_MACS,
+            macs: MacCounter::default(),
             _scalar: PhantomData,
         })
     }
@@ -107,6 +111,14 @@ impl<T: FaerScalar> Faer<T> {
     /// parameters): a test's proof that the parallel path was taken.
     pub fn parallel_passes(&self) -> u64 {
         self.pool.parallel_jobs()
+    }
+
+    /// The count of multiply-adds of every product this backend runs (the
+    /// matrix products of the MLP and BroNet passes and their VJPs), shared:
+    /// it keeps counting after the backend has moved into an agent. The
+    /// update benchmarks read an update's FLOPs from it.
+    pub fn mac_counter(&self) -> MacCounter {
+        self.macs.clone()
     }
 }
 
@@ -162,6 +174,7 @@ impl<T: FaerScalar> Backend for Faer<T> {
         batch: usize,
         tape: &'t mut FaerTape<T>,
     ) -> &'t [T] {
+        self.macs.add(macs::forward(&params.layout, batch));
         self.ensemble_forward(params, input, batch, tape)
     }
 
@@ -173,6 +186,11 @@ impl<T: FaerScalar> Backend for Faer<T> {
         param_grads: Option<&mut FaerParams<T>>,
         input_grad: Option<&mut [T]>,
     ) {
+        let spec = &params.layout.spec;
+        let batch = grad_output.len() / (spec.ensemble * spec.output).max(1);
+        let (weights, input) = (param_grads.is_some(), input_grad.is_some());
+        let work = macs::backward(&params.layout, batch, weights, input);
+        self.macs.add(work);
         self.ensemble_backward(params, tape, grad_output, param_grads, input_grad);
     }
 

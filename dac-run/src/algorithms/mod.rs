@@ -1,28 +1,34 @@
 //! The built-in algorithms, one file each: its registry entry (name,
 //! defaults, presets) and nothing else; the agents are dac-core's.
 //! Adding one: a new file here with its [`Entry`](crate::algorithm::Entry)
-//! and a line in [`BUILTIN`] (docs/architecture.md).
-
-mod bro;
-mod dac;
-mod oac;
-mod redq;
-mod sac;
-mod td3;
-mod top;
-
-pub use bro::BRO;
-pub use dac::DAC;
-pub use oac::OAC;
-pub use redq::REDQ;
-pub use sac::SAC;
-pub use td3::TD3;
-pub use top::TOP;
+//! and its line in the `builtin!` list below (docs/architecture.md).
 
 use crate::algorithm::Algo;
 
-/// Every built-in algorithm, in the order `dac --help` and errors list them.
-pub const BUILTIN: [Algo; 7] = [DAC, SAC, TD3, REDQ, OAC, TOP, BRO];
+/// Declares each algorithm's module, re-exports its entry, and lists the
+/// entries in [`BUILTIN`]: one line per algorithm.
+macro_rules! builtin {
+    ($($module:ident :: $entry:ident),* $(,)?) => {
+        $(
+            mod $module;
+            pub use $module::$entry;
+        )*
+        /// Every built-in algorithm, in the order `dac --help` and errors
+        /// list them.
+        pub const BUILTIN: &[Algo] = &[$($entry),*];
+    };
+}
+
+builtin! {
+    dac::DAC,
+    sac::SAC,
+    td3::TD3,
+    redq::REDQ,
+    oac::OAC,
+    top::TOP,
+    bro::BRO,
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
