@@ -16,30 +16,18 @@ use dac_core::state::TensorData;
 use dac_core::{Agent, Dac, MlpSpec, Observer, Trainer, UpdateMetrics};
 use dac_core::{CopySchedule, DacConfig, OptimisticInit};
 use dac_nn::Faer;
-use rand::{RngExt, SeedableRng};
+use rand::RngExt;
 use rand_distr::StandardNormal;
 use rand_xoshiro::Xoshiro256PlusPlus;
+
+mod common;
 
 const OBS: usize = 3;
 const ACT: usize = 2;
 const BATCH: usize = 64;
 
-/// A seeded replay batch: Gaussian observations, actions inside (-0.9, 0.9),
-/// rewards in [0, 1), row 2 terminal (mask 0) so both TD branches run.
 fn random_batch(seed: u64) -> Batch {
-    let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
-    let mut b = Batch::new(BATCH, OBS, ACT);
-    for x in b.obs.iter_mut().chain(b.next_obs.iter_mut()) {
-        *x = rng.sample::<f32, _>(StandardNormal);
-    }
-    for x in &mut b.action {
-        *x = rng.random_range(-0.9f32..0.9);
-    }
-    for (i, (r, m)) in b.reward.iter_mut().zip(&mut b.mask).enumerate() {
-        *r = rng.random_range(0.0f32..1.0);
-        *m = if i == 2 { 0.0 } else { 1.0 };
-    }
-    b
+    common::random_batch(seed, BATCH, OBS, ACT)
 }
 
 type Agent64 = Dac<Faer<f64>>;

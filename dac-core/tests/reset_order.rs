@@ -9,12 +9,12 @@
 
 use dac_core::config::{CommonConfig, ResetInit, ResetTiming, TrainerConfig};
 use dac_core::envs::Pendulum;
-use dac_core::replay::Batch;
-use dac_core::{
-    Agent, AgentState, Dac, EvalRecord, Observer, Sac, StateError, Trainer, UpdateMetrics,
-};
+use dac_core::{Agent, Dac, EvalRecord, Observer, Sac, Trainer, UpdateMetrics};
 use dac_core::{CopySchedule, DacConfig, SacConfig};
 use dac_nn::Faer;
+
+mod common;
+use common::probe::{Call, Probe};
 
 const RESET_AT: u64 = 300;
 
@@ -43,89 +43,16 @@ fn dac() -> Box<dyn Agent> {
     Box::new(Dac::new(Faer::<f64>::new(1), c, 3, 1, 6))
 }
 
-/// What the trainer asked of the agent, in order.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-enum Event {
-    Update,
-    Act,
-    Reset,
-    Schedule,
-}
-
-/// Delegates to an agent and records the trainer's calls with the agent
-/// step counter at which they came.
-struct Probe {
-    inner: Box<dyn Agent>,
-    step: u64,
-    events: Vec<(u64, Event)>,
-    /// The snapshot taken right after each reset.
-    after_reset: Vec<AgentState>,
-}
-
-impl Probe {
-    fn new(inner: Box<dyn Agent>) -> Self {
-        Self {
-            inner,
-            step: 0,
-            events: Vec::new(),
-            after_reset: Vec::new(),
+/// The distinct kinds of call at `step`, in the order they first came;
+/// `explore` (recorded at the step before the one it opens) left out.
+fn order_at(probe: &Probe, step: u64) -> Vec<Call> {
+    let mut out: Vec<Call> = Vec::new();
+    for &(s, e) in &probe.calls {
+        if s == step && e != Call::Explore && out.last() != Some(&e) {
+            out.push(e);
         }
     }
-
-    /// The distinct kinds of call at `step`, in the order they first came.
-    fn order_at(&self, step: u64) -> Vec<Event> {
-        let mut out: Vec<Event> = Vec::new();
-        for &(s, e) in &self.events {
-            if s == step && out.last() != Some(&e) {
-                out.push(e);
-            }
-        }
-        out
-    }
-}
-
-impl Agent for Probe {
-    fn name(&self) -> &'static str {
-        self.inner.name()
-    }
-    fn obs_dim(&self) -> usize {
-        self.inner.obs_dim()
-    }
-    fn action_dim(&self) -> usize {
-        self.inner.action_dim()
-    }
-    fn batch_size(&self) -> usize {
-        self.inner.batch_size()
-    }
-    fn explore(&mut self, obs: &[f32], action: &mut [f32]) {
-        self.inner.explore(obs, action)
-    }
-    fn act(&mut self, obs: &[f32], action: &mut [f32]) {
-        self.events.push((self.step, Event::Act));
-        self.inner.act(obs, action)
-    }
-    fn update(&mut self, batch: &Batch) -> &UpdateMetrics {
-        self.events.push((self.step, Event::Update));
-        self.inner.update(batch)
-    }
-    fn on_agent_step(&mut self, step: u64) {
-        self.step = step;
-        self.events.push((step, Event::Schedule));
-        self.inner.on_agent_step(step)
-    }
-    fn reset(&mut self, init: ResetInit, step: u64) {
-        // Under BeforeUpdates the reset precedes on_agent_step.
-        self.step = step;
-        self.events.push((step, Event::Reset));
-        self.inner.reset(init, step);
-        self.after_reset.push(self.inner.export_state());
-    }
-    fn export_state(&self) -> AgentState {
-        self.inner.export_state()
-    }
-    fn import_state(&mut self, state: &AgentState) -> Result<(), StateError> {
-        self.inner.import_state(state)
-    }
+    out
 }
 
 /// Every gradient step's metrics, by agent step.
@@ -198,18 +125,12 @@ fn reset_after_the_steps_updates_and_evaluation() {
         let (with, log) = run(make, vec![RESET_AT], ResetTiming::AfterEvaluation);
         let (without, plain) = run(make, vec![], ResetTiming::AfterEvaluation);
         assert_eq!(
-            with.agent.order_at(RESET_AT),
-            vec![Event::Schedule, Event::Update, Event::Act, Event::Reset],
+            order_at(&with.agent, RESET_AT),
+            vec![Call::Schedule, Call::Update, Call::Act, Call::Reset],
             "{name}: the reset step's calls"
         );
         // Updates of steps 101..=300, two each, came before the reset.
-        let before = with
-            .agent
-            .events
-            .iter()
-            .take_while(|e| e.1 != Event::Reset)
-            .filter(|e| e.1 == Event::Update)
-            .count();
+        let before = with.agent.updates_before_first_reset();
         assert_eq!(before, 2 * (RESET_AT - 100) as usize, "{name}");
         // What the reset step logs: the pre-reset agent's updates and
         // evaluation, the same as without the reset.
@@ -249,16 +170,10 @@ fn bro_timing_resets_before_the_steps_updates() {
     let (with, log) = run(sac, vec![RESET_AT], ResetTiming::BeforeUpdates);
     let (_, plain) = run(sac, vec![], ResetTiming::BeforeUpdates);
     assert_eq!(
-        with.agent.order_at(RESET_AT),
-        vec![Event::Reset, Event::Schedule, Event::Update, Event::Act]
+        order_at(&with.agent, RESET_AT),
+        vec![Call::Reset, Call::Schedule, Call::Update, Call::Act]
     );
-    let before = with
-        .agent
-        .events
-        .iter()
-        .take_while(|e| e.1 != Event::Reset)
-        .filter(|e| e.1 == Event::Update)
-        .count();
+    let before = with.agent.updates_before_first_reset();
     assert_eq!(before, 2 * (RESET_AT - 101) as usize);
     assert_eq!(log.at(RESET_AT - 1), plain.at(RESET_AT - 1));
     assert_ne!(log.at(RESET_AT), plain.at(RESET_AT));

@@ -7,17 +7,15 @@
 
 use dac_core::config::{CommonConfig, ResetInit, TrainerConfig};
 use dac_core::envs::Pendulum;
-use dac_core::replay::Batch;
 use dac_core::state::TensorMap;
-use dac_core::{
-    Agent, AgentState, Bro, Dac, Oac, Redq, Sac, StateError, Td3, Trainer, UpdateMetrics,
-};
+use dac_core::{Agent, AgentState, Bro, Dac, Oac, Redq, Sac, Td3, Trainer};
 use dac_core::{
     CopySchedule, DacConfig, OacConfig, OptimisticInit, RedqConfig, SacConfig, Td3Config,
 };
 use dac_nn::Faer;
 
 mod common;
+use common::probe::Probe;
 
 const OBS: usize = 3;
 const ACT: usize = 1;
@@ -224,53 +222,6 @@ fn fresh_reset_draws_new_parameters_with_fresh_optimisers() {
     }
 }
 
-/// Delegates to an agent and records what the trainer asks of it.
-struct Probe {
-    inner: Box<dyn Agent>,
-    updates: u64,
-    /// (step, updates before the reset, state right after it).
-    resets: Vec<(u64, u64, AgentState)>,
-}
-
-impl Agent for Probe {
-    fn name(&self) -> &'static str {
-        self.inner.name()
-    }
-    fn obs_dim(&self) -> usize {
-        self.inner.obs_dim()
-    }
-    fn action_dim(&self) -> usize {
-        self.inner.action_dim()
-    }
-    fn batch_size(&self) -> usize {
-        self.inner.batch_size()
-    }
-    fn explore(&mut self, obs: &[f32], action: &mut [f32]) {
-        self.inner.explore(obs, action)
-    }
-    fn act(&mut self, obs: &[f32], action: &mut [f32]) {
-        self.inner.act(obs, action)
-    }
-    fn update(&mut self, batch: &Batch) -> &UpdateMetrics {
-        self.updates += 1;
-        self.inner.update(batch)
-    }
-    fn on_agent_step(&mut self, step: u64) {
-        self.inner.on_agent_step(step)
-    }
-    fn reset(&mut self, init: ResetInit, step: u64) {
-        self.inner.reset(init, step);
-        let state = self.inner.export_state();
-        self.resets.push((step, self.updates, state));
-    }
-    fn export_state(&self) -> AgentState {
-        self.inner.export_state()
-    }
-    fn import_state(&mut self, state: &AgentState) -> Result<(), StateError> {
-        self.inner.import_state(state)
-    }
-}
-
 fn schedule(reset_steps: Vec<u64>) -> dac_core::Checked<TrainerConfig> {
     TrainerConfig {
         total_steps: 450,
@@ -288,11 +239,7 @@ fn schedule(reset_steps: Vec<u64>) -> dac_core::Checked<TrainerConfig> {
 #[test]
 fn trainer_resets_at_its_steps_and_keeps_the_buffer() {
     for (name, make) in makers() {
-        let probe = Probe {
-            inner: make(9),
-            updates: 0,
-            resets: Vec::new(),
-        };
+        let probe = Probe::new(make(9));
         let mut t = Trainer::new(
             schedule(vec![250, 400]),
             probe,
@@ -309,8 +256,10 @@ fn trainer_resets_at_its_steps_and_keeps_the_buffer() {
         }
         // The step's transition is stored and its gradient steps taken
         // before the reset: 2 per step over steps 101..=250.
-        let (step, updates, state) = &t.agent.resets[0];
-        assert_eq!((*step, *updates), (250, 2 * 150), "{name}");
+        let step = t.agent.reset_steps()[0];
+        let updates = t.agent.updates_before_first_reset();
+        let state = &t.agent.after_reset[0];
+        assert_eq!((step, updates), (250, 2 * 150), "{name}");
         assert!(
             learned(state) == learned(&fresh),
             "{name}: not re-initialised"
@@ -326,7 +275,6 @@ fn trainer_resets_at_its_steps_and_keeps_the_buffer() {
             "{name}: the reset changed nothing"
         );
         t.run(&mut ()).unwrap();
-        let steps: Vec<u64> = t.agent.resets.iter().map(|r| r.0).collect();
-        assert_eq!(steps, vec![250, 400], "{name}");
+        assert_eq!(t.agent.reset_steps(), vec![250, 400], "{name}");
     }
 }

@@ -1,0 +1,8 @@
+//! Fixtures shared by dac-core's integration tests; each test uses a part
+//! of them.
+#![allow(dead_code, unused_imports)]
+
+pub mod batch;
+pub mod probe;
+
+pub use batch::random_batch;
