@@ -17,7 +17,7 @@
 //! f64 backend throughout.
 
 use dac_core::bandit::{Bandit, BanditConfig};
-use dac_core::config::{BroNetShape, CommonConfig};
+use dac_core::config::CommonConfig;
 use dac_core::replay::Batch;
 use dac_core::state::{TensorData, TensorMap};
 use dac_core::{Agent, Backend, Bro, Oac, Redq, Td3};
@@ -515,22 +515,9 @@ fn redq_actor_and_temperature_step_every_actor_every_updates() {
 /// the pre-tanh draws, robust where a wide std saturates the tanh).
 #[test]
 fn bro_explores_around_the_shifted_mean() {
-    let shape = BroNetShape {
-        width: 8,
-        blocks: 1,
-    };
-    let d = BroConfig::default();
     let config = BroConfig {
-        common: CommonConfig {
-            critic_bronet: Some(shape),
-            actor_bronet: Some(shape),
-            batch_size: BATCH,
-            ..d.common
-        },
-        quantiles: 5,
-        optimistic_bronet: shape,
         shift_gain: 1.0,
-        ..d
+        ..common::small_bro(8, 1, BATCH, 5)
     };
     let mut a = Bro::new(F::new(1), config.check().unwrap(), OBS, ACT, 21);
     let b = F::new(1);

@@ -22,6 +22,7 @@ const ACT: usize = 2;
 const BATCH: usize = 5;
 
 mod common;
+use common::gradcheck::{check, fill_noise};
 
 /// BRO at toy sizes: BroNets of width 8 (critic 2 blocks, actors 1), 7 quantiles.
 fn small() -> BroConfig {
@@ -54,37 +55,6 @@ fn bro<Bk: Backend>(backend: Bk, config: BroConfig, seed: u64) -> Bro<Bk> {
 
 fn random_batch(seed: u64) -> Batch {
     common::random_batch(seed, BATCH, OBS, ACT)
-}
-
-fn fill_noise(seed: u64, buf: &mut [f64]) {
-    let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
-    for x in buf {
-        *x = rng.sample(StandardNormal);
-    }
-}
-
-/// `analytic` against central differences of `loss` around `base`; the
-/// largest deviation relative to the largest gradient entry is < 1e-4.
-fn check(name: &str, base: &[f64], analytic: &[f64], mut loss: impl FnMut(&[f64]) -> f64) {
-    assert_eq!(base.len(), analytic.len());
-    let h = 1e-6;
-    let scale = analytic.iter().fold(0.0f64, |m, g| m.max(g.abs()));
-    assert!(scale > 1e-8, "{name}: gradient is identically zero");
-    let mut worst = 0.0f64;
-    let mut p = base.to_vec();
-    for i in 0..base.len() {
-        p[i] = base[i] + h;
-        let up = loss(&p);
-        p[i] = base[i] - h;
-        let down = loss(&p);
-        p[i] = base[i];
-        worst = worst.max(((up - down) / (2.0 * h) - analytic[i]).abs() / scale);
-    }
-    eprintln!(
-        "{name}: max relative error {worst:.2e} over {} parameters",
-        base.len()
-    );
-    assert!(worst < 1e-4, "{name}: relative error {worst:e}");
 }
 
 #[test]

@@ -6,10 +6,11 @@
 //! f64 backend.
 
 use dac_core::BroConfig;
-use dac_core::config::{BroNetShape, CommonConfig};
 use dac_core::replay::Batch;
 use dac_core::{Agent, AlgoMetrics, Backend, Bro};
 use dac_nn::Faer;
+
+mod common;
 use rand::{RngExt, SeedableRng};
 use rand_distr::StandardNormal;
 use rand_xoshiro::Xoshiro256PlusPlus;
@@ -37,23 +38,10 @@ fn random_batch(seed: u64) -> Batch {
 }
 
 fn bro(seed: u64) -> Bro<F> {
-    let shape = BroNetShape {
-        width: 8,
-        blocks: 1,
-    };
-    let d = BroConfig::default();
     let config = BroConfig {
-        common: CommonConfig {
-            critic_bronet: Some(shape),
-            actor_bronet: Some(shape),
-            batch_size: BATCH,
-            ..d.common
-        },
-        quantiles: 5,
-        optimistic_bronet: shape,
         // A visible shift, so that the KL is far from 0.
         shift_gain: 1.0,
-        ..d
+        ..common::small_bro(8, 1, BATCH, 5)
     };
     Bro::new(F::new(1), config.check().unwrap(), OBS, ACT, seed)
 }

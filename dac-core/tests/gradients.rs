@@ -28,41 +28,10 @@ fn small(layer_norm: bool) -> CommonConfig {
 }
 
 mod common;
+use common::gradcheck::{check, fill_noise};
 
 fn random_batch(seed: u64) -> Batch {
     common::random_batch(seed, BATCH, OBS, ACT)
-}
-
-fn fill_noise(seed: u64, buf: &mut [f64]) {
-    let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
-    for x in buf {
-        *x = rng.sample(StandardNormal);
-    }
-}
-
-/// Checks `analytic` against central differences of `loss`, a function of
-/// the canonical-layout parameter vector starting at `base`.
-fn check(name: &str, base: &[f64], analytic: &[f64], mut loss: impl FnMut(&[f64]) -> f64) {
-    assert_eq!(base.len(), analytic.len());
-    let h = 1e-6;
-    let scale = analytic.iter().fold(0.0f64, |m, g| m.max(g.abs()));
-    assert!(scale > 1e-8, "{name}: gradient is identically zero");
-    let mut worst = 0.0f64;
-    let mut p = base.to_vec();
-    for i in 0..base.len() {
-        p[i] = base[i] + h;
-        let up = loss(&p);
-        p[i] = base[i] - h;
-        let down = loss(&p);
-        p[i] = base[i];
-        let fd = (up - down) / (2.0 * h);
-        worst = worst.max((fd - analytic[i]).abs() / scale);
-    }
-    assert!(worst < 1e-4, "{name}: relative error {worst:e}");
-    eprintln!(
-        "{name}: max relative error {worst:.2e} over {} parameters",
-        base.len()
-    );
 }
 
 #[test]

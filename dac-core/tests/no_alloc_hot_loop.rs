@@ -8,7 +8,6 @@
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use dac_core::BroConfig;
 use dac_core::config::BroNetShape;
 use dac_core::config::{CommonConfig, TrainerConfig};
 use dac_core::envs::Pendulum;
@@ -16,6 +15,8 @@ use dac_core::replay::Batch;
 use dac_core::{Agent, Bro, Dac, Oac, Redq, Sac, Td3, Trainer};
 use dac_core::{DacConfig, OacConfig, RedqConfig, SacConfig, Td3Config};
 use dac_nn::Faer;
+
+mod common;
 
 struct Counting;
 static ALLOCS: AtomicUsize = AtomicUsize::new(0);
@@ -121,30 +122,18 @@ fn updates_allocate_nothing_after_warm_up() {
         0,
     );
     // BRO at small sizes on two threads (its two critic members in parallel).
-    let shape = BroNetShape {
-        width: 32,
-        blocks: 2,
-    };
-    let d = BroConfig::default();
     let mut bro = Bro::new(
         Faer::<f32>::new(2).with_min_parallel_macs(0),
-        BroConfig {
-            common: CommonConfig {
-                critic_bronet: Some(shape),
-                actor_bronet: Some(shape),
-                batch_size: 64,
-                ..d.common
-            },
-            quantiles: 20,
-            optimistic_bronet: shape,
-            ..d
-        }
-        .check()
-        .unwrap(),
+        common::small_bro(32, 2, 64, 20).check().unwrap(),
         3,
         1,
         0,
     );
+    // DAC with a BroNet critic of the same shape, and AdamW.
+    let shape = BroNetShape {
+        width: 32,
+        blocks: 2,
+    };
     let mut dac_bronet = Dac::new(
         Faer::<f32>::new(1),
         DacConfig {
@@ -163,7 +152,9 @@ fn updates_allocate_nothing_after_warm_up() {
     );
     let b = batch();
     let mut action = [0.0f32];
-    for _ in 0..3 {
+    // One round: every agent's gradient step and exploration (and
+    // evaluation) step.
+    let mut round = || {
         bro.update(&b);
         bro.explore(&b.obs[..3], &mut action);
         bro.act(&b.obs[..3], &mut action);
@@ -179,24 +170,13 @@ fn updates_allocate_nothing_after_warm_up() {
         dac.act(&b.obs[..3], &mut action);
         td3.explore(&b.obs[..3], &mut action);
         td3.act(&b.obs[..3], &mut action);
+    };
+    for _ in 0..3 {
+        round();
     }
     let n = allocations(|| {
         for _ in 0..10 {
-            bro.update(&b);
-            bro.explore(&b.obs[..3], &mut action);
-            bro.act(&b.obs[..3], &mut action);
-            dac_bronet.update(&b);
-            dac.update(&b);
-            sac.update(&b);
-            td3.update(&b);
-            redq.update(&b);
-            redq.explore(&b.obs[..3], &mut action);
-            oac.update(&b);
-            oac.explore(&b.obs[..3], &mut action);
-            dac.explore(&b.obs[..3], &mut action);
-            dac.act(&b.obs[..3], &mut action);
-            td3.explore(&b.obs[..3], &mut action);
-            td3.act(&b.obs[..3], &mut action);
+            round();
         }
     });
     assert_eq!(n, 0, "{n} allocations in 10 updates");

@@ -95,24 +95,7 @@ fn top(seed: u64) -> Box<dyn Agent> {
 }
 
 fn bro(seed: u64) -> Box<dyn Agent> {
-    let shape = dac_core::config::BroNetShape {
-        width: 16,
-        blocks: 1,
-    };
-    let d = dac_core::BroConfig::default();
-    let c = dac_core::BroConfig {
-        common: CommonConfig {
-            critic_bronet: Some(shape),
-            actor_bronet: Some(shape),
-            batch_size: 32,
-            ..d.common
-        },
-        quantiles: 5,
-        optimistic_bronet: shape,
-        ..d
-    }
-    .check()
-    .unwrap();
+    let c = common::small_bro(16, 1, 32, 5).check().unwrap();
     Box::new(Bro::new(Faer::<f32>::new(1), c, OBS, ACT, seed))
 }
 

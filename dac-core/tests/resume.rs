@@ -10,6 +10,8 @@ use dac_core::{Agent, Dac, Env, Observer, Sac, Trainer};
 use dac_core::{DacConfig, SacConfig};
 use dac_nn::Faer;
 
+mod common;
+
 const TOTAL: u64 = 1_200;
 
 fn common(hidden: usize) -> CommonConfig {
@@ -193,24 +195,8 @@ fn oac_resumed_run_across_a_reset_equals_uninterrupted_run() {
 /// every AdamW state, alpha, beta_o, tau and the noise stream come back.
 #[test]
 fn bro_resumed_run_across_a_reset_equals_uninterrupted_run() {
-    use dac_core::config::BroNetShape;
     let bro = || {
-        let d = dac_core::BroConfig::default();
-        let shape = BroNetShape {
-            width: 16,
-            blocks: 1,
-        };
-        let config = dac_core::BroConfig {
-            common: CommonConfig {
-                critic_bronet: Some(shape),
-                actor_bronet: Some(shape),
-                batch_size: 32,
-                ..d.common
-            },
-            quantiles: 10,
-            optimistic_bronet: shape,
-            ..d
-        };
+        let config = common::small_bro(16, 1, 32, 10);
         dac_core::Bro::new(Faer::<f32>::new(1), config.check().unwrap(), 3, 1, 5)
     };
     for init in [ResetInit::Initial, ResetInit::Fresh] {

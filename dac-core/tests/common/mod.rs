@@ -3,6 +3,9 @@
 #![allow(dead_code, unused_imports)]
 
 pub mod batch;
+pub mod configs;
+pub mod gradcheck;
 pub mod probe;
 
 pub use batch::random_batch;
+pub use configs::small_bro;
