@@ -90,7 +90,9 @@ def test_cmd(path):
 DAC = "dac-core/src/agents/dac/mod.rs"
 SAC = "dac-core/src/agents/sac/mod.rs"
 SOFT_CORE = "dac-core/src/agents/soft_core.rs"
-LOSSES = "dac-core/src/losses.rs"
+LOSSES_KL = "dac-core/src/losses/kl.rs"
+LOSSES_CRITIC = "dac-core/src/losses/critic.rs"
+LOSSES_ADJUSTERS = "dac-core/src/losses/adjusters.rs"
 TRAINER = "dac-core/src/trainer.rs"
 FAST = "dac-core/src/fast_f32.rs"
 QUANTILE = "dac-core/src/quantile.rs"
@@ -422,19 +424,19 @@ MUTATIONS = [
         "params[i] = p - (step * mi / (vi.sqrt() + eps_hat) + decay * p);",
         "params[i] = p - (step * mi / (vi.sqrt() + eps_hat));",
     )]),
-    ("flip the KL direction (KL(N_c || N_o))", LOSSES, [(
+    ("flip the KL direction (KL(N_c || N_o))", LOSSES_KL, [(
         "let term = (lc - lo) + half * ratio + half * dm * dm * inv_var_c - half;",
         "let term = (lo - lc) + half / ratio + half * dm * dm * (-T::of(2.0) * lo).exp() - half;",
     )]),
-    ("drop the beta_ub barrier", LOSSES, [(
+    ("drop the beta_ub barrier", LOSSES_ADJUSTERS, [(
         "if shifted - 1.0 < OPTIMISM_FLOOR {",
         "if shifted - 1.0 < OPTIMISM_FLOOR && false {",
     )]),
-    ("mean instead of min in the TD target", LOSSES, [(
+    ("mean instead of min in the TD target", LOSSES_CRITIC, [(
         "let q_lb = mean + pessimism * std;",
         "let q_lb = mean;",
     )]),
-    ("wrong sign in the tau adjuster", LOSSES, [(
+    ("wrong sign in the tau adjuster", LOSSES_ADJUSTERS, [(
         "let l = -log_tau.exp() * (kl_per_dim - target_kl);",
         "let l = log_tau.exp() * (kl_per_dim - target_kl);",
     )]),
@@ -502,7 +504,7 @@ MUTATIONS = [
         "            penalty = a.weight * kl;",
         "            penalty = a.weight * kl * B::Scalar::zero();",
     )]),
-    ("+KL: wrong sign of d KL / d mean_c", LOSSES, [(
+    ("+KL: wrong sign of d KL / d mean_c", LOSSES_KL, [(
         "grad_mean_c[n] = -weight * dm * inv_var_c / bt;",
         "grad_mean_c[n] = weight * dm * inv_var_c / bt;",
     )]),
