@@ -179,7 +179,7 @@ impl MlpSpec {
 
     /// [`Self::num_params`] counted in `u128` from the widths alone, so that
     /// the memory check can size a shape too large to allocate.
-    pub fn parameter_count(&self) -> u128 {
+    pub(crate) fn parameter_count(&self) -> u128 {
         let w: Vec<u128> = self.widths().iter().map(|&x| x as u128).collect();
         let dense: u128 = w.windows(2).map(|p| p[0] * p[1] + p[1]).sum();
         let norm: u128 = if self.layer_norm {

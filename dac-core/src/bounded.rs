@@ -24,13 +24,13 @@ pub fn raw(v0: f64, lo: f64, hi: f64) -> f64 {
 /// Gradient with respect to `p` of the optimism loss
 /// `(beta_o - pessimism) * (k - k*)` (pessimism 0 in BRO): if the KL per
 /// dimension `k` is above its target, beta_o goes down.
-pub fn optimism_grad(p: f64, lo: f64, hi: f64, kl_per_dim: f64, target: f64) -> f64 {
+pub(crate) fn optimism_grad(p: f64, lo: f64, hi: f64, kl_per_dim: f64, target: f64) -> f64 {
     derivative(p, lo, hi) * (kl_per_dim - target)
 }
 
 /// Gradient with respect to `p` of the KL-weight loss `-tau * (k - k*)`:
 /// if `k` is above its target, tau goes up.
-pub fn kl_weight_grad(p: f64, lo: f64, hi: f64, kl_per_dim: f64, target: f64) -> f64 {
+pub(crate) fn kl_weight_grad(p: f64, lo: f64, hi: f64, kl_per_dim: f64, target: f64) -> f64 {
     -derivative(p, lo, hi) * (kl_per_dim - target)
 }
 

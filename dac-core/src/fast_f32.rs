@@ -43,7 +43,7 @@ pub fn exp(x: f32) -> f32 {
 /// `expm1` near 0 (k = 0 there, so the polynomial is used as is), `exp`
 /// where it is tiny.
 #[inline(always)]
-pub fn expm1_and_exp(x: f32) -> (f32, f32) {
+pub(crate) fn expm1_and_exp(x: f32) -> (f32, f32) {
     let (scale, p) = reduce(x);
     (scale * p + (scale - 1.0), scale + scale * p)
 }
@@ -51,7 +51,7 @@ pub fn expm1_and_exp(x: f32) -> (f32, f32) {
 /// `log1p(w)` for `w` in [0, 1]: `2 atanh(w / (2 + w))`, series to s^13
 /// (s <= 1/3, remainder <= 5e-9 relative).
 #[inline(always)]
-pub fn log1p_unit(w: f32) -> f32 {
+pub(crate) fn log1p_unit(w: f32) -> f32 {
     let s = w / (2.0 + w);
     let z = s * s;
     2.0 * s
@@ -80,7 +80,7 @@ fn with_sign_of(magnitude: f32, sign: f32) -> f32 {
 /// `e = expm1(-2|x|)` and `w = exp(-2|x|)`, `tanh|x| = -e / (2 + e)` and
 /// `log(1 - tanh^2) = 2 (ln 2 - |x| - log1p(w))`.
 #[inline(always)]
-pub fn tanh_and_log_det(x: f32) -> (f32, f32) {
+pub(crate) fn tanh_and_log_det(x: f32) -> (f32, f32) {
     let ax = abs_capped(x);
     let (e, w) = expm1_and_exp(-2.0 * ax);
     let t = -e / (2.0 + e);
@@ -91,7 +91,7 @@ pub fn tanh_and_log_det(x: f32) -> (f32, f32) {
 /// `(tanh(x), 1 - tanh(x)^2)`, the latter as `4 w / (1 + w)^2` with
 /// `w = exp(-2|x|)`, free of the cancellation of `1 - tanh^2` near +-1.
 #[inline(always)]
-pub fn tanh_and_sech2(x: f32) -> (f32, f32) {
+pub(crate) fn tanh_and_sech2(x: f32) -> (f32, f32) {
     let ax = abs_capped(x);
     let (e, w) = expm1_and_exp(-2.0 * ax);
     let d = 2.0 + e;

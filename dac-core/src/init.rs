@@ -9,11 +9,11 @@ use crate::backend::MlpSpec;
 use crate::real::Real;
 
 /// Gain of orthogonal initialisation for ReLU layers, `sqrt(2)`.
-pub const RELU_GAIN: f64 = std::f64::consts::SQRT_2;
+pub(crate) const RELU_GAIN: f64 = std::f64::consts::SQRT_2;
 
 /// How the output layer's columns are initialised.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub enum OutputInit {
+pub(crate) enum OutputInit {
     /// One orthogonal matrix with this gain (the critic: `sqrt(2)`).
     Gain(f64),
     /// Actor heads: the first half of the columns (mean) with `mean_gain`,
@@ -30,7 +30,7 @@ pub enum OutputInit {
 /// Initial parameters of `spec` in the canonical flat layout. Hidden layers
 /// get orthogonal weights with gain `sqrt(2)`; every ensemble member is drawn
 /// independently.
-pub fn init_mlp<T: Real, R: rand::Rng + ?Sized>(
+pub(crate) fn init_mlp<T: Real, R: rand::Rng + ?Sized>(
     spec: &MlpSpec,
     output: OutputInit,
     rng: &mut R,

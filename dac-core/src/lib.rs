@@ -25,7 +25,7 @@
 pub mod agents;
 pub mod backend;
 pub mod bandit;
-pub mod bounded;
+pub(crate) mod bounded;
 pub mod config;
 pub mod env;
 pub mod envs;

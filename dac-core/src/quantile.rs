@@ -44,7 +44,7 @@ fn member_stats<T: Real>(z: &[T], k: usize, batch: usize, n: usize, b: usize, j:
 /// the library's convention `Q_mu + beta Q_sigma` (BRO's pessimism `p` is
 /// `beta = -p`; BRO: 0, the members' mean, no min, no sorting). Writes `y`
 /// `[batch, N]`.
-pub fn quantile_td_target<T: Real>(
+pub(crate) fn quantile_td_target<T: Real>(
     reward: &[f32],
     mask: &[f32],
     z_next: &[T],
@@ -171,7 +171,7 @@ pub fn quantile_huber_loss<T: Real>(
 /// for pi_c, the optimism `beta_o` for pi_o's `Q_ub`; the spread taken
 /// per quantile, then averaged). Writes `scale * d bound / d q` into
 /// `grad_q` `[k, batch, N]`.
-pub fn quantile_bound_mean<T: Real>(
+pub(crate) fn quantile_bound_mean<T: Real>(
     q: &[T],
     k: usize,
     batch: usize,

@@ -167,7 +167,7 @@ fn lookup<'a>(
 }
 
 /// Looks up `name` as an f64 tensor of exactly `shape`.
-pub fn get_f64<'a>(
+pub(crate) fn get_f64<'a>(
     tensors: &'a TensorMap,
     name: &str,
     shape: &[usize],
@@ -179,7 +179,7 @@ pub fn get_f64<'a>(
 }
 
 /// Looks up `name` as an f32 tensor of exactly `shape`.
-pub fn get_f32<'a>(
+pub(crate) fn get_f32<'a>(
     tensors: &'a TensorMap,
     name: &str,
     shape: &[usize],

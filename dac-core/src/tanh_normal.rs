@@ -13,9 +13,9 @@ use crate::fast_f32;
 use crate::real::Real;
 
 /// Lower end of the log-std range.
-pub const LOG_STD_MIN: f64 = -10.0;
+pub(crate) const LOG_STD_MIN: f64 = -10.0;
 /// Upper end of the log-std range.
-pub const LOG_STD_MAX: f64 = 2.0;
+pub(crate) const LOG_STD_MAX: f64 = 2.0;
 
 /// A batch of reparameterised Tanh-Normal samples with what their VJP needs.
 /// All matrices are `[batch, dim]` row-major; buffers grow on first use only.
@@ -34,18 +34,18 @@ pub struct TanhNormalBatch<T> {
     /// Unscaled std, `exp(log_std)`.
     pub std: Vec<T>,
     /// Pre-tanh sample `u`.
-    pub pre_tanh: Vec<T>,
+    pub(crate) pre_tanh: Vec<T>,
     /// The action `tanh(u)`.
     pub action: Vec<T>,
     /// `d log_std / d raw`.
-    pub dlogstd_draw: Vec<T>,
+    pub(crate) dlogstd_draw: Vec<T>,
     /// The standard-normal noise used.
     pub noise: Vec<T>,
     /// Log-density of each row's action at the sampled std (`0` when
     /// `temperature == 0`, where the density is a point mass).
     pub log_prob: Vec<T>,
     /// Per-element log-density terms before the row sum (scratch).
-    pub log_prob_terms: Vec<T>,
+    pub(crate) log_prob_terms: Vec<T>,
 }
 
 impl<T: Real> TanhNormalBatch<T> {
@@ -95,7 +95,7 @@ pub fn softplus<T: Real>(x: T) -> T {
 
 /// `log(1 - tanh(u)^2)` computed stably.
 #[inline]
-pub fn log_det_tanh<T: Real>(u: T) -> T {
+pub(crate) fn log_det_tanh<T: Real>(u: T) -> T {
     let two = T::of(2.0);
     two * (T::of(std::f64::consts::LN_2) - u - softplus(-two * u))
 }

@@ -95,7 +95,7 @@ const MAX_CONSECUTIVE_DIVERGENCES: usize = 100;
 /// Seed of episode `index` of `stream` (training or evaluation): every
 /// reset is seeded, so an episode boundary is a complete checkpoint of the
 /// environments (SplitMix64 finaliser over the combined inputs).
-pub fn episode_seed(seed: u64, stream: u64, index: u64) -> u64 {
+pub(crate) fn episode_seed(seed: u64, stream: u64, index: u64) -> u64 {
     let mut z = seed
         ^ stream.wrapping_mul(0xD6E8_FEB8_6659_FD93)
         ^ index.wrapping_mul(0x9E37_79B9_7F4A_7C15);

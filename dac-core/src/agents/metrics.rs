@@ -156,7 +156,7 @@ impl UpdateMetrics {
 
     /// The per-dimension KL buffer of the previous step, emptied, so the
     /// next step refills it without allocating.
-    pub fn take_kl_buffer(&mut self) -> Vec<f64> {
+    pub(crate) fn take_kl_buffer(&mut self) -> Vec<f64> {
         let mut buf = match &mut self.own {
             AlgoMetrics::Dac(DacMetrics {
                 optimistic: Some(o),

@@ -23,7 +23,7 @@ use crate::tanh_normal::HeadGrads;
 
 /// A second actor's base Normal that pi_c's loss is pulled towards, with
 /// the penalty's weight and scratch for its gradient `[batch, action_dim]`.
-pub struct KlAnchor<'a, T> {
+pub(crate) struct KlAnchor<'a, T> {
     /// The anchor's means.
     pub mean: &'a [T],
     /// The anchor's log-stds (unscaled).
@@ -31,9 +31,9 @@ pub struct KlAnchor<'a, T> {
     /// The penalty weight.
     pub weight: T,
     /// Scratch for `d penalty / d mean_c`.
-    pub grad_mean: &'a mut [T],
+    pub(crate) grad_mean: &'a mut [T],
     /// Scratch for `d penalty / d log std_c`.
-    pub grad_log_std: &'a mut [T],
+    pub(crate) grad_log_std: &'a mut [T],
 }
 
 /// log(alpha_0) with a fresh Adam state.
@@ -65,7 +65,7 @@ pub struct SoftCore<B: Backend> {
     pub noise: Vec<B::Scalar>,
     /// TD targets from pi_c's mean action `tanh(mu_c(s'))` with no entropy
     /// term (DAC's "+Det" ablation); false: `a' ~ pi_c`, the soft target.
-    pub deterministic_target: bool,
+    pub(crate) deterministic_target: bool,
     y: Vec<B::Scalar>,
     subset_q: Vec<B::Scalar>,
     act_noise: Vec<B::Scalar>,
@@ -86,7 +86,7 @@ impl<B: Backend> SoftCore<B> {
 
     /// [`Self::new`] with `outputs` critic outputs per member (BRO's
     /// quantiles; 1 for a scalar Q).
-    pub fn with_critic_outputs(
+    pub(crate) fn with_critic_outputs(
         backend: B,
         config: CommonConfig,
         obs_dim: usize,
@@ -168,7 +168,7 @@ impl<B: Backend> SoftCore<B> {
 
     /// [`Self::critic_loss_grad`] with the target's bound taken over the
     /// target members `subset` only (RedQ's random pair), or over all.
-    pub fn critic_loss_grad_over(
+    pub(crate) fn critic_loss_grad_over(
         &mut self,
         batch: &Batch,
         subset: Option<&[usize]>,
@@ -223,14 +223,14 @@ impl<B: Backend> SoftCore<B> {
 
     /// [`Self::actor_loss_grad`] with the bound `Q_mu + beta Q_sigma` of
     /// the given `beta` (RedQ: 0, the mean of all members).
-    pub fn actor_loss_grad_with(&mut self, batch: &Batch, beta: f64) -> (f64, f64) {
+    pub(crate) fn actor_loss_grad_with(&mut self, batch: &Batch, beta: f64) -> (f64, f64) {
         self.actor_loss_grad_anchored(batch, beta, None)
     }
 
     /// [`Self::actor_loss_grad_with`] plus, with an anchor, the penalty
     /// `weight KL(N_anchor || N_c)` on pi_c's base Normal (DAC's "+KL"
     /// ablation, the anchor being pi_o). The returned loss includes it.
-    pub fn actor_loss_grad_anchored(
+    pub(crate) fn actor_loss_grad_anchored(
         &mut self,
         batch: &Batch,
         beta: f64,

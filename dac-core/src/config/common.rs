@@ -24,7 +24,7 @@ impl BroNetShape {
         blocks: 2,
     };
     /// BRO's actors: width 256, 1 block.
-    pub const ACTOR: BroNetShape = BroNetShape {
+    pub(crate) const ACTOR: BroNetShape = BroNetShape {
         width: 256,
         blocks: 1,
     };
@@ -107,7 +107,7 @@ impl Default for CommonConfig {
 impl CommonConfig {
     /// The networks' optimiser: Adam at `learning_rate`, AdamW when
     /// `weight_decay > 0`.
-    pub fn network_adam(&self) -> crate::optim::AdamHyper {
+    pub(crate) fn network_adam(&self) -> crate::optim::AdamHyper {
         crate::optim::AdamHyper {
             lr: self.learning_rate,
             weight_decay: self.weight_decay,

@@ -54,13 +54,16 @@ impl<B: Backend> Actor<B> {
 
     /// The actor's shape under `config`: the MLP of `actor_hidden`, or a
     /// BroNet of `actor_bronet`.
-    pub fn spec_for(config: &CommonConfig, obs_dim: usize, action_dim: usize) -> MlpSpec {
+    pub(crate) fn spec_for(config: &CommonConfig, obs_dim: usize, action_dim: usize) -> MlpSpec {
         actor_spec(config, obs_dim, action_dim)
     }
 
     /// Initial parameters: orthogonal, gain sqrt(2) for hidden layers and
     /// the mean head, 1.0 for the log-std head.
-    pub fn init_values<R: rand::Rng + ?Sized>(spec: &MlpSpec, rng: &mut R) -> Vec<B::Scalar> {
+    pub(crate) fn init_values<R: rand::Rng + ?Sized>(
+        spec: &MlpSpec,
+        rng: &mut R,
+    ) -> Vec<B::Scalar> {
         init_mlp(
             spec,
             OutputInit::TwoHeads {

@@ -69,7 +69,7 @@ pub struct Critic<B: Backend> {
     /// Incoming gradient for the next VJP `[k, batch]`.
     pub grad_q: Vec<B::Scalar>,
     /// Gradient with respect to the action, `[batch, action_dim]`.
-    pub action_grad: Vec<B::Scalar>,
+    pub(crate) action_grad: Vec<B::Scalar>,
     tape: B::Tape,
     target_tape: B::Tape,
     input: Vec<B::Scalar>,
@@ -102,7 +102,7 @@ impl<B: Backend> Critic<B> {
     /// The ensemble's shape under `config` with `outputs` outputs per
     /// member (1, or BRO's quantiles): the MLP of `critic_hidden`, or a
     /// BroNet of `critic_bronet`.
-    pub fn spec_for(
+    pub(crate) fn spec_for(
         config: &CommonConfig,
         obs_dim: usize,
         action_dim: usize,
@@ -113,7 +113,10 @@ impl<B: Backend> Critic<B> {
 
     /// Initial parameters: orthogonal with gain sqrt(2) everywhere, members
     /// drawn independently.
-    pub fn init_values<R: rand::Rng + ?Sized>(spec: &MlpSpec, rng: &mut R) -> Vec<B::Scalar> {
+    pub(crate) fn init_values<R: rand::Rng + ?Sized>(
+        spec: &MlpSpec,
+        rng: &mut R,
+    ) -> Vec<B::Scalar> {
         init_mlp(spec, OutputInit::Gain(RELU_GAIN), rng)
     }
 
@@ -153,7 +156,7 @@ impl<B: Backend> Critic<B> {
     /// training state alone): the bound `Q_mu + beta Q_sigma` of the online
     /// members and its gradient with respect to the action, written into
     /// `action_grad` `[action_dim]` (OAC's exploration).
-    pub fn probe_action_grad(
+    pub(crate) fn probe_action_grad(
         &mut self,
         backend: &B,
         obs: &[f32],
@@ -203,7 +206,7 @@ impl<B: Backend> Critic<B> {
 
     /// Re-initialisation as in [`Self::new`]: online and target parameters
     /// become `values`, the Adam state is fresh.
-    pub fn reinit(&mut self, backend: &B, values: &[B::Scalar]) {
+    pub(crate) fn reinit(&mut self, backend: &B, values: &[B::Scalar]) {
         self.model.reinit(backend, values);
         self.target = backend.params_from_host(&self.spec, values);
     }
@@ -258,7 +261,7 @@ impl<B: Backend> Critic<B> {
 
     /// VJP of the last [`Self::forward`] along `self.grad_q` into
     /// `self.action_grad` only (the critic is fixed inside actor losses).
-    pub fn backward_to_action(&mut self, backend: &B) {
+    pub(crate) fn backward_to_action(&mut self, backend: &B) {
         let (o, w) = (self.obs_dim, self.spec.input);
         let batch = self.input.len() / w;
         self.input_grad.resize(batch * w, B::Scalar::zero());

@@ -44,7 +44,10 @@ impl<B: Backend> DetActor<B> {
 
     /// Initial parameters: orthogonal with gain sqrt(2) everywhere, the
     /// output layer included (the JaxRL scheme of every baseline).
-    pub fn init_values<R: rand::Rng + ?Sized>(spec: &MlpSpec, rng: &mut R) -> Vec<B::Scalar> {
+    pub(crate) fn init_values<R: rand::Rng + ?Sized>(
+        spec: &MlpSpec,
+        rng: &mut R,
+    ) -> Vec<B::Scalar> {
         init_mlp(spec, OutputInit::Gain(RELU_GAIN), rng)
     }
 
@@ -65,7 +68,7 @@ impl<B: Backend> DetActor<B> {
     }
 
     /// Re-initialisation as in [`Self::new`].
-    pub fn reinit(&mut self, backend: &B, values: &[B::Scalar]) {
+    pub(crate) fn reinit(&mut self, backend: &B, values: &[B::Scalar]) {
         self.model.reinit(backend, values);
         self.target = backend.params_from_host(&self.spec, values);
     }

@@ -13,12 +13,11 @@ mod det_actor;
 mod footprint;
 mod model;
 mod params;
-pub mod shift_actor;
+pub(crate) mod shift_actor;
 
 pub use actor::Actor;
 pub use critic::Critic;
 pub use det_actor::DetActor;
 pub use footprint::{Footprint, NetworkFootprint};
 pub use model::Model;
-pub use params::{export_params, import_params};
 pub use shift_actor::{BaseNormal, ShiftActor};

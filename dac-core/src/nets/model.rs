@@ -48,7 +48,7 @@ impl<B: Backend> Model<B> {
     }
 
     /// Forgets the Adam moments and step count.
-    pub fn reset_optimizer(&mut self, backend: &B) {
+    pub(crate) fn reset_optimizer(&mut self, backend: &B) {
         backend.fill_zero(&mut self.m);
         backend.fill_zero(&mut self.v);
         self.steps = 0;
@@ -61,7 +61,7 @@ impl<B: Backend> Model<B> {
 
     /// Re-initialisation: the parameters become `values` and the Adam state
     /// is fresh, as in [`Self::new`].
-    pub fn reinit(&mut self, backend: &B, values: &[B::Scalar]) {
+    pub(crate) fn reinit(&mut self, backend: &B, values: &[B::Scalar]) {
         self.load(backend, values);
         self.reset_optimizer(backend);
     }
@@ -108,7 +108,7 @@ impl<B: Backend> Model<B> {
 
     /// [`Self::export`] plus a target copy of the parameters as
     /// `{name}_target.{tensor}` (the critic's and TD3's actor's targets).
-    pub fn export_with_target(
+    pub(crate) fn export_with_target(
         &self,
         backend: &B,
         name: &str,
@@ -121,7 +121,7 @@ impl<B: Backend> Model<B> {
     }
 
     /// Restores what [`Self::export_with_target`] wrote; returns the target.
-    pub fn import_with_target(
+    pub(crate) fn import_with_target(
         &mut self,
         backend: &B,
         name: &str,

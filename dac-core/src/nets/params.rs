@@ -7,7 +7,7 @@ use crate::real::{Real, Zero};
 use crate::state::{StateError, Tensor, TensorData, TensorMap, get_f64};
 
 /// Writes `params` as `{prefix}.{tensor}` entries in canonical layout (f64).
-pub fn export_params<B: Backend>(
+pub(crate) fn export_params<B: Backend>(
     backend: &B,
     params: &B::Params,
     prefix: &str,
@@ -32,7 +32,7 @@ pub fn export_params<B: Backend>(
 }
 
 /// Reads `{prefix}.{tensor}` entries for `spec`, checking names and shapes.
-pub fn import_params<B: Backend>(
+pub(crate) fn import_params<B: Backend>(
     backend: &B,
     spec: &MlpSpec,
     prefix: &str,

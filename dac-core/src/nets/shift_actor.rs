@@ -52,7 +52,7 @@ impl<B: Backend> ShiftActor<B> {
 
     /// Initial parameters: orthogonal gain sqrt(2) in the trunk, `head_gain`
     /// (BRO: 0.01) on the head; biases zero.
-    pub fn init_values<R: rand::Rng + ?Sized>(
+    pub(crate) fn init_values<R: rand::Rng + ?Sized>(
         spec: &MlpSpec,
         head_gain: f64,
         rng: &mut R,

@@ -129,7 +129,7 @@ impl<B: Backend> Dac<B> {
 
     /// Algorithm 1, line 6: eta <- phi (hard copy), a fresh Adam state for
     /// pi_o, and beta_ub, tau re-initialised.
-    pub fn copy_conservative_to_optimistic(&mut self) {
+    pub(crate) fn copy_conservative_to_optimistic(&mut self) {
         let b = &self.core.backend;
         b.polyak(
             &self.core.actor.model.params,
@@ -141,7 +141,7 @@ impl<B: Backend> Dac<B> {
     }
 
     /// The released code's variant of line 6: pi_o re-drawn at random.
-    pub fn reinitialise_optimistic(&mut self) {
+    pub(crate) fn reinitialise_optimistic(&mut self) {
         let values = Actor::<B>::init_values(&self.optimistic.spec, &mut self.init_rng);
         let b = &self.core.backend;
         self.optimistic.model.load(b, &values);
