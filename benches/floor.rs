@@ -118,7 +118,16 @@ fn main() {
     let quick = std::env::args().any(|a| a == "--quick");
     let (seconds, reps) = if quick { (0.005, 1) } else { (0.2, 5) };
     println!("cpu: {}", cpu_model());
+    let (peak, widest) = peak_section(seconds, reps);
+    let mut reference = LayerGemm::new(GemmKind::Forward, 256, 256, 256);
+    products_section(seconds, reps, peak, &mut reference);
+    cache_section(seconds, reps);
+    updates_section(quick, seconds, peak, &mut reference, widest);
+}
 
+/// Section 1: each vector unit's FMA peak. Returns the widest unit's best
+/// rate (the floor) and that unit with its best chain count.
+fn peak_section(seconds: f64, reps: usize) -> (f64, Option<(VectorUnit, usize)>) {
     println!("\n## Peak f32 FMA throughput, one thread (GFLOP/s, 2 per FMA lane)\n");
     println!("| unit | lanes | chains: GFLOP/s | best |");
     println!("|---|---|---|---|");
@@ -142,8 +151,12 @@ fn main() {
         peak.get_or_insert(best);
         widest.get_or_insert((unit, chains));
     }
-    let peak = peak.unwrap_or(f64::NAN);
+    (peak.unwrap_or(f64::NAN), widest)
+}
 
+/// Section 2: faer's and the backend's products at the updates' shapes,
+/// each row against the 256^3 `reference` timed just before it.
+fn products_section(seconds: f64, reps: usize, peak: f64, reference: &mut LayerGemm) {
     println!("\n## The products at the updates' shapes, one thread\n");
     println!(
         "Each row: faer's GEMM, then the backend's product where it runs a narrow kernel \
@@ -151,7 +164,6 @@ fn main() {
     );
     println!("| layer (rows x in -> out) | product | faer | backend |");
     println!("|---|---|---|---|");
-    let mut reference = LayerGemm::new(GemmKind::Forward, 256, 256, 256);
     let cell = |rate: f64, reference: f64| {
         format!(
             "{rate:.1} ({:.0}%, {:.0}%)",
@@ -176,7 +188,11 @@ fn main() {
             );
         }
     }
+}
 
+/// Section 3: the backend's kernels with their operands in cache, past L2
+/// and past the last-level cache.
+fn cache_section(seconds: f64, reps: usize) {
     println!("\n## In cache and out of it, one thread\n");
     println!(
         "GFLOP/s through the backend's kernels with one operand set reused (in cache), and \
@@ -207,7 +223,17 @@ fn main() {
             100.0 * l3 / hot
         );
     }
+}
 
+/// Section 4: every registered algorithm's update, timed in rounds
+/// interleaved with the `reference` GEMM and the `widest` unit's FMA rate.
+fn updates_section(
+    quick: bool,
+    seconds: f64,
+    peak: f64,
+    reference: &mut LayerGemm,
+    widest: Option<(VectorUnit, usize)>,
+) {
     let (rounds, per_round) = if quick { (2, 1) } else { (7, 10) };
     let mut cases = cases();
     for c in &mut cases {

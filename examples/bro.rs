@@ -71,6 +71,35 @@ fn main() -> anyhow::Result<()> {
         &[],
         USAGE,
     );
+    let p = plan(&args);
+    let arms = arms();
+    let per_arm = per_arm(&p, arms.len());
+    Protocol {
+        figure: "bro",
+        arms,
+        tasks: p.tasks.iter().map(|t| t.to_string()).collect(),
+        seeds: p.seeds,
+        // BRO's numbers (action repeat 1: agent steps = env steps); DAC's
+        // and SAC's are set per arm (`per_arm`).
+        steps: p.env_steps,
+        initial: p.bro_initial,
+        // Each arm keeps its own replay ratio (BRO (Fast) 2, set in `per_arm`
+        // for DAC and SAC).
+        replay_ratio: None,
+        eval_every: p.bro_eval_every,
+        eval_episodes: p.eval_episodes,
+        checkpoint_every: 5_000,
+        extra: Vec::new(),
+        per_arm,
+        env_steps: true,
+    }
+    .run(&args)?;
+    Ok(())
+}
+
+/// The `--scale` preset's plan, with `--env-steps` over its run length;
+/// exits with status 2 on an unknown scale or an odd length.
+fn plan(args: &Args) -> Plan {
     let mut p = match args.scale.as_str() {
         "full" => Plan {
             tasks: vec!["cheetah-run", "humanoid-stand"],
@@ -116,8 +145,13 @@ fn main() -> anyhow::Result<()> {
             }
         }
     }
+    p
+}
+
+/// BRO (Fast), DAC and SAC.
+fn arms() -> Vec<Arm> {
     // BRO first: its runs are the longest, so they start first.
-    let arms = vec![
+    vec![
         Arm {
             algo: BRO,
             preset: Some("bro-fast".to_string()),
@@ -130,10 +164,16 @@ fn main() -> anyhow::Result<()> {
             algo: SAC,
             preset: None,
         },
-    ];
+    ]
+}
+
+/// DAC's and SAC's own settings (every arm after BRO's, of `arms`): the
+/// paper's action repeat and replay ratio, their run length, warm-up and
+/// evaluation period in agent steps.
+fn per_arm(p: &Plan, arms: usize) -> Vec<(usize, String, Value)> {
     let int = |x: u64| Value::Integer(x as i64);
     let mut per_arm = Vec::new();
-    for arm in 1..arms.len() {
+    for arm in 1..arms {
         let agent = |env: u64| int(env / PAPER_ACTION_REPEAT);
         per_arm.extend([
             (arm, "action_repeat".to_string(), int(PAPER_ACTION_REPEAT)),
@@ -151,25 +191,5 @@ fn main() -> anyhow::Result<()> {
             ),
         ]);
     }
-    Protocol {
-        figure: "bro",
-        arms,
-        tasks: p.tasks.iter().map(|t| t.to_string()).collect(),
-        seeds: p.seeds,
-        // BRO's numbers (action repeat 1: agent steps = env steps); DAC's
-        // and SAC's are set per arm above.
-        steps: p.env_steps,
-        initial: p.bro_initial,
-        // Each arm keeps its own replay ratio (BRO (Fast) 2, set above for
-        // DAC and SAC).
-        replay_ratio: None,
-        eval_every: p.bro_eval_every,
-        eval_episodes: p.eval_episodes,
-        checkpoint_every: 5_000,
-        extra: Vec::new(),
-        per_arm,
-        env_steps: true,
-    }
-    .run(&args)?;
-    Ok(())
+    per_arm
 }

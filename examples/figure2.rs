@@ -92,6 +92,39 @@ fn normal(bits: u64) -> f64 {
 }
 
 fn main() -> anyhow::Result<()> {
+    let (steps, seed, out) = parse_args()?;
+    let mut dac = train(steps, seed)?;
+    let maps = Maps::of(&mut dac);
+    let cons = gather(&mut dac, false, seed + 1_000);
+    let opt = gather(&mut dac, true, seed + 2_000);
+
+    std::fs::create_dir_all(&out)?;
+    maps.write_csv(&out.join("figure2.csv"))?;
+    let picture = out.join("figure2.png");
+    maps.draw(&cons, &opt, &picture)?;
+    // How far each policy's samples reach into the critics' disagreement.
+    let sigma = &maps.sigma;
+    let at = |(th, a): (f64, f64)| {
+        let ix = (((th + PI) / (2.0 * PI) * NX as f64) as usize).min(NX - 1);
+        let iy = (((a + 1.0) / 2.0 * NY as f64) as usize).min(NY - 1);
+        sigma[iy * NX + ix]
+    };
+    let mean_sigma = |s: &[(f64, f64)]| s.iter().map(|&p| at(p)).sum::<f64>() / s.len() as f64;
+    println!(
+        "mean Q_sigma at the samples' cells (theta_dot = 0 slice): pi_c {:.4}, pi_o {:.4}",
+        mean_sigma(&cons),
+        mean_sigma(&opt)
+    );
+    println!(
+        "wrote {} and {}",
+        picture.display(),
+        out.join("figure2.csv").display()
+    );
+    Ok(())
+}
+
+/// `--steps`, `--seed` and `--out`, with their defaults.
+fn parse_args() -> anyhow::Result<(u64, u64, PathBuf)> {
     let (mut steps, mut seed, mut out) = (3_000u64, 0u64, PathBuf::from("runs/figure2"));
     let mut args = std::env::args().skip(1);
     while let Some(flag) = args.next() {
@@ -103,6 +136,12 @@ fn main() -> anyhow::Result<()> {
             _ => anyhow::bail!("usage: {USAGE}"),
         }
     }
+    Ok((steps, seed, out))
+}
+
+/// DAC with 64-unit networks trained on the pendulum for `steps` steps;
+/// prints its last evaluation.
+fn train(steps: u64, seed: u64) -> anyhow::Result<Agent32> {
     let config = DacConfig {
         common: CommonConfig {
             actor_hidden: vec![64, 64],
@@ -130,87 +169,111 @@ fn main() -> anyhow::Result<()> {
         .last()
         .map(|r| r.mean)
         .unwrap_or(f64::NAN);
-    let mut dac = trainer.agent;
+    let dac = trainer.agent;
     println!("trained DAC on the pendulum for {steps} steps: last evaluation {eval:.1}");
+    Ok(dac)
+}
 
-    // The grid: every (theta, a) cell centre, theta_dot = 0.
-    let (thetas, actions) = (grid_angles(), grid_actions());
-    let mut obs = Vec::with_capacity(NX * NY * 3);
-    let mut act = Vec::with_capacity(NX * NY);
-    for &a in &actions {
-        for &th in &thetas {
-            obs.extend([th.cos() as f32, th.sin() as f32, 0.0]);
-            act.push(a as f32);
+/// The three heat maps on the (theta, a) grid, theta_dot = 0, cell by cell
+/// with theta fastest.
+struct Maps {
+    thetas: Vec<f64>,
+    act: Vec<f32>,
+    /// (a) the critics' disagreement Q_sigma.
+    sigma: Vec<f64>,
+    /// (b) pi_c's density.
+    pc: Vec<f64>,
+    /// (c) f_sigma(pi_o)'s density.
+    po: Vec<f64>,
+}
+
+impl Maps {
+    fn of(dac: &mut Agent32) -> Maps {
+        // The grid: every (theta, a) cell centre, theta_dot = 0.
+        let (thetas, actions) = (grid_angles(), grid_actions());
+        let mut obs = Vec::with_capacity(NX * NY * 3);
+        let mut act = Vec::with_capacity(NX * NY);
+        for &a in &actions {
+            for &th in &thetas {
+                obs.extend([th.cos() as f32, th.sin() as f32, 0.0]);
+                act.push(a as f32);
+            }
+        }
+        let b = Faer::<f32>::new(1);
+        dac.core.critic.forward(&b, &obs, &act);
+        let n = NX * NY;
+        let q = &dac.core.critic.q;
+        let sigma: Vec<f64> = (0..n)
+            .map(|j| (q[j] - q[n + j]).abs() as f64 / 2.0)
+            .collect();
+        let zero = vec![0.0f32; n];
+        let f_sigma = dac.config().std_multiplier;
+        dac.core.actor.forward(&b, &obs, &zero, 1.0);
+        dac.optimistic.forward(&b, &obs, &zero, 1.0);
+        let (c, o) = (&dac.core.actor.sample, &dac.optimistic.sample);
+        let (mut pc, mut po) = (Vec::with_capacity(n), Vec::with_capacity(n));
+        for (j, &a) in act.iter().enumerate() {
+            let a = a as f64;
+            pc.push(density(a, c.mean[j] as f64, c.std[j] as f64));
+            po.push(density(a, o.mean[j] as f64, f_sigma * o.std[j] as f64));
+        }
+        Maps {
+            thetas,
+            act,
+            sigma,
+            pc,
+            po,
         }
     }
-    let b = Faer::<f32>::new(1);
-    dac.core.critic.forward(&b, &obs, &act);
-    let n = NX * NY;
-    let q = &dac.core.critic.q;
-    let sigma: Vec<f64> = (0..n)
-        .map(|j| (q[j] - q[n + j]).abs() as f64 / 2.0)
-        .collect();
-    let zero = vec![0.0f32; n];
-    let f_sigma = dac.config().std_multiplier;
-    dac.core.actor.forward(&b, &obs, &zero, 1.0);
-    dac.optimistic.forward(&b, &obs, &zero, 1.0);
-    let (c, o) = (&dac.core.actor.sample, &dac.optimistic.sample);
-    let (mut pc, mut po) = (Vec::with_capacity(n), Vec::with_capacity(n));
-    for (j, &a) in act.iter().enumerate() {
-        let a = a as f64;
-        pc.push(density(a, c.mean[j] as f64, c.std[j] as f64));
-        po.push(density(a, o.mean[j] as f64, f_sigma * o.std[j] as f64));
-    }
-    let cons = gather(&mut dac, false, seed + 1_000);
-    let opt = gather(&mut dac, true, seed + 2_000);
 
-    std::fs::create_dir_all(&out)?;
-    let mut csv = std::io::BufWriter::new(std::fs::File::create(out.join("figure2.csv"))?);
-    writeln!(csv, "theta,action,q_sigma,pi_c_density,pi_o_density")?;
-    for (j, a) in act.iter().enumerate() {
-        let th = thetas[j % NX];
-        writeln!(csv, "{th},{a},{},{},{}", sigma[j], pc[j], po[j])?;
+    /// `figure2.csv`: theta, a, Q_sigma and the two densities per cell.
+    fn write_csv(&self, path: &std::path::Path) -> anyhow::Result<()> {
+        let Maps {
+            thetas,
+            act,
+            sigma,
+            pc,
+            po,
+        } = self;
+        let mut csv = std::io::BufWriter::new(std::fs::File::create(path)?);
+        writeln!(csv, "theta,action,q_sigma,pi_c_density,pi_o_density")?;
+        for (j, a) in act.iter().enumerate() {
+            let th = thetas[j % NX];
+            writeln!(csv, "{th},{a},{},{},{}", sigma[j], pc[j], po[j])?;
+        }
+        csv.flush()?;
+        Ok(())
     }
-    csv.flush()?;
-    let black = ("pi_c samples".to_string(), (0, 0, 0), cons.clone());
-    let red = ("pi_o samples".to_string(), (220, 30, 30), opt.clone());
-    let panel = |title: &str, values: Vec<f64>, dots| HeatPanel {
-        title: title.to_string(),
-        x: (-PI, PI, "theta (theta_dot = 0 slice)"),
-        y: (-1.0, 1.0, "action"),
-        nx: NX,
-        values,
-        dots,
-    };
-    let picture = out.join("figure2.png");
-    heatmaps_png(
-        &[
-            panel(
-                "(a) critic std Q_sigma",
-                sigma.clone(),
-                vec![black.clone(), red.clone()],
-            ),
-            panel("(b) pi_c density", pc, vec![black]),
-            panel("(c) f_sigma(pi_o) density", po, vec![red]),
-        ],
-        &picture,
-    )?;
-    // How far each policy's samples reach into the critics' disagreement.
-    let at = |(th, a): (f64, f64)| {
-        let ix = (((th + PI) / (2.0 * PI) * NX as f64) as usize).min(NX - 1);
-        let iy = (((a + 1.0) / 2.0 * NY as f64) as usize).min(NY - 1);
-        sigma[iy * NX + ix]
-    };
-    let mean_sigma = |s: &[(f64, f64)]| s.iter().map(|&p| at(p)).sum::<f64>() / s.len() as f64;
-    println!(
-        "mean Q_sigma at the samples' cells (theta_dot = 0 slice): pi_c {:.4}, pi_o {:.4}",
-        mean_sigma(&cons),
-        mean_sigma(&opt)
-    );
-    println!(
-        "wrote {} and {}",
-        picture.display(),
-        out.join("figure2.csv").display()
-    );
-    Ok(())
+
+    /// `figure2.png`: the three panels, each policy's samples as dots.
+    fn draw(
+        &self,
+        cons: &[(f64, f64)],
+        opt: &[(f64, f64)],
+        picture: &std::path::Path,
+    ) -> anyhow::Result<()> {
+        let black = ("pi_c samples".to_string(), (0, 0, 0), cons.to_vec());
+        let red = ("pi_o samples".to_string(), (220, 30, 30), opt.to_vec());
+        let panel = |title: &str, values: Vec<f64>, dots| HeatPanel {
+            title: title.to_string(),
+            x: (-PI, PI, "theta (theta_dot = 0 slice)"),
+            y: (-1.0, 1.0, "action"),
+            nx: NX,
+            values,
+            dots,
+        };
+        heatmaps_png(
+            &[
+                panel(
+                    "(a) critic std Q_sigma",
+                    self.sigma.clone(),
+                    vec![black.clone(), red.clone()],
+                ),
+                panel("(b) pi_c density", self.pc.clone(), vec![black]),
+                panel("(c) f_sigma(pi_o) density", self.po.clone(), vec![red]),
+            ],
+            picture,
+        )?;
+        Ok(())
+    }
 }

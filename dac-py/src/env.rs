@@ -326,58 +326,8 @@ impl RawEnv {
                 ))
             })
         };
-        let allowed = [
-            "time",
-            "qpos",
-            "qvel",
-            "act",
-            "ctrl",
-            "qacc_warmstart",
-            "model",
-        ];
-        for key in state.keys() {
-            let key: String = key.extract()?;
-            if !allowed.contains(&key.as_str()) {
-                return Err(PyValueError::new_err(format!(
-                    "physics state: unknown key {key:?}; allowed: {}",
-                    allowed.join(", ")
-                )));
-            }
-        }
-        let model_given = match state.get_item("model")? {
-            Some(m) => Some(m.cast_into::<PyDict>().map_err(|_| {
-                PyTypeError::new_err(
-                    "physics state: \"model\" must be a dict {field: {name: values}}",
-                )
-            })?),
-            None => None,
-        };
-        let mut model = Vec::with_capacity(template.model.len());
-        for m in &template.model {
-            let (field, name) = (m.edit.field.name(), m.edit.name);
-            let values = model_given
-                .as_ref()
-                .and_then(|d| d.get_item(field).ok().flatten())
-                .and_then(|f| f.get_item(name).ok());
-            let values = match values {
-                Some(v) => v.extract::<Vec<f64>>().map_err(|_| {
-                    PyTypeError::new_err(format!(
-                        "physics state: model[{field:?}][{name:?}] must be a sequence of floats"
-                    ))
-                })?,
-                None => {
-                    return Err(PyKeyError::new_err(format!(
-                        "physics state: {} needs model[{field:?}][{name:?}] ({} values)",
-                        task,
-                        m.values.len()
-                    )));
-                }
-            };
-            model.push(ModelValues {
-                edit: m.edit,
-                values,
-            });
-        }
+        check_physics_keys(state)?;
+        let model = physics_model(state, &template, &task)?;
         let time = get("time")?
             .extract::<f64>()
             .map_err(|_| PyTypeError::new_err("physics state: \"time\" must be a float"))?;
@@ -415,6 +365,72 @@ impl RawEnv {
     fn camera_names(&mut self) -> PyResult<Vec<String>> {
         Ok(self.dmc()?.sim().camera_names())
     }
+}
+
+/// `set_physics_state`'s keys: an error names the first unknown one and
+/// the allowed ones.
+fn check_physics_keys(state: &Bound<'_, PyDict>) -> PyResult<()> {
+    let allowed = [
+        "time",
+        "qpos",
+        "qvel",
+        "act",
+        "ctrl",
+        "qacc_warmstart",
+        "model",
+    ];
+    for key in state.keys() {
+        let key: String = key.extract()?;
+        if !allowed.contains(&key.as_str()) {
+            return Err(PyValueError::new_err(format!(
+                "physics state: unknown key {key:?}; allowed: {}",
+                allowed.join(", ")
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// The values `state["model"]` gives for each of the `template`'s model
+/// edits of `task`, in its order; an error names a missing or bad one.
+fn physics_model(
+    state: &Bound<'_, PyDict>,
+    template: &PhysicsState,
+    task: &str,
+) -> PyResult<Vec<ModelValues>> {
+    let model_given = match state.get_item("model")? {
+        Some(m) => Some(m.cast_into::<PyDict>().map_err(|_| {
+            PyTypeError::new_err("physics state: \"model\" must be a dict {field: {name: values}}")
+        })?),
+        None => None,
+    };
+    let mut model = Vec::with_capacity(template.model.len());
+    for m in &template.model {
+        let (field, name) = (m.edit.field.name(), m.edit.name);
+        let values = model_given
+            .as_ref()
+            .and_then(|d| d.get_item(field).ok().flatten())
+            .and_then(|f| f.get_item(name).ok());
+        let values = match values {
+            Some(v) => v.extract::<Vec<f64>>().map_err(|_| {
+                PyTypeError::new_err(format!(
+                    "physics state: model[{field:?}][{name:?}] must be a sequence of floats"
+                ))
+            })?,
+            None => {
+                return Err(PyKeyError::new_err(format!(
+                    "physics state: {} needs model[{field:?}][{name:?}] ({} values)",
+                    task,
+                    m.values.len()
+                )));
+            }
+        };
+        model.push(ModelValues {
+            edit: m.edit,
+            values,
+        });
+    }
+    Ok(model)
 }
 
 /// MuJoCo's headless renderer for one environment's model (EGL or

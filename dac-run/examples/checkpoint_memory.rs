@@ -20,7 +20,8 @@ use std::process::Command;
 
 use anyhow::{Context, Result, bail};
 use dac_core::replay::ReplayBuffer;
-use dac_core::state::{TensorData, TensorMap};
+use dac_core::state::{AgentState, TensorData, TensorMap};
+use dac_core::trainer::TrainerMeta;
 use dac_run::build::make_trainer;
 use dac_run::config::{RunConfig, parse_override};
 use dac_run::run::checkpoint::{self, RunInfo};
@@ -62,8 +63,8 @@ fn copying_write(path: &Path, tensors: &TensorMap, meta: HashMap<String, String>
     checkpoint::write_atomic(path, &safetensors::serialize(views, Some(meta))?)
 }
 
-fn child(mode: &str) -> Result<()> {
-    // As the dac binary does (dac-run/src/cli/mod.rs).
+/// glibc's malloc tuned as the dac binary tunes it (dac-run/src/cli/mod.rs).
+fn tune_malloc() {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
     // SAFETY: glibc malloc tuning before any other thread exists.
     unsafe {
@@ -71,6 +72,12 @@ fn child(mode: &str) -> Result<()> {
         libc::mallopt(libc::M_TRIM_THRESHOLD, 256 << 20);
         libc::mallopt(libc::M_TOP_PAD, 64 << 20);
     }
+}
+
+/// One writer's child: fills the buffer, measures one checkpoint, prints
+/// its row of the table.
+fn child(mode: &str) -> Result<()> {
+    tune_malloc();
     let task = dac_env::task_info("humanoid-run").map_err(|e| anyhow::anyhow!("{e}"))?;
     let (o, a) = (task.obs_dim, task.action_dim);
     let overrides: Vec<_> = [
@@ -116,21 +123,7 @@ fn child(mode: &str) -> Result<()> {
     std::fs::write("/proc/self/clear_refs", b"5").context("resetting the peak RSS")?;
     let before = status_kib("VmRSS:")?;
     let agent = live.export_state();
-    match mode {
-        "streaming" => checkpoint::save_checkpoint(&path, &meta, &agent, &buffer, &info)?,
-        "copying" => {
-            // Trainer::state() then the old writer.
-            let mut tensors: TensorMap = agent
-                .tensors
-                .iter()
-                .map(|(n, t)| (format!("agent.{n}"), t.clone()))
-                .collect();
-            buffer.export(&mut tensors);
-            let meta = HashMap::from([("dac-rs".to_string(), serde_json::to_string(&meta)?)]);
-            copying_write(&path, &tensors, meta)?;
-        }
-        _ => bail!("unknown mode {mode:?}"),
-    }
+    write_with(mode, &path, &meta, &agent, &buffer, &info)?;
     let peak = status_kib("VmHWM:")?;
     let file = std::fs::metadata(&path)?.len();
     std::fs::remove_dir_all(&dir)?;
@@ -142,6 +135,34 @@ fn child(mode: &str) -> Result<()> {
         (peak.saturating_sub(before)) as f64 * 1024.0 / 1e6,
         file as f64 / 1e6
     );
+    Ok(())
+}
+
+/// The checkpoint written by `mode`'s writer: `streaming` (dac's) or
+/// `copying` (the one it replaced).
+fn write_with(
+    mode: &str,
+    path: &Path,
+    meta: &TrainerMeta,
+    agent: &AgentState,
+    buffer: &ReplayBuffer,
+    info: &RunInfo,
+) -> Result<()> {
+    match mode {
+        "streaming" => checkpoint::save_checkpoint(path, meta, agent, buffer, info)?,
+        "copying" => {
+            // Trainer::state() then the old writer.
+            let mut tensors: TensorMap = agent
+                .tensors
+                .iter()
+                .map(|(n, t)| (format!("agent.{n}"), t.clone()))
+                .collect();
+            buffer.export(&mut tensors);
+            let meta = HashMap::from([("dac-rs".to_string(), serde_json::to_string(meta)?)]);
+            copying_write(path, &tensors, meta)?;
+        }
+        _ => bail!("unknown mode {mode:?}"),
+    }
     Ok(())
 }
 

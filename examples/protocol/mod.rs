@@ -220,7 +220,6 @@ impl Protocol {
         for s in &sweeps {
             cells.extend(s.cells()?);
         }
-        let arms: Vec<String> = self.arms.iter().map(arm_name).collect();
         println!(
             "{fig} scale {}: {} runs ({} tasks x {} seeds x {} arms), {}, \
              {} workers -> {}",
@@ -238,33 +237,33 @@ impl Protocol {
             out.display()
         );
         if args.list {
-            println!("  arms: {}", arms.join(", "));
-            println!("  tasks: {}", self.tasks.join(", "));
-            for (s, arm) in sweeps.iter().zip(&arms) {
-                if sweeps.len() > 1 {
-                    println!("  {arm}:");
-                }
-                for (k, v) in &s.overrides {
-                    println!("  {k} = {v}");
-                }
-            }
+            self.print_list(&sweeps);
             return Ok(None);
         }
-        let start = Instant::now();
-        let outcomes = sweep::run(&cells, args.workers, false)?;
-        let failed: Vec<_> = outcomes
-            .iter()
-            .filter_map(|o| match o {
-                Outcome::Failed(e) => Some(e),
-                _ => None,
-            })
-            .collect();
-        if !failed.is_empty() {
-            anyhow::bail!("{} runs failed; first: {}", failed.len(), failed[0]);
-        }
-        println!("sweep took {:.0}s", start.elapsed().as_secs_f64());
+        run_cells(&cells, args.workers)?;
+        self.aggregate_and_draw(args, &out)?;
+        Ok(Some(out))
+    }
 
-        let found = aggregate::find_runs(&out, false)?;
+    /// `--list`: the arms, the tasks and each sweep's overrides.
+    fn print_list(&self, sweeps: &[Sweep]) {
+        let arms: Vec<String> = self.arms.iter().map(arm_name).collect();
+        println!("  arms: {}", arms.join(", "));
+        println!("  tasks: {}", self.tasks.join(", "));
+        for (s, arm) in sweeps.iter().zip(&arms) {
+            if sweeps.len() > 1 {
+                println!("  {arm}:");
+            }
+            for (k, v) in &s.overrides {
+                println!("  {k} = {v}");
+            }
+        }
+    }
+
+    /// Aggregates every run under `out` (RLiable statistics, at `--point`),
+    /// draws the figure and prints the scores.
+    fn aggregate_and_draw(&self, args: &Args, out: &std::path::Path) -> anyhow::Result<()> {
+        let found = aggregate::find_runs(out, false)?;
         if let Some(x) = found.excluded.first() {
             anyhow::bail!(
                 "{} runs unusable; first: {}: {}",
@@ -281,7 +280,7 @@ impl Protocol {
         let agg = out.join("aggregate");
         aggregate::write(&report, &agg)?;
         plot::all(&agg, &agg)?;
-        let picture = out.join(format!("{fig}.png"));
+        let picture = out.join(format!("{}.png", self.figure));
         std::fs::copy(agg.join("curves_all_mean.png"), &picture)?;
         for r in &report.aggregate {
             println!(
@@ -305,8 +304,27 @@ impl Protocol {
             }
         );
         println!("wrote {} and {}", agg.display(), picture.display());
-        Ok(Some(out))
+        Ok(())
     }
+}
+
+/// Runs the grid's cells on `workers` workers; an error names how many
+/// failed and the first one's reason.
+fn run_cells(cells: &[sweep::Cell], workers: usize) -> anyhow::Result<()> {
+    let start = Instant::now();
+    let outcomes = sweep::run(cells, workers, false)?;
+    let failed: Vec<_> = outcomes
+        .iter()
+        .filter_map(|o| match o {
+            Outcome::Failed(e) => Some(e),
+            _ => None,
+        })
+        .collect();
+    if !failed.is_empty() {
+        anyhow::bail!("{} runs failed; first: {}", failed.len(), failed[0]);
+    }
+    println!("sweep took {:.0}s", start.elapsed().as_secs_f64());
+    Ok(())
 }
 
 /// An arm as its run directories name it: `dac`, `dac+minus-kl`.
