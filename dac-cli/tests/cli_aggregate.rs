@@ -131,6 +131,7 @@ fn env_steps_scale_each_run_by_its_action_repeat() {
 /// infinite return; a copy of a run directory is an error naming both;
 /// `--normalizer 1e-320` is refused; and `dac plot` refuses a cut
 /// `curves.csv`.
+// One scenario: one trained grid, damaged four ways, aggregated and plotted; all checks read it.
 #[test]
 fn damaged_runs_are_excluded_with_their_reason_and_never_counted() {
     let root = scratch("aggregate-damaged");

@@ -169,6 +169,7 @@ fn every_algorithm_trains_from_the_cli() {
 /// `dac-bronet` (docs/cli.md) on a DMC task, with tiny BroNets and a reset
 /// inside the run: the preset's replay ratio and action repeat reach the
 /// run (its update count), and `--hidden` on a BroNet is refused.
+// One table of (flags, algorithm, updates), each trained and checked alike, then one refusal.
 #[test]
 fn bro_and_its_presets_train_on_a_dmc_task() {
     let shape = "{ width = 16, blocks = 1 }";

@@ -22,6 +22,7 @@ fn logged(run: &Path, metric: &str) -> BTreeMap<u64, f64> {
         .collect()
 }
 
+// One scenario: one small grid trained; its dynamics drawn and checked against the runs' logs.
 #[test]
 fn dynamics_average_the_seeds_logged_values_and_draw_four_panels() {
     let root = scratch("dynamics");

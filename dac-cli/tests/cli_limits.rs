@@ -18,6 +18,7 @@ fn one_line(e: &str) {
     assert!(!e.contains("panicked") && !e.contains("backtrace"), "{e}");
 }
 
+// One table of refusals, then the dry run's estimate that sizes the sweep's fit-and-refuse pair.
 #[test]
 fn sizes_that_cannot_fit_are_refused_before_any_allocation() {
     let root = scratch("limits-memory");
@@ -259,6 +260,7 @@ const BASE: &str = "out = \"runs\"\n[base]\ntrainer.total_steps = 400\n\
 /// [base] and [axes], a value listed twice, a key of another algorithm's
 /// table; and `dac sweep slurm` checks `--time`, `--mem` and the array's
 /// size against Slurm's MaxArraySize.
+// Two tables of refusals (sweep files, then Slurm options), each row a flag and its reason.
 #[test]
 fn sweep_files_and_slurm_options_are_refused_with_the_right_reason() {
     let root = scratch("limits-sweepfile");

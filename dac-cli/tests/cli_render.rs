@@ -53,6 +53,7 @@ fn decode(path: &Path) -> Decoded {
     }
 }
 
+// One scenario: one trained run rendered four ways (EGL, whole episodes, OSMesa, fallback).
 #[test]
 fn a_gif_of_a_trained_run_round_trips_through_the_decoder() {
     let tmp = scratch("render-gif");

@@ -91,6 +91,7 @@ const FILES: [&str; 4] = [
     "episodes.csv",
 ];
 
+// One scenario end to end: train, SIGKILL, resume, compare; its steps share the run directories.
 #[test]
 fn sigkill_then_resume_equals_an_uninterrupted_run() {
     let root = scratch("resume");

@@ -9,6 +9,7 @@ use std::fs;
 
 use common::*;
 
+// One scenario: one sweep run, rerun and aggregated; each step reads what the last one wrote.
 #[test]
 fn presets_of_two_algorithms_share_a_sweep_and_aggregate_apart() {
     let root = scratch("sweep-presets");

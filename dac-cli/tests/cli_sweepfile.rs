@@ -261,6 +261,7 @@ fn plan_lists_cells_keyed_by_config_and_aggregate_groups_by_axis() {
     fs::remove_dir_all(&d).unwrap();
 }
 
+// One scenario: one sweep file's array script written, checked, run by bash, then made stale.
 #[test]
 fn slurm_writes_an_array_script_and_submit_needs_sbatch() {
     let d = scratch("sweepfile-slurm");

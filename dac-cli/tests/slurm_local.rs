@@ -159,6 +159,7 @@ fn logs(dir: &Path) -> String {
     s
 }
 
+// One scenario end to end: submit, requeue two cells, finish, rerun locally, compare the bytes.
 #[test]
 fn a_sweep_runs_as_a_slurm_array_survives_a_requeue_and_equals_the_local_run() {
     let cluster = &mut Cluster::up();

@@ -386,6 +386,7 @@ fn td_loss_with(
     losses::critic_loss(&core.critic.q, &y, c.num_critics, &mut g)
 }
 
+// One update replayed in Algorithm 1's order: each equation needs the state the last one left.
 #[test]
 fn one_step_follows_eqs_1_2_7_in_algorithm_1s_order() {
     let mut dac = agent(OptimisticInit::Independent, CopySchedule::Never, 6);

@@ -62,115 +62,144 @@ fn batch() -> Batch {
     b
 }
 
-fn updates_allocate_nothing_after_warm_up() {
-    // Two threads, so the backend's parallel path is covered too.
-    let config = DacConfig {
-        common: common(),
-        ..DacConfig::default()
-    };
-    let mut dac = Dac::new(
-        Faer::<f32>::new(2).with_min_parallel_macs(0),
-        config.check().unwrap(),
-        3,
-        1,
-        0,
-    );
-    let mut sac = Sac::new(
-        Faer::<f32>::new(1),
-        SacConfig { common: common() }.check().unwrap(),
-        3,
-        1,
-        0,
-    );
-    let mut td3 = Td3::new(
-        Faer::<f32>::new(1),
-        Td3Config {
+/// Every algorithm's agent at small sizes (DAC and BRO on two threads).
+struct Agents {
+    dac: Dac<Faer<f32>>,
+    sac: Sac<Faer<f32>>,
+    td3: Td3<Faer<f32>>,
+    redq: Redq<Faer<f32>>,
+    oac: Oac<Faer<f32>>,
+    bro: Bro<Faer<f32>>,
+    dac_bronet: Dac<Faer<f32>>,
+}
+
+impl Agents {
+    // Long because it is seven constructor calls in a row, one per agent, each with its config.
+    fn new() -> Agents {
+        // Two threads, so the backend's parallel path is covered too.
+        let config = DacConfig {
             common: common(),
-            ..Td3Config::default()
-        }
-        .check()
-        .unwrap(),
-        3,
-        1,
-        0,
-    );
-    let mut redq = Redq::new(
-        Faer::<f32>::new(1),
-        RedqConfig {
-            common: CommonConfig {
-                num_critics: 10,
-                ..common()
-            },
-            ..RedqConfig::default()
-        }
-        .check()
-        .unwrap(),
-        3,
-        1,
-        0,
-    );
-    let mut oac = Oac::new(
-        Faer::<f32>::new(1),
-        OacConfig {
-            common: common(),
-            ..OacConfig::default()
-        }
-        .check()
-        .unwrap(),
-        3,
-        1,
-        0,
-    );
-    // BRO at small sizes on two threads (its two critic members in parallel).
-    let mut bro = Bro::new(
-        Faer::<f32>::new(2).with_min_parallel_macs(0),
-        common::small_bro(32, 2, 64, 20).check().unwrap(),
-        3,
-        1,
-        0,
-    );
-    // DAC with a BroNet critic of the same shape, and AdamW.
-    let shape = BroNetShape {
-        width: 32,
-        blocks: 2,
-    };
-    let mut dac_bronet = Dac::new(
-        Faer::<f32>::new(1),
-        DacConfig {
-            common: CommonConfig {
-                critic_bronet: Some(shape),
-                weight_decay: 1e-4,
-                ..common()
-            },
             ..DacConfig::default()
+        };
+        let dac = Dac::new(
+            Faer::<f32>::new(2).with_min_parallel_macs(0),
+            config.check().unwrap(),
+            3,
+            1,
+            0,
+        );
+        let sac = Sac::new(
+            Faer::<f32>::new(1),
+            SacConfig { common: common() }.check().unwrap(),
+            3,
+            1,
+            0,
+        );
+        let td3 = Td3::new(
+            Faer::<f32>::new(1),
+            Td3Config {
+                common: common(),
+                ..Td3Config::default()
+            }
+            .check()
+            .unwrap(),
+            3,
+            1,
+            0,
+        );
+        let redq = Redq::new(
+            Faer::<f32>::new(1),
+            RedqConfig {
+                common: CommonConfig {
+                    num_critics: 10,
+                    ..common()
+                },
+                ..RedqConfig::default()
+            }
+            .check()
+            .unwrap(),
+            3,
+            1,
+            0,
+        );
+        let oac = Oac::new(
+            Faer::<f32>::new(1),
+            OacConfig {
+                common: common(),
+                ..OacConfig::default()
+            }
+            .check()
+            .unwrap(),
+            3,
+            1,
+            0,
+        );
+        // BRO at small sizes on two threads (its two critic members in parallel).
+        let bro = Bro::new(
+            Faer::<f32>::new(2).with_min_parallel_macs(0),
+            common::small_bro(32, 2, 64, 20).check().unwrap(),
+            3,
+            1,
+            0,
+        );
+        // DAC with a BroNet critic of the same shape, and AdamW.
+        let shape = BroNetShape {
+            width: 32,
+            blocks: 2,
+        };
+        let dac_bronet = Dac::new(
+            Faer::<f32>::new(1),
+            DacConfig {
+                common: CommonConfig {
+                    critic_bronet: Some(shape),
+                    weight_decay: 1e-4,
+                    ..common()
+                },
+                ..DacConfig::default()
+            }
+            .check()
+            .unwrap(),
+            3,
+            1,
+            0,
+        );
+        Agents {
+            dac,
+            sac,
+            td3,
+            redq,
+            oac,
+            bro,
+            dac_bronet,
         }
-        .check()
-        .unwrap(),
-        3,
-        1,
-        0,
-    );
+    }
+
+    /// One round: every agent's gradient step and exploration (and
+    /// evaluation) step.
+    fn round(&mut self, b: &Batch, action: &mut [f32]) {
+        self.bro.update(b);
+        self.bro.explore(&b.obs[..3], action);
+        self.bro.act(&b.obs[..3], action);
+        self.dac_bronet.update(b);
+        self.dac.update(b);
+        self.sac.update(b);
+        self.td3.update(b);
+        self.redq.update(b);
+        self.redq.explore(&b.obs[..3], action);
+        self.oac.update(b);
+        self.oac.explore(&b.obs[..3], action);
+        self.dac.explore(&b.obs[..3], action);
+        self.dac.act(&b.obs[..3], action);
+        self.td3.explore(&b.obs[..3], action);
+        self.td3.act(&b.obs[..3], action);
+    }
+}
+
+fn updates_allocate_nothing_after_warm_up() {
+    let mut agents = Agents::new();
     let b = batch();
     let mut action = [0.0f32];
-    // One round: every agent's gradient step and exploration (and
-    // evaluation) step.
-    let mut round = || {
-        bro.update(&b);
-        bro.explore(&b.obs[..3], &mut action);
-        bro.act(&b.obs[..3], &mut action);
-        dac_bronet.update(&b);
-        dac.update(&b);
-        sac.update(&b);
-        td3.update(&b);
-        redq.update(&b);
-        redq.explore(&b.obs[..3], &mut action);
-        oac.update(&b);
-        oac.explore(&b.obs[..3], &mut action);
-        dac.explore(&b.obs[..3], &mut action);
-        dac.act(&b.obs[..3], &mut action);
-        td3.explore(&b.obs[..3], &mut action);
-        td3.act(&b.obs[..3], &mut action);
-    };
+    let mut round = || agents.round(&b, &mut action);
     for _ in 0..3 {
         round();
     }
