@@ -1,5 +1,5 @@
 //! The seeded replay batch of dac-core's integration tests (and of the
-//! root crate's tests/candle_autograd.rs, through tests/common/mod.rs).
+//! root crate's tests/candle_autograd*.rs, through tests/common/mod.rs).
 
 use dac_core::replay::Batch;
 use rand::{RngExt, SeedableRng};
