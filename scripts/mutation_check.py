@@ -3,7 +3,7 @@
 
 Applies each mutation below to dac-core's sources, one at a time, runs the
 fast test subset (dac-core's unit tests and dac-core/tests/dac_behaviour.rs,
-baselines.rs, defaults.rs, reset_order.rs and bro_update.rs, release mode), and requires at least one test to fail. The sources are
+dac_ablations.rs, baselines.rs, defaults.rs, reset_order.rs and bro_update.rs, release mode), and requires at least one test to fail. The sources are
 restored after each mutation, also on Ctrl-C, SIGTERM or an error. Prints which tests
 caught each mutation and exits non-zero if any mutation survived, if a
 mutation no longer applies (its text is not in the source exactly once), or
@@ -25,7 +25,7 @@ import time
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 TEST_CMD = [
     "cargo", "test", "--release", "--no-fail-fast", "-p", "dac-core",
-    "--lib", "--test", "dac_behaviour", "--test", "baselines",
+    "--lib", "--test", "dac_behaviour", "--test", "dac_ablations", "--test", "baselines",
     "--test", "defaults", "--test", "reset_order", "--test", "bro_update",
 ]
 

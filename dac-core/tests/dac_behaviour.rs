@@ -1,17 +1,17 @@
 //! DAC's own behaviours, each on its own: the copy (Algorithm 1, line 6),
 //! the released code's re-initialisation, the two initialisations of pi_o,
 //! which actor explores and which evaluates, the order of the updates inside
-//! one gradient step, when in an agent step the copy happens, and the
-//! Figure 4 ablations that change the update (+KL, -pi, +Det).
+//! one gradient step and when in an agent step the copy happens. The
+//! Figure 4 ablations that change the update (+KL, -pi, +Det) are in
+//! dac_ablations.rs; the agent both examine is in common/dac_agent.rs.
 //!
 //! f64 backend throughout, so the hand-built references can be compared
 //! tightly with what the agent computed.
 
-use dac_core::config::{CommonConfig, TrainerConfig};
+use common::dac_agent::*;
+use dac_core::config::TrainerConfig;
 use dac_core::envs::Pendulum;
 use dac_core::losses;
-use dac_core::nets::Actor;
-use dac_core::replay::Batch;
 use dac_core::state::TensorData;
 use dac_core::{Agent, Dac, MlpSpec, Observer, Trainer, UpdateMetrics};
 use dac_core::{CopySchedule, DacConfig, OptimisticInit};
@@ -21,56 +21,6 @@ use rand_distr::StandardNormal;
 use rand_xoshiro::Xoshiro256PlusPlus;
 
 mod common;
-
-const OBS: usize = 3;
-const ACT: usize = 2;
-const BATCH: usize = 64;
-
-fn random_batch(seed: u64) -> Batch {
-    common::random_batch(seed, BATCH, OBS, ACT)
-}
-
-type Agent64 = Dac<Faer<f64>>;
-
-fn config(init: OptimisticInit, schedule: CopySchedule) -> DacConfig {
-    DacConfig {
-        common: CommonConfig {
-            actor_hidden: vec![32, 32],
-            critic_hidden: vec![32, 32],
-            batch_size: BATCH,
-            ..CommonConfig::default()
-        },
-        optimistic_init: init,
-        copy_schedule: schedule,
-        ..DacConfig::default()
-    }
-}
-
-fn agent(init: OptimisticInit, schedule: CopySchedule, seed: u64) -> Agent64 {
-    Dac::new(
-        Faer::<f64>::new(1),
-        config(init, schedule).check().unwrap(),
-        OBS,
-        ACT,
-        seed,
-    )
-}
-
-/// `n` gradient steps on seeded random batches, so that both actors, the
-/// Adam moments and the adjusters have all moved away from their start.
-fn train(dac: &mut Agent64, n: u64) {
-    for i in 0..n {
-        dac.update(&random_batch(100 + i));
-    }
-}
-
-fn pi_c(dac: &Agent64) -> Vec<f64> {
-    dac.core.actor.model.to_host(&dac.core.backend)
-}
-
-fn pi_o(dac: &Agent64) -> Vec<f64> {
-    dac.optimistic.model.to_host(&dac.core.backend)
-}
 
 /// pi_o's Adam moments `(m, v)` (from the snapshot, the public view) and
 /// its Adam step count.
@@ -255,13 +205,6 @@ fn optimistic_init_identical_or_independent_at_t0() {
     );
 }
 
-/// `(mean, std)` of an actor at one observation (temperature 1, the
-/// unscaled std).
-fn mean_std(actor: &mut Actor<Faer<f64>>, b: &Faer<f64>, obs: &[f32]) -> (Vec<f64>, Vec<f64>) {
-    actor.forward(b, obs, &[0.0; ACT], 1.0);
-    (actor.sample.mean.clone(), actor.sample.std.clone())
-}
-
 #[test]
 fn explore_samples_pi_o_with_scaled_std_and_act_is_pi_cs_mean() {
     let mut dac = agent(OptimisticInit::Independent, CopySchedule::Never, 5);
@@ -314,76 +257,6 @@ fn explore_samples_pi_o_with_scaled_std_and_act_is_pi_cs_mean() {
     let mut again = [0.0f32; ACT];
     dac.act(&obs, &mut again);
     assert_eq!(eval, again);
-}
-
-/// Batch-mean KL(pi_o || pi_c) per action dimension on `obs` (eq. 8).
-fn kl_per_dim(o: &mut Actor<Faer<f64>>, c: &mut Actor<Faer<f64>>, obs: &[f32]) -> f64 {
-    let b = Faer::<f64>::new(1);
-    let noise = vec![0.0; BATCH * ACT];
-    o.forward(&b, obs, &noise, 1.0);
-    c.forward(&b, obs, &noise, 1.0);
-    let (os, cs) = (&o.sample, &c.sample);
-    let n = BATCH * ACT;
-    let (mut gm, mut gl, mut pd) = (vec![0.0; n], vec![0.0; n], vec![0.0; ACT]);
-    losses::kl_penalty(
-        losses::NormalPair {
-            mean_o: &os.mean,
-            log_std_o: &os.log_std,
-            mean_c: &cs.mean,
-            log_std_c: &cs.log_std,
-            dim: ACT,
-        },
-        1.0,
-        &mut gm,
-        &mut gl,
-        &mut pd,
-    ) / ACT as f64
-}
-
-/// Eq. 1's loss from scratch on `batch`, with `a' ~ actor(.|s')` drawn from
-/// `noise`, the target critic and temperature of `critic_of`.
-fn td_loss(
-    critic_of: &mut Agent64,
-    actor: &mut Actor<Faer<f64>>,
-    batch: &Batch,
-    noise: &[f64],
-) -> f64 {
-    let alpha = critic_of.core.alpha();
-    td_loss_with(critic_of, actor, batch, noise, alpha)
-}
-
-/// [`td_loss`] with the entropy term's temperature given (0: none).
-fn td_loss_with(
-    critic_of: &mut Agent64,
-    actor: &mut Actor<Faer<f64>>,
-    batch: &Batch,
-    noise: &[f64],
-    alpha: f64,
-) -> f64 {
-    let b = Faer::<f64>::new(1);
-    let c = critic_of.config().common.clone();
-    actor.forward(&b, &batch.next_obs, noise, 1.0);
-    let core = &mut critic_of.core;
-    core.critic
-        .forward_target(&b, &batch.next_obs, &actor.sample.action);
-    let mut y = vec![0.0; BATCH];
-    losses::td_target(
-        &batch.reward,
-        &batch.mask,
-        &core.critic.q_target,
-        c.num_critics,
-        &actor.sample.log_prob,
-        losses::Bootstrap {
-            alpha,
-            discount: c.discount,
-            pessimism: c.pessimism,
-        },
-        &mut y,
-    );
-    let action: Vec<f64> = batch.action.iter().map(|&x| x as f64).collect();
-    core.critic.forward(&b, &batch.obs, &action);
-    let mut g = vec![0.0; c.num_critics * BATCH];
-    losses::critic_loss(&core.critic.q, &y, c.num_critics, &mut g)
 }
 
 // One update replayed in Algorithm 1's order: each equation needs the state the last one left.
@@ -505,21 +378,6 @@ fn target_critic_follows_polyak_after_every_step() {
     }
 }
 
-/// A standalone copy of pi_c (or pi_o) of `dac`.
-fn snapshot_actor(dac: &Agent64, optimistic: bool) -> Actor<Faer<f64>> {
-    let (spec, values) = if optimistic {
-        (dac.optimistic.spec.clone(), pi_o(dac))
-    } else {
-        (dac.core.actor.spec.clone(), pi_c(dac))
-    };
-    Actor::new(
-        &Faer::<f64>::new(1),
-        spec,
-        &values,
-        dac_core::optim::AdamHyper::NETWORK,
-    )
-}
-
 /// Records, per gradient step, the agent step and log(beta_ub + 1).
 #[derive(Default)]
 struct Adjusters(Vec<(u64, f64)>);
@@ -584,166 +442,4 @@ fn copy_fires_at_its_step_before_that_steps_updates() {
         first.abs() <= lr * 1.000_001 && first.abs() > 0.5 * lr,
         "first update of the copy step: log(beta_ub + 1) = {first}, want one Adam step from 0"
     );
-}
-
-// The Figure 4 ablations that change the update (App. G.3): +KL, -pi, +Det.
-
-/// A trained DAC and a copy of it in the same state (parameters, Adam,
-/// adjusters, noise stream) with one ablation's switches set by `change`.
-fn trained_pair(change: fn(&mut DacConfig)) -> (Agent64, Agent64) {
-    let mut plain = agent(OptimisticInit::Independent, CopySchedule::Never, 11);
-    train(&mut plain, 10);
-    let mut c = config(OptimisticInit::Independent, CopySchedule::Never);
-    change(&mut c);
-    let mut ablated = Dac::new(Faer::<f64>::new(1), c.check().unwrap(), OBS, ACT, 12);
-    ablated.import_state(&plain.export_state()).unwrap();
-    (plain, ablated)
-}
-
-/// The first two noise draws of the next gradient step (TD target, pi_c).
-fn next_step_noise(dac: &Agent64) -> (Vec<f64>, Vec<f64>) {
-    let mut rng: Xoshiro256PlusPlus = dac.export_state().meta.rngs["noise"].clone();
-    let mut draw = || -> Vec<f64> {
-        (0..BATCH * ACT)
-            .map(|_| rng.sample::<f64, _>(StandardNormal))
-            .collect()
-    };
-    let first = draw();
-    (first, draw())
-}
-
-#[test]
-fn plus_kl_adds_the_kl_to_pi_cs_loss_and_nothing_else() {
-    let (mut plain, mut plus) = trained_pair(|d| d.kl_on_conservative = true);
-    let mut o = snapshot_actor(&plus, true);
-    let mut c = snapshot_actor(&plus, false);
-    let weight = plus.tau().min(plus.config().kl_weight_cap);
-    let batch = random_batch(21);
-    let kl = kl_per_dim(&mut o, &mut c, &batch.obs) * ACT as f64;
-    assert!(kl > 1e-3, "the actors must differ: KL {kl}");
-    let m0 = plain.update(&batch).clone();
-    let m1 = plus.update(&batch).clone();
-    // The critic step comes first and is untouched.
-    assert_eq!(m0.critic_loss, m1.critic_loss);
-    // pi_c's loss is eq. 2 plus min(tau, 20) KL(pi_o before, pi_c before).
-    let extra = m1.actor_loss - m0.actor_loss;
-    assert!(
-        (extra - weight * kl).abs() < 1e-12 * (weight * kl),
-        "pi_c's loss grew by {extra}, want min(tau, 20) KL = {}",
-        weight * kl
-    );
-    assert_eq!(m0.temperature(), m1.temperature());
-    // So pi_c moved differently, and through it pi_o's KL anchor.
-    assert_ne!(pi_c(&plain), pi_c(&plus));
-    assert_ne!(m0.optimistic().unwrap().kl, m1.optimistic().unwrap().kl);
-}
-
-#[test]
-fn minus_pi_keeps_one_actor_at_a_fixed_optimism() {
-    let (_, mut single) = trained_pair(|d| {
-        d.single_actor = true;
-        d.init_optimism = 0.3;
-        d.copy_schedule = CopySchedule::Every { every: 1 };
-    });
-    // import_state brought the adjusters' trained values; -pi starts from
-    // beta_ub_0 as a fresh run would.
-    single.reset_adjusters();
-    let beta = single.beta_ub();
-    assert!((beta - 0.3).abs() < 1e-12);
-    let before_o = pi_o(&single);
-    let alpha = single.core.alpha();
-    let mut c_before = snapshot_actor(&single, false);
-    let batch = random_batch(22);
-    let (_, noise2) = next_step_noise(&single);
-    let m = single.update(&batch).clone();
-    let d = m.dac().unwrap();
-    assert_eq!((d.beta_ub, d.optimistic.as_ref()), (beta, None));
-    // pi_c's loss: alpha log pi_c - (Q_mu + beta_ub Q_sigma), through the
-    // critic just updated, a ~ pi_c before its step.
-    let b = Faer::<f64>::new(1);
-    let k = single.config().common.num_critics;
-    c_before.forward(&b, &batch.obs, &noise2, 1.0);
-    single
-        .core
-        .critic
-        .forward(&b, &batch.obs, &c_before.sample.action);
-    let mut g = vec![0.0; k * BATCH];
-    let q_ub = losses::bound_mean(&single.core.critic.q, k, BATCH, beta, 1.0, &mut g);
-    let mean_log_pi = c_before.sample.log_prob.iter().sum::<f64>() / BATCH as f64;
-    let want = alpha * mean_log_pi - q_ub;
-    assert!(
-        (m.actor_loss - want).abs() < 1e-12 * want.abs(),
-        "actor loss {} vs the fixed upper bound {want}",
-        m.actor_loss
-    );
-    // More steps and a copy step: pi_o and beta_ub never move.
-    train(&mut single, 5);
-    single.on_agent_step(10);
-    assert_eq!(pi_o(&single), before_o);
-    assert_eq!(single.beta_ub(), beta);
-    // pi_c explores with the scaled std; pi_o plays no part.
-    let obs = [0.05f32, -0.04, 0.03];
-    let (mu_c, std_c) = mean_std(&mut single.core.actor, &b, &obs);
-    let (mu_o, _) = mean_std(&mut single.optimistic, &b, &obs);
-    let n = 20_000;
-    let (mut sum, mut sum2) = ([0.0f64; ACT], [0.0f64; ACT]);
-    let mut a = [0.0f32; ACT];
-    for _ in 0..n {
-        single.explore(&obs, &mut a);
-        for i in 0..ACT {
-            let u = (a[i] as f64).atanh();
-            sum[i] += u;
-            sum2[i] += u * u;
-        }
-    }
-    let f_sigma = single.config().std_multiplier;
-    for i in 0..ACT {
-        let mean = sum[i] / n as f64;
-        let sd = (sum2[i] / n as f64 - mean * mean).sqrt();
-        let se = f_sigma * std_c[i] / (n as f64).sqrt();
-        assert!(
-            (mean - mu_c[i]).abs() < 5.0 * se,
-            "dim {i}: {mean} vs {}",
-            mu_c[i]
-        );
-        assert!((mu_o[i] - mu_c[i]).abs() > 50.0 * se, "actors alike");
-        assert!(
-            (sd / (f_sigma * std_c[i]) - 1.0).abs() < 0.04,
-            "dim {i}: sd {sd}"
-        );
-    }
-}
-
-#[test]
-fn plus_det_takes_a_hard_td_target_at_pi_cs_mean() {
-    let (mut plain, mut det) = trained_pair(|d| d.deterministic_conservative = true);
-    let mut before = agent(OptimisticInit::Independent, CopySchedule::Never, 99);
-    before.import_state(&det.export_state()).unwrap();
-    let batch = random_batch(23);
-    let m0 = plain.update(&batch).clone();
-    let m1 = det.update(&batch).clone();
-    // Eq. 1 with a' = tanh(mu_c(s')) (zero noise) and no entropy term.
-    let mut c = snapshot_actor(&before, false);
-    let zero = vec![0.0; BATCH * ACT];
-    let want = td_loss_with(&mut before, &mut c, &batch, &zero, 0.0);
-    assert!(
-        (m1.critic_loss - want).abs() < 1e-12 * want.abs(),
-        "critic loss {} vs the hard target {want}",
-        m1.critic_loss
-    );
-    let soft_at_mean = td_loss(&mut before, &mut c, &batch, &zero);
-    assert!(
-        (soft_at_mean - want).abs() > 1e-9,
-        "the entropy term must matter"
-    );
-    assert!(
-        (m0.critic_loss - want).abs() > 1e-9,
-        "the soft target differs"
-    );
-    // pi_o still explores, stochastically.
-    let obs = [0.1f32, 0.2, -0.1];
-    let (mut a1, mut a2) = ([0.0f32; ACT], [0.0f32; ACT]);
-    det.explore(&obs, &mut a1);
-    det.explore(&obs, &mut a2);
-    assert_ne!(a1, a2);
 }

@@ -4,6 +4,7 @@
 
 pub mod batch;
 pub mod configs;
+pub mod dac_agent;
 pub mod gradcheck;
 pub mod probe;
 
