@@ -115,6 +115,7 @@ NARROW = "dac-nn/src/faer/narrow.rs"
 PRESETS_DAC = "dac-run/src/algorithms/dac.rs"
 NN_LAYER = "dac-nn/src/faer/layer.rs"
 NN_MLP = "dac-nn/src/faer/mlp.rs"
+NN_MACS = "dac-nn/src/faer/macs.rs"
 SWEEP = "dac-run/src/sweep/grid.rs"
 BRONET = "dac-nn/src/faer/bronet.rs"
 RENDER = "dac-env/src/render.rs"
@@ -150,6 +151,15 @@ MUTATIONS = [
         "    let clip = if small || true {\n        d\n    } else if neg {",
     )]),
     # Issue 27: the one-output layer's kernels.
+    # Issue 34: the benchmarks' FLOPs are the products the backend counts.
+    ("macs: a VJP's first-layer input gradient is never counted", NN_MACS, [(
+        "    if input {\n        macs += first;\n    }",
+        "    if input {\n        macs += 0;\n    }",
+    )]),
+    ("macs: a VJP's weight gradients are never counted", NN_MACS, [(
+        "    if weights {\n        macs += all;\n    }",
+        "    if weights {\n        macs += first;\n    }",
+    )]),
     ("narrow: the dot product drops a row's leftover columns", NARROW, [(
         "        for (&x, &v) in row[body..].iter().zip(&w[body..]) {",
         "        for (&x, &v) in row[inner..].iter().zip(&w[inner..]) {",

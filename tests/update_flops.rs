@@ -70,9 +70,13 @@ fn counted_update_flops_equal_the_closed_forms() {
 
 #[test]
 fn every_registered_algorithm_counts_flops() {
-    for &algo in algorithms() {
-        let counted = update_flops(|b| agent(b, 17, 6, algo), 17, 6);
-        // At least one pass of the critic over the batch.
-        assert!(counted > 2 * 256 * 256 * 256, "{}: {counted}", algo.name());
+    for (obs, act) in [(17, 6), (67, 21)] {
+        for &algo in algorithms() {
+            let counted = update_flops(|b| agent(b, obs, act, algo), obs, act);
+            // (`--nocapture` prints each update's count.)
+            println!("{} at ({obs}, {act}): {counted} FLOP", algo.name());
+            // At least one pass of the critic over the batch.
+            assert!(counted > 2 * 256 * 256 * 256, "{}: {counted}", algo.name());
+        }
     }
 }

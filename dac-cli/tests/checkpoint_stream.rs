@@ -3,8 +3,8 @@
 //! to the trainer's exact state.
 
 use dac_run::build::make_trainer;
-use dac_run::run::checkpoint::{self, RunInfo};
 use dac_run::config::{RunConfig, parse_override};
+use dac_run::run::checkpoint::{self, RunInfo};
 
 #[test]
 fn streamed_checkpoint_equals_the_snapshot_and_reads_back() {

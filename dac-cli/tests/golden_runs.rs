@@ -19,6 +19,7 @@ use std::fs;
 use std::path::Path;
 
 use common::{agent_tensors, dac, ok, scratch};
+use dac_run::fnv::fnv1a;
 
 /// Flags shared by every golden run: pendulum-sized, one thread, metrics
 /// every 10 gradient steps.
@@ -99,13 +100,6 @@ fn cases() -> Vec<(&'static str, Vec<String>)> {
     f.extend(s(&["--algo", "dac", "--preset", "minus-kl"]));
     out.push(("dac-minus-kl-cheetah", f));
     out
-}
-
-/// FNV-1a, 64 bits: a fingerprint whose value is fixed by its definition.
-fn fnv1a(bytes: &[u8]) -> u64 {
-    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| {
-        (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
-    })
 }
 
 /// One line per file of the run: `name file bytes fingerprint`.

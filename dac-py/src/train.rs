@@ -110,8 +110,9 @@ pub fn train(
         let config = resolve(config, Vec::new())?;
         let caught = Caught::default();
         let hooks = hooks(callback, &caught);
-        let result =
-            py.detach(|| dac_run::run::training::train_with(&run_dir, config, console(progress), hooks));
+        let result = py.detach(|| {
+            dac_run::run::training::train_with(&run_dir, config, console(progress), hooks)
+        });
         finish(py, result, &caught)
     })
 }

@@ -2,6 +2,8 @@
 //! plan, and of a checkpoint's tensors. Its value is fixed by its
 //! definition (unlike std's hasher), so keys and checksums stay valid
 //! across Rust releases and machines; it detects accidents, not attacks.
+//! Public for the tests that fingerprint a run's files the same way
+//! (`dac-cli/tests/golden_runs.rs`).
 
 /// The offset basis: the hash of no bytes.
 pub(crate) const OFFSET_BASIS: u64 = 0xcbf2_9ce4_8422_2325;
@@ -18,7 +20,7 @@ pub(crate) fn extend(hash: &mut u64, bytes: &[u8]) {
 }
 
 /// The hash of `bytes`.
-pub(crate) fn fnv1a(bytes: &[u8]) -> u64 {
+pub fn fnv1a(bytes: &[u8]) -> u64 {
     let mut h = OFFSET_BASIS;
     extend(&mut h, bytes);
     h

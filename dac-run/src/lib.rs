@@ -46,7 +46,7 @@ pub mod backend;
 pub mod build;
 pub mod cli;
 pub mod config;
-mod fnv;
+pub mod fnv;
 pub mod output;
 pub mod preset;
 pub mod registry;

@@ -4,8 +4,8 @@
 //! nothing after warm-up. One file each: [`Model`] (`model.rs`), [`Actor`]
 //! (`actor.rs`), [`Critic`] (`critic.rs`), [`DetActor`] (`det_actor.rs`),
 //! the checkpoint helpers (`params.rs`), the memory check's [`Footprint`]
-//! (`footprint.rs`); BRO's mean-shift actor is
-//! [`shift_actor`].
+//! (`footprint.rs`); BRO's mean-shift actor is [`ShiftActor`]
+//! (`shift_actor.rs`).
 
 mod actor;
 mod critic;

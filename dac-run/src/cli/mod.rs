@@ -9,6 +9,7 @@ use clap::{Parser, Subcommand};
 
 mod analysis;
 mod args;
+mod outcomes;
 mod run;
 mod sweep;
 mod sweepfile_cmd;

@@ -14,7 +14,7 @@ use crate::sweep::sweepfile::{
 use anyhow::{Result, anyhow, bail};
 use clap::{Args, Subcommand};
 
-use super::sweep::report_outcomes;
+use super::outcomes::report_outcomes;
 
 /// The subcommands of a sweep file (docs/cluster.md).
 #[derive(Subcommand)]

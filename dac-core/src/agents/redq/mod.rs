@@ -89,8 +89,8 @@ impl<B: Backend> Redq<B> {
         }
     }
 
-    /// Step 2's critic loss with the current subset (see
-    /// [`SoftCore::critic_loss_grad_over`]).
+    /// Step 2's critic loss with the current subset (the soft core's
+    /// critic loss with the target's bound over those members).
     pub fn critic_loss_grad(&mut self, batch: &Batch) -> (f64, f64, f64) {
         let m = self.config.target_subset;
         let subset = std::mem::take(&mut self.members);
@@ -99,8 +99,8 @@ impl<B: Backend> Redq<B> {
         out
     }
 
-    /// Step 3's actor loss on the mean of all N critics (see
-    /// [`SoftCore::actor_loss_grad_with`]).
+    /// Step 3's actor loss on the mean of all N critics (the soft core's
+    /// actor loss at RedQ's `actor_pessimism`).
     pub fn actor_loss_grad(&mut self, batch: &Batch) -> (f64, f64) {
         self.core
             .actor_loss_grad_with(batch, self.config.actor_pessimism)
