@@ -79,9 +79,16 @@ fn target(algo: &str) -> f64 {
     }
 }
 
+/// The median; of an even count, the mean of the middle two (not the upper
+/// one, which would pick the slower time and the better fraction of two).
 fn median(v: &mut [f64]) -> f64 {
     v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
+    let n = v.len();
+    if n.is_multiple_of(2) {
+        (v[n / 2 - 1] + v[n / 2]) / 2.0
+    } else {
+        v[n / 2]
+    }
 }
 
 struct Case {
@@ -234,7 +241,11 @@ fn updates_section(
     reference: &mut LayerGemm,
     widest: Option<(VectorUnit, usize)>,
 ) {
-    let (rounds, per_round) = if quick { (2, 1) } else { (7, 10) };
+    // Whole cycles of every update per round: with one update a round, TD3's
+    // rounds alternated between critic-only and full updates against its
+    // averaged FLOPs (a "115%" of the GEMM rate under `--quick`).
+    let cycle = COUNTED_UPDATES as usize;
+    let (rounds, per_round) = if quick { (3, cycle) } else { (7, 2 * cycle) };
     let mut cases = cases();
     for c in &mut cases {
         for _ in 0..if quick { 1 } else { 5 } {

@@ -35,9 +35,11 @@ pub fn preset_agent(backend: AnyBackend, obs: usize, act: usize, preset: &str) -
     config.recipe().unwrap().build(backend, obs, act, 0)
 }
 
-/// Updates an update's FLOPs are averaged over: a multiple of every actor
-/// delay (TD3 and ND-TOP step their actor every 2nd update).
-const COUNTED_UPDATES: u64 = 6;
+/// Updates an update's FLOPs are averaged over, and the unit of every
+/// timed batch of updates: a multiple of every actor delay (TD3 and ND-TOP
+/// step their actor every 2nd update), so that a count or a time covers
+/// whole cycles of an algorithm's update and matches its averaged FLOPs.
+pub const COUNTED_UPDATES: u64 = 6;
 
 /// FLOPs (2 per multiply-add) of one update of the agent `make` builds, as
 /// the faer backend counts the products it runs (`Faer::mac_counter`: every
