@@ -35,7 +35,7 @@
 
 mod protocol;
 
-use dac_run::algorithms::{BRO, DAC, SAC};
+use dac_run::registry::algorithms::{BRO, DAC, SAC};
 use dac_run::sweep::Arm;
 use protocol::{Args, Protocol};
 use toml::Value;

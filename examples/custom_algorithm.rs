@@ -29,7 +29,7 @@ use dac_core::{
     Agent, AgentState, AlgoConfig, Backend, Checked, ConfigError, Real, StateError, UpdateMetrics,
 };
 use dac_run::Entry;
-use dac_run::preset::Preset;
+use dac_run::registry::preset::Preset;
 use rand::{RngExt, SeedableRng};
 use rand_distr::StandardNormal;
 use rand_xoshiro::Xoshiro256PlusPlus;

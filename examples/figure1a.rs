@@ -52,7 +52,7 @@
 mod protocol;
 
 use dac_run::Algo;
-use dac_run::algorithms::{DAC, SAC};
+use dac_run::registry::algorithms::{DAC, SAC};
 use dac_run::sweep::{self, DOG, TABLE2, TABLE3};
 use protocol::{Args, Protocol};
 use toml::Value;

@@ -28,8 +28,8 @@
 
 mod protocol;
 
-use dac_run::algorithms::DAC;
 use dac_run::registry;
+use dac_run::registry::algorithms::DAC;
 use dac_run::sweep::{self, TABLE2};
 use protocol::{Args, Protocol};
 use toml::Value;

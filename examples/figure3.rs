@@ -26,7 +26,7 @@
 
 mod protocol;
 
-use dac_run::algorithms::DAC;
+use dac_run::registry::algorithms::DAC;
 use dac_run::sweep::Arm;
 use protocol::{Args, Protocol};
 

@@ -28,7 +28,7 @@
 
 mod protocol;
 
-use dac_run::algorithms::DAC;
+use dac_run::registry::algorithms::DAC;
 use dac_run::sweep::{Arm, TABLE2};
 use protocol::{Args, Protocol};
 use toml::Value;

@@ -26,7 +26,7 @@ macro_rules! backends {
         }
 
         /// A backend of any kind, built and configured: what a
-        /// [`crate::algorithm::Recipe`] builds its agent on.
+        /// [`crate::registry::algorithm::Recipe`] builds its agent on.
         pub enum AnyBackend {
             $(
                 $(#[$doc])*

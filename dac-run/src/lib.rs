@@ -3,8 +3,10 @@
 //! registers.
 //!
 //! - [`registry`]: every algorithm and environment a run can name
-//!   ([`Registry`]); [`algorithms`], the built-in algorithms, one file each
-//!   ([`algorithm`]: what an entry provides); [`preset`]: named settings.
+//!   ([`Registry`]); [`registry::algorithms`], the built-in algorithms, one
+//!   file each ([`registry::algorithm`]: what an entry provides);
+//!   [`registry::preset`]: named settings. [`backend`]: the backends a run
+//!   can choose.
 //! - [`config`]: run configs, resolved from defaults, a preset, a TOML file
 //!   and overrides, and checked.
 //! - [`build`]: the environments, the agent and the trainer of a config.
@@ -39,8 +41,6 @@ macro_rules! outln {
     };
 }
 
-pub mod algorithm;
-pub mod algorithms;
 pub mod analysis;
 pub mod backend;
 pub mod build;
@@ -48,15 +48,14 @@ pub mod cli;
 pub mod config;
 pub mod fnv;
 pub mod output;
-pub mod preset;
 pub mod registry;
 mod render;
 pub mod run;
 pub mod sweep;
 pub mod threads;
 
-pub use algorithm::{Algo, Algorithm, Entry};
 pub use config::RunConfig;
 pub use registry::Registry;
+pub use registry::algorithm::{Algo, Algorithm, Entry};
 pub use run::logger::Console;
 pub use run::run_dir::{RunDir, Summary};

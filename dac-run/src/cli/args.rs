@@ -3,8 +3,8 @@
 
 use std::path::PathBuf;
 
-use crate::algorithm::Algo;
 use crate::config::{BackendKind, Threads, parse_override};
+use crate::registry::algorithm::Algo;
 use crate::run::logger::Console;
 use anyhow::{Result, bail};
 use clap::Args;

@@ -3,9 +3,9 @@
 use std::path::PathBuf;
 
 use super::args::{HyperArgs, algo_parser, console, int};
-use crate::algorithm::Algo;
 use crate::build;
 use crate::config::{BackendKind, RunConfig};
+use crate::registry::algorithm::Algo;
 use crate::run::{evaluate, resume, training};
 use anyhow::Result;
 use clap::Args;

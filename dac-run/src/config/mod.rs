@@ -39,10 +39,10 @@ use dac_core::{AlgoConfig, Checked, ConfigError};
 use serde::{Deserialize, Serialize};
 use toml::{Table, Value};
 
-use crate::algorithm::{Algo, Recipe};
 pub use crate::backend::BackendKind;
 use crate::fnv::fnv1a;
 use crate::registry;
+use crate::registry::algorithm::{Algo, Recipe};
 use crate::threads::THREADS_ALLOWED;
 pub use crate::threads::{Threads, available_cores, share_cores};
 
@@ -64,7 +64,7 @@ pub struct RunConfig {
     /// Algorithm.
     pub algo: Algo,
     /// The named preset applied over the algorithm's defaults
-    /// ([`crate::preset`]), if any.
+    /// ([`crate::registry::preset`]), if any.
     pub preset: Option<String>,
     /// Tensor backend.
     pub backend: BackendKind,

@@ -8,9 +8,9 @@ use toml::{Table, Value};
 
 use super::table::{merge, set_path};
 use super::{RunConfig, other_table};
-use crate::algorithm::Algo;
-use crate::preset::Preset;
 use crate::registry;
+use crate::registry::algorithm::Algo;
+use crate::registry::preset::Preset;
 
 impl RunConfig {
     /// Resolves defaults, the preset (`preset` in the file or the
@@ -107,7 +107,7 @@ impl RunConfig {
 /// DAC; an error if the two disagree.
 fn chosen_algo(user: &Table, preset: Option<(Algo, &Preset)>) -> Result<Algo> {
     Ok(match (user.get("algo"), preset) {
-        (None, None) => crate::algorithms::DAC,
+        (None, None) => crate::registry::algorithms::DAC,
         (None, Some((a, _))) => a,
         (Some(Value::String(s)), p) => {
             let algo = Algo::parse(s)?;

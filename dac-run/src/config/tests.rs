@@ -58,7 +58,7 @@ fn the_key_ignores_threads_only() {
 fn defaults_follow_dac_core() {
     let c = RunConfig::resolve(None, &[]).unwrap();
     assert_eq!(c.task, "cheetah-run");
-    assert_eq!(c.algo, crate::algorithms::DAC);
+    assert_eq!(c.algo, crate::registry::algorithms::DAC);
     assert_eq!(c.action_repeat, 2);
     assert_eq!(
         c.agent_config::<dac_core::DacConfig>().unwrap(),

@@ -15,9 +15,9 @@ use anyhow::{Result, anyhow, bail};
 use dac_env::PaperSet;
 use toml::Value;
 
-use crate::algorithm::Algo;
-use crate::algorithms::{DAC, SAC};
 use crate::config::RunConfig;
+use crate::registry::algorithm::Algo;
+use crate::registry::algorithms::{DAC, SAC};
 
 use crate::run::logger::Console;
 use crate::run::run_dir::{RunDir, Summary};

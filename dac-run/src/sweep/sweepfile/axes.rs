@@ -8,7 +8,7 @@ use anyhow::{Result, anyhow, bail};
 use toml::{Table, Value};
 
 use super::{SEED, TASK, arm_label};
-use crate::algorithm::Algo;
+use crate::registry::algorithm::Algo;
 use crate::sweep::{self, Arm};
 
 /// Collects the axes under `table` (dotted keys arrive as nested tables):

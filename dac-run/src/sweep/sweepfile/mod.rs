@@ -28,9 +28,9 @@ use anyhow::{Context, Result, anyhow, bail};
 use serde::Deserialize;
 use toml::{Table, Value};
 
-use crate::algorithm::Algo;
 use crate::config::{RunConfig, merge};
 use crate::fnv::fnv1a;
+use crate::registry::algorithm::Algo;
 use crate::sweep::{self, Arm, Cell};
 
 mod axes;
@@ -354,7 +354,7 @@ mod tests {
         assert_eq!(names[2], "dac cheetah-run 0");
         assert_eq!(names[7], "sac cheetah-run 1");
         let c = &cells[5].cell;
-        assert_eq!(c.config.algo, crate::algorithms::SAC);
+        assert_eq!(c.config.algo, crate::registry::algorithms::SAC);
         assert_eq!(c.config.trainer.total_steps, 100);
         let key = c.config.key();
         assert_eq!(c.dir, Path::new(&format!("r/sac/pendulum/seed1-{key}")));

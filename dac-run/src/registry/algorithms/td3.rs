@@ -2,7 +2,7 @@
 
 use dac_core::Td3Config;
 
-use crate::algorithm::{Algo, Entry};
+use crate::registry::algorithm::{Algo, Entry};
 
 /// The registry entry.
 pub const TD3: Algo = Algo::new(&Entry {

@@ -3,7 +3,7 @@
 //! defaults and below the user's file and flags (`dac train --preset sr-dac`).
 //!
 //! Each preset belongs to one algorithm and is listed in its registry entry
-//! ([`crate::algorithms`]); `--algo` may be omitted and must agree when
+//! ([`crate::registry::algorithms`]); `--algo` may be omitted and must agree when
 //! given. docs/cli.md lists them with the paper's names.
 
 use toml::Table;

@@ -1,6 +1,6 @@
 //! The registry: every algorithm and every environment a run can name.
 //!
-//! [`Registry::builtin`] holds dac-core's algorithms ([`crate::algorithms`]),
+//! [`Registry::builtin`] holds dac-core's algorithms ([`crate::registry::algorithms`]),
 //! the DMC tasks of dac-env and the pure-Rust `pendulum`. A program of its
 //! own adds environments (and algorithms) and hands the registry to the
 //! runner:
@@ -16,14 +16,18 @@
 //! everything that resolves a name (configs, sweeps, resume) reads the
 //! installed one through [`current`], the built-in one if none was.
 
+pub mod algorithm;
+pub mod algorithms;
+pub mod preset;
+
 use std::sync::{Arc, OnceLock};
 
 use anyhow::{Context, Result, anyhow, bail};
 use dac_core::Env;
 
-use crate::algorithm::{Algo, Algorithm};
-use crate::algorithms::BUILTIN;
-use crate::preset::Preset;
+use crate::registry::algorithm::{Algo, Algorithm};
+use crate::registry::algorithms::BUILTIN;
+use crate::registry::preset::Preset;
 
 /// Builds one instance of an environment from a seed.
 pub type EnvFactory = Arc<dyn Fn(u64) -> Result<Box<dyn Env + Send>> + Send + Sync>;
@@ -74,7 +78,7 @@ impl Registry {
         self
     }
 
-    /// Adds an algorithm (for example an [`crate::algorithm::Entry`] of a
+    /// Adds an algorithm (for example an [`crate::registry::algorithm::Entry`] of a
     /// config type of the user's own).
     pub fn algorithm(mut self, algorithm: &'static dyn Algorithm) -> Self {
         self.algorithms.push(Algo::new(algorithm));

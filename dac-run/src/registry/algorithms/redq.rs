@@ -2,8 +2,8 @@
 
 use dac_core::RedqConfig;
 
-use crate::algorithm::{Algo, Entry};
-use crate::preset::Preset;
+use crate::registry::algorithm::{Algo, Entry};
+use crate::registry::preset::Preset;
 
 /// The registry entry.
 pub const REDQ: Algo = Algo::new(&Entry {

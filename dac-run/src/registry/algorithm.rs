@@ -1,7 +1,7 @@
 //! What the run machinery needs of an algorithm: [`Algorithm`], the
 //! object-safe face of one registry entry, and [`Entry`], the entry of any
 //! [`AlgoConfig`] type. The algorithms themselves are in
-//! [`crate::algorithms`], one file each.
+//! [`crate::registry::algorithms`], one file each.
 
 use dac_core::config::{Checked, CommonConfig};
 use dac_core::nets::Footprint;
@@ -10,7 +10,7 @@ use serde::de::{DeserializeSeed, IgnoredAny, MapAccess, Visitor};
 use toml::{Table, Value};
 
 use crate::backend::{AnyBackend, OnBackend};
-use crate::preset::Preset;
+use crate::registry::preset::Preset;
 
 /// One algorithm of the registry: its name (also the name of its config
 /// table), its defaults, its presets and how to build its agent.

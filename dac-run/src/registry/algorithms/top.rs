@@ -2,8 +2,8 @@
 
 use dac_core::Td3Config;
 
-use crate::algorithm::{Algo, Entry};
-use crate::preset::{HIGH_REPLAY, Preset};
+use crate::registry::algorithm::{Algo, Entry};
+use crate::registry::preset::{HIGH_REPLAY, Preset};
 
 /// The registry entry.
 pub const TOP: Algo = Algo::new(&Entry {

@@ -1,9 +1,9 @@
 //! The built-in algorithms, one file each: its registry entry (name,
 //! defaults, presets) and nothing else; the agents are dac-core's.
-//! Adding one: a new file here with its [`Entry`](crate::algorithm::Entry)
+//! Adding one: a new file here with its [`Entry`](crate::registry::algorithm::Entry)
 //! and its line in the `builtin!` list below (docs/architecture.md).
 
-use crate::algorithm::Algo;
+use crate::registry::algorithm::Algo;
 
 /// Declares each algorithm's module, re-exports its entry, and lists the
 /// entries in [`BUILTIN`]: one line per algorithm.

@@ -2,8 +2,8 @@
 
 use dac_core::BroConfig;
 
-use crate::algorithm::{Algo, Entry};
-use crate::preset::Preset;
+use crate::registry::algorithm::{Algo, Entry};
+use crate::registry::preset::Preset;
 
 /// How BRO's released script runs: action repeat 1 (1M env steps = 1M
 /// agent steps), 2,500 uniform-random steps, evaluation every 25,000 steps
