@@ -8,10 +8,15 @@
 //! ([`Scale`]): DAC's `beta = exp(p) - 1`, `tau = exp(p)` (unbounded above),
 //! BRO's a sigmoid between log bounds (docs/algorithm.md, BRO).
 
+use rand_xoshiro::Xoshiro256PlusPlus;
+
+use super::soft_core::SoftCore;
+use crate::backend::Backend;
 use crate::bounded;
 use crate::losses;
+use crate::nets::Model;
 use crate::optim::{AdamHyper, ScalarAdam};
-use crate::state::{AgentMeta, StateError};
+use crate::state::{AgentMeta, AgentState, StateError};
 
 /// How a raw adjuster parameter maps to its value.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -148,4 +153,43 @@ impl Adjusters {
         self.kl_weight = meta.scalar(tau)?;
         Ok(())
     }
+}
+
+/// The snapshot DAC's and BRO's agents share, written once: the soft core,
+/// the optimistic actor's model (`optimistic.*`), the adjusters and the
+/// noise stream, under the algorithm `name`.
+pub(crate) fn export_optimistic<B: Backend>(
+    name: &str,
+    core: &SoftCore<B>,
+    optimistic: &Model<B>,
+    adjusters: &Adjusters,
+    noise: &Xoshiro256PlusPlus,
+) -> AgentState {
+    let mut state = AgentState::default();
+    state.meta.algo = name.to_string();
+    core.export(&mut state);
+    let b = &core.backend;
+    optimistic.export(b, "optimistic", &mut state.tensors, &mut state.meta);
+    adjusters.export(&mut state.meta);
+    state.meta.rngs.insert("noise".into(), noise.clone());
+    state
+}
+
+/// Restores what [`export_optimistic`] wrote; refuses a snapshot of another
+/// algorithm or network layout.
+pub(crate) fn import_optimistic<B: Backend>(
+    state: &AgentState,
+    name: &str,
+    core: &mut SoftCore<B>,
+    optimistic: &mut Model<B>,
+    adjusters: &mut Adjusters,
+    noise: &mut Xoshiro256PlusPlus,
+) -> Result<(), StateError> {
+    let m = &state.meta;
+    m.expect_algo(name)?;
+    core.import(state)?;
+    optimistic.import(&core.backend, "optimistic", &state.tensors, m)?;
+    adjusters.import(m)?;
+    *noise = m.rng("noise")?;
+    Ok(())
 }

@@ -23,7 +23,7 @@ pub use config::BroConfig;
 use rand::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 
-use super::adjusters::{Adjust, Adjusters, Scale};
+use super::adjusters::{Adjust, Adjusters, Scale, export_optimistic, import_optimistic};
 use super::fill_noise;
 use super::soft_core::SoftCore;
 use super::{Agent, AlgoMetrics, BroMetrics, OptimisticStep, Temperature, UpdateMetrics, init_rng};
@@ -352,30 +352,14 @@ impl<B: Backend> Agent for Bro<B> {
     }
 
     fn export_state(&self) -> AgentState {
-        let mut state = AgentState::default();
-        state.meta.algo = self.name().to_string();
-        self.core.export(&mut state);
-        let b = &self.core.backend;
-        self.optimistic
-            .model
-            .export(b, "optimistic", &mut state.tensors, &mut state.meta);
-        let m = &mut state.meta;
-        self.adjusters.export(m);
-        m.rngs.insert("noise".into(), self.rng.clone());
-        state
+        let (core, optimistic) = (&self.core, &self.optimistic.model);
+        export_optimistic("bro", core, optimistic, &self.adjusters, &self.rng)
     }
 
     fn import_state(&mut self, state: &AgentState) -> Result<(), StateError> {
-        let m = &state.meta;
-        m.expect_algo(self.name())?;
-        self.core.import(state)?;
-        let b = &self.core.backend;
-        self.optimistic
-            .model
-            .import(b, "optimistic", &state.tensors, m)?;
-        self.adjusters.import(m)?;
-        self.rng = m.rng("noise")?;
-        Ok(())
+        let (core, optimistic) = (&mut self.core, &mut self.optimistic.model);
+        let adjusters = &mut self.adjusters;
+        import_optimistic(state, "bro", core, optimistic, adjusters, &mut self.rng)
     }
 
     /// Exploration with pi_o only: `tanh N(mu_c + shift, 0.75 std_c)`.

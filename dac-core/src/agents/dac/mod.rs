@@ -18,7 +18,7 @@ pub use config::{CopySchedule, DacConfig, OptimisticInit};
 use rand::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 
-use super::adjusters::{Adjust, Adjusters, Scale};
+use super::adjusters::{Adjust, Adjusters, Scale, export_optimistic, import_optimistic};
 use super::fill_noise;
 use super::soft_core::{KlAnchor, SoftCore};
 use super::{Agent, AlgoMetrics, DacMetrics, OptimisticStep, Temperature, UpdateMetrics, init_rng};
@@ -302,31 +302,19 @@ impl<B: Backend> Agent for Dac<B> {
     }
 
     fn export_state(&self) -> AgentState {
-        let mut state = AgentState::default();
-        state.meta.algo = self.name().to_string();
-        self.core.export(&mut state);
-        let b = &self.core.backend;
-        self.optimistic
-            .model
-            .export(b, "optimistic", &mut state.tensors, &mut state.meta);
-        let m = &mut state.meta;
-        self.adjusters.export(m);
-        m.rngs.insert("noise".into(), self.rng.clone());
-        m.rngs.insert("init".into(), self.init_rng.clone());
+        let (core, optimistic) = (&self.core, &self.optimistic.model);
+        let mut state = export_optimistic("dac", core, optimistic, &self.adjusters, &self.rng);
+        // pi_o's re-draws have a stream of their own.
+        let init = self.init_rng.clone();
+        state.meta.rngs.insert("init".into(), init);
         state
     }
 
     fn import_state(&mut self, state: &AgentState) -> Result<(), StateError> {
-        let m = &state.meta;
-        m.expect_algo(self.name())?;
-        self.core.import(state)?;
-        let b = &self.core.backend;
-        self.optimistic
-            .model
-            .import(b, "optimistic", &state.tensors, m)?;
-        self.adjusters.import(m)?;
-        self.rng = m.rng("noise")?;
-        self.init_rng = m.rng("init")?;
+        let (core, optimistic) = (&mut self.core, &mut self.optimistic.model);
+        let adjusters = &mut self.adjusters;
+        import_optimistic(state, "dac", core, optimistic, adjusters, &mut self.rng)?;
+        self.init_rng = state.meta.rng("init")?;
         Ok(())
     }
 
