@@ -21,7 +21,7 @@
 use std::process::ExitCode;
 
 use dac_core::agents::soft_core::SoftCore;
-use dac_core::agents::{AlgoMetrics, Temperature};
+use dac_core::agents::{AlgoMetrics, Temperature, fill_noise};
 use dac_core::config::{CommonConfig, ResetInit};
 use dac_core::losses::{self, Bootstrap};
 use dac_core::replay::Batch;
@@ -30,8 +30,7 @@ use dac_core::{
 };
 use dac_run::Entry;
 use dac_run::registry::preset::Preset;
-use rand::{RngExt, SeedableRng};
-use rand_distr::StandardNormal;
+use rand::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 use serde::{Deserialize, Serialize};
 
@@ -186,14 +185,6 @@ fn huber_loss<T: Real>(q: &[T], y: &[T], k: usize, delta: f64, grad_q: &mut [T])
         }
     }
     loss / n as f64
-}
-
-/// Standard-normal draws (as f64, then rounded), as dac-core's agents draw
-/// their noise.
-fn fill_noise<T: Real>(rng: &mut Xoshiro256PlusPlus, buf: &mut [T]) {
-    for x in buf {
-        *x = T::of(rng.sample::<f64, _>(StandardNormal));
-    }
 }
 
 impl<B: Backend> Agent for HuberSac<B> {

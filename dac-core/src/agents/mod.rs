@@ -54,7 +54,7 @@ pub fn init_rng(seed: u64, init: ResetInit, step: u64) -> Xoshiro256PlusPlus {
 
 /// Fills `buf` with standard-normal draws (as f64, then rounded), so every
 /// backend and precision sees the same noise stream.
-pub(crate) fn fill_noise<T: Real>(rng: &mut Xoshiro256PlusPlus, buf: &mut [T]) {
+pub fn fill_noise<T: Real>(rng: &mut Xoshiro256PlusPlus, buf: &mut [T]) {
     for x in buf {
         *x = T::of(rng.sample::<f64, _>(StandardNormal));
     }
