@@ -141,6 +141,7 @@ CLI_ARGS = "dac-run/src/cli/args.rs"
 PY_VEC = "dac-py/src/vec_env.rs"
 PY_AGENT = "dac-py/src/agent.rs"
 PY_TRAIN = "dac-py/src/train.rs"
+PY_USER_ENV = "dac-py/src/user_env.rs"
 
 # (name, file, [(original text, mutated text), ...])
 MUTATIONS = [
@@ -201,6 +202,19 @@ MUTATIONS = [
     ("Agent.update: the batch's rewards dropped", PY_AGENT, [(
         '                    "reward" => &mut self.batch.reward,',
         '                    "reward" => &mut self.batch.mask,',
+    )]),
+    # Issue 38: a user's Gymnasium environment through the runner.
+    ("user env: episodes reset without their seed", PY_USER_ENV, [(
+        '        kwargs.set_item("seed", seed)?;',
+        '        kwargs.set_item("seed", None::<u64>)?;',
+    )]),
+    ("user env: a NaN observation let through", PY_USER_ENV, [(
+        "        if let Some(i) = values.iter().position(|x| !x.is_finite()) {",
+        "        if let Some(i) = values.iter().position(|x| x.is_infinite()) {",
+    )]),
+    ("user env: the env's exception replaced by a RuntimeError", PY_USER_ENV, [(
+        "    caught.lock().expect(\"not poisoned\").get_or_insert(err);\n    EnvError::Other(text)",
+        "    drop(err);\n    let _ = caught;\n    EnvError::Other(text)",
     )]),
     ("train: Ctrl-C never seen", PY_TRAIN, [(
         "        stop: Some(stop),",

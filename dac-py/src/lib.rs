@@ -15,6 +15,7 @@ pub mod config;
 pub mod env;
 pub mod errors;
 pub mod train;
+pub mod user_env;
 pub mod vec_env;
 
 use pyo3::prelude::*;
@@ -34,6 +35,7 @@ fn dac_rs(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(agent::presets, m)?)?;
     m.add_function(wrap_pyfunction!(train::train, m)?)?;
     m.add_function(wrap_pyfunction!(train::resume, m)?)?;
+    m.add_function(wrap_pyfunction!(train::sweep, m)?)?;
     m.add_function(wrap_pyfunction!(errors::raise_panic, m)?)?;
     m.add_function(wrap_pyfunction!(bench::bench_env_seconds, m)?)?;
     m.add_function(wrap_pyfunction!(bench::bench_update_seconds, m)?)?;

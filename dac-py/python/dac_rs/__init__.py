@@ -10,7 +10,7 @@ docs/python.md is the guide.
 """
 
 from ._core import Agent, __version__, algorithms as _algorithms, presets as _presets
-from ._core import resume, train
+from ._core import resume, sweep, train
 from .envs import DmcEnv, DmcVectorEnv, make, make_vec, tasks
 
 __all__ = [
@@ -22,6 +22,7 @@ __all__ = [
     "make_vec",
     "presets",
     "resume",
+    "sweep",
     "tasks",
     "train",
     "__version__",

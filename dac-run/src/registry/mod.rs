@@ -15,12 +15,17 @@
 //! The registry is installed once per process ([`Registry::install`]);
 //! everything that resolves a name (configs, sweeps, resume) reads the
 //! installed one through [`current`], the built-in one if none was.
+//!
+//! A host that learns its environments late (the Python package, whose
+//! user hands `dac_rs.train` a Gymnasium environment) provides one for as
+//! long as a [`Provided`] guard lives ([`provide_env`]); the registry then
+//! resolves the name like a registered one.
 
 pub mod algorithm;
 pub mod algorithms;
 pub mod preset;
 
-use std::sync::{Arc, OnceLock};
+use std::sync::{Arc, OnceLock, RwLock};
 
 use anyhow::{Context, Result, anyhow, bail};
 use dac_core::Env;
@@ -49,6 +54,60 @@ pub struct Registry {
 }
 
 static INSTALLED: OnceLock<Registry> = OnceLock::new();
+
+/// Environments provided at run time ([`provide_env`]), each with the id of
+/// the guard that removes it.
+static PROVIDED: RwLock<Vec<(u64, EnvEntry)>> = RwLock::new(Vec::new());
+
+/// Removes its environment from the registry when dropped ([`provide_env`]).
+#[must_use = "the environment is provided only while the guard lives"]
+pub struct Provided {
+    id: u64,
+}
+
+impl Drop for Provided {
+    fn drop(&mut self) {
+        let mut provided = PROVIDED.write().unwrap_or_else(|e| e.into_inner());
+        provided.retain(|(id, _)| *id != self.id);
+    }
+}
+
+/// Makes `name` resolve to `factory` in [`current`] until the returned
+/// guard drops, so that configs, runs, resumes and sweeps can name it.
+/// Refuses a name that is a built-in task, an installed environment or one
+/// already provided (two live providers of one name could not both be
+/// right), and a name holding `@`.
+pub fn provide_env(
+    name: &str,
+    factory: impl Fn(u64) -> Result<Box<dyn Env + Send>> + Send + Sync + 'static,
+) -> Result<Provided> {
+    static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    if name.is_empty() || name.contains('@') {
+        bail!("environment name {name:?}: allowed: a non-empty name without `@`");
+    }
+    if is_builtin_task(name) || current().envs.iter().any(|e| e.name == name) {
+        bail!(
+            "environment name {name:?} is a built-in task or a registered environment; \
+             allowed: a name of its own"
+        );
+    }
+    let mut provided = PROVIDED.write().unwrap_or_else(|e| e.into_inner());
+    if provided.iter().any(|(_, e)| e.name == name) {
+        bail!(
+            "environment {name:?} is already provided by a run in progress in this process; \
+             allowed: another name, or after that run ends"
+        );
+    }
+    let id = NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    provided.push((
+        id,
+        EnvEntry {
+            name: name.to_string(),
+            factory: Arc::new(factory),
+        },
+    ));
+    Ok(Provided { id })
+}
 
 /// The installed registry ([`Registry::install`]), or the built-in one.
 pub fn current() -> &'static Registry {
@@ -138,9 +197,17 @@ impl Registry {
         &self.envs
     }
 
-    /// The user's environment called `name`, if any.
-    pub fn user_env(&self, name: &str) -> Option<&EnvEntry> {
-        self.envs.iter().find(|e| e.name == name)
+    /// The user's environment called `name`, if any: a registered one, or
+    /// one provided while its guard lives ([`provide_env`]).
+    pub fn user_env(&self, name: &str) -> Option<EnvEntry> {
+        if let Some(e) = self.envs.iter().find(|e| e.name == name) {
+            return Some(e.clone());
+        }
+        let provided = PROVIDED.read().unwrap_or_else(|e| e.into_inner());
+        provided
+            .iter()
+            .find(|(_, e)| e.name == name)
+            .map(|(_, e)| e.clone())
     }
 
     /// The preset called `name` with its algorithm, or an error listing the
@@ -286,4 +353,45 @@ pub fn missing_common() -> Option<String> {
 /// `pendulum` or a DMC task (with or without a variant).
 fn is_builtin_task(name: &str) -> bool {
     name == "pendulum" || dac_env::task_info(name).is_ok()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn pendulum(_seed: u64) -> Result<Box<dyn Env + Send>> {
+        Ok(Box::new(dac_core::envs::Pendulum::new()))
+    }
+
+    #[test]
+    fn a_provided_env_resolves_while_its_guard_lives() {
+        let name = "provided-for-a-test";
+        assert!(current().check_task(name).is_err());
+        let guard = provide_env(name, pendulum).expect("provided");
+        assert!(current().check_task(name).is_ok());
+        assert!(!current().is_dmc(name));
+        let env = current().make_env(name, 3).expect("built");
+        assert_eq!(env.observation_spec().dim, 3);
+        let again = provide_env(name, pendulum).err().expect("refused");
+        assert!(format!("{again}").contains("already provided"), "{again}");
+        drop(guard);
+        assert!(current().check_task(name).is_err());
+        assert!(current().user_env(name).is_none());
+        // Free again once the guard is gone.
+        drop(provide_env(name, pendulum).expect("provided again"));
+    }
+
+    #[test]
+    fn a_provided_env_may_not_shadow_a_task() {
+        for name in [
+            "pendulum",
+            "cheetah-run",
+            "cheetah-run@reward_scale=10",
+            "",
+            "a@b",
+        ] {
+            let e = provide_env(name, pendulum).err().expect("refused");
+            assert!(format!("{e}").contains("allowed"), "{name}: {e}");
+        }
+    }
 }
