@@ -11,6 +11,7 @@
 //! checkpoint_every = 50000 # agent steps between checkpoints (0: never)
 //! keep_checkpoint = false # keep checkpoint.safetensors after the run completes
 //! video_every = 0         # agent steps between evaluation videos in videos/ (0: none)
+//! tensorboard = true      # TensorBoard event files in tensorboard/
 //!
 //! [trainer]               # dac_core::TrainerConfig
 //! total_steps = 1000000
@@ -85,6 +86,9 @@ pub struct RunConfig {
     /// Agent steps between evaluation-episode videos written to
     /// `videos/step<N>.gif` (0: none; MuJoCo tasks only).
     pub video_every: u64,
+    /// Write TensorBoard event files into `tensorboard/` of the run
+    /// directory ([`crate::run::tensorboard`]); on by default.
+    pub tensorboard: bool,
     /// The training loop's schedule.
     pub trainer: TrainerConfig,
     /// The algorithm's hyperparameters: its table (`[dac]`, `[sac]`, ...),
@@ -110,6 +114,8 @@ impl Serialize for RunConfig {
             keep_checkpoint: bool,
             #[serde(skip_serializing_if = "is_zero")]
             video_every: u64,
+            #[serde(skip_serializing_if = "is_true")]
+            tensorboard: bool,
             trainer: &'a TrainerConfig,
             #[serde(flatten)]
             agent: BTreeMap<&'static str, &'a Table>,
@@ -125,6 +131,7 @@ impl Serialize for RunConfig {
             checkpoint_every: self.checkpoint_every,
             keep_checkpoint: self.keep_checkpoint,
             video_every: self.video_every,
+            tensorboard: self.tensorboard,
             trainer: &self.trainer,
             agent: BTreeMap::from([(self.algo.name(), &self.agent)]),
         }
@@ -148,6 +155,8 @@ struct RunKeys {
     keep_checkpoint: bool,
     #[serde(default)]
     video_every: u64,
+    #[serde(default = "yes")]
+    tensorboard: bool,
     trainer: TrainerConfig,
 }
 
@@ -190,6 +199,7 @@ impl<'de> Deserialize<'de> for RunConfig {
             checkpoint_every: k.checkpoint_every,
             keep_checkpoint: k.keep_checkpoint,
             video_every: k.video_every,
+            tensorboard: k.tensorboard,
             trainer: k.trainer,
             agent,
         })
@@ -208,6 +218,18 @@ fn other_table(other: &str, algo: Algo) -> String {
 /// For serde: a zero `video_every` is left out of `config.toml`.
 fn is_zero(x: &u64) -> bool {
     *x == 0
+}
+
+/// For serde: `tensorboard = true`, the default, is left out of
+/// `config.toml`, so that the config (and [`RunConfig::key`]) of a run
+/// that keeps the default is what it was before the key existed.
+fn is_true(x: &bool) -> bool {
+    *x
+}
+
+/// For serde: `tensorboard`'s default.
+fn yes() -> bool {
+    true
 }
 
 impl RunConfig {
@@ -231,6 +253,7 @@ impl RunConfig {
             checkpoint_every: 50_000,
             keep_checkpoint: false,
             video_every: 0,
+            tensorboard: true,
             trainer: TrainerConfig::default(),
             agent: algo.defaults(),
         }

@@ -43,7 +43,8 @@ impl RunConfig {
                 .map(|a| a.name())
                 .filter(|&n| n != algo.name())
                 .collect();
-            algo.check_file(text, &others).map_err(|e| anyhow!("{e}"))?;
+            algo.check_file(&without_logging_keys(text)?, &others)
+                .map_err(|e| anyhow!("{e}"))?;
         }
         let task = match user.get("task") {
             None => "cheetah-run".to_string(),
@@ -101,6 +102,30 @@ impl RunConfig {
             std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
         Self::resolve(Some(&text), overrides).with_context(|| format!("in {}", path.display()))
     }
+}
+
+/// The run keys checked here rather than by the registry's file check
+/// (`Algorithm::check_file`, whose list of run keys predates them): each a
+/// boolean that decides only what the run logs.
+const LOGGING_KEYS: [&str; 1] = ["tensorboard"];
+
+/// `text` for the registry's file check: without [`LOGGING_KEYS`], each
+/// checked here to be a boolean (the text as it is when it has none).
+fn without_logging_keys(text: &str) -> Result<std::borrow::Cow<'_, str>> {
+    let mut t = toml::from_str::<Table>(text).map_err(|e| anyhow!("{e}"))?;
+    let mut found = false;
+    for key in LOGGING_KEYS {
+        match t.remove(key) {
+            None => {}
+            Some(Value::Boolean(_)) => found = true,
+            Some(v) => bail!("invalid config: `{key}` = {v}; allowed: true or false"),
+        }
+    }
+    Ok(if found {
+        std::borrow::Cow::Owned(toml::to_string(&t)?)
+    } else {
+        std::borrow::Cow::Borrowed(text)
+    })
 }
 
 /// The algorithm of a config: the user's `algo`, else the preset's, else

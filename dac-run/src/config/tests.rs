@@ -168,3 +168,43 @@ fn unknown_keys_and_bad_values_are_named() {
     let e = RunConfig::resolve(None, &[ov("backend=tpu")]).unwrap_err();
     assert!(format!("{e:#}").contains("tpu"), "{e:#}");
 }
+
+#[test]
+fn tensorboard_is_on_by_default_and_a_boolean() {
+    let c = RunConfig::resolve(None, &[]).unwrap();
+    assert!(c.tensorboard);
+    // The default is left out of config.toml: a run keeping it has the
+    // config (and the sweep key) it had before the key existed.
+    assert!(!c.to_toml().contains("tensorboard"), "{}", c.to_toml());
+    let off = RunConfig::resolve(None, &[ov("tensorboard=false")]).unwrap();
+    assert!(!off.tensorboard);
+    assert!(off.to_toml().contains("tensorboard = false"));
+    assert_eq!(RunConfig::resolve(Some(&off.to_toml()), &[]).unwrap(), off);
+    let file = "tensorboard = false\n[trainer]\nseed = 3\n";
+    let c = RunConfig::resolve(Some(file), &[]).unwrap();
+    assert!(!c.tensorboard && c.trainer.seed == 3);
+    let c = RunConfig::resolve(Some(file), &[ov("tensorboard=true")]).unwrap();
+    assert!(c.tensorboard);
+    let e = format!(
+        "{:#}",
+        RunConfig::resolve(Some("tensorboard = 1\n"), &[]).unwrap_err()
+    );
+    assert!(
+        e.contains("`tensorboard` = 1; allowed: true or false"),
+        "{e}"
+    );
+    let e = format!(
+        "{:#}",
+        RunConfig::resolve(None, &[ov("tensorboard=yes")]).unwrap_err()
+    );
+    assert!(
+        e.contains("`tensorboard` = \"yes\"") && e.contains("boolean"),
+        "{e}"
+    );
+    // The file's other keys are still checked.
+    let e = format!(
+        "{:#}",
+        RunConfig::resolve(Some("tensorboard = true\nbogus = 1\n"), &[]).unwrap_err()
+    );
+    assert!(e.contains("unknown field `bogus`"), "{e}");
+}

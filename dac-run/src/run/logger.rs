@@ -1,5 +1,6 @@
 //! What a run writes as it trains: `metrics.jsonl`, `eval.csv`,
-//! `episodes.csv`, and the progress bar or plain lines on the console.
+//! `episodes.csv`, TensorBoard's event file (`tensorboard/`), and the
+//! progress bar or plain lines on the console.
 
 use std::fs::{File, OpenOptions};
 use std::io::{BufWriter, Write};
@@ -9,6 +10,8 @@ use anyhow::{Context, Result, bail};
 use dac_core::{AlgoMetrics, EvalRecord, Observer, UpdateMetrics};
 use indicatif::{ProgressBar, ProgressState, ProgressStyle};
 use serde::Serialize;
+
+use crate::run::tensorboard::RunLog;
 
 /// How a run reports to the console.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -28,6 +31,8 @@ pub(crate) struct Logger {
     pub(crate) metrics: BufWriter<File>,
     pub(crate) eval: BufWriter<File>,
     pub(crate) episodes: BufWriter<File>,
+    /// The session's TensorBoard events (`tensorboard = true`).
+    pub(crate) tensorboard: Option<RunLog>,
     pub(crate) metrics_every: u64,
     pub(crate) updates: u64,
     pub(crate) episode_count: u64,
@@ -120,6 +125,10 @@ impl Observer for Logger {
                 .map_err(std::io::Error::other)
                 .and_then(|_| self.metrics.write_all(b"\n"));
             self.io(r);
+            if let Some(tb) = &mut self.tensorboard {
+                let r = tb.update(step, self.updates, metrics);
+                self.io(r);
+            }
             self.last_metrics = Some(metrics.clone());
         }
     }
@@ -133,6 +142,10 @@ impl Observer for Logger {
         self.episode_count += 1;
         let r = writeln!(self.episodes, "{step},{episode_return}");
         self.io(r);
+        if let Some(tb) = &mut self.tensorboard {
+            let r = tb.episode(step, episode_return);
+            self.io(r);
+        }
     }
     fn on_eval(&mut self, record: &EvalRecord) {
         if !self.eval_header {
@@ -152,6 +165,10 @@ impl Observer for Logger {
         row += &format!(",{}", record.mean);
         let r = writeln!(self.eval, "{row}").and_then(|_| self.eval.flush());
         self.io(r);
+        if let Some(tb) = &mut self.tensorboard {
+            let r = tb.eval(record);
+            self.io(r);
+        }
         self.last_eval = Some(record.mean);
         self.println(format!(
             "step {:>8}  eval return {:>8.2}",
@@ -161,6 +178,9 @@ impl Observer for Logger {
     }
     fn on_divergence(&mut self, step: u64, reason: &str) {
         self.divergences += 1;
+        if let Some(tb) = &mut self.tensorboard {
+            tb.divergence(step);
+        }
         self.println(format!(
             "step {step}: environment diverged ({reason}); reset"
         ));

@@ -2,7 +2,8 @@
 //! ([`training`]), logged ([`logger`]), checkpointed atomically
 //! ([`checkpoint`]) under a one-writer lock ([`lock`]), resumed exactly
 //! ([`resume`]), stopped on a scheduler's signal ([`stop`]); its saved
-//! agent loaded and evaluated ([`evaluate`]).
+//! agent loaded and evaluated ([`evaluate`]); TensorBoard's event files
+//! written ([`tensorboard`]).
 
 pub mod checkpoint;
 pub mod evaluate;
@@ -11,4 +12,5 @@ pub mod logger;
 pub mod resume;
 pub mod run_dir;
 pub mod stop;
+pub mod tensorboard;
 pub mod training;

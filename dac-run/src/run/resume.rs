@@ -15,12 +15,13 @@ use crate::run::training::{Hooks, session};
 /// Keys a resumed run may change in `config.toml`: they decide how the run
 /// is computed or logged to disk, not what it computes (`trainer.total_steps`
 /// may also grow, see [`resume`]).
-pub(crate) const RESUMABLE_CHANGES: [&str; 5] = [
+pub(crate) const RESUMABLE_CHANGES: [&str; 6] = [
     "backend",
     "threads",
     "checkpoint_every",
     "keep_checkpoint",
     "video_every",
+    "tensorboard",
 ];
 
 /// Continues the run in `dir` from its checkpoint (or `checkpoint`), or

@@ -11,7 +11,9 @@
 //! - `agent.safetensors`: the final agent (parameters, optimiser states);
 //! - `summary.json`: [`Summary`], with `complete = true` once finished;
 //! - `.lock`: the writer's lock ([`crate::run::lock`]), holding its PID;
-//! - `videos/`: evaluation-episode GIFs (`video_every`).
+//! - `videos/`: evaluation-episode GIFs (`video_every`);
+//! - `tensorboard/`: one TensorBoard event file per session (`tensorboard`,
+//!   see [`crate::run::tensorboard`]).
 
 use std::fs;
 use std::path::PathBuf;
@@ -40,6 +42,10 @@ impl RunDir {
     /// `videos/`, where `video_every` writes.
     pub fn videos(&self) -> PathBuf {
         self.root.join("videos")
+    }
+    /// `tensorboard/`, where `tensorboard = true` writes its event files.
+    pub fn tensorboard(&self) -> PathBuf {
+        self.root.join(crate::run::tensorboard::FOLDER)
     }
     /// `eval.csv`.
     pub fn eval(&self) -> PathBuf {

@@ -16,6 +16,7 @@ use crate::run::checkpoint::{self, RunInfo};
 use crate::run::lock::RunLock;
 use crate::run::logger::{Console, Logger, bar, open_log};
 use crate::run::run_dir::{RunDir, Summary};
+use crate::run::tensorboard::{RunLog, last_episode_end};
 
 /// A run directory being trained.
 pub(crate) struct Session {
@@ -282,12 +283,28 @@ pub(crate) fn session(
     if lens.is_none() {
         writeln!(episodes, "step,return")?;
     }
+    let tensorboard = if config.tensorboard {
+        // A new event file per session; its START drops what an earlier
+        // session wrote after the checkpoint this one continues from.
+        let log = RunLog::open(
+            &dir.tensorboard(),
+            trainer.step_count(),
+            lens.map_or(0.0, |i| i.train_seconds),
+            last_episode_end(&dir.episodes()),
+            config.common().num_critics,
+        )
+        .with_context(|| format!("opening an event file in {}", dir.tensorboard().display()))?;
+        Some(log)
+    } else {
+        None
+    };
     let logger = Logger {
         bar: bar(console, config.trainer.total_steps, 0),
         console,
         metrics: open_log(&dir.metrics(), lens.map(|i| i.metrics_bytes))?,
         eval: open_log(&dir.eval(), lens.map(|i| i.eval_bytes))?,
         episodes,
+        tensorboard,
         metrics_every: config.metrics_every,
         updates: lens.map_or(0, |i| i.updates),
         episode_count: 0,
