@@ -55,6 +55,14 @@ CLI_RENDER_TESTS = [
     "--test", "cli_render",
 ]
 
+# The TensorBoard writer's mutations run its unit tests and the run's event
+# files read back (the Python suite's tensorboard-package reader catches
+# them too: dac-py/tests/python/test_tensorboard.py).
+TB_TESTS = [
+    "cargo", "test", "--release", "--no-fail-fast", "-p", "dac-run", "--lib",
+    "-p", "dac-cli", "--test", "cli_tensorboard",
+]
+
 # The aggregate's mutations run `dac aggregate`'s tests.
 AGGREGATE_TESTS = [
     "cargo", "test", "--release", "--no-fail-fast", "-p", "dac-cli",
@@ -70,12 +78,14 @@ PY_TESTS = [
 ]
 
 
-def test_cmd(path):
-    """The test subset that guards `path`."""
+def test_cmd(path, name=""):
+    """The test subset that guards `path` (for the mutation `name`)."""
     if path.startswith("dac-py/"):
         return PY_TESTS
     if path.startswith("dac-env/"):
         return RENDER_TESTS
+    if path == TB or name.startswith("tensorboard:"):
+        return TB_TESTS
     if path in (CLI_RENDER, RUN):
         # training.rs also starts runs: cli_limits' full-disk start.
         return CLI_RENDER_TESTS + ["--test", "cli_limits"]
@@ -137,6 +147,7 @@ SWEEPFILE_AXES = "dac-run/src/sweep/sweepfile/axes.rs"
 SLURM = "dac-run/src/sweep/slurm.rs"
 CLI_MOD = "dac-run/src/cli/mod.rs"
 CLI_ARGS = "dac-run/src/cli/args.rs"
+TB = "dac-run/src/run/tensorboard.rs"
 
 PY_VEC = "dac-py/src/vec_env.rs"
 PY_AGENT = "dac-py/src/agent.rs"
@@ -145,6 +156,65 @@ PY_USER_ENV = "dac-py/src/user_env.rs"
 
 # (name, file, [(original text, mutated text), ...])
 MUTATIONS = [
+    # Issue 38, item 2: TensorBoard event files.
+    ("tensorboard: the CRC mask's constant off by one", TB, [(
+        "    crc32c(data).rotate_right(15).wrapping_add(0xa282_ead8)",
+        "    crc32c(data).rotate_right(15).wrapping_add(0xa282_ead9)",
+    )]),
+    ("tensorboard: the CRC rotated the wrong way", TB, [(
+        "    crc32c(data).rotate_right(15).wrapping_add(0xa282_ead8)",
+        "    crc32c(data).rotate_left(15).wrapping_add(0xa282_ead8)",
+    )]),
+    ("tensorboard: the length's checksum taken over the data", TB, [(
+        "    out.extend_from_slice(&masked_crc32c(&len).to_le_bytes());",
+        "    out.extend_from_slice(&masked_crc32c(data).to_le_bytes());",
+    )]),
+    ("tensorboard: the length big-endian", TB, [(
+        "    let len = (data.len() as u64).to_le_bytes();",
+        "    let len = (data.len() as u64).to_be_bytes();",
+    )]),
+    ("tensorboard: session_log under log_message's field number", TB, [
+        ('#[prost(oneof = "event::What", tags = "3, 5, 7")]',
+         '#[prost(oneof = "event::What", tags = "3, 5, 6")]'),
+        ('            #[prost(message, tag = "7")]\n            SessionLog(',
+         '            #[prost(message, tag = "6")]\n            SessionLog('),
+    ]),
+    ("tensorboard: a resumed session's START at the checkpoint's step", TB, [(
+        "        writer.session_start(step + 1)?;",
+        "        writer.session_start(step)?;",
+    )]),
+    ("tensorboard: no START", TB, [(
+        "        writer.session_start(step + 1)?;",
+        "",
+    )]),
+    ("tensorboard: qf_loss summed over the critics", TB, [(
+        "m.critic_loss / critics.max(1) as f64",
+        "m.critic_loss",
+    )]),
+    ("tensorboard: the episode length never restarts", TB, [(
+        "        let length = step.saturating_sub(self.episode_start) as f64;\n        self.episode_start = step;",
+        "        let length = step.saturating_sub(self.episode_start) as f64;",
+    )]),
+    ("tensorboard: a new file named like the earlier ones", TB, [(
+        "                seconds = s + 1;",
+        "                seconds = s;",
+    )]),
+    ("tensorboard: a resumed run counts its episode from step 0", RUN, [(
+        "            last_episode_end(&dir.episodes()),",
+        "            0,",
+    )]),
+    ("tensorboard: off by default", RUN_CONFIG, [(
+        "            tensorboard: true,\n            trainer: TrainerConfig::default(),",
+        "            tensorboard: false,\n            trainer: TrainerConfig::default(),",
+    )]),
+    ("tensorboard: a resume refuses a changed tensorboard", "dac-run/src/run/resume.rs", [(
+        '    "video_every",\n    "tensorboard",\n];',
+        '    "video_every",\n    "tensorboard_",\n];',
+    )]),
+    ("tensorboard: tensorboard = false still writes", RUN, [(
+        "    let tensorboard = if config.tensorboard {",
+        "    let tensorboard = if !config.tensorboard || true {",
+    )]),
     # Issue 27: the quantile Huber loss in interleaved partial sums.
     ("quantile Huber loss: the leftover targets dropped", QUANTILE, [(
         "                for &yj in &yb[body..] {",
@@ -764,7 +834,7 @@ def main():
         raise SystemExit(f"no mutation matches {wanted}")
     if check:
         return check_only(todo)
-    for cmd in sorted({tuple(test_cmd(m[1])) for m in todo}):
+    for cmd in sorted({tuple(test_cmd(m[1], m[0])) for m in todo}):
         print(f"baseline: {' '.join(cmd)}", flush=True)
         code, failed = run_tests(list(cmd))
         if code != 0:
@@ -774,7 +844,7 @@ def main():
         t0 = time.time()
         full, original = apply(path, edits)
         try:
-            code, failed = run_tests(test_cmd(path))
+            code, failed = run_tests(test_cmd(path, name))
         finally:
             with open(full, "w") as f:
                 f.write(original)
@@ -786,7 +856,7 @@ def main():
         if not caught:
             survivors.append(name)
     # Leave the tree built from the real sources.
-    for cmd in sorted({tuple(test_cmd(m[1])) for m in todo}):
+    for cmd in sorted({tuple(test_cmd(m[1], m[0])) for m in todo}):
         subprocess.run(list(cmd) + ["--no-run"], cwd=ROOT, capture_output=True)
     print(f"{len(todo) - len(survivors)}/{len(todo)} mutations caught "
           f"in {time.time() - start:.0f} s")

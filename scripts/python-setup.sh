@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Builds the Python package dac_rs (dac-py/, a maturin wheel for CPython
 # >= 3.9) and installs it into a virtual environment, with numpy,
-# gymnasium and pytest from PyPI.
+# gymnasium, pytest and tensorboard (whose reader the tests check the run's
+# event files with) from PyPI.
 #
 #   ./scripts/python-setup.sh [VENV]      (default VENV: .venv)
 #
@@ -14,7 +15,7 @@ if [ ! -x "$VENV/bin/python" ]; then
   python3 -m venv "$VENV"
 fi
 "$VENV/bin/python" -m pip install -q --disable-pip-version-check \
-  "maturin>=1.9.4,<2" "numpy>=1.21" "gymnasium>=1.1" "pytest>=7"
+  "maturin>=1.9.4,<2" "numpy>=1.21" "gymnasium>=1.1" "pytest>=7" "tensorboard>=2.14"
 WHEELS="$(mktemp -d)"
 trap 'rm -rf "$WHEELS"' EXIT
 # The wheel links Debian's libmujoco (scripts/setup.sh): a plain linux wheel

@@ -243,17 +243,7 @@ fn a_killed_run_resumed_shows_the_uninterrupted_runs_series() {
     // (mid-episode): a panic ends the process's run as a kill would, its
     // events of steps 501-800 left in the first file.
     let cut = root.join("cut");
-    let hooks = Hooks {
-        on_eval: Some(Box::new(|r| {
-            assert!(r.step < 800, "killed at step {}", r.step);
-            Ok(())
-        })),
-        stop: None,
-    };
-    let died = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-        train_with(&cut, config(&[]), Console::Quiet, hooks)
-    }));
-    assert!(died.is_err(), "the run should have died at step 800");
+    killed_at_800(&cut);
     let orphaned = series(&event_files(&cut));
     assert_eq!(
         orphaned["eval/mean_return"].last().unwrap().0,
@@ -283,6 +273,42 @@ fn a_killed_run_resumed_shows_the_uninterrupted_runs_series() {
             .collect::<Vec<_>>()
     };
     assert_eq!(steps(&b), [200, 400, 600, 800, 1000, 1200]);
+    fs::remove_dir_all(&root).unwrap();
+}
+
+/// Trains `config(&[])` into `dir` until the evaluation of step 800, where
+/// it dies as a killed process would (its checkpoint is at step 500).
+fn killed_at_800(dir: &Path) {
+    let hooks = Hooks {
+        on_eval: Some(Box::new(|r| {
+            assert!(r.step < 800, "killed at step {}", r.step);
+            Ok(())
+        })),
+        stop: None,
+    };
+    let died = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        train_with(dir, config(&[]), Console::Quiet, hooks)
+    }));
+    assert!(died.is_err(), "the run should have died at step 800");
+}
+
+#[test]
+fn a_resumed_run_may_turn_tensorboard_off() {
+    let root = scratch("tb-toggle");
+    let run = root.join("run");
+    killed_at_800(&run);
+    let toml = fs::read_to_string(run.join("config.toml")).unwrap();
+    fs::write(
+        run.join("config.toml"),
+        format!("tensorboard = false\n{toml}"),
+    )
+    .unwrap();
+    dac_run::run::resume::resume(&run, None, None, Console::Quiet).unwrap();
+    assert_eq!(
+        event_files(&run).len(),
+        1,
+        "no file for the resumed session"
+    );
     fs::remove_dir_all(&root).unwrap();
 }
 

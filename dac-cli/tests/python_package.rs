@@ -1,8 +1,8 @@
 //! The Python package end to end: builds the dac_rs wheel into a virtual
-//! environment (scripts/python-setup.sh, numpy, gymnasium and pytest from
-//! PyPI) and runs dac-py/tests/python with pytest. First it writes what
-//! the Python side must equal, computed here in Rust by the libraries:
-//! trajectories of every task (`dac_env::make` plus dac-core's
+//! environment (scripts/python-setup.sh, numpy, gymnasium, pytest and
+//! tensorboard from PyPI) and runs dac-py/tests/python with pytest. First
+//! it writes what the Python side must equal, computed here in Rust by the
+//! libraries: trajectories of every task (`dac_env::make` plus dac-core's
 //! `ActionRepeat`), and updates of every algorithm (dac-run's
 //! `make_agent`) with their metrics and saved agent files. pytest gets
 //! them and the `dac` binary through `DAC_PY_REFERENCE` and `DAC_BIN`, and
