@@ -4,12 +4,22 @@
 # gymnasium, pytest and tensorboard (whose reader the tests check the run's
 # event files with) from PyPI.
 #
-#   ./scripts/python-setup.sh [VENV]      (default VENV: .venv)
+#   ./scripts/python-setup.sh [--test-hooks] [VENV]   (default VENV: .venv)
 #
 # Then `source VENV/bin/activate` and `import dac_rs` (docs/python.md).
-# CARGO_TARGET_DIR, when set, is where the wheel's Rust build goes.
+# --test-hooks builds in the hooks of the Python tests and of
+# examples/python/benchmark.py (dac-py's `test-hooks` feature), which the
+# package otherwise leaves out.
+# The wheel's Rust build goes to the workspace's target/ (or
+# CARGO_TARGET_DIR), beside `cargo build --release`'s: the crate graph is
+# shared, so after the README's commands only pyo3, numpy and dac-py compile.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+FEATURES=()
+if [ "${1:-}" = "--test-hooks" ]; then
+  FEATURES=(--features test-hooks)
+  shift
+fi
 VENV="${1:-.venv}"
 if [ ! -x "$VENV/bin/python" ]; then
   python3 -m venv "$VENV"
@@ -20,7 +30,7 @@ WHEELS="$(mktemp -d)"
 trap 'rm -rf "$WHEELS"' EXIT
 # The wheel links Debian's libmujoco (scripts/setup.sh): a plain linux wheel
 # for this machine, without bundling system libraries (auditwheel skip).
-"$VENV/bin/maturin" build --release --quiet -m dac-py/Cargo.toml \
+"$VENV/bin/maturin" build --release --quiet -m dac-py/Cargo.toml "${FEATURES[@]}" \
   --compatibility linux --auditwheel skip \
   --interpreter "$VENV/bin/python" --out "$WHEELS"
 "$VENV/bin/python" -m pip install -q --disable-pip-version-check \

@@ -176,11 +176,14 @@ fn python_package_passes_its_tests() {
     write_envs(&refs.join("envs"));
 
     let venv = target.join("python-venv");
+    // The wheel is built in this build's own target directory: its crate
+    // graph (same profile, same features) is already compiled, so maturin
+    // compiles only pyo3, numpy and dac-py again.
     run(
         Command::new(root().join("scripts/python-setup.sh"))
+            .arg("--test-hooks")
             .arg(&venv)
-            // Its own target dir: this test's cargo holds the main one.
-            .env("CARGO_TARGET_DIR", target.join("python-build")),
+            .env("CARGO_TARGET_DIR", &target),
         "scripts/python-setup.sh",
     );
     let out = run(

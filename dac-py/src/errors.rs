@@ -59,7 +59,9 @@ pub fn guard<T>(f: impl FnOnce() -> PyResult<T>) -> PyResult<T> {
     }
 }
 
-/// Panics inside [`guard`]: the test of the boundary (tests/python).
+/// Panics inside [`guard`]: the test of the boundary (tests/python; the
+/// `test-hooks` feature).
+#[cfg(feature = "test-hooks")]
 #[pyfunction]
 #[pyo3(name = "_raise_panic")]
 pub fn raise_panic() -> PyResult<()> {

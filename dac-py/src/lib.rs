@@ -10,10 +10,12 @@
 
 pub mod agent;
 pub mod arrays;
+#[cfg(feature = "test-hooks")]
 pub mod bench;
 pub mod config;
 pub mod env;
 pub mod errors;
+pub mod replay;
 pub mod train;
 pub mod user_env;
 pub mod vec_env;
@@ -36,8 +38,12 @@ fn dac_rs(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(train::train, m)?)?;
     m.add_function(wrap_pyfunction!(train::resume, m)?)?;
     m.add_function(wrap_pyfunction!(train::sweep, m)?)?;
-    m.add_function(wrap_pyfunction!(errors::raise_panic, m)?)?;
-    m.add_function(wrap_pyfunction!(bench::bench_env_seconds, m)?)?;
-    m.add_function(wrap_pyfunction!(bench::bench_update_seconds, m)?)?;
+    m.add_class::<replay::ReplayBuffer>()?;
+    #[cfg(feature = "test-hooks")]
+    {
+        m.add_function(wrap_pyfunction!(errors::raise_panic, m)?)?;
+        m.add_function(wrap_pyfunction!(bench::bench_env_seconds, m)?)?;
+        m.add_function(wrap_pyfunction!(bench::bench_update_seconds, m)?)?;
+    }
     Ok(())
 }

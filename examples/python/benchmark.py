@@ -13,6 +13,7 @@ times, and the median is reported. docs/results.md records the figures.
 
 import argparse
 import statistics
+import sys
 import time
 
 import numpy as np
@@ -68,6 +69,11 @@ def main():
     p.add_argument("--quick", action="store_true", help="a short run (a smoke test, not a figure)")
     p.add_argument("--rounds", type=int, default=5)
     args = p.parse_args()
+    if not hasattr(_core, "_bench_env_seconds"):
+        sys.exit(
+            "benchmark.py times the same work inside Rust through the package's test hooks; "
+            "build it with them: ./scripts/python-setup.sh --test-hooks"
+        )
     steps = 500 if args.quick else 5000
     rounds = 1 if args.quick else args.rounds
     updates = 5 if args.quick else 200

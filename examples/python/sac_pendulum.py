@@ -1,7 +1,8 @@
 """A SAC-style training loop in plain Python and numpy over dac_rs: the
 environment is dac_rs.make, the networks and their updates a dac_rs.Agent;
-the replay buffer, the schedule and the evaluation are the numpy below (the
-shape of a CleanRL script). `dac train` runs the same loop in Rust
+the replay buffer dac_rs.ReplayBuffer (the ring `dac train` uses); the
+schedule and the evaluation are the numpy below (the shape of a CleanRL
+script). `dac train` runs the same loop in Rust
 (docs/python.md compares the two). Prints each evaluation; returns the
 list of evaluation returns.
 
@@ -57,15 +58,8 @@ def main(argv=None):
     )
     rng = np.random.default_rng(args.seed)
 
-    # The replay buffer: preallocated numpy arrays, one row per transition.
     n = args.steps
-    buf = {
-        "obs": np.zeros((n, obs_dim), np.float32),
-        "action": np.zeros((n, act_dim), np.float32),
-        "reward": np.zeros(n, np.float32),
-        "next_obs": np.zeros((n, obs_dim), np.float32),
-        "mask": np.zeros(n, np.float32),
-    }
+    buffer = dac_rs.ReplayBuffer(obs_dim, act_dim, capacity=n, seed=args.seed)
 
     obs, _ = env.reset(seed=args.seed)
     episode_return, start, evals = 0.0, time.perf_counter(), []
@@ -75,9 +69,7 @@ def main(argv=None):
         else:
             action = agent.explore(obs)
         next_obs, reward, terminated, truncated, _ = env.step(action)
-        i = step - 1
-        buf["obs"][i], buf["action"][i], buf["reward"][i] = obs, action, reward
-        buf["next_obs"][i], buf["mask"][i] = next_obs, 0.0 if terminated else 1.0
+        buffer.add(obs, action, reward, next_obs, terminated)
         agent.on_agent_step(step)
         episode_return += reward
         obs = next_obs
@@ -87,8 +79,7 @@ def main(argv=None):
             episode_return = 0.0
 
         if step > args.initial_steps:
-            idx = rng.integers(0, step, size=agent.batch_size)
-            agent.update({k: v[idx] for k, v in buf.items()})
+            agent.update(buffer.sample(agent.batch_size))
 
         if step % args.eval_every == 0:
             evals.append(evaluate(agent, args.task, args.action_repeat, args.eval_episodes, args.seed + 1))

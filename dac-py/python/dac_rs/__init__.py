@@ -10,13 +10,14 @@ docs/python.md is the guide.
 """
 
 from ._core import Agent, __version__, algorithms as _algorithms, presets as _presets
-from ._core import resume, sweep, train
+from ._core import ReplayBuffer, resume, sweep, train
 from .envs import DmcEnv, DmcVectorEnv, make, make_vec, tasks
 
 __all__ = [
     "Agent",
     "DmcEnv",
     "DmcVectorEnv",
+    "ReplayBuffer",
     "algorithms",
     "make",
     "make_vec",
