@@ -286,6 +286,14 @@ MUTATIONS = [
         "    caught.lock().expect(\"not poisoned\").get_or_insert(err);\n    EnvError::Other(text)",
         "    drop(err);\n    let _ = caught;\n    EnvError::Other(text)",
     )]),
+    ("make_vec: a seed list's entries all given the first seed", PY_VEC, [(
+        "                slot.error = slot.env.reset(seeds[i], obs).err();",
+        "                slot.error = slot.env.reset(seeds[0], obs).err();",
+    )]),
+    ("make_vec: automatic threads keep the slower way", PY_VEC, [(
+        "                    let faster = median(std::mem::take(pooled)) < median(std::mem::take(serial));",
+        "                    let faster = median(std::mem::take(pooled)) > median(std::mem::take(serial));",
+    )]),
     ("train: Ctrl-C never seen", PY_TRAIN, [(
         "        stop: Some(stop),",
         "        stop: { drop(stop); None::<StopHook> },",

@@ -213,6 +213,17 @@ impl RawEnv {
         self.is_mujoco
     }
 
+    /// Seconds of one control step (before action repeat): the physics
+    /// timestep times the task's substeps (dm_control's
+    /// `control_timestep`), or the pendulum's `dt`.
+    #[getter]
+    fn control_timestep(&mut self) -> f64 {
+        match self.env().inner().dmc() {
+            Some(d) => d.sim().timestep() * d.info().n_sub_steps as f64,
+            None => dac_core::envs::pendulum::DT,
+        }
+    }
+
     /// dm_control's observation keys with their index ranges in the flat
     /// observation: `[(name, start, stop), ...]`.
     fn observation_keys(&mut self) -> PyResult<Vec<(String, usize, usize)>> {
@@ -505,8 +516,13 @@ pub fn tasks(py: Python<'_>) -> PyResult<Bound<'_, PyList>> {
     Ok(list)
 }
 
-/// Control steps of a DMC episode (1000): the time limit.
+/// Control steps of an episode of `task` (a DMC task's time limit, 1000;
+/// the pendulum's 200); without a task, the DMC one.
 #[pyfunction]
-pub fn episode_steps() -> usize {
-    dac_env::EPISODE_STEPS
+#[pyo3(signature = (task=None))]
+pub fn episode_steps(task: Option<&str>) -> usize {
+    match task {
+        Some("pendulum") => dac_core::envs::pendulum::EPISODE_STEPS,
+        _ => dac_env::EPISODE_STEPS,
+    }
 }

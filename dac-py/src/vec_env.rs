@@ -4,6 +4,14 @@
 //! `seed + i`, as `dac_rs.make(task, seed + i)` builds it; each is stepped
 //! by one thread at a time and depends on nothing else, so the results do
 //! not depend on the thread count.
+//!
+//! Handing a step to the thread pool and waiting for it costs tens of
+//! microseconds, more than a whole step of a cheap task. With automatic
+//! threads the first [`PROBE_STEPS`] steps alternate between stepping on
+//! the calling thread and on the pool, timed, and the faster way steps
+//! from then on: a vector env is never slower than stepping its
+//! environments one after another, and on an expensive task it uses the
+//! cores.
 
 use dac_core::env::{Env, EnvError};
 use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyUntypedArrayMethods};
@@ -11,6 +19,7 @@ use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use rayon::prelude::*;
 use std::sync::Mutex;
+use std::time::Instant;
 
 use crate::arrays::f32_array;
 use crate::env::{RepeatedEnv, make_repeated};
@@ -90,6 +99,30 @@ impl Slot {
     }
 }
 
+/// Steps of each way (serial, pooled) timed before automatic threads
+/// choose one.
+pub const PROBE_STEPS: usize = 8;
+
+/// How the steps are run.
+#[derive(Clone, Debug, PartialEq)]
+enum Stepping {
+    /// On the calling thread (`threads=1`, or chosen as faster).
+    Serial,
+    /// On the pool (`threads>1`, or chosen as faster).
+    Parallel,
+    /// Automatic threads, still timing both ways: seconds per step of
+    /// each so far.
+    Probing {
+        serial: Vec<f64>,
+        parallel: Vec<f64>,
+    },
+}
+
+fn median(mut xs: Vec<f64>) -> f64 {
+    xs.sort_by(f64::total_cmp);
+    xs[xs.len() / 2]
+}
+
 /// The native vector environment.
 #[pyclass(module = "dac_rs._core")]
 pub struct RawVecEnv {
@@ -97,6 +130,7 @@ pub struct RawVecEnv {
     // mutex only makes the object shareable between Python threads.
     slots: Mutex<Vec<Slot>>,
     pool: Option<rayon::ThreadPool>,
+    stepping: Stepping,
     mode: Autoreset,
     num_envs: usize,
     obs_dim: usize,
@@ -116,6 +150,7 @@ impl RawVecEnv {
     fn each(
         &mut self,
         py: Python<'_>,
+        parallel: bool,
         f: impl Fn(usize, &mut Slot, &mut [f32]) + Sync,
     ) -> PyResult<()> {
         let obs = self.obs.bind(py).clone();
@@ -123,7 +158,7 @@ impl RawVecEnv {
         let rows = obs.as_slice_mut()?;
         let d = self.obs_dim;
         let slots = self.slots.get_mut().unwrap_or_else(|p| p.into_inner());
-        match &self.pool {
+        match self.pool.as_ref().filter(|_| parallel) {
             Some(pool) => py.detach(|| {
                 pool.install(|| {
                     slots
@@ -134,6 +169,7 @@ impl RawVecEnv {
                 })
             }),
             None => {
+                // The GIL stays held: releasing it costs more than a cheap step.
                 for (i, (s, o)) in slots.iter_mut().zip(rows.chunks_mut(d)).enumerate() {
                     f(i, s, o);
                 }
@@ -180,8 +216,12 @@ impl RawVecEnv {
 #[pymethods]
 impl RawVecEnv {
     /// `num_envs` copies of `task`, environment `i` seeded `seed + i`,
-    /// stepped by `threads` threads (1: on the calling thread).
+    /// stepped by `threads` threads (1: on the calling thread); with
+    /// `auto_threads`, by the pool of `threads` or on the calling thread,
+    /// whichever the first steps measure faster.
     #[new]
+    #[pyo3(signature = (task, num_envs, seed, action_repeat, threads, autoreset_mode, auto_threads=false))]
+    #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
         task: &str,
@@ -190,6 +230,7 @@ impl RawVecEnv {
         action_repeat: usize,
         threads: usize,
         autoreset_mode: &str,
+        auto_threads: bool,
     ) -> PyResult<Self> {
         guard(|| {
             if num_envs == 0 {
@@ -231,9 +272,18 @@ impl RawVecEnv {
             } else {
                 None
             };
+            let stepping = match (&pool, auto_threads) {
+                (None, _) => Stepping::Serial,
+                (Some(_), false) => Stepping::Parallel,
+                (Some(_), true) => Stepping::Probing {
+                    serial: Vec::new(),
+                    parallel: Vec::new(),
+                },
+            };
             Ok(RawVecEnv {
                 slots: Mutex::new(slots),
                 pool,
+                stepping,
                 mode,
                 num_envs,
                 obs_dim,
@@ -260,24 +310,43 @@ impl RawVecEnv {
         self.obs_dim
     }
 
-    /// Threads that step the environments.
+    /// Threads that step the environments (with automatic threads: the
+    /// pool's, used where it measured faster).
     #[getter]
     fn threads(&self) -> usize {
         self.pool.as_ref().map_or(1, |p| p.current_num_threads())
     }
 
+    /// How steps run: `"serial"` (the calling thread), `"parallel"` (the
+    /// pool), or `"probing"` while automatic threads time both.
+    #[getter]
+    fn stepping(&self) -> &'static str {
+        match self.stepping {
+            Stepping::Serial => "serial",
+            Stepping::Parallel => "parallel",
+            Stepping::Probing { .. } => "probing",
+        }
+    }
+
     /// Resets every environment (those of `mask` only, where given),
-    /// environment `i` reseeded with `seed + i` if `seed` is given; returns
-    /// the observation array (the same array every call).
-    #[pyo3(signature = (seed=None, mask=None))]
+    /// environment `i` reseeded with `seeds[i]` where that is given (not
+    /// `None`); returns the observation array (the same array every call).
+    #[pyo3(signature = (seeds=None, mask=None))]
     fn reset<'py>(
         &mut self,
         py: Python<'py>,
-        seed: Option<u64>,
+        seeds: Option<Vec<Option<u64>>>,
         mask: Option<PyReadonlyArray1<'py, bool>>,
     ) -> PyResult<Bound<'py, PyArray2<f32>>> {
         guard(|| {
             let n = self.num_envs;
+            let seeds = seeds.unwrap_or_else(|| vec![None; n]);
+            if seeds.len() != n {
+                return Err(PyValueError::new_err(format!(
+                    "seed: a list of {} seeds for {n} environments; allowed: one per environment",
+                    seeds.len()
+                )));
+            }
             let mask: Option<Vec<bool>> = match &mask {
                 Some(m) if m.len() != n => {
                     return Err(PyValueError::new_err(format!(
@@ -288,15 +357,13 @@ impl RawVecEnv {
                 Some(m) => Some(m.as_slice()?.to_vec()),
                 None => None,
             };
-            self.each(py, |i, slot, obs| {
+            let parallel = self.stepping == Stepping::Parallel;
+            self.each(py, parallel, |i, slot, obs| {
                 if mask.as_ref().is_some_and(|m| !m[i]) {
                     return;
                 }
                 slot.needs_reset = false;
-                slot.error = slot
-                    .env
-                    .reset(seed.map(|s| s.wrapping_add(i as u64)), obs)
-                    .err();
+                slot.error = slot.env.reset(seeds[i], obs).err();
             })?;
             Ok(self.obs.bind(py).clone())
         })
@@ -324,9 +391,37 @@ impl RawVecEnv {
             let actions = f32_array("actions", actions, &[&[n, a]])?;
             let actions = actions.as_slice()?;
             let mode = self.mode;
-            self.each(py, |i, slot, obs| {
+            let parallel = match &self.stepping {
+                Stepping::Serial => false,
+                Stepping::Parallel => true,
+                // Alternate, so that both ways see the same stretch of
+                // episodes.
+                Stepping::Probing { serial, parallel } => parallel.len() < serial.len(),
+            };
+            let start = Instant::now();
+            self.each(py, parallel, |i, slot, obs| {
                 slot.step(mode, &actions[i * a..(i + 1) * a], obs)
             })?;
+            let seconds = start.elapsed().as_secs_f64();
+            if let Stepping::Probing {
+                serial,
+                parallel: pooled,
+            } = &mut self.stepping
+            {
+                if parallel {
+                    pooled.push(seconds);
+                } else {
+                    serial.push(seconds);
+                }
+                if pooled.len() == PROBE_STEPS && serial.len() == PROBE_STEPS {
+                    let faster = median(std::mem::take(pooled)) < median(std::mem::take(serial));
+                    self.stepping = if faster {
+                        Stepping::Parallel
+                    } else {
+                        Stepping::Serial
+                    };
+                }
+            }
             self.publish(py)?;
             Ok((
                 self.obs.bind(py).clone(),

@@ -11,6 +11,7 @@ list of evaluation returns.
 """
 
 import argparse
+from typing import Optional
 import time
 
 import numpy as np
@@ -18,7 +19,7 @@ import numpy as np
 import dac_rs
 
 
-def evaluate(agent, task, action_repeat, episodes, seed):
+def evaluate(agent: dac_rs.Agent, task: str, action_repeat: int, episodes: int, seed: int) -> float:
     """Mean return of the deterministic policy over `episodes` episodes."""
     env = dac_rs.make(task, seed=seed, action_repeat=action_repeat)
     returns = []
@@ -33,7 +34,7 @@ def evaluate(agent, task, action_repeat, episodes, seed):
     return float(np.mean(returns))
 
 
-def main(argv=None):
+def main(argv: Optional[list[str]] = None) -> list[float]:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--task", default="pendulum-swingup")
     p.add_argument("--algo", default="sac", help="any of dac_rs.algorithms()")
@@ -62,7 +63,8 @@ def main(argv=None):
     buffer = dac_rs.ReplayBuffer(obs_dim, act_dim, capacity=n, seed=args.seed)
 
     obs, _ = env.reset(seed=args.seed)
-    episode_return, start, evals = 0.0, time.perf_counter(), []
+    evals: list[float] = []
+    episode_return, start = 0.0, time.perf_counter()
     for step in range(1, n + 1):
         if step <= args.initial_steps:
             action = rng.uniform(-1.0, 1.0, act_dim).astype(np.float32)

@@ -12,7 +12,10 @@ use crate::env::{ActionSpec, Env, EnvError, EnvSnapshot, ObservationSpec, StepOu
 
 const MAX_SPEED: f64 = 8.0;
 const MAX_TORQUE: f64 = 2.0;
-const DT: f64 = 0.05;
+/// Seconds per step (gym's `dt`).
+pub const DT: f64 = 0.05;
+/// Steps of an episode: gym's time limit.
+pub const EPISODE_STEPS: usize = 200;
 const G: f64 = 10.0;
 const M: f64 = 1.0;
 const L: f64 = 1.0;
@@ -38,7 +41,7 @@ impl Pendulum {
             theta: 0.0,
             speed: 0.0,
             t: 0,
-            horizon: 200,
+            horizon: EPISODE_STEPS,
             running: false,
             rng: Xoshiro256PlusPlus::seed_from_u64(0),
         }

@@ -9,6 +9,8 @@ BRO and their presets) on numpy arrays, on the project's Rust core.
 docs/python.md is the guide.
 """
 
+from __future__ import annotations
+
 from ._core import Agent, __version__, algorithms as _algorithms, presets as _presets
 from ._core import ReplayBuffer, resume, sweep, train
 from .envs import DmcEnv, DmcVectorEnv, make, make_vec, tasks
@@ -30,11 +32,11 @@ __all__ = [
 ]
 
 
-def algorithms():
+def algorithms() -> dict[str, str]:
     """The algorithms, as ``{name: description}``."""
     return dict(_algorithms())
 
 
-def presets():
+def presets() -> dict[str, dict[str, str]]:
     """The presets, as ``{name: {"algo": ..., "paper": ...}}``."""
     return {name: {"algo": algo, "paper": paper} for name, algo, paper in _presets()}

@@ -42,6 +42,110 @@ def test_registered_with_gymnasium():
     env = gym.make("dac_rs/walker-walk-v0", seed=1)
     obs, _ = env.reset(seed=3)
     assert obs.shape == (24,)
+    spec = gym.spec("dac_rs/walker-walk-v0")
+    assert spec.max_episode_steps == 1000 and spec.kwargs == {"task": "walker-walk"}
+    assert spec.vector_entry_point == "dac_rs.envs:DmcVectorEnv"
+    assert gym.spec("dac_rs/pendulum-v0").max_episode_steps == 200
+    assert env.spec.max_episode_steps == 1000 and isinstance(env.unwrapped, dac_rs.DmcEnv)
+    check_env(env.unwrapped)
+    # make_vec reaches the project's vector env through vector_entry_point,
+    # with the make kwargs; Gymnasium's own SyncVectorEnv where asked.
+    venv = gym.make_vec("dac_rs/walker-walk-v0", 3, action_repeat=2, seed=5)
+    assert isinstance(venv, dac_rs.DmcVectorEnv) and venv.num_envs == 3
+    assert venv.spec.id == "dac_rs/walker-walk-v0"
+    assert venv.reset(seed=0)[0].shape == (3, 24)
+    sync = gym.make_vec("dac_rs/walker-walk-v0", 2, vectorization_mode="sync")
+    assert isinstance(sync, gym.vector.SyncVectorEnv)
+    with pytest.raises(ValueError, match="max_episode_steps: 10 is below the task's own episode of 500"):
+        gym.make_vec("dac_rs/walker-walk-v0", 2, action_repeat=2, max_episode_steps=10)
+
+
+# dm_control's control timesteps (each suite file's _CONTROL_TIMESTEP, or
+# the model's timestep where it steps once): one `step` is action_repeat
+# of them; the pendulum's is gym's dt.
+CONTROL_TIMESTEP = {
+    "cheetah-run": 0.01, "walker-walk": 0.025, "finger-spin": 0.02,
+    "humanoid-walk": 0.025, "quadruped-run": 0.02, "cartpole-swingup": 0.01, "pendulum": 0.05,
+}
+
+
+@pytest.mark.parametrize("task", sorted(CONTROL_TIMESTEP))
+def test_render_fps_is_the_tasks_control_rate(task):
+    for repeat in (1, 2):
+        fps = 1 / (CONTROL_TIMESTEP[task] * repeat)
+        assert dac_rs.make(task, seed=0, action_repeat=repeat).metadata["render_fps"] == pytest.approx(fps)
+        venv = dac_rs.make_vec(task, 2, seed=0, action_repeat=repeat, threads=1)
+        assert venv.metadata["render_fps"] == pytest.approx(fps)
+
+
+def _gymnasium_sync(task, n, seed, mode):
+    """Gymnasium's own vector env over single dac_rs envs: the reference
+    implementation of seeding and autoreset."""
+    fns = [lambda i=i: dac_rs.make(task, seed=seed + i, action_repeat=4) for i in range(n)]
+    return gym.vector.SyncVectorEnv(fns, autoreset_mode=gym.vector.AutoresetMode(mode))
+
+
+@pytest.mark.parametrize("mode", ["NextStep", "SameStep", "Disabled"])
+def test_make_vec_equals_gymnasiums_sync_vector_env(mode):
+    n, task, seed = 3, "cartpole-swingup", 2
+    ours = gym.make_vec(f"dac_rs/{task}-v0", n, seed=seed, action_repeat=4,
+                        autoreset_mode=gym.vector.AutoresetMode(mode))
+    theirs = _gymnasium_sync(task, n, seed, mode)
+    rng = np.random.default_rng(1)
+    # An int seed, a seed list with a None (that env continues its
+    # generator), and no seed.
+    for reset_seed in (7, [3, None, 9], None):
+        a, b = ours.reset(seed=reset_seed)[0], theirs.reset(seed=reset_seed)[0]
+        assert np.array_equal(a, b), reset_seed
+        ends = 0
+        for t in range(300):
+            action = rng.uniform(-1, 1, (n, 1)).astype(np.float32)
+            got, want = ours.step(action), theirs.step(action)
+            for k in range(4):
+                assert np.array_equal(got[k], want[k]), (reset_seed, t, k)
+            if mode == "SameStep" and want[4].get("_final_obs") is not None and want[4]["_final_obs"].any():
+                ends += 1
+                assert np.array_equal(got[4]["_final_obs"], want[4]["_final_obs"])
+                for i in np.flatnonzero(want[4]["_final_obs"]):
+                    assert np.array_equal(got[4]["final_obs"][i], want[4]["final_obs"][i])
+            done = got[2] | got[3]
+            if mode == "Disabled" and done.any():
+                ends += 1
+                mask = {"reset_mask": done}
+                assert np.array_equal(ours.reset(options=mask)[0], theirs.reset(options=mask)[0])
+            if mode == "NextStep":
+                ends += int(done.any())
+        assert ends > 0, "the run crossed an episode end"
+    with pytest.raises(ValueError, match="a list of 2 seeds for 3 environments"):
+        ours.reset(seed=[1, 2])
+    with pytest.raises(TypeError, match="list entries must be int or None"):
+        ours.reset(seed=[1, 2.5, 3])
+
+
+def test_automatic_threads_step_a_cheap_task_serially():
+    venv = dac_rs.make_vec("pendulum", 8, seed=0)
+    venv.reset(seed=0)
+    cores = len(os.sched_getaffinity(0))
+    assert venv.stepping == ("probing" if cores > 1 else "serial")
+    for _ in range(16):
+        venv.step(venv.action_space.sample())
+    # A pendulum step (well under a microsecond) never pays for the hand-off.
+    assert venv.stepping == "serial"
+    assert dac_rs.make_vec("pendulum", 8, seed=0, threads=1).stepping == "serial"
+    if cores > 1:
+        assert dac_rs.make_vec("pendulum", 8, seed=0, threads=2).stepping == "parallel"
+
+
+def test_automatic_threads_give_the_same_steps():
+    rng = np.random.default_rng(3)
+    actions = rng.uniform(-1, 1, (40, 4, 6)).astype(np.float32)
+    runs = []
+    for threads in (None, 1):
+        venv = dac_rs.make_vec("cheetah-run", 4, seed=0, threads=threads)
+        obs = [venv.reset(seed=0)[0]]
+        obs += [venv.step(a)[0] for a in actions]
+        runs.append(np.stack(obs))
+    assert np.array_equal(runs[0], runs[1])
 
 
 def test_keyword_variants_equal_the_cli_spelling():
