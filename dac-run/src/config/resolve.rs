@@ -43,7 +43,8 @@ impl RunConfig {
                 .map(|a| a.name())
                 .filter(|&n| n != algo.name())
                 .collect();
-            algo.check_file(&without_logging_keys(text)?, &others)
+            check_tensorboard(text)?;
+            algo.check_file(text, &others)
                 .map_err(|e| anyhow!("{e}"))?;
         }
         let task = match user.get("task") {
@@ -104,28 +105,14 @@ impl RunConfig {
     }
 }
 
-/// The run keys checked here rather than by the registry's file check
-/// (`Algorithm::check_file`, whose list of run keys predates them): each a
-/// boolean that decides only what the run logs.
-const LOGGING_KEYS: [&str; 1] = ["tensorboard"];
-
-/// `text` for the registry's file check: without [`LOGGING_KEYS`], each
-/// checked here to be a boolean (the text as it is when it has none).
-fn without_logging_keys(text: &str) -> Result<std::borrow::Cow<'_, str>> {
-    let mut t = toml::from_str::<Table>(text).map_err(|e| anyhow!("{e}"))?;
-    let mut found = false;
-    for key in LOGGING_KEYS {
-        match t.remove(key) {
-            None => {}
-            Some(Value::Boolean(_)) => found = true,
-            Some(v) => bail!("invalid config: `{key}` = {v}; allowed: true or false"),
-        }
+/// Refuses a `tensorboard` that is not a boolean, naming the key (the
+/// registry's file check would name only the types).
+fn check_tensorboard(text: &str) -> Result<()> {
+    let t = toml::from_str::<Table>(text).map_err(|e| anyhow!("{e}"))?;
+    match t.get("tensorboard") {
+        None | Some(Value::Boolean(_)) => Ok(()),
+        Some(v) => bail!("invalid config: `tensorboard` = {v}; allowed: true or false"),
     }
-    Ok(if found {
-        std::borrow::Cow::Owned(toml::to_string(&t)?)
-    } else {
-        std::borrow::Cow::Borrowed(text)
-    })
 }
 
 /// The algorithm of a config: the user's `algo`, else the preset's, else

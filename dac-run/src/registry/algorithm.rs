@@ -173,7 +173,7 @@ impl<C: AlgoConfig> OnBackend for BuildAgent<C> {
 
 /// The keys of a run config outside the algorithm's table; a config file
 /// may hold any of them.
-pub const RUN_KEYS: [&str; 11] = [
+pub const RUN_KEYS: [&str; 12] = [
     "task",
     "algo",
     "preset",
@@ -184,6 +184,7 @@ pub const RUN_KEYS: [&str; 11] = [
     "checkpoint_every",
     "keep_checkpoint",
     "video_every",
+    "tensorboard",
     "trainer",
 ];
 
@@ -219,7 +220,7 @@ impl<'de, C: AlgoConfig> Visitor<'de> for FileCheck<'_, C> {
                 "metrics_every" | "checkpoint_every" | "video_every" => {
                     map.next_value::<u64>().map(drop)?
                 }
-                "keep_checkpoint" => map.next_value::<bool>().map(drop)?,
+                "keep_checkpoint" | "tensorboard" => map.next_value::<bool>().map(drop)?,
                 "trainer" => map.next_value::<TrainerConfig>().map(drop)?,
                 k if k == self.name => map.next_value::<C>().map(drop)?,
                 k if self.others.contains(&k) => map.next_value::<IgnoredAny>().map(drop)?,
