@@ -25,7 +25,7 @@ if [ ! -x "$VENV/bin/python" ]; then
   python3 -m venv "$VENV"
 fi
 "$VENV/bin/python" -m pip install -q --disable-pip-version-check \
-  "maturin>=1.9.4,<2" "numpy>=1.21" "gymnasium>=1.1" "pytest>=7" "tensorboard>=2.14" "mypy>=1.10"
+  "maturin>=1.9.4,<2" "numpy>=1.21" "gymnasium[mujoco]>=1.1" "pytest>=7" "tensorboard>=2.14" "mypy>=1.10"
 WHEELS="$(mktemp -d)"
 trap 'rm -rf "$WHEELS"' EXIT
 # The wheel links Debian's libmujoco (scripts/setup.sh): a plain linux wheel

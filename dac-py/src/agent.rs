@@ -146,11 +146,14 @@ impl Agent {
 
     /// Loads an agent file (`agent.safetensors` of a run, a checkpoint,
     /// or one `save` wrote) or a run directory's agent, with the config
-    /// recorded in it; `backend` and `threads` may differ from the run's.
+    /// recorded in it (also of a run on the user's own environment, which
+    /// it does not need); `backend` and `threads` may differ from the run's.
     #[staticmethod]
     #[pyo3(signature = (path, backend=None, threads=None))]
     fn load(path: PathBuf, backend: Option<&str>, threads: Option<usize>) -> PyResult<Self> {
         guard(|| {
+            // A run on the user's own environment loads without it.
+            let _stand_in = crate::user_env::stand_in_for_saved(&path);
             let (mut config, state, file) =
                 dac_run::run::evaluate::saved_agent(&path, None).map_err(runtime_error)?;
             let (_, info) = checkpoint::load_agent(&file).map_err(runtime_error)?;

@@ -314,3 +314,35 @@ impl Drop for PyEnv {
         });
     }
 }
+
+/// The task recorded with a saved agent (`path` an agent file or a run
+/// directory), if it can be read.
+fn saved_task(path: &std::path::Path) -> Option<String> {
+    let text = if path.is_file() {
+        dac_run::run::checkpoint::load_agent(path).ok()?.1.config?
+    } else {
+        std::fs::read_to_string(path.join("config.toml")).ok()?
+    };
+    let table: toml::Table = toml::from_str(&text).ok()?;
+    table.get("task")?.as_str().map(str::to_string)
+}
+
+/// While the guard lives, the user's environment a saved agent was trained
+/// on (a name the registry does not know) resolves to a stand-in that
+/// refuses to be built: loading an agent needs its config, not its
+/// environment. `None` where nothing needs standing in.
+pub fn stand_in_for_saved(path: &std::path::Path) -> Option<dac_run::registry::Provided> {
+    let task = saved_task(path)?;
+    let registry = dac_run::registry::current();
+    if registry.check_task(&task).is_ok() || task.contains('@') {
+        return None;
+    }
+    let name = task.clone();
+    dac_run::registry::provide_env(&task, move |_| {
+        anyhow::bail!(
+            "the environment {name:?} of this agent's run is not given; \
+             allowed: dac_rs.train/resume with env="
+        )
+    })
+    .ok()
+}

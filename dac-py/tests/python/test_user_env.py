@@ -83,6 +83,11 @@ def test_a_gymnasium_id_trains_with_the_run_directory(tmp_path):
 def test_a_factory_run_stopped_and_resumed_equals_the_run_straight_through(tmp_path):
     dac_rs.train(CONFIG, tmp_path / "straight", env=drift, progress=False)
     assert 'task = "drift"' in (tmp_path / "straight" / "config.toml").read_text()
+    # The agent loads without its environment, and saves and loads again.
+    agent = dac_rs.Agent.load(tmp_path / "straight")
+    assert (agent.obs_dim, agent.action_dim, agent.algo) == (2, 1, "sac")
+    agent.save(tmp_path / "copy.safetensors")
+    assert dac_rs.Agent.load(tmp_path / "copy.safetensors").updates == agent.updates > 0
 
     def stop(record):
         raise ZeroDivisionError("stop here")
@@ -182,3 +187,19 @@ def test_envs_it_cannot_train_on_are_refused_by_name(tmp_path):
         dac_rs.train(CONFIG, tmp_path / "e", env=3, progress=False)
     with pytest.raises(gym.error.Error):
         dac_rs.train(CONFIG, tmp_path / "f", env="NoSuchEnv-v0", progress=False)
+
+
+def test_a_gymnasium_mujoco_task_trains_by_its_id(tmp_path):
+    # Hopper-v5 (gymnasium[mujoco]): float64 observations, and episodes that
+    # end as terminal when the hopper falls.
+    config = {**CONFIG, "trainer": {**CONFIG["trainer"], "total_steps": 400, "initial_steps": 300,
+                                    "eval_every": 400}}
+    summary = dac_rs.train(config, tmp_path / "hopper", env="Hopper-v5", progress=False)
+    assert summary["complete"]
+    assert gym.make("Hopper-v5").observation_space.dtype == np.float64
+    agent = dac_rs.Agent.load(tmp_path / "hopper")
+    assert (agent.obs_dim, agent.action_dim) == (11, 3)
+    ends = [int(line.split(",")[0]) for line in (tmp_path / "hopper" / "episodes.csv").read_text().splitlines()[1:]]
+    # Random actions topple the hopper within tens of steps: many episodes,
+    # each far shorter than the 1000-step time limit.
+    assert len(ends) > 5 and max(b - a for a, b in zip([0] + ends, ends)) < 1000
