@@ -44,8 +44,7 @@ impl RunConfig {
                 .filter(|&n| n != algo.name())
                 .collect();
             check_tensorboard(text)?;
-            algo.check_file(text, &others)
-                .map_err(|e| anyhow!("{e}"))?;
+            algo.check_file(text, &others).map_err(|e| anyhow!("{e}"))?;
         }
         let task = match user.get("task") {
             None => "cheetah-run".to_string(),
