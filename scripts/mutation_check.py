@@ -291,8 +291,12 @@ MUTATIONS = [
         "                slot.error = slot.env.reset(seeds[0], obs).err();",
     )]),
     ("make_vec: automatic threads keep the slower way", PY_VEC, [(
-        "                    let faster = median(std::mem::take(pooled)) < median(std::mem::take(serial));",
-        "                    let faster = median(std::mem::take(pooled)) > median(std::mem::take(serial));",
+        "                        < PARALLEL_MARGIN * median(std::mem::take(serial));",
+        "                        > PARALLEL_MARGIN * median(std::mem::take(serial));",
+    )]),
+    ("make_vec: automatic threads never time again", PY_VEC, [(
+        "                if *since == REPROBE_EVERY {",
+        "                if *since == usize::MAX {",
     )]),
     ("train: Ctrl-C never seen", PY_TRAIN, [(
         "        stop: Some(stop),",

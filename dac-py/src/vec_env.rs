@@ -7,11 +7,11 @@
 //!
 //! Handing a step to the thread pool and waiting for it costs tens of
 //! microseconds, more than a whole step of a cheap task. With automatic
-//! threads the first [`PROBE_STEPS`] steps alternate between stepping on
-//! the calling thread and on the pool, timed, and the faster way steps
-//! from then on: a vector env is never slower than stepping its
-//! environments one after another, and on an expensive task it uses the
-//! cores.
+//! threads the first [`PROBE_STEPS`] steps run on the calling thread and
+//! the next as many on the pool, timed, and the faster way steps from then
+//! on, timed again every [`REPROBE_EVERY`] steps: a vector env is never
+//! slower than stepping its environments one after another, and on an
+//! expensive task it uses the cores.
 
 use dac_core::env::{Env, EnvError};
 use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyUntypedArrayMethods};
@@ -101,7 +101,16 @@ impl Slot {
 
 /// Steps of each way (serial, pooled) timed before automatic threads
 /// choose one.
-pub const PROBE_STEPS: usize = 8;
+pub const PROBE_STEPS: usize = 16;
+
+/// The pool is chosen only where its median step takes at most this
+/// fraction of the serial one: where the two are close, the calling
+/// thread, which other work on the machine cannot delay.
+pub const PARALLEL_MARGIN: f64 = 0.9;
+
+/// Steps after which automatic threads time both ways again: the other
+/// work on the machine, which decides what the pool gains, changes.
+pub const REPROBE_EVERY: usize = 4096;
 
 /// How the steps are run.
 #[derive(Clone, Debug, PartialEq)]
@@ -131,6 +140,8 @@ pub struct RawVecEnv {
     slots: Mutex<Vec<Slot>>,
     pool: Option<rayon::ThreadPool>,
     stepping: Stepping,
+    /// Automatic threads: steps since the last choice.
+    auto: Option<usize>,
     mode: Autoreset,
     num_envs: usize,
     obs_dim: usize,
@@ -272,6 +283,7 @@ impl RawVecEnv {
             } else {
                 None
             };
+            let auto = (pool.is_some() && auto_threads).then_some(0);
             let stepping = match (&pool, auto_threads) {
                 (None, _) => Stepping::Serial,
                 (Some(_), false) => Stepping::Parallel,
@@ -284,6 +296,7 @@ impl RawVecEnv {
                 slots: Mutex::new(slots),
                 pool,
                 stepping,
+                auto,
                 mode,
                 num_envs,
                 obs_dim,
@@ -394,9 +407,10 @@ impl RawVecEnv {
             let parallel = match &self.stepping {
                 Stepping::Serial => false,
                 Stepping::Parallel => true,
-                // Alternate, so that both ways see the same stretch of
-                // episodes.
-                Stepping::Probing { serial, parallel } => parallel.len() < serial.len(),
+                // The serial steps first, in a block: alternating would
+                // time them beside the pool's workers still spinning after
+                // a pooled step, on the cores the serial step needs.
+                Stepping::Probing { serial, .. } => serial.len() == PROBE_STEPS,
             };
             let start = Instant::now();
             self.each(py, parallel, |i, slot, obs| {
@@ -414,11 +428,21 @@ impl RawVecEnv {
                     serial.push(seconds);
                 }
                 if pooled.len() == PROBE_STEPS && serial.len() == PROBE_STEPS {
-                    let faster = median(std::mem::take(pooled)) < median(std::mem::take(serial));
+                    let faster = median(std::mem::take(pooled))
+                        < PARALLEL_MARGIN * median(std::mem::take(serial));
                     self.stepping = if faster {
                         Stepping::Parallel
                     } else {
                         Stepping::Serial
+                    };
+                    self.auto = Some(0);
+                }
+            } else if let Some(since) = &mut self.auto {
+                *since += 1;
+                if *since == REPROBE_EVERY {
+                    self.stepping = Stepping::Probing {
+                        serial: Vec::new(),
+                        parallel: Vec::new(),
                     };
                 }
             }

@@ -127,10 +127,21 @@ def test_automatic_threads_step_a_cheap_task_serially():
     venv.reset(seed=0)
     cores = len(os.sched_getaffinity(0))
     assert venv.stepping == ("probing" if cores > 1 else "serial")
-    for _ in range(16):
+    for _ in range(32):
         venv.step(venv.action_space.sample())
     # A pendulum step (well under a microsecond) never pays for the hand-off.
     assert venv.stepping == "serial"
+    if cores > 1:
+        # Timed again after 4096 steps (what else runs on the machine changes).
+        actions = np.zeros((8, 1), np.float32)
+        for _ in range(4095):
+            venv.step(actions)
+        assert venv.stepping == "serial"
+        venv.step(actions)
+        assert venv.stepping == "probing"
+        for _ in range(32):
+            venv.step(actions)
+        assert venv.stepping == "serial"
     assert dac_rs.make_vec("pendulum", 8, seed=0, threads=1).stepping == "serial"
     if cores > 1:
         assert dac_rs.make_vec("pendulum", 8, seed=0, threads=2).stepping == "parallel"
