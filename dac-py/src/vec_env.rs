@@ -7,8 +7,8 @@
 //!
 //! Handing a step to the thread pool and waiting for it costs tens of
 //! microseconds, more than a whole step of a cheap task. With automatic
-//! threads the first [`PROBE_STEPS`] steps run on the calling thread and
-//! the next as many on the pool, timed, and the faster way steps from then
+//! threads the first 2 x [`PROBE_STEPS`] steps alternate between the
+//! calling thread and the pool, timed, and the faster way steps from then
 //! on, timed again every [`REPROBE_EVERY`] steps: a vector env is never
 //! slower than stepping its environments one after another, and on an
 //! expensive task it uses the cores.
@@ -407,10 +407,13 @@ impl RawVecEnv {
             let parallel = match &self.stepping {
                 Stepping::Serial => false,
                 Stepping::Parallel => true,
-                // The serial steps first, in a block: alternating would
-                // time them beside the pool's workers still spinning after
-                // a pooled step, on the cores the serial step needs.
-                Stepping::Probing { serial, .. } => serial.len() == PROBE_STEPS,
+                // Alternate, so that both ways see the same stretch of
+                // episodes (a humanoid's first steps, in the air, are
+                // cheaper than those after it lands). A serial step right
+                // after a pooled one shares the cores with the pool's
+                // workers still spinning, which favours the pool: hence
+                // PARALLEL_MARGIN.
+                Stepping::Probing { serial, parallel } => parallel.len() < serial.len(),
             };
             let start = Instant::now();
             self.each(py, parallel, |i, slot, obs| {

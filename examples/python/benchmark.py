@@ -45,7 +45,7 @@ def vec_env_seconds(
     venv = dac_rs.make_vec(task, n, seed=0, threads=threads)
     venv.reset(seed=0)
     batch = np.ascontiguousarray(np.repeat(actions[:, None, :], n, axis=1))
-    for t in range(20):  # warm the pool up; automatic threads choose here
+    for t in range(40):  # warm the pool up; automatic threads choose in the first 32
         venv.step(batch[t])
     start = time.perf_counter()
     for t in range(steps):
@@ -143,13 +143,15 @@ def main() -> None:
         vec1: list[float] = []
         vecn: list[float] = []
         dm_async: list[float] = []
+        chosen: list[str] = []
         vec_steps = max(steps // 8, 21)
         for _ in range(rounds):  # interleaved
             py.append(python_env_seconds(task, steps, actions))
             rust.append(bench_env(task, steps, actions.ravel().tolist(), 0))
             singles.append(singles_seconds(task, vec_steps, actions, 8))
-            seconds, _, chosen = vec_env_seconds(task, vec_steps, actions, 8)
+            seconds, _, way = vec_env_seconds(task, vec_steps, actions, 8)
             auto.append(seconds)
+            chosen.append(way)
             vec1.append(vec_env_seconds(task, vec_steps, actions, 8, threads=1)[0])
             seconds, threads, _ = vec_env_seconds(task, vec_steps, actions, 8, threads=_cores())
             vecn.append(seconds)
@@ -174,7 +176,7 @@ def main() -> None:
 
         line = (
             f"{'8 envs':>14}: loop of singles {rate(singles):8.0f} steps/s  "
-            f"make_vec(8) {rate(auto):8.0f} ({chosen}), {rate(vec1):8.0f} on 1 thread, "
+            f"make_vec(8) {rate(auto):8.0f} ({', '.join(sorted(set(chosen)))}), {rate(vec1):8.0f} on 1 thread, "
             f"{rate(vecn):8.0f} on {threads}"
         )
         if task != "pendulum":
