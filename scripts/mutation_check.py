@@ -147,7 +147,8 @@ SWEEPFILE_AXES = "dac-run/src/sweep/sweepfile/axes.rs"
 SLURM = "dac-run/src/sweep/slurm.rs"
 CLI_MOD = "dac-run/src/cli/mod.rs"
 CLI_ARGS = "dac-run/src/cli/args.rs"
-TB = "dac-run/src/run/tensorboard.rs"
+TB = "dac-run/src/run/tensorboard/mod.rs"
+TB_PROTO = "dac-run/src/run/tensorboard/proto.rs"
 
 PY_VEC = "dac-py/src/vec_env.rs"
 PY_AGENT = "dac-py/src/agent.rs"
@@ -173,11 +174,11 @@ MUTATIONS = [
         "    let len = (data.len() as u64).to_le_bytes();",
         "    let len = (data.len() as u64).to_be_bytes();",
     )]),
-    ("tensorboard: session_log under log_message's field number", TB, [
+    ("tensorboard: session_log under log_message's field number", TB_PROTO, [
         ('#[prost(oneof = "event::What", tags = "3, 5, 7")]',
          '#[prost(oneof = "event::What", tags = "3, 5, 6")]'),
-        ('            #[prost(message, tag = "7")]\n            SessionLog(',
-         '            #[prost(message, tag = "6")]\n            SessionLog('),
+        ('        #[prost(message, tag = "7")]\n        SessionLog(',
+         '        #[prost(message, tag = "6")]\n        SessionLog('),
     ]),
     ("tensorboard: a resumed session's START at the checkpoint's step", TB, [(
         "        writer.session_start(step + 1)?;",
