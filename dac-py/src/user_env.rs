@@ -69,12 +69,26 @@ impl UserEnv {
     /// seed, named `name` (the config's `task`) or after the factory
     /// (its `__name__`, `python-env` for a lambda).
     pub fn from_arg(env: &Bound<'_, PyAny>, name: Option<String>) -> PyResult<Self> {
+        // A `gymnasium:ID` name is rebuilt from ID by resume: it must be
+        // the environment given.
+        let refuse = |n: &str, given: &str| {
+            PyValueError::new_err(format!(
+                "config: `task` = {n:?} names a Gymnasium id, but env= gives {given}; \
+                 allowed: the same id, a name without {GYMNASIUM_PREFIX:?}, or no `task`"
+            ))
+        };
         if let Ok(id) = env.extract::<String>() {
             let mut e = Self::gymnasium(&id);
             if let Some(n) = name {
+                if n.starts_with(GYMNASIUM_PREFIX) && n != e.name {
+                    return Err(refuse(&n, &format!("{id:?}")));
+                }
                 e.name = n;
             }
             return Ok(e);
+        }
+        if let Some(n) = name.as_deref().filter(|n| n.starts_with(GYMNASIUM_PREFIX)) {
+            return Err(refuse(n, "a factory"));
         }
         if !env.is_callable() {
             return Err(PyTypeError::new_err(format!(

@@ -183,6 +183,10 @@ def test_envs_it_cannot_train_on_are_refused_by_name(tmp_path):
         dac_rs.train(CONFIG, tmp_path / "c", env=unbounded, progress=False)
     with pytest.raises(ValueError, match=r"`task` = \"cheetah-run\" is a built-in task"):
         dac_rs.train({**CONFIG, "task": "cheetah-run"}, tmp_path / "d", env=drift, progress=False)
+    with pytest.raises(ValueError, match=r"`task` = \"gymnasium:Pendulum-v1\" names a Gymnasium id, but env= gives \"Hopper-v5\""):
+        dac_rs.train({**CONFIG, "task": "gymnasium:Pendulum-v1"}, tmp_path / "g", env="Hopper-v5", progress=False)
+    with pytest.raises(ValueError, match="names a Gymnasium id, but env= gives a factory"):
+        dac_rs.train({**CONFIG, "task": "gymnasium:Pendulum-v1"}, tmp_path / "h", env=drift, progress=False)
     with pytest.raises(TypeError, match=r"env: expected a registered Gymnasium id \(str\) or a factory"):
         dac_rs.train(CONFIG, tmp_path / "e", env=3, progress=False)
     with pytest.raises(gym.error.Error):
