@@ -299,6 +299,14 @@ MUTATIONS = [
         "                if *since == REPROBE_EVERY {",
         "                if *since == usize::MAX {",
     )]),
+    ("user env: get_state never used for a mid-episode checkpoint", PY_USER_ENV, [(
+        '        if !env.hasattr("get_state")? || !env.hasattr("set_state")? {',
+        '        if true || !env.hasattr("set_state")? {',
+    )]),
+    ("user env: the mid-episode state not restored", PY_USER_ENV, [(
+        '        self.env.bind(py).call_method1("set_state", (state,))?;',
+        '        let _ = state;',
+    )]),
     ("train: Ctrl-C never seen", PY_TRAIN, [(
         "        stop: Some(stop),",
         "        stop: { drop(stop); None::<StopHook> },",

@@ -9,9 +9,10 @@
 //! and action spaces (finite action bounds). It comes from a factory
 //! (`factory(seed)`) or a registered Gymnasium id (`gymnasium.make(id)`,
 //! under the task name `gymnasium:ID`). The runner seeds every episode's
-//! `reset`, so a run that resumes at an episode boundary (the only
-//! checkpoints such an environment allows) continues exactly where a
-//! deterministic environment would have been.
+//! `reset`, so a run that resumes at an episode boundary continues exactly
+//! where a deterministic environment would have been; an environment that
+//! offers `get_state()`/`set_state(state)` (a picklable state) is also
+//! checkpointed mid-episode.
 //!
 //! What the environment gets wrong is a Python exception raised from the
 //! run call, naming the method and the value: spaces it cannot train on,
@@ -302,7 +303,71 @@ impl PyEnv {
     }
 }
 
+/// The snapshot keys of a Python environment's pickled state: its byte
+/// count, and the bytes packed eight to a u64 (little-endian).
+const STATE_LEN: &str = "python_state_len";
+const STATE_BYTES: &str = "python_state";
+
+impl PyEnv {
+    /// `pickle.dumps(env.get_state())`, where the environment has
+    /// `get_state`; `Ok(None)` where it has not.
+    fn try_snapshot(&self, py: Python<'_>) -> PyResult<Option<Vec<u8>>> {
+        let env = self.env.bind(py);
+        if !env.hasattr("get_state")? || !env.hasattr("set_state")? {
+            return Ok(None);
+        }
+        let state = env.call_method0("get_state")?;
+        let bytes = py.import("pickle")?.call_method1("dumps", (state,))?;
+        Ok(Some(bytes.extract()?))
+    }
+
+    fn try_restore(&self, py: Python<'_>, bytes: &[u8]) -> PyResult<()> {
+        let state = py
+            .import("pickle")?
+            .call_method1("loads", (pyo3::types::PyBytes::new(py, bytes),))?;
+        self.env.bind(py).call_method1("set_state", (state,))?;
+        Ok(())
+    }
+}
+
 impl Env for PyEnv {
+    /// The environment's own state where it offers one (`get_state()`
+    /// returning a picklable value, and `set_state(state)`), so that a
+    /// checkpoint may fall mid-episode; `None` otherwise (a failing
+    /// `get_state` too: the checkpoint then waits for the episode's end).
+    fn snapshot(&self) -> Option<dac_core::env::EnvSnapshot> {
+        let bytes = Python::attach(|py| self.try_snapshot(py)).ok()??;
+        let mut snap = dac_core::env::EnvSnapshot::default();
+        snap.u64s.insert(STATE_LEN.into(), vec![bytes.len() as u64]);
+        let words = bytes
+            .chunks(8)
+            .map(|c| {
+                let mut w = [0u8; 8];
+                w[..c.len()].copy_from_slice(c);
+                u64::from_le_bytes(w)
+            })
+            .collect();
+        snap.u64s.insert(STATE_BYTES.into(), words);
+        Some(snap)
+    }
+
+    fn restore(&mut self, snapshot: &dac_core::env::EnvSnapshot) -> Result<(), EnvError> {
+        let len = snapshot.u64(STATE_LEN)? as usize;
+        let words = snapshot
+            .u64s
+            .get(STATE_BYTES)
+            .ok_or_else(|| EnvError::Other(format!("env snapshot: no `{STATE_BYTES}`")))?;
+        let mut bytes: Vec<u8> = words.iter().flat_map(|w| w.to_le_bytes()).collect();
+        if bytes.len() < len {
+            return Err(EnvError::Other(format!(
+                "env snapshot: `{STATE_BYTES}` holds {} bytes, its length says {len}",
+                bytes.len()
+            )));
+        }
+        bytes.truncate(len);
+        Python::attach(|py| self.try_restore(py, &bytes)).map_err(|e| fail(&self.caught, e))
+    }
+
     fn observation_spec(&self) -> ObservationSpec {
         ObservationSpec { dim: self.obs_dim }
     }

@@ -4,6 +4,8 @@ a factory, `dac_rs.resume` continuing it exactly at an episode boundary,
 `dac_rs.sweep` over seeds, and each way an environment can be wrong as a
 clear Python error that leaves the run directory resumable."""
 
+import json
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -63,6 +65,22 @@ def drift(seed):
     return Drift()
 
 
+class StatefulDrift(Drift):
+    """Drift with the opt-in state API: the runner may checkpoint it
+    mid-episode."""
+
+    def get_state(self):
+        return {"x": self.x, "t": self.t, "rng": self.np_random.bit_generator.state}
+
+    def set_state(self, state):
+        self.x, self.t = state["x"], state["t"]
+        self.np_random.bit_generator.state = state["rng"]
+
+
+def stateful(seed):
+    return StatefulDrift()
+
+
 def test_a_gymnasium_id_trains_with_the_run_directory(tmp_path):
     seen = []
     summary = dac_rs.train(CONFIG, tmp_path / "run", env="Pendulum-v1", callback=seen.append, progress=False)
@@ -98,10 +116,28 @@ def test_a_factory_run_stopped_and_resumed_equals_the_run_straight_through(tmp_p
         dac_rs.train(CONFIG, tmp_path / "stopped", env=drift, callback=stop, progress=False)
     assert (tmp_path / "stopped" / "checkpoint.safetensors").exists()
     assert not (tmp_path / "stopped" / "agent.safetensors").exists()
+    assert json.loads((tmp_path / "stopped" / "summary.json").read_text())["steps"] == 320
     with pytest.raises(ValueError, match=r"trains the environment \"drift\".*env="):
         dac_rs.resume(tmp_path / "stopped", progress=False)
     summary = dac_rs.resume(tmp_path / "stopped", env=drift, progress=False)
     assert summary["complete"] and summary["resumes"] == 1
+    for name in SAME:
+        assert (tmp_path / "straight" / name).read_bytes() == (tmp_path / "stopped" / name).read_bytes(), name
+
+
+def test_an_env_with_get_state_is_checkpointed_mid_episode_and_resumed_exactly(tmp_path):
+    dac_rs.train(CONFIG, tmp_path / "straight", env=stateful, progress=False)
+
+    def stop(record):
+        raise ZeroDivisionError("stop here")
+
+    with pytest.raises(ZeroDivisionError):
+        dac_rs.train(CONFIG, tmp_path / "stopped", env=stateful, callback=stop, progress=False)
+    # Stopped at step 300 itself, mid-episode (episodes are 40 steps): the
+    # plain Drift waits for the episode's end at 320.
+    summary = json.loads((tmp_path / "stopped" / "summary.json").read_text())
+    assert summary["steps"] == 300 and not summary["complete"]
+    assert dac_rs.resume(tmp_path / "stopped", env=stateful, progress=False)["complete"]
     for name in SAME:
         assert (tmp_path / "straight" / name).read_bytes() == (tmp_path / "stopped" / name).read_bytes(), name
 
