@@ -262,3 +262,28 @@ fn one_and_two_threads_write_the_same_run() {
     assert_eq!((threads(&one), threads(&two)), (Some(1), Some(2)));
     fs::remove_dir_all(&root).unwrap();
 }
+
+#[test]
+fn a_run_on_an_environment_this_program_does_not_know_is_named_as_such() {
+    // What dac_rs.train(..., env="Hopper-v5") leaves: a run directory whose
+    // task only the Python process that trained it can build.
+    let dir = scratch("unknown-env-run");
+    fs::create_dir_all(&dir).unwrap();
+    fs::write(
+        dir.join("config.toml"),
+        "task = \"gymnasium:Hopper-v5\"\nalgo = \"sac\"\n",
+    )
+    .unwrap();
+    for cmd in ["eval", "resume", "render"] {
+        let err = fails(dac().arg(cmd).arg(&dir).output().unwrap());
+        assert!(
+            err.contains("is a run on the environment \"gymnasium:Hopper-v5\", which this program does not know")
+                && err.contains("dac_rs.resume(..., env=...)"),
+            "{cmd}: {err}"
+        );
+    }
+    // A directory that is no run at all keeps its message.
+    fs::write(dir.join("config.toml"), "task = 3\n").unwrap();
+    let err = fails(dac().arg("eval").arg(&dir).output().unwrap());
+    assert!(err.contains("is not a run directory"), "{err}");
+}

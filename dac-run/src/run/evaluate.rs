@@ -40,9 +40,7 @@ pub fn saved_agent(
         return Ok((config, state, dir.to_path_buf()));
     }
     let rd = RunDir::new(dir);
-    let config = rd
-        .read_config()
-        .with_context(|| format!("{} is not a run directory", dir.display()))?;
+    let config = rd.read_config().with_context(|| rd.unreadable())?;
     let file = match file {
         Some(f) => f.to_path_buf(),
         None if rd.agent().exists() => rd.agent(),

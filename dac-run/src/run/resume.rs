@@ -104,9 +104,7 @@ impl Opened {
         if !rd.config().exists() {
             return Err(not_a_run());
         }
-        let mut config = rd
-            .read_config()
-            .with_context(|| format!("{} is not a run directory", dir.display()))?;
+        let mut config = rd.read_config().with_context(|| rd.unreadable())?;
         let extend = match steps {
             Some(n) if n < config.trainer.total_steps => bail!(
                 "--steps {n} is below the run's trainer.total_steps = {}; a run can only be extended",

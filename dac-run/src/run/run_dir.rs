@@ -84,6 +84,31 @@ impl RunDir {
     pub fn read_config(&self) -> Result<RunConfig> {
         RunConfig::from_file(&self.config(), &[])
     }
+
+    /// What a run directory whose config cannot be read is: a run on an
+    /// environment this program does not know (a Python user's, or one
+    /// another program registered), said so; otherwise not a run.
+    pub fn unreadable(&self) -> String {
+        match self.unknown_task() {
+            Some(task) => format!(
+                "{} is a run on the environment {task:?}, which this program does not know: \
+                 a Python user's own environment (dac_rs.train(..., env=...)) or one another \
+                 program registered; use it there (dac_rs.Agent.load, dac_rs.resume(..., env=...))",
+                self.root.display()
+            ),
+            None => format!("{} is not a run directory", self.root.display()),
+        }
+    }
+
+    /// The `task` of `config.toml` where the installed registry does not
+    /// know it (a name without a variant).
+    fn unknown_task(&self) -> Option<String> {
+        let text = fs::read_to_string(self.config()).ok()?;
+        let table: toml::Table = toml::from_str(&text).ok()?;
+        let task = table.get("task")?.as_str()?;
+        let known = crate::registry::current().check_task(task).is_ok();
+        (!known && !task.contains('@')).then(|| task.to_string())
+    }
 }
 
 /// What `summary.json` holds.
