@@ -3,7 +3,7 @@ maturin). The Gymnasium classes in ``dac_rs.envs`` wrap ``RawEnv`` and
 ``RawVecEnv``; docs/python.md is the guide."""
 
 import os
-from typing import Any, Callable, Mapping, Optional, Sequence, Union
+from typing import Any, Callable, Mapping, Optional, Sequence, Union, final
 
 import gymnasium
 import numpy as np
@@ -18,10 +18,11 @@ _F64 = npt.NDArray[np.float64]
 _Bool = npt.NDArray[np.bool_]
 _Env = Union[str, Callable[[int], gymnasium.Env[Any, Any]]]
 
+@final
 class RawEnv:
     """One task of the registry behind action repeat."""
 
-    def __init__(self, task: str, seed: int, action_repeat: int) -> None: ...
+    def __new__(cls, task: str, seed: int, action_repeat: int) -> "RawEnv": ...
     @property
     def task(self) -> str: ...
     @property
@@ -45,17 +46,19 @@ class RawEnv:
     def reward(self) -> float: ...
     def camera_names(self) -> list[str]: ...
 
+@final
 class RawRenderer:
     """MuJoCo's headless renderer for one RawEnv."""
 
-    def __init__(self, env: RawEnv, width: int, height: int) -> None: ...
+    def __new__(cls, env: RawEnv, width: int, height: int) -> "RawRenderer": ...
     def render(self, env: RawEnv, camera: Optional[str] = None) -> npt.NDArray[np.uint8]: ...
 
+@final
 class RawVecEnv:
     """``num_envs`` copies of a task stepped together."""
 
-    def __init__(
-        self,
+    def __new__(
+        cls,
         task: str,
         num_envs: int,
         seed: int,
@@ -63,7 +66,7 @@ class RawVecEnv:
         threads: int,
         autoreset_mode: str,
         auto_threads: bool = False,
-    ) -> None: ...
+    ) -> "RawVecEnv": ...
     @property
     def num_envs(self) -> int: ...
     @property
@@ -77,11 +80,12 @@ class RawVecEnv:
     ) -> _F32: ...
     def step(self, actions: _F32) -> tuple[_F32, _F64, _Bool, _Bool, _F32, _Bool]: ...
 
+@final
 class Agent:
     """An agent of any registered algorithm on numpy arrays."""
 
-    def __init__(
-        self,
+    def __new__(
+        cls,
         algo: str,
         obs_dim: int,
         action_dim: int,
@@ -91,7 +95,7 @@ class Agent:
         threads: int = 1,
         preset: Optional[str] = None,
         task: Optional[str] = None,
-    ) -> None: ...
+    ) -> "Agent": ...
     @staticmethod
     def load(path: _Path, backend: Optional[str] = None, threads: Optional[int] = None) -> "Agent": ...
     def save(self, path: _Path) -> None: ...
@@ -113,10 +117,11 @@ class Agent:
     @property
     def config(self) -> str: ...
 
+@final
 class ReplayBuffer:
     """dac-core's replay ring, numpy in and out."""
 
-    def __init__(self, obs_dim: int, action_dim: int, capacity: int, seed: int = 0) -> None: ...
+    def __new__(cls, obs_dim: int, action_dim: int, capacity: int, seed: int = 0) -> "ReplayBuffer": ...
     def add(
         self,
         obs: npt.ArrayLike,

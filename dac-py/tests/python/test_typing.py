@@ -62,3 +62,15 @@ def test_every_public_name_has_a_docstring():
             if callable(member) or isinstance(member, property):
                 assert member.__doc__ and member.__doc__.strip(), f"{cls.__name__}.{attr}"
     assert "Trains a fresh run" in dac_rs.train.__doc__
+
+
+def test_the_stubs_match_the_native_module(tmp_path):
+    # mypy's stubtest compares every stub signature with the runtime's.
+    # Only its newest check (PEP 800's @disjoint_base, which typing on
+    # Python 3.9 cannot spell) is left unmet.
+    out = subprocess.run(
+        [sys.executable, "-m", "mypy.stubtest", "dac_rs._core", "--ignore-missing-stub"],
+        cwd=tmp_path, capture_output=True, text=True,
+    )
+    errors = [line for line in out.stdout.splitlines() if line.startswith("error:")]
+    assert all("disjoint base" in e for e in errors), out.stdout
