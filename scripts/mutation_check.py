@@ -154,6 +154,7 @@ PY_VEC = "dac-py/src/vec_env.rs"
 PY_AGENT = "dac-py/src/agent.rs"
 PY_TRAIN = "dac-py/src/train.rs"
 PY_USER_ENV = "dac-py/src/user_env.rs"
+PY_REPLAY = "dac-py/src/replay.rs"
 
 # (name, file, [(original text, mutated text), ...])
 MUTATIONS = [
@@ -284,8 +285,8 @@ MUTATIONS = [
         "        if let Some(i) = values.iter().position(|x| x.is_infinite()) {",
     )]),
     ("user env: the env's exception replaced by a RuntimeError", PY_USER_ENV, [(
-        "    caught.lock().expect(\"not poisoned\").get_or_insert(err);\n    EnvError::Other(text)",
-        "    drop(err);\n    let _ = caught;\n    EnvError::Other(text)",
+        "    caught.lock().expect(\"not poisoned\").get_or_insert(err);\n    text",
+        "    drop(err);\n    let _ = caught;\n    text",
     )]),
     ("make_vec: a seed list's entries all given the first seed", PY_VEC, [(
         "                slot.error = slot.env.reset(seeds[i], obs).err();",
@@ -306,6 +307,14 @@ MUTATIONS = [
     ("user env: the mid-episode state not restored", PY_USER_ENV, [(
         '        self.env.bind(py).call_method1("set_state", (state,))?;',
         '        let _ = state;',
+    )]),
+    ("ReplayBuffer: terminated stored as its negation", PY_REPLAY, [(
+        "                    done[i],",
+        "                    !done[i],",
+    )]),
+    ("ReplayBuffer: a NaN entry stored", PY_REPLAY, [(
+        "    if let Some(i) = values.iter().position(|x| !x.is_finite()) {",
+        "    if let Some(i) = values.iter().position(|x| x.is_infinite()) {",
     )]),
     ("train: Ctrl-C never seen", PY_TRAIN, [(
         "        stop: Some(stop),",
