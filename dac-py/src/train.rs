@@ -180,14 +180,6 @@ fn warn_unreached(py: Python<'_>, config: &dac_run::RunConfig) -> PyResult<()> {
     Ok(())
 }
 
-/// The `task` of the run in `run_dir`, read from its `config.toml` as
-/// text (the registry may not know it before its environment is given).
-fn run_task(run_dir: &std::path::Path) -> Option<String> {
-    let text = std::fs::read_to_string(run_dir.join("config.toml")).ok()?;
-    let table: toml::Table = toml::from_str(&text).ok()?;
-    table.get("task")?.as_str().map(str::to_string)
-}
-
 /// Continues the run in `run_dir` from its checkpoint, as `dac resume`
 /// does (`steps` extends it); `env` gives again the user's environment the
 /// run trained on (not needed for built-in tasks and Gymnasium ids).
@@ -203,7 +195,8 @@ pub fn resume(
 ) -> PyResult<Py<PyAny>> {
     guard(|| {
         let caught = Caught::default();
-        let task = run_task(&run_dir);
+        // Read as text: the registry does not know it before it is given.
+        let task = dac_run::run::run_dir::RunDir::new(&run_dir).task();
         let _provided = match user_env(task.clone(), env)? {
             Some(u) => Some(u.provide(&caught)?),
             None => {

@@ -37,9 +37,14 @@ pub type Caught = Arc<Mutex<Option<PyErr>>>;
 /// Keeps `err` (unless an earlier one is kept) and returns the
 /// environment error that ends the run.
 fn fail(caught: &Caught, err: PyErr) -> EnvError {
+    EnvError::Other(keep(caught, err))
+}
+
+/// Keeps `err` in `caught` (unless an earlier one is kept); its message.
+fn keep(caught: &Caught, err: PyErr) -> String {
     let text = err.to_string();
     caught.lock().expect("not poisoned").get_or_insert(err);
-    EnvError::Other(text)
+    text
 }
 
 /// A user's environment: where it comes from and the name runs know it by.
@@ -125,15 +130,10 @@ impl UserEnv {
                 .map(Bound::unbind),
         };
         let obj = obj.map_err(|e| {
-            let text = format!("building environment {:?}: {e}", self.name);
-            caught.lock().expect("not poisoned").get_or_insert(e);
-            anyhow::anyhow!(text)
+            anyhow::anyhow!("building environment {:?}: {}", self.name, keep(caught, e))
         })?;
-        PyEnv::new(obj.into_bound(py), Arc::clone(caught)).map_err(|e| {
-            let text = format!("environment {:?}: {e}", self.name);
-            caught.lock().expect("not poisoned").get_or_insert(e);
-            anyhow::anyhow!(text)
-        })
+        PyEnv::new(obj.into_bound(py), Arc::clone(caught))
+            .map_err(|e| anyhow::anyhow!("environment {:?}: {}", self.name, keep(caught, e)))
     }
 
     /// Provides this environment to dac-run's registry while the guard
@@ -397,13 +397,12 @@ impl Drop for PyEnv {
 /// The task recorded with a saved agent (`path` an agent file or a run
 /// directory), if it can be read.
 fn saved_task(path: &std::path::Path) -> Option<String> {
-    let text = if path.is_file() {
-        dac_run::run::checkpoint::load_agent(path).ok()?.1.config?
+    use dac_run::run::run_dir::{RunDir, task_in};
+    if path.is_file() {
+        task_in(&dac_run::run::checkpoint::load_agent(path).ok()?.1.config?)
     } else {
-        std::fs::read_to_string(path.join("config.toml")).ok()?
-    };
-    let table: toml::Table = toml::from_str(&text).ok()?;
-    table.get("task")?.as_str().map(str::to_string)
+        RunDir::new(path).task()
+    }
 }
 
 /// While the guard lives, the user's environment a saved agent was trained

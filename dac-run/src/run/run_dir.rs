@@ -100,15 +100,25 @@ impl RunDir {
         }
     }
 
+    /// The `task` that `config.toml` names, read as text: the registry
+    /// need not know it (a user's environment not yet provided).
+    pub fn task(&self) -> Option<String> {
+        task_in(&fs::read_to_string(self.config()).ok()?)
+    }
+
     /// The `task` of `config.toml` where the installed registry does not
     /// know it (a name without a variant).
     fn unknown_task(&self) -> Option<String> {
-        let text = fs::read_to_string(self.config()).ok()?;
-        let table: toml::Table = toml::from_str(&text).ok()?;
-        let task = table.get("task")?.as_str()?;
-        let known = crate::registry::current().check_task(task).is_ok();
-        (!known && !task.contains('@')).then(|| task.to_string())
+        let task = self.task()?;
+        let known = crate::registry::current().check_task(&task).is_ok();
+        (!known && !task.contains('@')).then_some(task)
     }
+}
+
+/// The `task` a config's TOML text names, if it parses and names one.
+pub fn task_in(text: &str) -> Option<String> {
+    let table: toml::Table = toml::from_str(text).ok()?;
+    table.get("task")?.as_str().map(str::to_string)
 }
 
 /// What `summary.json` holds.
