@@ -3,7 +3,7 @@
 
 Applies each mutation below to dac-core's sources, one at a time, runs the
 fast test subset (dac-core's unit tests and dac-core/tests/dac_behaviour.rs,
-dac_ablations.rs, baselines.rs, defaults.rs, reset_order.rs, bro_update.rs, resets.rs and trainer_loop.rs, release mode), and requires at least one test to fail. The sources are
+dac_ablations.rs, baselines.rs, defaults.rs, reset_order.rs, bro_update.rs, resets.rs, trainer_loop.rs and crossq_official.rs, release mode), and requires at least one test to fail. The sources are
 restored after each mutation, also on Ctrl-C, SIGTERM or an error. Prints which tests
 caught each mutation and exits non-zero if any mutation survived, if a
 mutation no longer applies (its text is not in the source exactly once), or
@@ -27,7 +27,7 @@ TEST_CMD = [
     "cargo", "test", "--release", "--no-fail-fast", "-p", "dac-core",
     "--lib", "--test", "dac_behaviour", "--test", "dac_ablations", "--test", "baselines",
     "--test", "defaults", "--test", "reset_order", "--test", "bro_update",
-    "--test", "resets", "--test", "trainer_loop",
+    "--test", "resets", "--test", "trainer_loop", "--test", "crossq_official",
 ]
 
 # dac-nn's mutations run dac-nn's own tests (thread splits, gradients).
@@ -149,6 +149,10 @@ CLI_MOD = "dac-run/src/cli/mod.rs"
 CLI_ARGS = "dac-run/src/cli/args.rs"
 TB = "dac-run/src/run/tensorboard/mod.rs"
 TB_PROTO = "dac-run/src/run/tensorboard/proto.rs"
+
+CROSSQ = "dac-core/src/agents/crossq/mod.rs"
+BRN = "dac-core/src/nets/batch_renorm.rs"
+BRN_NET = "dac-core/src/nets/brn_net.rs"
 
 PY_VEC = "dac-py/src/vec_env.rs"
 PY_AGENT = "dac-py/src/agent.rs"
@@ -802,6 +806,44 @@ MUTATIONS = [
     ("gl: missing-library error without the package", GL, [(
         "                kind.packages(),",
         "                \"the GL packages\",",
+    )]),
+    # Issue 35: CrossQ against the authors' code (crossq_official.rs) and
+    # the batch renormalisation's own checks.
+    ("CrossQ: the joint batch's next half with the replayed action", CROSSQ, [(
+        "                self.joint[next + od + k] = self.sample.action[j * ad + k];",
+        "                self.joint[next + od + k] = B::Scalar::of_f32(batch.action[j * ad + k]);",
+    )]),
+    ("CrossQ: the actor's loss through the critics' batch statistics", CROSSQ, [(
+        "            net.forward(b, pass, &self.joint, n, false);",
+        "            net.forward(b, pass, &self.joint, n, true);",
+    )]),
+    ("CrossQ: a' from the actor's batch statistics", CROSSQ, [(
+        "            .forward(b, &mut self.actor_pass, &self.obs, n, false);",
+        "            .forward(b, &mut self.actor_pass, &self.obs, n, true);",
+    )]),
+    ("CrossQ: the actor stepped every update", CROSSQ, [(
+        "        if self.updates.is_multiple_of(self.config.policy_delay as u64) {",
+        "        if true {",
+    )]),
+    ("batch renorm: renormalises one pass early", BRN, [(
+        "        self.steps >= self.hyper.warmup",
+        "        self.steps + 1 >= self.hyper.warmup",
+    )]),
+    ("batch renorm: r unclipped", BRN, [(
+        "                let r = clip(",
+        "                let r = (|x: T, _: T, _: T| x)(",
+    )]),
+    ("batch renorm: running variance moves by the wrong weight", BRN, [(
+        "            self.running_var[j] = p * self.running_var[j] + (T::one() - p) * var;",
+        "            self.running_var[j] = (T::one() - p) * self.running_var[j] + p * var;",
+    )]),
+    ("batch renorm: no gradient through the batch variance", BRN, [(
+        "            let d_mu2 = d_var * tape.clamp[j];",
+        "            let d_mu2 = d_var * tape.clamp[j] * T::zero();",
+    )]),
+    ("batch-renorm net: the ReLU's gradient let through", BRN_NET, [(
+        "                    if h <= B::Scalar::zero() {",
+        "                    if h < B::Scalar::zero() {",
     )]),
 ]
 

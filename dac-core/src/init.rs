@@ -125,6 +125,32 @@ pub fn orthogonal<R: rand::Rng + ?Sized>(rows: usize, cols: usize, rng: &mut R) 
     out
 }
 
+/// flax's default `Dense` initialisation for a one-layer `spec` (CrossQ's
+/// networks): weights from `lecun_normal`, a normal of std
+/// `sqrt(1 / fan_in) / 0.8796...` truncated to two of its stds (so the
+/// truncated distribution's std is `sqrt(1 / fan_in)`), biases zero.
+pub(crate) fn lecun_dense<T: Real, R: rand::Rng + ?Sized>(spec: &MlpSpec, rng: &mut R) -> Vec<T> {
+    // The std of a standard normal truncated to [-2, 2], which
+    // `variance_scaling` divides by.
+    const TRUNCATED_STD: f64 = 0.879_625_661_034_239_8;
+    let mut flat = vec![T::zero(); spec.num_params()];
+    let std = (1.0 / spec.input as f64).sqrt() / TRUNCATED_STD;
+    for info in spec.tensors() {
+        if info.name.ends_with(".weight") {
+            for w in &mut flat[info.offset..info.offset + info.len()] {
+                let z = loop {
+                    let z: f64 = rng.sample(StandardNormal);
+                    if z.abs() <= 2.0 {
+                        break z;
+                    }
+                };
+                *w = T::of(std * z);
+            }
+        }
+    }
+    flat
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -207,25 +207,71 @@ fn forward_libm<T: Real>(
     temperature: T,
     out: &mut TanhNormalBatch<T>,
 ) {
+    let half_range = T::of(0.5 * (LOG_STD_MAX - LOG_STD_MIN));
+    let squash = |raw: T| {
+        let th = raw.tanh();
+        (
+            T::of(LOG_STD_MIN) + half_range * (T::one() + th),
+            half_range * (T::one() - th * th),
+        )
+    };
+    forward_mapped(head, noise, dim, temperature, squash, out);
+}
+
+/// The forward pass with the raw log-std clipped into `[min, max]` instead
+/// of squashed (CrossQ's actor: `jnp.clip(log_std, -20, 2)`), its gradient
+/// 1 inside, 0 outside and 1/2 on a bound, as JAX's. libm throughout; the
+/// VJP is [`backward`].
+pub fn forward_clipped<T: Real>(
+    head: &[T],
+    noise: &[T],
+    dim: usize,
+    temperature: T,
+    (min, max): (f64, f64),
+    out: &mut TanhNormalBatch<T>,
+) {
+    let (lo, hi) = (T::of(min), T::of(max));
+    let clip = |raw: T| {
+        if raw < lo {
+            (lo, T::zero())
+        } else if raw > hi {
+            (hi, T::zero())
+        } else if raw == lo || raw == hi {
+            (raw, T::of(0.5))
+        } else {
+            (raw, T::one())
+        }
+    };
+    forward_mapped(head, noise, dim, temperature, clip, out);
+}
+
+/// The forward pass with `log_std_of(raw) = (log_std, d log_std / d raw)`.
+fn forward_mapped<T: Real>(
+    head: &[T],
+    noise: &[T],
+    dim: usize,
+    temperature: T,
+    log_std_of: impl Fn(T) -> (T, T),
+    out: &mut TanhNormalBatch<T>,
+) {
     let batch = noise.len() / dim;
+    assert_eq!(head.len(), batch * 2 * dim, "head must be [batch, 2*dim]");
     out.resize(batch, dim);
     out.temperature = temperature;
-    let half_range = T::of(0.5 * (LOG_STD_MAX - LOG_STD_MIN));
     let offset = T::of(dim as f64) * log_density_offset(temperature);
     for r in 0..batch {
         let h = &head[r * 2 * dim..(r + 1) * 2 * dim];
         for i in 0..dim {
             let k = r * dim + i;
             let mean = h[i];
-            let th = h[dim + i].tanh();
-            let ls = T::of(LOG_STD_MIN) + half_range * (T::one() + th);
+            let (ls, dls) = log_std_of(h[dim + i]);
             let std = ls.exp();
             let eps = noise[k];
             let u = mean + temperature * std * eps;
             out.mean[k] = mean;
             out.log_std[k] = ls;
             out.std[k] = std;
-            out.dlogstd_draw[k] = half_range * (T::one() - th * th);
+            out.dlogstd_draw[k] = dls;
             out.noise[k] = eps;
             out.pre_tanh[k] = u;
             out.action[k] = u.tanh();

@@ -13,6 +13,8 @@ pub mod soft_core;
 // crate root re-exports.
 mod bro;
 pub use bro::{Bro, BroConfig};
+mod crossq;
+pub use crossq::{CrossQ, CrossQConfig};
 mod dac;
 pub use dac::{CopySchedule, Dac, DacConfig, OptimisticInit};
 mod oac;

@@ -5,9 +5,12 @@
 //! (`actor.rs`), [`Critic`] (`critic.rs`), [`DetActor`] (`det_actor.rs`),
 //! the checkpoint helpers (`params.rs`), the memory check's [`Footprint`]
 //! (`footprint.rs`); BRO's mean-shift actor is [`ShiftActor`]
-//! (`shift_actor.rs`).
+//! (`shift_actor.rs`); CrossQ's batch-renormalised MLP is [`BrnNet`]
+//! (`brn_net.rs`, its norm [`BatchRenorm`] in `batch_renorm.rs`).
 
 mod actor;
+pub mod batch_renorm;
+mod brn_net;
 mod critic;
 mod det_actor;
 mod footprint;
@@ -16,8 +19,11 @@ mod params;
 pub(crate) mod shift_actor;
 
 pub use actor::Actor;
+pub use batch_renorm::{BatchRenorm, RenormHyper, RenormTape};
+pub use brn_net::{BrnNet, BrnPass, dense_specs};
 pub use critic::Critic;
 pub use det_actor::DetActor;
 pub use footprint::{Footprint, NetworkFootprint};
 pub use model::Model;
+pub(crate) use params::to_scalar;
 pub use shift_actor::{BaseNormal, ShiftActor};

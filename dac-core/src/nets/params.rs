@@ -48,7 +48,8 @@ pub(crate) fn import_params<B: Backend>(
     Ok(backend.params_from_host(spec, &flat))
 }
 
-pub(super) fn to_scalar<T: Real>(src: &[f32], dst: &mut Vec<T>) {
+/// `src` converted into `dst`, resized to fit.
+pub(crate) fn to_scalar<T: Real>(src: &[f32], dst: &mut Vec<T>) {
     dst.resize(src.len(), T::zero());
     for (d, &s) in dst.iter_mut().zip(src) {
         *d = T::of_f32(s);
