@@ -3,7 +3,7 @@
 
 Applies each mutation below to dac-core's sources, one at a time, runs the
 fast test subset (dac-core's unit tests and dac-core/tests/dac_behaviour.rs,
-dac_ablations.rs, baselines.rs, defaults.rs, reset_order.rs, bro_update.rs, resets.rs, trainer_loop.rs and crossq_official.rs, release mode), and requires at least one test to fail. The sources are
+dac_ablations.rs, baselines.rs, defaults.rs, reset_order.rs, bro_update.rs, resets.rs, trainer_loop.rs, crossq_official.rs and crossq.rs, release mode), and requires at least one test to fail. The sources are
 restored after each mutation, also on Ctrl-C, SIGTERM or an error. Prints which tests
 caught each mutation and exits non-zero if any mutation survived, if a
 mutation no longer applies (its text is not in the source exactly once), or
@@ -27,7 +27,7 @@ TEST_CMD = [
     "cargo", "test", "--release", "--no-fail-fast", "-p", "dac-core",
     "--lib", "--test", "dac_behaviour", "--test", "dac_ablations", "--test", "baselines",
     "--test", "defaults", "--test", "reset_order", "--test", "bro_update",
-    "--test", "resets", "--test", "trainer_loop", "--test", "crossq_official",
+    "--test", "resets", "--test", "trainer_loop", "--test", "crossq_official", "--test", "crossq",
 ]
 
 # dac-nn's mutations run dac-nn's own tests (thread splits, gradients).
@@ -824,6 +824,10 @@ MUTATIONS = [
     ("CrossQ: the actor stepped every update", CROSSQ, [(
         "        if self.updates.is_multiple_of(self.config.policy_delay as u64) {",
         "        if true {",
+    )]),
+    ("CrossQ: acting through a one-row batch's statistics", CROSSQ, [(
+        "            .forward(&self.backend, &mut self.act_pass, &self.obs, 1, false);",
+        "            .forward(&self.backend, &mut self.act_pass, &self.obs, 1, true);",
     )]),
     ("batch renorm: renormalises one pass early", BRN, [(
         "        self.steps >= self.hyper.warmup",

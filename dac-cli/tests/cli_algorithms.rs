@@ -125,7 +125,7 @@ fn bad_presets_are_refused_with_the_allowed_values() {
 /// `dac train --task pendulum --algo td3 ...` and the other algorithms.
 #[test]
 fn every_algorithm_trains_from_the_cli() {
-    for algo in ["dac", "sac", "td3", "redq", "oac", "top"] {
+    for algo in ["dac", "sac", "td3", "redq", "oac", "top", "crossq"] {
         // BRO (BroNets, not --hidden): bro_and_its_presets_train_on_a_dmc_task.
         let dir = scratch(&format!("algo-{algo}"));
         let d = dir.display().to_string();

@@ -6,8 +6,8 @@
 //! each of six updates (the actor and temperature at the third and sixth)
 //! every loss, gradient, parameter, running statistic, pass counter and the
 //! temperature are compared with the official values. One fixture starts in
-//! batch norm's warm-up, the other past it (renormalisation, with `r` and
-//! `d` at their clips).
+//! batch norm's warm-up, the other one training pass before it ends, so its
+//! updates cross into renormalisation (with `r` and `d` at their clips).
 
 use dac_core::agents::CrossQ;
 use dac_core::nets::BrnNet;
@@ -385,6 +385,6 @@ fn update_matches_the_official_code_during_the_warm_up() {
 }
 
 #[test]
-fn update_matches_the_official_code_once_renormalising() {
+fn update_matches_the_official_code_into_renormalisation() {
     run("crossq_renorm.json");
 }

@@ -60,7 +60,8 @@ def main():
     p.add_argument("--official-dir", required=True)
     p.add_argument("--out", required=True)
     p.add_argument("--renorm", action="store_true",
-                   help="start every BatchRenorm layer past its 100k warm-up steps")
+                   help="start every BatchRenorm layer one pass before its 100k warm-up "
+                        "ends, so the updates cross into renormalisation")
     args = p.parse_args()
 
     import jax
@@ -131,7 +132,7 @@ def main():
 
     if args.renorm:
         def past_warmup(path, x):
-            return jnp.full_like(x, 100_000) if path[-1].key == "steps" else x
+            return jnp.full_like(x, 99_999) if path[-1].key == "steps" else x
         av = {**av, "batch_stats": jax.tree_util.tree_map_with_path(past_warmup, av["batch_stats"])}
         qv = {**qv, "batch_stats": jax.tree_util.tree_map_with_path(past_warmup, qv["batch_stats"])}
 

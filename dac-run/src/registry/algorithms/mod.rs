@@ -27,6 +27,7 @@ builtin! {
     oac::OAC,
     top::TOP,
     bro::BRO,
+    crossq::CROSSQ,
 }
 
 #[cfg(test)]

@@ -1,0 +1,25 @@
+//! CrossQ (Bhatt et al., ICLR 2024), as the authors' code runs it
+//! (github.com/adityab/CrossQ, `train.py --algo crossq`).
+
+use dac_core::CrossQConfig;
+
+use crate::registry::algorithm::{Algo, Entry};
+use crate::registry::preset::Preset;
+
+/// The registry entry. CrossQ's runs step the environment at its native
+/// control step (Gymnasium and shimmy's dm_control without action repeat).
+pub const CROSSQ: Algo = Algo::new(&Entry {
+    name: "crossq",
+    about: "CrossQ (Bhatt et al., 2024): batch-renormalised critics and actor, a joint (s, a)/(s', a') critic pass, no target network",
+    defaults: CrossQConfig::default,
+    presets: PRESETS,
+    action_repeat: Some(1),
+});
+
+/// The presets of CrossQ.
+const PRESETS: &[Preset] = &[Preset {
+    name: "crossq",
+    paper: "CrossQ (Bhatt et al., 2024; released train.py --algo crossq): replay ratio 1, \
+            5,000 uniform-random steps (SB3's learning_starts), action repeat 1",
+    toml: &["action_repeat = 1\n[trainer]\nreplay_ratio = 1\ninitial_steps = 5000\n"],
+}];
