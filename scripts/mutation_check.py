@@ -151,6 +151,8 @@ TB = "dac-run/src/run/tensorboard/mod.rs"
 TB_PROTO = "dac-run/src/run/tensorboard/proto.rs"
 
 CROSSQ = "dac-core/src/agents/crossq/mod.rs"
+CROSSQ_OPT_MOD = CROSSQ
+CROSSQ_OPT = "dac-core/src/agents/crossq/optimistic.rs"
 BRN = "dac-core/src/nets/batch_renorm.rs"
 BRN_NET = "dac-core/src/nets/brn_net.rs"
 
@@ -814,20 +816,36 @@ MUTATIONS = [
         "                self.joint[next + od + k] = B::Scalar::of_f32(batch.action[j * ad + k]);",
     )]),
     ("CrossQ: the actor's loss through the critics' batch statistics", CROSSQ, [(
-        "            net.forward(b, pass, &self.joint, n, false);",
-        "            net.forward(b, pass, &self.joint, n, true);",
+        "            net.forward(b, pass, &self.joint, n, Stats::Running);\n            q.clear();",
+        "            net.forward(b, pass, &self.joint, n, Stats::Train);\n            q.clear();",
     )]),
     ("CrossQ: a' from the actor's batch statistics", CROSSQ, [(
-        "            .forward(b, &mut self.actor_pass, &self.obs, n, false);",
-        "            .forward(b, &mut self.actor_pass, &self.obs, n, true);",
+        "            .forward(b, &mut self.actor_pass, &self.obs, n, Stats::Running);",
+        "            .forward(b, &mut self.actor_pass, &self.obs, n, Stats::Train);",
     )]),
     ("CrossQ: the actor stepped every update", CROSSQ, [(
         "        if self.updates.is_multiple_of(self.config.policy_delay as u64) {",
         "        if true {",
     )]),
     ("CrossQ: acting through a one-row batch's statistics", CROSSQ, [(
-        "            .forward(&self.backend, &mut self.act_pass, &self.obs, 1, false);",
-        "            .forward(&self.backend, &mut self.act_pass, &self.obs, 1, true);",
+        "            &self.obs,\n            1,\n            Stats::Running,",
+        "            &self.obs,\n            1,\n            Stats::Train,",
+    )]),
+    ("dac-crossq: explores with pi_c", CROSSQ_OPT_MOD, [(
+        "        let Some(o) = &mut self.optimistic else {\n            return self.act_with(obs, B::Scalar::one(), action);\n        };",
+        "        let Some(o) = &mut self.optimistic else {\n            return self.act_with(obs, B::Scalar::one(), action);\n        };\n        let f = B::Scalar::of(o.config.std_multiplier);\n        return self.act_with(obs, f, action);",
+    )]),
+    ("dac-crossq: no KL gradient into pi_o", CROSSQ_OPT, [(
+        "                mean: Some(&o.kl_grad_mean),\n                log_std: Some(&o.kl_grad_log_std),",
+        "                mean: None,\n                log_std: None,",
+    )]),
+    ("dac-crossq: the adjusters stepped against the negated KL", CROSSQ_OPT, [(
+        "        o.adjusters.step(kl_per_dim);",
+        "        o.adjusters.step(-kl_per_dim);",
+    )]),
+    ("dac-crossq: the KL anchor from pi_c's running statistics", CROSSQ_OPT, [(
+        "            .forward(b, &mut self.actor_pass, &self.obs, n, Stats::Batch);",
+        "            .forward(b, &mut self.actor_pass, &self.obs, n, Stats::Running);",
     )]),
     ("batch renorm: renormalises one pass early", BRN, [(
         "        self.steps >= self.hyper.warmup",

@@ -254,3 +254,56 @@ fn bro_and_its_presets_train_on_a_dmc_task() {
         "{t}"
     );
 }
+
+/// The presets `crossq` and `dac-crossq` (docs/cli.md) on a DMC task with
+/// small networks: replay ratio 1 (the update count), action repeat 1, and
+/// DAC's optimistic actor only in `dac-crossq` (its metrics).
+#[test]
+fn crossq_and_dac_crossq_train_on_a_dmc_task() {
+    for (preset, optimistic) in [("crossq", false), ("dac-crossq", true)] {
+        let dir = scratch(&format!("crossq-{preset}"));
+        let d = dir.display().to_string();
+        let out = dac(&[
+            "train",
+            "--task",
+            "cartpole-swingup",
+            "--preset",
+            preset,
+            "--steps",
+            "400",
+            "--initial-steps",
+            "100",
+            "--eval-every",
+            "400",
+            "--eval-episodes",
+            "1",
+            "--hidden",
+            "16,16",
+            "--batch-size",
+            "16",
+            "--set",
+            "metrics_every=100",
+            "--plain",
+            "--run-dir",
+            &d,
+        ]);
+        assert!(out.status.success(), "{preset}: {}", text(&out));
+        assert!(
+            text(&out).contains(&format!("training {preset} on")),
+            "{}",
+            text(&out)
+        );
+        let config = fs::read_to_string(dir.join("config.toml")).unwrap();
+        assert!(config.contains("action_repeat = 1"), "{config}");
+        let summary = fs::read_to_string(dir.join("summary.json")).unwrap();
+        assert!(summary.contains("\"algo\": \"crossq\""), "{summary}");
+        assert!(summary.contains("\"updates\": 300"), "{preset}: {summary}");
+        let metrics = fs::read_to_string(dir.join("metrics.jsonl")).unwrap();
+        assert_eq!(
+            metrics.contains("beta_ub"),
+            optimistic,
+            "{preset}: {metrics}"
+        );
+        let _ = fs::remove_dir_all(&dir);
+    }
+}

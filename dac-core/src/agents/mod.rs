@@ -14,7 +14,7 @@ pub mod soft_core;
 mod bro;
 pub use bro::{Bro, BroConfig};
 mod crossq;
-pub use crossq::{CrossQ, CrossQConfig};
+pub use crossq::{CrossQ, CrossQConfig, CrossQOptimism};
 mod dac;
 pub use dac::{CopySchedule, Dac, DacConfig, OptimisticInit};
 mod oac;

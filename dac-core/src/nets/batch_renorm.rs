@@ -53,6 +53,19 @@ impl Default for RenormHyper {
     }
 }
 
+/// Which statistics a pass normalises with.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Stats {
+    /// The batch's (renormalised once warmed up), moving the running ones
+    /// and counting the pass: a training pass.
+    Train,
+    /// The batch's, as a training pass would, moving nothing (DAC's KL
+    /// anchor on CrossQ: pi_c seen as in its own training pass).
+    Batch,
+    /// The running ones: an evaluation pass.
+    Running,
+}
+
 /// One batch-renormalisation layer over `features` columns: learnable
 /// `scale` and `bias`, running statistics and the training-pass counter.
 #[derive(Clone, Debug)]
@@ -118,24 +131,23 @@ impl<T: Real> BatchRenorm<T> {
         self.steps >= self.hyper.warmup
     }
 
-    /// Normalises `x` `[rows, features]` into `out`. In training mode with
-    /// this batch's statistics (renormalised once warmed up), moving the
-    /// running statistics; otherwise with the running statistics.
+    /// Normalises `x` `[rows, features]` into `out` with the statistics
+    /// `stats` names.
     pub fn forward(
         &mut self,
         x: &[T],
         rows: usize,
-        train: bool,
+        stats: Stats,
         tape: &mut RenormTape<T>,
         out: &mut [T],
     ) {
         let f = self.features();
         debug_assert_eq!(x.len(), rows * f);
-        tape.resize(rows, f, train);
+        tape.resize(rows, f, stats != Stats::Running);
         tape.x.copy_from_slice(x);
         let eps = T::of(self.hyper.eps);
-        if train {
-            self.batch_statistics(x, rows, tape);
+        if stats != Stats::Running {
+            self.batch_statistics(x, rows, tape, stats == Stats::Train);
         } else {
             tape.m.copy_from_slice(&self.running_mean);
             for (inv, &rv) in tape.inv.iter_mut().zip(&self.running_var) {
@@ -150,8 +162,9 @@ impl<T: Real> BatchRenorm<T> {
         }
     }
 
-    /// The training pass's statistics into `tape`, and the running ones moved.
-    fn batch_statistics(&mut self, x: &[T], rows: usize, tape: &mut RenormTape<T>) {
+    /// The batch's statistics into `tape`; with `moving`, the running ones
+    /// moved and the pass counted.
+    fn batch_statistics(&mut self, x: &[T], rows: usize, tape: &mut RenormTape<T>, moving: bool) {
         let f = self.features();
         let h = self.hyper;
         let (eps, n) = (T::of(h.eps), T::of(rows as f64));
@@ -197,10 +210,14 @@ impl<T: Real> BatchRenorm<T> {
             tape.shift[j] = shift;
             tape.inv_r2[j] = inv_r2;
             tape.sigma[j] = var.sqrt();
-            self.running_mean[j] = p * self.running_mean[j] + (T::one() - p) * mu;
-            self.running_var[j] = p * self.running_var[j] + (T::one() - p) * var;
+            if moving {
+                self.running_mean[j] = p * self.running_mean[j] + (T::one() - p) * mu;
+                self.running_var[j] = p * self.running_var[j] + (T::one() - p) * var;
+            }
         }
-        self.steps += 1;
+        if moving {
+            self.steps += 1;
+        }
     }
 
     /// VJP of the pass recorded in `tape` for the output gradient `grad_out`:
@@ -297,6 +314,10 @@ mod tests {
     use rand_distr::StandardNormal;
     use rand_xoshiro::Xoshiro256PlusPlus;
 
+    fn stats(train: bool) -> Stats {
+        if train { Stats::Train } else { Stats::Running }
+    }
+
     /// `sum(g . y)` of a pass from a copy of `layer`; once warmed up, with
     /// `r` and `d` held at `frozen` (they carry no gradient), written out
     /// here from the released layer's lines rather than taken from it.
@@ -311,7 +332,7 @@ mod tests {
         let Some((r, d)) = frozen else {
             let mut l = layer.clone();
             let mut out = vec![0.0; x.len()];
-            l.forward(x, rows, train, &mut RenormTape::default(), &mut out);
+            l.forward(x, rows, stats(train), &mut RenormTape::default(), &mut out);
             return out.iter().zip(g).map(|(a, b)| a * b).sum();
         };
         let f = layer.features();
@@ -378,7 +399,8 @@ mod tests {
             let g: Vec<f64> = (0..rows * f).map(|_| rng.sample(StandardNormal)).collect();
             let mut tape = RenormTape::default();
             let mut out = vec![0.0; x.len()];
-            l.clone().forward(&x, rows, train, &mut tape, &mut out);
+            l.clone()
+                .forward(&x, rows, stats(train), &mut tape, &mut out);
             let (mut gx, mut gs, mut gb) = (vec![0.0; x.len()], vec![0.0; f], vec![0.0; f]);
             l.backward(&tape, &g, &mut gx, &mut gs, &mut gb);
             let frozen = (train && l.warmed_up()).then(|| r_and_d(&l, &x, rows));
@@ -441,14 +463,14 @@ mod tests {
         let mut l = BatchRenorm::<f64>::new(1, RenormHyper::default());
         let x = [1.0, 3.0];
         let mut out = [0.0; 2];
-        l.forward(&x, 2, true, &mut RenormTape::default(), &mut out);
+        l.forward(&x, 2, Stats::Train, &mut RenormTape::default(), &mut out);
         assert_eq!(l.steps, 1);
         assert!((l.running_mean[0] - 0.01 * 2.0).abs() < 1e-15);
         assert!((l.running_var[0] - (0.99 + 0.01 * 1.0)).abs() < 1e-15);
         // Batch statistics: (x - 2) / sqrt(1 + 0.001).
         assert!((out[0] + 1.0 / 1.001f64.sqrt()).abs() < 1e-12);
         let before = l.clone();
-        l.forward(&x, 2, false, &mut RenormTape::default(), &mut out);
+        l.forward(&x, 2, Stats::Running, &mut RenormTape::default(), &mut out);
         assert_eq!(
             (l.steps, &l.running_mean),
             (before.steps, &before.running_mean)

@@ -6,7 +6,7 @@
 //! are element-wise), with the chain rule between the pieces.
 
 use super::Model;
-use super::batch_renorm::{BatchRenorm, RenormHyper, RenormTape};
+use super::batch_renorm::{BatchRenorm, RenormHyper, RenormTape, Stats};
 use crate::backend::{Backend, MlpSpec};
 use crate::optim::{AdamHyper, adam_update};
 use crate::real::{Real, Zero};
@@ -137,15 +137,15 @@ impl<B: Backend> BrnNet<B> {
         backend.spec(&self.dense[layer].params).output
     }
 
-    /// Forward pass of `rows` rows of `input` into `pass.out`; `train` uses
-    /// (and moves) the batch statistics, otherwise the running ones.
+    /// Forward pass of `rows` rows of `input` into `pass.out`; with the
+    /// statistics `stats` names.
     pub fn forward(
         &mut self,
         backend: &B,
         pass: &mut BrnPass<B>,
         input: &[B::Scalar],
         rows: usize,
-        train: bool,
+        stats: Stats,
     ) {
         let n = self.dense.len();
         pass.rows = rows;
@@ -153,7 +153,7 @@ impl<B: Backend> BrnNet<B> {
         self.norms[0].forward(
             input,
             rows,
-            train,
+            stats,
             &mut pass.norm_tapes[0],
             &mut pass.normed[0],
         );
@@ -182,7 +182,7 @@ impl<B: Backend> BrnNet<B> {
             self.norms[l + 1].forward(
                 &pass.hidden[l],
                 rows,
-                train,
+                stats,
                 &mut pass.norm_tapes[l + 1],
                 &mut pass.normed[l + 1],
             );

@@ -19,7 +19,7 @@ mod params;
 pub(crate) mod shift_actor;
 
 pub use actor::Actor;
-pub use batch_renorm::{BatchRenorm, RenormHyper, RenormTape};
+pub use batch_renorm::{BatchRenorm, RenormHyper, RenormTape, Stats};
 pub use brn_net::{BrnNet, BrnPass, dense_specs};
 pub use critic::Critic;
 pub use det_actor::DetActor;

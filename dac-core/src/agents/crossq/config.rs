@@ -33,6 +33,75 @@ pub struct CrossQConfig {
     pub batch_renorm: RenormHyper,
     /// The actor's log-std is clipped into `[min, max]` ((-20, 2)).
     pub log_std_range: (f64, f64),
+    /// DAC's decoupled optimistic actor on these critics (`dac-crossq`);
+    /// none (default): CrossQ's single actor.
+    pub optimism: Option<CrossQOptimism>,
+}
+
+/// DAC's optimistic actor pi_o (paper eqs. 7-10) on CrossQ's critics: it
+/// explores at `std_multiplier` times its std, maximises
+/// `Q_mu + beta_ub Q_sigma` over the critics' running statistics with the
+/// penalty `min(tau, kl_weight_cap) KL(pi_o || pi_c)`, and `beta_ub` and
+/// `tau` follow the KL to `target_kl`. Defaults are DAC's Table 1.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CrossQOptimism {
+    /// Initial optimism beta_ub_0 (0.0).
+    pub init_optimism: f64,
+    /// Initial KL weight tau_0 (1.0).
+    pub init_kl_weight: f64,
+    /// Cap on tau inside pi_o's loss (20).
+    pub kl_weight_cap: f64,
+    /// Target KL per action dimension KL* (0.5).
+    pub target_kl: f64,
+    /// Std multiplier f_sigma of pi_o's exploration and loss (1.25).
+    pub std_multiplier: f64,
+    /// Adam learning rate of log(beta_ub + 1) and log(tau) (3e-5).
+    pub adjustment_learning_rate: f64,
+    /// Adam beta1 of those adjusters (0.5).
+    pub adjustment_beta1: f64,
+}
+
+impl Default for CrossQOptimism {
+    fn default() -> Self {
+        Self {
+            init_optimism: 0.0,
+            init_kl_weight: 1.0,
+            kl_weight_cap: 20.0,
+            target_kl: 0.5,
+            std_multiplier: 1.25,
+            adjustment_learning_rate: 3e-5,
+            adjustment_beta1: 0.5,
+        }
+    }
+}
+
+impl CrossQOptimism {
+    fn check(&self) -> Result<(), ConfigError> {
+        if !(self.init_optimism.is_finite() && self.init_optimism > -1.0) {
+            return Err(err(
+                "optimism.init_optimism",
+                self.init_optimism,
+                "a finite number > -1",
+            ));
+        }
+        positive("optimism.init_kl_weight", self.init_kl_weight)?;
+        positive("optimism.kl_weight_cap", self.kl_weight_cap)?;
+        positive("optimism.target_kl", self.target_kl)?;
+        positive("optimism.std_multiplier", self.std_multiplier)?;
+        positive(
+            "optimism.adjustment_learning_rate",
+            self.adjustment_learning_rate,
+        )?;
+        if !(0.0..1.0).contains(&self.adjustment_beta1) {
+            return Err(err(
+                "optimism.adjustment_beta1",
+                self.adjustment_beta1,
+                "a number in [0, 1)",
+            ));
+        }
+        Ok(())
+    }
 }
 
 impl Default for CrossQConfig {
@@ -60,6 +129,7 @@ impl Default for CrossQConfig {
             policy_delay: 3,
             batch_renorm: RenormHyper::default(),
             log_std_range: (-20.0, 2.0),
+            optimism: None,
         }
     }
 }
@@ -140,6 +210,9 @@ impl CrossQConfig {
                 format!("[{lo}, {hi}]"),
                 "two finite numbers, the first below the second",
             ));
+        }
+        if let Some(o) = &self.optimism {
+            o.check()?;
         }
         Ok(Checked(self))
     }

@@ -15,17 +15,22 @@
 //!    temperature `alpha (H - H*)` with the actor's pre-step entropy.
 
 mod config;
+mod optimistic;
 
-pub use config::CrossQConfig;
+pub use config::{CrossQConfig, CrossQOptimism};
+use optimistic::Optimistic;
 
 use rand_xoshiro::Xoshiro256PlusPlus;
 
-use super::{Agent, AlgoMetrics, Temperature, UpdateMetrics, fill_noise, init_rng};
+use super::{
+    Agent, AlgoMetrics, DacMetrics, OptimisticStep, Temperature, UpdateMetrics, fill_noise,
+    init_rng,
+};
 use crate::backend::{Backend, MlpSpec};
 use crate::config::{Checked, ResetInit};
 use crate::init::lecun_dense;
 use crate::losses;
-use crate::nets::{BrnNet, BrnPass, dense_specs, to_scalar};
+use crate::nets::{BrnNet, BrnPass, Stats, dense_specs, to_scalar};
 use crate::optim::{AdamHyper, ScalarAdam};
 use crate::real::{One, Real, Zero};
 use crate::replay::Batch;
@@ -47,6 +52,9 @@ pub struct CrossQ<B: Backend> {
     pub actor: BrnNet<B>,
     /// log(alpha) with its Adam.
     pub log_alpha: ScalarAdam,
+    /// DAC's optimistic actor, with optimism (`dac-crossq`).
+    optimistic: Option<Optimistic<B>>,
+    optimistic_step: OptimisticStep,
     target_entropy: f64,
     seed: u64,
     rng: Xoshiro256PlusPlus,
@@ -66,6 +74,7 @@ pub struct CrossQ<B: Backend> {
     grad_log_prob: Vec<B::Scalar>,
     grad_head: Vec<B::Scalar>,
     noise: Vec<B::Scalar>,
+    actor_noise: Vec<B::Scalar>,
     act_noise: Vec<B::Scalar>,
     actor_loss: f64,
     entropy: f64,
@@ -105,6 +114,11 @@ impl<B: Backend> CrossQ<B> {
             .collect();
         let v = init_values(&actor_specs, &mut rng);
         let actor = BrnNet::new(&backend, &actor_specs, &v, config.batch_renorm, hyper);
+        // pi_o starts as pi_c (the paper's phi_0 = eta_0).
+        let optimistic = config.optimism.clone().map(|o| {
+            let net = BrnNet::new(&backend, &actor_specs, &v, config.batch_renorm, hyper);
+            Optimistic::new(&backend, net, o, action_dim)
+        });
         let b = c.batch_size;
         Self {
             critic_passes: critics.iter().map(|n| n.new_pass(&backend)).collect(),
@@ -112,6 +126,8 @@ impl<B: Backend> CrossQ<B> {
             act_pass: actor.new_pass(&backend),
             q: vec![Vec::new(); critics.len()],
             log_alpha: Self::initial_log_alpha(&config),
+            optimistic,
+            optimistic_step: OptimisticStep::default(),
             target_entropy: -c.target_entropy_per_dim * action_dim as f64,
             seed,
             rng: super::noise_rng(seed, NOISE_SALT),
@@ -127,6 +143,7 @@ impl<B: Backend> CrossQ<B> {
             grad_log_prob: vec![B::Scalar::zero(); b],
             grad_head: Vec::new(),
             noise: vec![B::Scalar::zero(); b * action_dim],
+            actor_noise: vec![B::Scalar::zero(); b * action_dim],
             act_noise: vec![B::Scalar::zero(); action_dim],
             actor_loss: 0.0,
             entropy: 0.0,
@@ -190,16 +207,37 @@ impl<B: Backend> CrossQ<B> {
             let (_, grad) =
                 losses::temperature_loss(self.log_alpha.value, self.entropy, self.target_entropy);
             self.log_alpha.step(grad);
+            if let Some((loss, kl)) = self.optimistic_step(batch) {
+                let o = self.optimistic.as_ref().expect("optimism");
+                let mut kl_per_dim = std::mem::take(&mut self.optimistic_step.kl_per_dim);
+                kl_per_dim.clear();
+                kl_per_dim.extend(o.kl_per_dim.iter().map(|x| x.f64()));
+                self.optimistic_step = OptimisticStep {
+                    loss,
+                    tau: o.adjusters.tau(),
+                    kl,
+                    kl_per_dim,
+                };
+            }
         }
+        let temperature = Temperature {
+            entropy: self.entropy,
+            alpha: self.alpha(),
+        };
+        let own = match &self.optimistic {
+            None => AlgoMetrics::Soft(temperature),
+            Some(o) => AlgoMetrics::Dac(DacMetrics {
+                temperature,
+                beta_ub: o.adjusters.beta(),
+                optimistic: Some(self.optimistic_step.clone()),
+            }),
+        };
         self.metrics = UpdateMetrics {
             critic_loss,
             actor_loss: self.actor_loss,
             q_mean,
             q_spread,
-            own: AlgoMetrics::Soft(Temperature {
-                entropy: self.entropy,
-                alpha: self.alpha(),
-            }),
+            own,
         };
         &self.metrics
     }
@@ -218,7 +256,7 @@ impl<B: Backend> CrossQ<B> {
         // a' ~ pi(.|s'), the actor's running statistics.
         to_scalar(&batch.next_obs, &mut self.obs);
         self.actor
-            .forward(b, &mut self.actor_pass, &self.obs, n, false);
+            .forward(b, &mut self.actor_pass, &self.obs, n, Stats::Running);
         tanh_normal::forward_clipped(
             &self.actor_pass.out,
             noise,
@@ -247,7 +285,7 @@ impl<B: Backend> CrossQ<B> {
             .zip(&mut self.critic_passes)
             .zip(&mut self.q)
         {
-            net.forward(b, pass, &self.joint, 2 * n, true);
+            net.forward(b, pass, &self.joint, 2 * n, Stats::Train);
             q.clear();
             q.extend_from_slice(&pass.out);
         }
@@ -294,7 +332,7 @@ impl<B: Backend> CrossQ<B> {
         let inv_n = B::Scalar::one() / B::Scalar::of(n as f64);
         to_scalar(&batch.obs, &mut self.obs);
         self.actor
-            .forward(b, &mut self.actor_pass, &self.obs, n, true);
+            .forward(b, &mut self.actor_pass, &self.obs, n, Stats::Train);
         tanh_normal::forward_clipped(
             &self.actor_pass.out,
             noise,
@@ -316,7 +354,7 @@ impl<B: Backend> CrossQ<B> {
             .zip(&mut self.critic_passes)
             .zip(&mut self.q)
         {
-            net.forward(b, pass, &self.joint, n, false);
+            net.forward(b, pass, &self.joint, n, Stats::Running);
             q.clear();
             q.extend_from_slice(&pass.out);
         }
@@ -383,8 +421,13 @@ impl<B: Backend> CrossQ<B> {
     /// Acts on one observation with the actor's running statistics.
     fn act_with(&mut self, obs: &[f32], temperature: B::Scalar, action: &mut [f32]) {
         to_scalar(obs, &mut self.obs);
-        self.actor
-            .forward(&self.backend, &mut self.act_pass, &self.obs, 1, false);
+        self.actor.forward(
+            &self.backend,
+            &mut self.act_pass,
+            &self.obs,
+            1,
+            Stats::Running,
+        );
         tanh_normal::forward_clipped(
             &self.act_pass.out,
             &self.act_noise,
@@ -408,6 +451,10 @@ impl<B: Backend> CrossQ<B> {
         }
         let v = init_values(&actor_specs, rng);
         self.actor.reinit(&self.backend, &v);
+        if let Some(o) = &mut self.optimistic {
+            o.net.reinit(&self.backend, &v);
+            o.adjusters.reset();
+        }
         self.log_alpha = Self::initial_log_alpha(&self.config);
         self.updates = 0;
     }
@@ -423,7 +470,11 @@ fn min_max<T: Real>(mut xs: impl Iterator<Item = T>) -> (T, T) {
 
 impl<B: Backend> Agent for CrossQ<B> {
     fn name(&self) -> &'static str {
-        "crossq"
+        if self.optimistic.is_some() {
+            "dac-crossq"
+        } else {
+            "crossq"
+        }
     }
     fn obs_dim(&self) -> usize {
         self.obs_dim
@@ -435,9 +486,28 @@ impl<B: Backend> Agent for CrossQ<B> {
         self.config.common.batch_size
     }
 
+    /// pi's sample, or with optimism pi_o's at `f_sigma` times its std
+    /// (DAC's Algorithm 1, line 3).
     fn explore(&mut self, obs: &[f32], action: &mut [f32]) {
         fill_noise(&mut self.rng, &mut self.act_noise);
-        self.act_with(obs, B::Scalar::one(), action);
+        let Some(o) = &mut self.optimistic else {
+            return self.act_with(obs, B::Scalar::one(), action);
+        };
+        to_scalar(obs, &mut self.obs);
+        o.net
+            .forward(&self.backend, &mut o.act_pass, &self.obs, 1, Stats::Running);
+        let f_sigma = B::Scalar::of(o.config.std_multiplier);
+        tanh_normal::forward_clipped(
+            &o.act_pass.out,
+            &self.act_noise,
+            self.action_dim,
+            f_sigma,
+            self.config.log_std_range,
+            &mut o.act_sample,
+        );
+        for (a, &s) in action.iter_mut().zip(&o.act_sample.action) {
+            *a = s.f32().clamp(-1.0, 1.0);
+        }
     }
 
     fn act(&mut self, obs: &[f32], action: &mut [f32]) {
@@ -447,14 +517,18 @@ impl<B: Backend> Agent for CrossQ<B> {
     fn update(&mut self, batch: &Batch) -> &UpdateMetrics {
         let mut critic_noise = std::mem::take(&mut self.noise);
         fill_noise(&mut self.rng, &mut critic_noise);
-        let mut actor_noise = Vec::new();
+        let mut actor_noise = std::mem::take(&mut self.actor_noise);
         if self.actor_steps_next() {
-            actor_noise = std::mem::take(&mut self.sample.noise);
             actor_noise.resize(critic_noise.len(), B::Scalar::zero());
             fill_noise(&mut self.rng, &mut actor_noise);
+            if let Some(o) = &mut self.optimistic {
+                o.noise.resize(critic_noise.len(), B::Scalar::zero());
+                fill_noise(&mut self.rng, &mut o.noise);
+            }
         }
         self.update_with_noise(batch, &critic_noise, &actor_noise);
         self.noise = critic_noise;
+        self.actor_noise = actor_noise;
         &self.metrics
     }
 
@@ -483,6 +557,11 @@ impl<B: Backend> Agent for CrossQ<B> {
         }
         self.actor
             .export(b, "actor", &mut state.tensors, &mut state.meta);
+        if let Some(o) = &self.optimistic {
+            o.net
+                .export(b, "optimistic", &mut state.tensors, &mut state.meta);
+            o.adjusters.export(&mut state.meta);
+        }
         state
             .meta
             .scalars
@@ -502,6 +581,10 @@ impl<B: Backend> Agent for CrossQ<B> {
             net.import(b, &format!("critic{i}"), &state.tensors, &state.meta)?;
         }
         self.actor.import(b, "actor", &state.tensors, &state.meta)?;
+        if let Some(o) = &mut self.optimistic {
+            o.net.import(b, "optimistic", &state.tensors, &state.meta)?;
+            o.adjusters.import(&state.meta)?;
+        }
         self.log_alpha = state.meta.scalar("log_alpha")?;
         self.updates = state.meta.steps("updates")?;
         self.rng = state.meta.rng("noise")?;
