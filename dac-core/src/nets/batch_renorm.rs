@@ -106,6 +106,8 @@ pub struct RenormTape<T> {
     /// Per feature: `d max(0, u) / du` at `u = mean(x^2) - mu^2`, as JAX
     /// takes it (1 above, 1/2 at a tie, 0 below).
     clamp: Vec<T>,
+    /// Per feature: the input gradient's coefficients (scratch of the VJP).
+    coef: Vec<[T; 3]>,
 }
 
 impl<T: Real> BatchRenorm<T> {
@@ -170,12 +172,19 @@ impl<T: Real> BatchRenorm<T> {
         let (eps, n) = (T::of(h.eps), T::of(rows as f64));
         let warm = self.warmed_up();
         let p = T::of(h.momentum);
-        for j in 0..f {
-            let (mut s, mut s2) = (T::zero(), T::zero());
-            for row in x.chunks_exact(f) {
-                s += row[j];
-                s2 += row[j] * row[j];
+        // Row by row, so that every pass reads memory in order: the sums
+        // of x and x^2 per feature (in tape.mu and tape.sigma until the
+        // per-feature step below overwrites them).
+        tape.mu.fill(T::zero());
+        tape.sigma.fill(T::zero());
+        for row in x.chunks_exact(f) {
+            for ((s, s2), &v) in tape.mu.iter_mut().zip(tape.sigma.iter_mut()).zip(row) {
+                *s += v;
+                *s2 += v * v;
             }
+        }
+        for j in 0..f {
+            let (s, s2) = (tape.mu[j], tape.sigma[j]);
             let (mu, mu2) = (s / n, s2 / n);
             let u = mu2 - mu * mu;
             let var = if u > T::zero() { u } else { T::zero() };
@@ -226,7 +235,7 @@ impl<T: Real> BatchRenorm<T> {
     /// evaluation pass leaves them untouched: nothing trains through it).
     pub fn backward(
         &self,
-        tape: &RenormTape<T>,
+        tape: &mut RenormTape<T>,
         grad_out: &[T],
         grad_in: &mut [T],
         grad_scale: &mut [T],
@@ -243,16 +252,18 @@ impl<T: Real> BatchRenorm<T> {
         }
         let n = T::of(rows as f64);
         let (half, two) = (T::of(0.5), T::of(2.0));
-        for j in 0..f {
-            let (m, inv, scale) = (tape.m[j], tape.inv[j], self.scale[j]);
-            // Sums over rows of g, g (x - m) and, for the statistics, their
-            // scaled forms.
-            let (mut gb, mut gxm) = (T::zero(), T::zero());
-            for (xr, gr) in tape.x.chunks_exact(f).zip(grad_out.chunks_exact(f)) {
-                gb += gr[j];
-                gxm += gr[j] * (xr[j] - m);
+        // Row by row: the sums over rows of g and g (x - m) per feature.
+        grad_bias.fill(T::zero());
+        grad_scale.fill(T::zero());
+        for (xr, gr) in tape.x.chunks_exact(f).zip(grad_out.chunks_exact(f)) {
+            for j in 0..f {
+                grad_bias[j] += gr[j];
+                grad_scale[j] += gr[j] * (xr[j] - tape.m[j]);
             }
-            grad_bias[j] = gb;
+        }
+        for j in 0..f {
+            let (inv, scale) = (tape.inv[j], self.scale[j]);
+            let (gb, gxm) = (grad_bias[j], grad_scale[j]);
             grad_scale[j] = gxm * inv;
             // y = (x - m) inv scale: dL/dm = -scale inv sum g; dL/dv = -scale
             // inv^3 / 2 sum g (x - m).
@@ -266,13 +277,18 @@ impl<T: Real> BatchRenorm<T> {
             // var = max(0, mean(x^2) - mu^2).
             let d_mu2 = d_var * tape.clamp[j];
             let d_mu = d_m - two * tape.mu[j] * d_mu2;
-            for ((xr, gr), gi) in tape
-                .x
-                .chunks_exact(f)
-                .zip(grad_out.chunks_exact(f))
-                .zip(grad_in.chunks_exact_mut(f))
-            {
-                gi[j] = gr[j] * scale * inv + d_mu / n + two * xr[j] * d_mu2 / n;
+            // dx = g scale inv + d_mu / n + 2 x d_mu2 / n, per feature.
+            tape.coef[j] = [scale * inv, d_mu / n, two * d_mu2 / n];
+        }
+        for ((xr, gr), gi) in tape
+            .x
+            .chunks_exact(f)
+            .zip(grad_out.chunks_exact(f))
+            .zip(grad_in.chunks_exact_mut(f))
+        {
+            for j in 0..f {
+                let [a, b, c] = tape.coef[j];
+                gi[j] = gr[j] * a + b + xr[j] * c;
             }
         }
     }
@@ -304,6 +320,7 @@ impl<T: Real> RenormTape<T> {
         ] {
             v.resize(features, T::zero());
         }
+        self.coef.resize(features, [T::zero(); 3]);
     }
 }
 
@@ -402,7 +419,7 @@ mod tests {
             l.clone()
                 .forward(&x, rows, stats(train), &mut tape, &mut out);
             let (mut gx, mut gs, mut gb) = (vec![0.0; x.len()], vec![0.0; f], vec![0.0; f]);
-            l.backward(&tape, &g, &mut gx, &mut gs, &mut gb);
+            l.backward(&mut tape, &g, &mut gx, &mut gs, &mut gb);
             let frozen = (train && l.warmed_up()).then(|| r_and_d(&l, &x, rows));
             let frozen = frozen.as_ref();
             // The written-out renormalisation is the layer's at the base point.

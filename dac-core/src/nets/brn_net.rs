@@ -224,7 +224,7 @@ impl<B: Backend> BrnNet<B> {
             pass.grad.resize(pass.rows * inputs, B::Scalar::zero());
             let a = &mut self.adam[l];
             self.norms[l].backward(
-                &pass.norm_tapes[l],
+                &mut pass.norm_tapes[l],
                 &pass.grad_next,
                 &mut pass.grad,
                 &mut a.grad_scale,
