@@ -3,7 +3,7 @@
 
 Applies each mutation below to dac-core's sources, one at a time, runs the
 fast test subset (dac-core's unit tests and dac-core/tests/dac_behaviour.rs,
-dac_ablations.rs, baselines.rs, defaults.rs, reset_order.rs, bro_update.rs, resets.rs, trainer_loop.rs, crossq_official.rs and crossq.rs, release mode), and requires at least one test to fail. The sources are
+dac_ablations.rs, baselines.rs, defaults.rs, reset_order.rs, bro_update.rs, resets.rs, trainer_loop.rs, crossq_official.rs, crossq.rs and simbav2_official.rs, release mode), and requires at least one test to fail. The sources are
 restored after each mutation, also on Ctrl-C, SIGTERM or an error. Prints which tests
 caught each mutation and exits non-zero if any mutation survived, if a
 mutation no longer applies (its text is not in the source exactly once), or
@@ -27,7 +27,7 @@ TEST_CMD = [
     "cargo", "test", "--release", "--no-fail-fast", "-p", "dac-core",
     "--lib", "--test", "dac_behaviour", "--test", "dac_ablations", "--test", "baselines",
     "--test", "defaults", "--test", "reset_order", "--test", "bro_update",
-    "--test", "resets", "--test", "trainer_loop", "--test", "crossq_official", "--test", "crossq",
+    "--test", "resets", "--test", "trainer_loop", "--test", "crossq_official", "--test", "crossq", "--test", "simbav2_official",
 ]
 
 # dac-nn's mutations run dac-nn's own tests (thread splits, gradients).
@@ -155,6 +155,11 @@ CROSSQ_OPT_MOD = CROSSQ
 CROSSQ_OPT = "dac-core/src/agents/crossq/optimistic.rs"
 BRN = "dac-core/src/nets/batch_renorm.rs"
 BRN_NET = "dac-core/src/nets/brn_net.rs"
+
+HYPER = "dac-core/src/nets/hyper.rs"
+CATEGORICAL = "dac-core/src/losses/categorical.rs"
+SIMBAV2 = "dac-core/src/agents/simbav2/mod.rs"
+SIMBAV2_CONFIG = "dac-core/src/agents/simbav2/config.rs"
 
 PY_VEC = "dac-py/src/vec_env.rs"
 PY_AGENT = "dac-py/src/agent.rs"
@@ -846,6 +851,27 @@ MUTATIONS = [
     ("dac-crossq: the KL anchor from pi_c's running statistics", CROSSQ_OPT, [(
         "            .forward(b, &mut self.actor_pass, &self.obs, n, Stats::Batch);",
         "            .forward(b, &mut self.actor_pass, &self.obs, n, Stats::Running);",
+    )]),
+    # SimbaV2 against the authors' code (simbav2_official.rs).
+    ("SimbaV2: weights left off the sphere after a step", HYPER, [(
+        "            m.normalize_weight_columns(backend, &mut self.scratch);",
+        "",
+    )]),
+    ("categorical projection: the upper share one bin up", CATEGORICAL, [(
+        "            t[ui] += p[i] * (b - l);",
+        "            t[(ui + 1).min(bins - 1)] += p[i] * (b - l);",
+    )]),
+    ("SimbaV2: a constant learning rate", SIMBAV2_CONFIG, [(
+        "        let frac = 1.0 - count.min(steps) as f64 / steps as f64;",
+        "        let frac = 1.0 - 0.0 * count.min(steps) as f64 / steps as f64;",
+    )]),
+    ("SimbaV2: the TD target from the critic, not its target", SIMBAV2, [(
+        "            m.target.forward(b, &mut m.target_pass, &self.input, n);",
+        "            m.net.forward(b, &mut m.target_pass, &self.input, n);",
+    )]),
+    ("SimbaV2: the larger member's distribution in the target", SIMBAV2, [(
+        "            [a, b] if b.value[row] < a.value[row] => 1,",
+        "            [a, b] if b.value[row] > a.value[row] => 1,",
     )]),
     ("batch renorm: renormalises one pass early", BRN, [(
         "        self.steps >= self.hyper.warmup",

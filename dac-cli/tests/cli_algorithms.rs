@@ -307,3 +307,51 @@ fn crossq_and_dac_crossq_train_on_a_dmc_task() {
         let _ = fs::remove_dir_all(&dir);
     }
 }
+
+/// `dac train --algo simbav2` on a DMC task with small networks at two
+/// updates per agent step; `--hidden`, which SimbaV2's own sizes replace,
+/// is refused by name.
+#[test]
+fn simbav2_trains_on_a_dmc_task() {
+    let dir = scratch("simbav2");
+    let d = dir.display().to_string();
+    let args = [
+        "train",
+        "--task",
+        "cartpole-swingup",
+        "--algo",
+        "simbav2",
+        "--steps",
+        "400",
+        "--initial-steps",
+        "100",
+        "--eval-every",
+        "400",
+        "--eval-episodes",
+        "1",
+        "--replay-ratio",
+        "2",
+        "--batch-size",
+        "16",
+        "--set",
+        "agent.actor.hidden=8",
+        "--set",
+        "agent.critic.hidden=16",
+        "--set",
+        "agent.bins=11",
+        "--plain",
+        "--run-dir",
+        &d,
+    ];
+    let out = dac(&args);
+    assert!(out.status.success(), "{}", text(&out));
+    let summary = fs::read_to_string(dir.join("summary.json")).unwrap();
+    assert!(summary.contains("\"algo\": \"simbav2\""), "{summary}");
+    assert!(summary.contains("\"updates\": 600"), "{summary}");
+    let _ = fs::remove_dir_all(&dir);
+    let out = dac(&[
+        "train", "--task", "pendulum", "--algo", "simbav2", "--hidden", "16,16",
+    ]);
+    assert!(!out.status.success());
+    assert!(text(&out).contains("common.actor_hidden"), "{}", text(&out));
+}

@@ -225,6 +225,14 @@ pub trait Backend: Send + Sync + 'static {
     /// Writes parameters in the canonical flat layout into `out`
     /// (`out.len() == spec.num_params()`).
     fn params_to_host(&self, params: &Self::Params, out: &mut [Self::Scalar]);
+    /// Overwrites `params` with canonical-layout `values` of the same
+    /// shape. The default builds new parameters; a backend that can writes
+    /// in place, so that a per-step rewrite (SimbaV2's weight projection)
+    /// allocates nothing.
+    fn params_load_host(&self, params: &mut Self::Params, values: &[Self::Scalar]) {
+        let spec = self.spec(params).clone();
+        *params = self.params_from_host(&spec, values);
+    }
     /// The shape these parameters were made for.
     fn spec<'a>(&self, params: &'a Self::Params) -> &'a MlpSpec;
     /// Zero-valued parameters of the same shape (gradient or moment buffers).

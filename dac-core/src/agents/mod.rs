@@ -23,6 +23,8 @@ mod redq;
 pub use redq::{Redq, RedqConfig};
 mod sac;
 pub use sac::{Sac, SacConfig};
+mod simbav2;
+pub use simbav2::{HyperSize, SimbaV2, SimbaV2Config};
 mod td3;
 pub use td3::{TargetUpdate, Td3, Td3Config, Td3Objective};
 

@@ -6,10 +6,11 @@
 //!
 //! One family of objectives per module, all re-exported here: `bound`
 //! (eqs. 4-5), `critic` (eq. 1), `kl` (eq. 8) and `adjusters` (eqs. 3, 9,
-//! 10).
+//! 10); `categorical` is SimbaV2's critic loss.
 
 mod adjusters;
 mod bound;
+pub mod categorical;
 mod critic;
 mod kl;
 

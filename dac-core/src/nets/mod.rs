@@ -6,7 +6,8 @@
 //! the checkpoint helpers (`params.rs`), the memory check's [`Footprint`]
 //! (`footprint.rs`); BRO's mean-shift actor is [`ShiftActor`]
 //! (`shift_actor.rs`); CrossQ's batch-renormalised MLP is [`BrnNet`]
-//! (`brn_net.rs`, its norm [`BatchRenorm`] in `batch_renorm.rs`).
+//! (`brn_net.rs`, its norm [`BatchRenorm`] in `batch_renorm.rs`); SimbaV2's
+//! hyperspherical network is [`HyperNet`] (`hyper.rs`).
 
 mod actor;
 pub mod batch_renorm;
@@ -14,6 +15,7 @@ mod brn_net;
 mod critic;
 mod det_actor;
 mod footprint;
+pub mod hyper;
 mod model;
 mod params;
 pub(crate) mod shift_actor;
@@ -24,6 +26,7 @@ pub use brn_net::{BrnNet, BrnPass, dense_specs};
 pub use critic::Critic;
 pub use det_actor::DetActor;
 pub use footprint::{Footprint, NetworkFootprint};
+pub use hyper::{HyperNet, HyperPass, HyperShape};
 pub use model::Model;
 pub(crate) use params::to_scalar;
 pub use shift_actor::{BaseNormal, ShiftActor};

@@ -3,7 +3,7 @@
 
 use crate::backend::{Backend, MlpSpec};
 use crate::optim::AdamHyper;
-use crate::real::Zero;
+use crate::real::{Float, Real, Zero};
 use crate::state::{AgentMeta, StateError, TensorMap};
 
 use super::params::{export_params, import_params};
@@ -131,6 +131,40 @@ impl<B: Backend> Model<B> {
         self.import(backend, name, tensors, meta)?;
         let spec = backend.spec(&self.params).clone();
         import_params(backend, &spec, &format!("{name}_target"), tensors)
+    }
+
+    /// SimbaV2's projection after each optimiser step: every output unit's
+    /// weight column of a one-layer model divided by its L2 norm,
+    /// `w[:, j] / max(||w[:, j]||, 1e-8)` (`simbaV2_update.py`'s
+    /// `l2normalize` on axis 0); the bias is left alone. `scratch` holds the
+    /// canonical values between reading and writing.
+    pub fn normalize_weight_columns(&mut self, backend: &B, scratch: &mut Vec<B::Scalar>) {
+        let spec = backend.spec(&self.params);
+        assert!(
+            spec.hidden.is_empty() && spec.ensemble == 1,
+            "a one-layer model"
+        );
+        let (rows, cols) = (spec.input, spec.output);
+        scratch.resize(spec.num_params(), B::Scalar::zero());
+        backend.params_to_host(&self.params, scratch);
+        let eps = B::Scalar::of(1e-8);
+        for j in 0..cols {
+            let mut sq = B::Scalar::zero();
+            for i in 0..rows {
+                sq += scratch[i * cols + j] * scratch[i * cols + j];
+            }
+            let norm = sq.sqrt();
+            let norm = if norm > eps { norm } else { eps };
+            for i in 0..rows {
+                scratch[i * cols + j] /= norm;
+            }
+        }
+        backend.params_load_host(&mut self.params, scratch);
+    }
+
+    /// Sets the Adam learning rate of the next steps (a schedule's value).
+    pub fn set_learning_rate(&mut self, lr: f64) {
+        self.hyper.lr = lr;
     }
 
     /// The gradient in canonical layout.

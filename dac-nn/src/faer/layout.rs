@@ -128,6 +128,14 @@ impl<T: FaerScalar> FaerParams<T> {
         FaerParams { layout, data }
     }
 
+    /// Overwrites every scalar from `values` (canonical order), in place.
+    pub(super) fn load_host(&mut self, values: &[T]) {
+        assert_eq!(values.len(), self.data.len(), "params_load_host: length");
+        let data = &mut self.data;
+        self.layout
+            .for_each_block(|c, i, n| data[i..i + n].copy_from_slice(&values[c..c + n]));
+    }
+
     /// Every scalar into `out`, in the canonical order.
     pub(super) fn to_host(&self, out: &mut [T]) {
         assert_eq!(out.len(), self.data.len(), "params_to_host: length");

@@ -155,6 +155,10 @@ impl<T: FaerScalar> Backend for Faer<T> {
         params.to_host(out);
     }
 
+    fn params_load_host(&self, params: &mut FaerParams<T>, values: &[T]) {
+        params.load_host(values);
+    }
+
     fn spec<'a>(&self, params: &'a FaerParams<T>) -> &'a MlpSpec {
         &params.layout.spec
     }

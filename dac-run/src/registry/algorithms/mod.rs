@@ -28,6 +28,7 @@ builtin! {
     top::TOP,
     bro::BRO,
     crossq::CROSSQ,
+    simbav2::SIMBAV2,
 }
 
 #[cfg(test)]

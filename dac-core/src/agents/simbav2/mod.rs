@@ -1,0 +1,567 @@
+//! SimbaV2 (Lee et al., *Hyperspherical Normalization for Scalable Deep
+//! Reinforcement Learning*, 2025), as its released code runs it
+//! (github.com/dojeon-ai/SimbaV2, `scale_rl/agents/simbaV2`): SAC with
+//! hyperspherical actor and critics ([`HyperNet`]), a categorical critic
+//! ([`crate::losses::categorical`]) and learning rates decaying linearly.
+//!
+//! One update, in `_update_simbav2_networks`' order:
+//! 1. actor: `mean(alpha log pi(a|s) - Q(s, a))`, `a ~ pi(.|s)`, `Q` the
+//!    critic's expected value (with clipped double Q the smaller of two);
+//!    Adam; the actor's weights back onto the sphere;
+//! 2. temperature: `alpha (H - H*)` with the actor's entropy estimate;
+//! 3. critic, with the actor and temperature just updated: `a' ~ pi(.|s')`,
+//!    the target critic's distribution at `(s', a')` (with clipped double Q,
+//!    that of the target member with the smaller value) shifted to
+//!    `r + gamma mask (v - alpha log pi(a'|s'))`, projected onto the bins,
+//!    and the cross-entropy against the critic's (summed over the members);
+//!    Adam; the weights back onto the sphere;
+//! 4. target critic: Polyak with rate 0.005 on every parameter.
+
+mod config;
+
+pub use config::{HyperSize, SimbaV2Config};
+
+use rand_xoshiro::Xoshiro256PlusPlus;
+
+use super::{Agent, AlgoMetrics, Temperature, UpdateMetrics, fill_noise, init_rng, noise_rng};
+use crate::backend::Backend;
+use crate::config::{Checked, ResetInit};
+use crate::init::orthogonal;
+use crate::losses::{self, categorical};
+use crate::nets::{HyperNet, HyperPass, HyperShape, to_scalar};
+use crate::optim::{AdamHyper, ScalarAdam};
+use crate::real::{One, Real, Zero};
+use crate::replay::Batch;
+use crate::state::{AgentState, StateError};
+use crate::tanh_normal::{HeadGrads, TanhNormalBatch};
+
+/// The noise-stream salt of SimbaV2.
+const NOISE_SALT: u64 = 0x5_1B42;
+
+/// The initial dense weights of `shape`: each `[in, out]` kernel flax's
+/// `orthogonal(column_axis=0)`, then every column onto the unit sphere, as
+/// `_init_simbav2_networks` projects them; zero biases.
+fn init_values<T: Real>(shape: &HyperShape, rng: &mut Xoshiro256PlusPlus) -> Vec<Vec<T>> {
+    shape
+        .dense_specs()
+        .iter()
+        .map(|s| {
+            let (rows, cols) = (s.input, s.output);
+            let q = orthogonal(cols, rows, rng);
+            let mut v = vec![T::zero(); s.num_params()];
+            for j in 0..cols {
+                let norm = (0..rows)
+                    .map(|i| q[j * rows + i] * q[j * rows + i])
+                    .sum::<f64>()
+                    .sqrt();
+                for i in 0..rows {
+                    v[i * cols + j] = T::of(q[j * rows + i] / norm.max(1e-8));
+                }
+            }
+            v
+        })
+        .collect()
+}
+
+/// `[s, a]` rows of `obs` (f32, `od` wide) and `action` (`ad` wide) into `out`.
+fn join<T: Real>(
+    obs: &[f32],
+    action: &[T],
+    (od, ad): (usize, usize),
+    rows: usize,
+    out: &mut Vec<T>,
+) {
+    out.resize(rows * (od + ad), T::zero());
+    for (r, row) in out.chunks_exact_mut(od + ad).enumerate() {
+        for k in 0..od {
+            row[k] = T::of_f32(obs[r * od + k]);
+        }
+        row[od..].copy_from_slice(&action[r * ad..(r + 1) * ad]);
+    }
+}
+
+/// One critic with its target copy and their passes.
+struct Member<B: Backend> {
+    net: HyperNet<B>,
+    target: HyperNet<B>,
+    pass: HyperPass<B>,
+    target_pass: HyperPass<B>,
+    log_probs: Vec<B::Scalar>,
+    probs: Vec<B::Scalar>,
+    value: Vec<B::Scalar>,
+    grad: Vec<B::Scalar>,
+}
+
+/// SimbaV2's agent.
+pub struct SimbaV2<B: Backend> {
+    backend: B,
+    config: SimbaV2Config,
+    obs_dim: usize,
+    action_dim: usize,
+    /// The Tanh-Normal actor: observation to (mean, raw log-std).
+    pub actor: HyperNet<B>,
+    members: Vec<Member<B>>,
+    /// log(alpha) with its Adam.
+    pub log_alpha: ScalarAdam,
+    target_entropy: f64,
+    support: Vec<B::Scalar>,
+    seed: u64,
+    rng: Xoshiro256PlusPlus,
+    updates: u64,
+    actor_pass: HyperPass<B>,
+    act_pass: HyperPass<B>,
+    sample: TanhNormalBatch<B::Scalar>,
+    act_sample: TanhNormalBatch<B::Scalar>,
+    input: Vec<B::Scalar>,
+    obs: Vec<B::Scalar>,
+    input_grad: Vec<B::Scalar>,
+    action_grad: Vec<B::Scalar>,
+    grad_log_prob: Vec<B::Scalar>,
+    grad_head: Vec<B::Scalar>,
+    scale: Vec<B::Scalar>,
+    entropy_term: Vec<B::Scalar>,
+    next_probs: Vec<B::Scalar>,
+    projected: Vec<B::Scalar>,
+    actor_noise: Vec<B::Scalar>,
+    critic_noise: Vec<B::Scalar>,
+    act_noise: Vec<B::Scalar>,
+    metrics: UpdateMetrics,
+}
+
+impl<B: Backend> SimbaV2<B> {
+    /// SimbaV2 for the given sizes; `seed` fixes the initial parameters
+    /// (actor, then each critic, its target a copy) and the noise stream.
+    pub fn new(
+        backend: B,
+        config: Checked<SimbaV2Config>,
+        obs_dim: usize,
+        action_dim: usize,
+        seed: u64,
+    ) -> Self {
+        let config = config.into_inner();
+        let hyper = AdamHyper {
+            lr: config.learning_rate(0),
+            ..AdamHyper::NETWORK
+        };
+        let mut rng = init_rng(seed, ResetInit::Initial, 0);
+        let ashape = config.actor_shape(obs_dim, action_dim);
+        let v = init_values(&ashape, &mut rng);
+        let actor = HyperNet::new(&backend, ashape, &v, hyper);
+        let cshape = config.critic_shape(obs_dim, action_dim);
+        let count = if config.clipped_double_q { 2 } else { 1 };
+        let members = (0..count)
+            .map(|_| {
+                let v = init_values(&cshape, &mut rng);
+                let net = HyperNet::new(&backend, cshape.clone(), &v, hyper);
+                let target = HyperNet::new(&backend, cshape.clone(), &v, hyper);
+                Member {
+                    pass: net.new_pass(&backend),
+                    target_pass: target.new_pass(&backend),
+                    net,
+                    target,
+                    log_probs: Vec::new(),
+                    probs: Vec::new(),
+                    value: Vec::new(),
+                    grad: Vec::new(),
+                }
+            })
+            .collect();
+        let mut support = Vec::new();
+        categorical::bin_values(-config.g_max, config.g_max, config.bins, &mut support);
+        Self {
+            actor_pass: actor.new_pass(&backend),
+            act_pass: actor.new_pass(&backend),
+            log_alpha: Self::initial_log_alpha(&config),
+            target_entropy: -config.common.target_entropy_per_dim * action_dim as f64,
+            support,
+            seed,
+            rng: noise_rng(seed, NOISE_SALT),
+            updates: 0,
+            sample: TanhNormalBatch::default(),
+            act_sample: TanhNormalBatch::default(),
+            input: Vec::new(),
+            obs: Vec::new(),
+            input_grad: Vec::new(),
+            action_grad: Vec::new(),
+            grad_log_prob: Vec::new(),
+            grad_head: Vec::new(),
+            scale: Vec::new(),
+            entropy_term: Vec::new(),
+            next_probs: Vec::new(),
+            projected: Vec::new(),
+            actor_noise: Vec::new(),
+            critic_noise: Vec::new(),
+            act_noise: vec![B::Scalar::zero(); action_dim],
+            metrics: UpdateMetrics::default(),
+            actor,
+            members,
+            backend,
+            config,
+            obs_dim,
+            action_dim,
+        }
+    }
+
+    fn initial_log_alpha(config: &SimbaV2Config) -> ScalarAdam {
+        let hyper = AdamHyper {
+            lr: config.learning_rate(0),
+            ..AdamHyper::NETWORK
+        };
+        ScalarAdam::new(config.common.init_temperature.ln(), hyper)
+    }
+
+    /// The temperature alpha.
+    pub fn alpha(&self) -> f64 {
+        self.log_alpha.value.exp()
+    }
+
+    /// Critic `i` and its target (0, or 0 and 1 with clipped double Q).
+    pub fn critic(&self, i: usize) -> (&HyperNet<B>, &HyperNet<B>) {
+        (&self.members[i].net, &self.members[i].target)
+    }
+
+    /// Per row, the member whose value is smaller (the first on a tie, as
+    /// `argmin` and `jnp.minimum`'s selection).
+    fn smaller(&self, row: usize) -> usize {
+        match &self.members[..] {
+            [a, b] if b.value[row] < a.value[row] => 1,
+            _ => 0,
+        }
+    }
+
+    /// One update with the given standard-normal draws `[batch, action_dim]`
+    /// for the actor's `a` and the critic's `a'`. [`Agent::update`] draws
+    /// them from the agent's stream; this entry lets a test feed another
+    /// implementation's draws.
+    pub fn update_with_noise(
+        &mut self,
+        batch: &Batch,
+        actor_noise: &[B::Scalar],
+        critic_noise: &[B::Scalar],
+    ) -> &UpdateMetrics {
+        let lr = self.config.learning_rate(self.updates);
+        let (actor_loss, entropy) = self.actor_step(batch, actor_noise, lr);
+        // The temperature, with the schedule's rate.
+        self.log_alpha.hyper.lr = lr;
+        let (_, grad) =
+            losses::temperature_loss(self.log_alpha.value, entropy, self.target_entropy);
+        self.log_alpha.step(grad);
+        let (critic_loss, q_mean, q_spread) = self.critic_step(batch, critic_noise, lr);
+        let tau = self.config.common.polyak;
+        for m in &mut self.members {
+            m.target.polyak_from(&self.backend, &m.net, tau);
+        }
+        self.updates += 1;
+        self.metrics = UpdateMetrics {
+            critic_loss,
+            actor_loss,
+            q_mean,
+            q_spread,
+            own: AlgoMetrics::Soft(Temperature {
+                entropy,
+                alpha: self.alpha(),
+            }),
+        };
+        &self.metrics
+    }
+
+    /// Step 1. Returns `(loss, entropy estimate)`.
+    fn actor_step(&mut self, batch: &Batch, noise: &[B::Scalar], lr: f64) -> (f64, f64) {
+        let (b, n, ad) = (&self.backend, batch.size, self.action_dim);
+        let w = self.obs_dim + ad;
+        let alpha = B::Scalar::of(self.alpha());
+        let inv_n = B::Scalar::one() / B::Scalar::of(n as f64);
+        to_scalar(&batch.obs, &mut self.obs);
+        self.actor.forward(b, &mut self.actor_pass, &self.obs, n);
+        b.tanh_normal_forward(
+            &self.actor_pass.out,
+            noise,
+            ad,
+            B::Scalar::one(),
+            &mut self.sample,
+        );
+        join(
+            &batch.obs,
+            &self.sample.action,
+            (self.obs_dim, ad),
+            n,
+            &mut self.input,
+        );
+        for m in &mut self.members {
+            m.net.forward(b, &mut m.pass, &self.input, n);
+            categorical::softmax_value(
+                &m.pass.out,
+                &self.support,
+                &mut m.log_probs,
+                &mut m.probs,
+                &mut m.value,
+            );
+        }
+        // Q = the value, or jnp.minimum(q1, q2): the gradient to the smaller
+        // (to the first on a tie, as jnp.minimum's).
+        let mut loss = B::Scalar::zero();
+        let mut log_prob_sum = B::Scalar::zero();
+        self.action_grad.clear();
+        self.action_grad.resize(n * ad, B::Scalar::zero());
+        self.input_grad.resize(n * w, B::Scalar::zero());
+        let k = self.members.len();
+        for i in 0..k {
+            self.scale.resize(n, B::Scalar::zero());
+            for j in 0..n {
+                let chosen = self.smaller(j);
+                if i == 0 {
+                    loss += alpha * self.sample.log_prob[j] - self.members[chosen].value[j];
+                    log_prob_sum += self.sample.log_prob[j];
+                }
+                self.scale[j] = if chosen == i {
+                    -inv_n
+                } else {
+                    B::Scalar::zero()
+                };
+            }
+            let m = &mut self.members[i];
+            m.grad.resize(m.probs.len(), B::Scalar::zero());
+            categorical::value_grad(&m.probs, &self.support, &m.value, &self.scale, &mut m.grad);
+            m.net
+                .backward(b, &mut m.pass, &m.grad, false, Some(&mut self.input_grad));
+            for j in 0..n {
+                for a in 0..ad {
+                    self.action_grad[j * ad + a] += self.input_grad[j * w + self.obs_dim + a];
+                }
+            }
+        }
+        self.grad_log_prob.clear();
+        self.grad_log_prob.resize(n, alpha * inv_n);
+        self.grad_head.resize(n * 2 * ad, B::Scalar::zero());
+        b.tanh_normal_backward(
+            &self.sample,
+            HeadGrads {
+                action: Some(&self.action_grad),
+                log_prob: Some(&self.grad_log_prob),
+                mean: None,
+                log_std: None,
+            },
+            &mut self.grad_head,
+        );
+        self.actor
+            .backward(b, &mut self.actor_pass, &self.grad_head, true, None);
+        self.actor.step(b, lr);
+        ((loss * inv_n).f64(), -(log_prob_sum * inv_n).f64())
+    }
+
+    /// Step 3. Returns `(loss, mean Q, mean |Q_1 - Q_2| / 2)`.
+    fn critic_step(&mut self, batch: &Batch, noise: &[B::Scalar], lr: f64) -> (f64, f64, f64) {
+        let (b, n, ad) = (&self.backend, batch.size, self.action_dim);
+        let bins = self.config.bins;
+        let alpha = B::Scalar::of(self.alpha());
+        // a' ~ pi(.|s') from the actor just updated.
+        to_scalar(&batch.next_obs, &mut self.obs);
+        self.actor.forward(b, &mut self.actor_pass, &self.obs, n);
+        b.tanh_normal_forward(
+            &self.actor_pass.out,
+            noise,
+            ad,
+            B::Scalar::one(),
+            &mut self.sample,
+        );
+        self.entropy_term.clear();
+        self.entropy_term
+            .extend(self.sample.log_prob.iter().map(|&lp| alpha * lp));
+        join(
+            &batch.next_obs,
+            &self.sample.action,
+            (self.obs_dim, ad),
+            n,
+            &mut self.input,
+        );
+        for m in &mut self.members {
+            m.target.forward(b, &mut m.target_pass, &self.input, n);
+            categorical::softmax_value(
+                &m.target_pass.out,
+                &self.support,
+                &mut m.log_probs,
+                &mut m.probs,
+                &mut m.value,
+            );
+        }
+        // The next distribution: the target member with the smaller value
+        // (argmin: the first on a tie).
+        self.next_probs.clear();
+        for j in 0..n {
+            let chosen = self.smaller(j);
+            self.next_probs
+                .extend_from_slice(&self.members[chosen].probs[j * bins..(j + 1) * bins]);
+        }
+        categorical::project_target(
+            &self.next_probs,
+            &self.support,
+            &batch.reward,
+            &batch.mask,
+            &self.entropy_term,
+            self.config.common.discount,
+            &mut self.projected,
+        );
+        // The critic on (s, a), each member against the same target.
+        self.action_grad.clear();
+        self.action_grad
+            .extend(batch.action.iter().map(|&a| B::Scalar::of_f32(a)));
+        join(
+            &batch.obs,
+            &self.action_grad,
+            (self.obs_dim, ad),
+            n,
+            &mut self.input,
+        );
+        let mut loss = B::Scalar::zero();
+        for m in &mut self.members {
+            m.net.forward(b, &mut m.pass, &self.input, n);
+            categorical::softmax_value(
+                &m.pass.out,
+                &self.support,
+                &mut m.log_probs,
+                &mut m.probs,
+                &mut m.value,
+            );
+            m.grad.resize(m.probs.len(), B::Scalar::zero());
+            loss += categorical::cross_entropy(
+                &self.projected,
+                &m.log_probs,
+                &m.probs,
+                bins,
+                &mut m.grad,
+            );
+            m.net.backward(b, &mut m.pass, &m.grad, true, None);
+            m.net.step(b, lr);
+        }
+        let (mut q_sum, mut spread) = (0.0, 0.0);
+        let k = self.members.len() as f64;
+        for j in 0..n {
+            q_sum += self.members.iter().map(|m| m.value[j].f64()).sum::<f64>() / k;
+            if let [a, b] = &self.members[..] {
+                spread += 0.5 * (a.value[j] - b.value[j]).f64().abs();
+            }
+        }
+        (loss.f64(), q_sum / n as f64, spread / n as f64)
+    }
+
+    fn act_with(&mut self, obs: &[f32], temperature: B::Scalar, action: &mut [f32]) {
+        to_scalar(obs, &mut self.obs);
+        self.actor
+            .forward(&self.backend, &mut self.act_pass, &self.obs, 1);
+        self.backend.tanh_normal_forward(
+            &self.act_pass.out,
+            &self.act_noise,
+            self.action_dim,
+            temperature,
+            &mut self.act_sample,
+        );
+        for (a, &s) in action.iter_mut().zip(&self.act_sample.action) {
+            *a = s.f32().clamp(-1.0, 1.0);
+        }
+    }
+}
+
+impl<B: Backend> Agent for SimbaV2<B> {
+    fn name(&self) -> &'static str {
+        "simbav2"
+    }
+    fn obs_dim(&self) -> usize {
+        self.obs_dim
+    }
+    fn action_dim(&self) -> usize {
+        self.action_dim
+    }
+    fn batch_size(&self) -> usize {
+        self.config.common.batch_size
+    }
+
+    fn explore(&mut self, obs: &[f32], action: &mut [f32]) {
+        fill_noise(&mut self.rng, &mut self.act_noise);
+        self.act_with(obs, B::Scalar::one(), action);
+    }
+
+    fn act(&mut self, obs: &[f32], action: &mut [f32]) {
+        self.act_with(obs, B::Scalar::zero(), action);
+    }
+
+    fn update(&mut self, batch: &Batch) -> &UpdateMetrics {
+        let n = batch.size * self.action_dim;
+        let (mut a, mut c) = (
+            std::mem::take(&mut self.actor_noise),
+            std::mem::take(&mut self.critic_noise),
+        );
+        a.resize(n, B::Scalar::zero());
+        c.resize(n, B::Scalar::zero());
+        fill_noise(&mut self.rng, &mut a);
+        fill_noise(&mut self.rng, &mut c);
+        self.update_with_noise(batch, &a, &c);
+        (self.actor_noise, self.critic_noise) = (a, c);
+        &self.metrics
+    }
+
+    /// Everything as at construction, the schedule's count included.
+    /// [`ResetInit::Rerun`] also rewinds the noise stream.
+    fn reset(&mut self, init: ResetInit, step: u64) {
+        let mut rng = init_rng(self.seed, init, step);
+        let v = init_values(&self.actor.shape, &mut rng);
+        self.actor.reinit(&self.backend, &v);
+        for m in &mut self.members {
+            let v = init_values(&m.net.shape, &mut rng);
+            m.net.reinit(&self.backend, &v);
+            m.target.reinit(&self.backend, &v);
+        }
+        self.log_alpha = Self::initial_log_alpha(&self.config);
+        self.updates = 0;
+        if init.rewinds_noise() {
+            self.rng = noise_rng(self.seed, NOISE_SALT);
+        }
+    }
+
+    fn export_state(&self) -> AgentState {
+        let mut state = AgentState::default();
+        state.meta.algo = self.name().to_string();
+        let b = &self.backend;
+        self.actor
+            .export(b, "actor", &mut state.tensors, &mut state.meta);
+        for (i, m) in self.members.iter().enumerate() {
+            m.net.export(
+                b,
+                &format!("critic{i}"),
+                &mut state.tensors,
+                &mut state.meta,
+            );
+            m.target.export(
+                b,
+                &format!("critic{i}_target"),
+                &mut state.tensors,
+                &mut state.meta,
+            );
+        }
+        state
+            .meta
+            .scalars
+            .insert("log_alpha".into(), self.log_alpha);
+        state
+            .meta
+            .optimizer_steps
+            .insert("updates".into(), self.updates);
+        state.meta.rngs.insert("noise".into(), self.rng.clone());
+        state
+    }
+
+    fn import_state(&mut self, state: &AgentState) -> Result<(), StateError> {
+        state.meta.expect_algo(self.name())?;
+        let b = &self.backend;
+        self.actor.import(b, "actor", &state.tensors, &state.meta)?;
+        for (i, m) in self.members.iter_mut().enumerate() {
+            m.net
+                .import(b, &format!("critic{i}"), &state.tensors, &state.meta)?;
+            m.target
+                .import(b, &format!("critic{i}_target"), &state.tensors, &state.meta)?;
+        }
+        self.log_alpha = state.meta.scalar("log_alpha")?;
+        self.updates = state.meta.steps("updates")?;
+        self.rng = state.meta.rng("noise")?;
+        Ok(())
+    }
+}

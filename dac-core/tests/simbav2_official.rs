@@ -1,0 +1,380 @@
+//! SimbaV2's update against the authors' code: fixtures recorded by
+//! `scripts/official/simbav2/record_fixture.py` from github.com/dojeon-ai/SimbaV2
+//! (`scale_rl/agents/simbaV2`), in float64. The official initial parameters
+//! are loaded into the agent, the recorded batches and normal draws fed to
+//! it, and after each of four updates the actor's and critic's losses, every
+//! gradient, every parameter of the actor, the critic and its target (all on
+//! their spheres after the projection) and the temperature are compared
+//! with the official values, on the learning-rate schedule's decay. One
+//! fixture is DMC's single critic, the other clipped double Q.
+
+use dac_core::nets::HyperNet;
+use dac_core::replay::Batch;
+use dac_core::state::{Tensor, TensorData};
+use dac_core::{Agent, AgentState, SimbaV2, SimbaV2Config};
+use dac_nn::Faer;
+use serde_json::Value;
+
+type F = Faer<f64>;
+
+fn load(name: &str) -> Value {
+    let path = format!("{}/tests/fixtures/{name}", env!("CARGO_MANIFEST_DIR"));
+    serde_json::from_str(&std::fs::read_to_string(&path).expect("fixture")).expect("json")
+}
+
+fn floats(v: &Value) -> Vec<f64> {
+    match v {
+        Value::Array(a) => a.iter().flat_map(floats).collect(),
+        Value::Number(n) => vec![n.as_f64().unwrap()],
+        _ => panic!("not numeric: {v}"),
+    }
+}
+
+fn usize_of(v: &Value) -> usize {
+    v.as_u64().unwrap() as usize
+}
+
+fn config(fx: &Value) -> SimbaV2Config {
+    let (s, h) = (&fx["sizes"], &fx["hyper"]);
+    let mut c = SimbaV2Config::default();
+    c.actor.hidden = usize_of(&s["actor_hidden"]);
+    c.actor.blocks = usize_of(&s["actor_blocks"]);
+    c.critic.hidden = usize_of(&s["critic_hidden"]);
+    c.critic.blocks = usize_of(&s["critic_blocks"]);
+    c.bins = usize_of(&s["bins"]);
+    c.clipped_double_q = s["cdq"].as_bool().unwrap();
+    c.common.batch_size = usize_of(&s["batch"]);
+    c.g_max = h["g_max"].as_f64().unwrap();
+    c.common.discount = h["gamma"].as_f64().unwrap();
+    c.common.polyak = h["tau"].as_f64().unwrap();
+    c.common.init_temperature = h["temp_init"].as_f64().unwrap();
+    c.learning_rate_init = h["lr_init"].as_f64().unwrap();
+    c.learning_rate_end = h["lr_end"].as_f64().unwrap();
+    c.learning_rate_decay_steps = h["lr_steps"].as_u64().unwrap();
+    c
+}
+
+/// Where our net's pieces live in an official tree: per dense layer the
+/// kernel's path and, for a head's last layer, the bias's; per scaler its
+/// path. `heads`: the official predictor's branch prefixes (`""` for the
+/// critic's value head, `"mean_"`, `"std_"` for the actor).
+struct Paths {
+    dense: Vec<(String, Option<String>)>,
+    scalers: Vec<String>,
+}
+
+fn paths(blocks: usize, heads: &[&str], value_bias: &str) -> Paths {
+    let mut dense = vec![("embedder/w/hyper_dense/kernel".to_string(), None)];
+    let mut scalers = vec!["embedder/scaler/scaler".to_string()];
+    for b in 0..blocks {
+        for w in ["w1", "w2"] {
+            dense.push((
+                format!("encoder/layers_{b}/mlp/{w}/hyper_dense/kernel"),
+                None,
+            ));
+        }
+        scalers.push(format!("encoder/layers_{b}/mlp/scaler/scaler"));
+        scalers.push(format!("encoder/layers_{b}/alpha_scaler/scaler"));
+    }
+    for h in heads {
+        dense.push((format!("predictor/{h}w1/hyper_dense/kernel"), None));
+        let bias = if h.is_empty() {
+            value_bias.to_string()
+        } else {
+            format!("predictor/{h}bias")
+        };
+        dense.push((format!("predictor/{h}w2/hyper_dense/kernel"), Some(bias)));
+        scalers.push(format!("predictor/{h}scaler/scaler"));
+    }
+    Paths { dense, scalers }
+}
+
+/// The official array at `path`, member `i` of a vmapped critic.
+fn at(tree: &Value, path: &str, member: Option<usize>) -> Vec<f64> {
+    let mut v = tree;
+    if member.is_some() {
+        v = &v["VmapSimbaV2Critic_0"];
+    }
+    for k in path.split('/') {
+        v = &v[k];
+    }
+    match member {
+        Some(i) => floats(&v[i]),
+        None => floats(v),
+    }
+}
+
+fn tensor(data: Vec<f64>, shape: Vec<usize>) -> Tensor {
+    Tensor {
+        shape,
+        data: TensorData::F64(data),
+    }
+}
+
+/// The snapshot entries of our net `name` from an official tree.
+fn write_net(state: &mut AgentState, name: &str, tree: &Value, p: &Paths, member: Option<usize>) {
+    for (l, (kernel, bias)) in p.dense.iter().enumerate() {
+        let w = format!("{name}.dense{l}.layer0.weight");
+        let shape = state.tensors[&w].shape.clone();
+        state
+            .tensors
+            .insert(w, tensor(at(tree, kernel, member), shape));
+        if let Some(bias) = bias {
+            let b = format!("{name}.dense{l}.layer0.bias");
+            let shape = state.tensors[&b].shape.clone();
+            state
+                .tensors
+                .insert(b, tensor(at(tree, bias, member), shape));
+        }
+    }
+    for (l, path) in p.scalers.iter().enumerate() {
+        let v = at(tree, path, member);
+        state.tensors.insert(
+            format!("{name}.scaler{l}"),
+            tensor(v.clone(), vec![v.len()]),
+        );
+    }
+}
+
+fn close(what: &str, ours: &[f64], official: &[f64], tol: f64, floor: f64) {
+    assert_eq!(ours.len(), official.len(), "{what}: length");
+    let scale = official.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    for (k, (a, b)) in ours.iter().zip(official).enumerate() {
+        assert!(
+            (a - b).abs() <= tol * scale + floor,
+            "{what}[{k}]: ours {a}, official {b} (scale {scale})"
+        );
+    }
+}
+
+/// The parameters' absolute floor, for Adam's division of round-off
+/// gradients by `|g| + eps`: `lr * delta_g / eps` for a gradient whose
+/// round-off `delta_g` reaches 1e-14 (`1e-4 * 1e-14 / 1e-8`).
+const PARAMETER_FLOOR: f64 = 1e-10;
+
+fn compare_net(
+    state: &AgentState,
+    name: &str,
+    tree: &Value,
+    p: &Paths,
+    member: Option<usize>,
+    what: &str,
+) {
+    let mut expect = state.clone();
+    write_net(&mut expect, name, tree, p, member);
+    for (key, t) in &expect.tensors {
+        if key.starts_with(&format!("{name}.")) && !key.contains("adam_") {
+            let (TensorData::F64(want), TensorData::F64(got)) = (&t.data, &state.tensors[key].data)
+            else {
+                unreachable!()
+            };
+            close(&format!("{what} {key}"), got, want, 1e-9, PARAMETER_FLOOR);
+        }
+    }
+}
+
+fn compare_grads(
+    net: &HyperNet<F>,
+    b: &F,
+    grads: &Value,
+    p: &Paths,
+    member: Option<usize>,
+    what: &str,
+) {
+    for (l, (kernel, bias)) in p.dense.iter().enumerate() {
+        let ours = net.dense[l].grads_to_host(b);
+        let k = at(grads, kernel, member);
+        close(
+            &format!("{what} dense{l} kernel grad"),
+            &ours[..k.len()],
+            &k,
+            1e-9,
+            0.0,
+        );
+        if let Some(bias) = bias {
+            close(
+                &format!("{what} dense{l} bias grad"),
+                &ours[k.len()..],
+                &at(grads, bias, member),
+                1e-9,
+                0.0,
+            );
+        }
+    }
+    for (l, path) in p.scalers.iter().enumerate() {
+        close(
+            &format!("{what} scaler{l} grad"),
+            &net.scalers[l].grad,
+            &at(grads, path, member),
+            1e-9,
+            0.0,
+        );
+    }
+}
+
+fn batch_of(v: &Value, obs: usize, act: usize) -> Batch {
+    let n = floats(&v["reward"]).len();
+    let mut b = Batch::new(n, obs, act);
+    let f32s = |k: &str| floats(&v[k]).iter().map(|&x| x as f32).collect::<Vec<_>>();
+    b.obs = f32s("observation");
+    b.action = f32s("action");
+    b.reward = f32s("reward");
+    b.mask = floats(&v["terminated"])
+        .iter()
+        .map(|&d| (1.0 - d) as f32)
+        .collect();
+    b.next_obs = f32s("next_observation");
+    b
+}
+
+fn run(name: &str) {
+    let fx = load(name);
+    let s = &fx["sizes"];
+    let (obs, act) = (usize_of(&s["obs"]), usize_of(&s["action"]));
+    let cdq = s["cdq"].as_bool().unwrap();
+    let members: Vec<Option<usize>> = if cdq {
+        vec![Some(0), Some(1)]
+    } else {
+        vec![None]
+    };
+    let b = F::new(1);
+    let mut agent = SimbaV2::new(F::new(1), config(&fx).check().unwrap(), obs, act, 0);
+    let actor_paths = paths(usize_of(&s["actor_blocks"]), &["mean_", "std_"], "");
+    let critic_paths = paths(usize_of(&s["critic_blocks"]), &[""], "predictor/value_bias");
+    let init = &fx["initial"];
+    let mut state = agent.export_state();
+    write_net(&mut state, "actor", &init["actor"], &actor_paths, None);
+    for (i, &m) in members.iter().enumerate() {
+        write_net(
+            &mut state,
+            &format!("critic{i}"),
+            &init["critic"],
+            &critic_paths,
+            m,
+        );
+        write_net(
+            &mut state,
+            &format!("critic{i}_target"),
+            &init["target"],
+            &critic_paths,
+            m,
+        );
+    }
+    let mut log_alpha = state.meta.scalars["log_alpha"];
+    log_alpha.value = floats(&init["temperature"]["log_temp"])[0];
+    state.meta.scalars.insert("log_alpha".into(), log_alpha);
+    agent.import_state(&state).unwrap();
+    for (n, u) in fx["updates"].as_array().unwrap().iter().enumerate() {
+        let batch = batch_of(&u["batch"], obs, act);
+        let m = agent
+            .update_with_noise(
+                &batch,
+                &floats(&u["actor_noise"]),
+                &floats(&u["critic_noise"]),
+            )
+            .clone();
+        let what = format!("{name} update {}", n + 1);
+        let scalar = |k: &str| u[k].as_f64().unwrap();
+        close(
+            &format!("{what} actor loss"),
+            &[m.actor_loss],
+            &[scalar("actor_loss")],
+            1e-10,
+            0.0,
+        );
+        close(
+            &format!("{what} critic loss"),
+            &[m.critic_loss],
+            &[scalar("critic_loss")],
+            1e-10,
+            0.0,
+        );
+        compare_grads(
+            &agent.actor,
+            &b,
+            &u["actor_grads"],
+            &actor_paths,
+            None,
+            &format!("{what} actor"),
+        );
+        for (i, &mem) in members.iter().enumerate() {
+            let (net, _) = agent.critic(i);
+            compare_grads(
+                net,
+                &b,
+                &u["critic_grads"],
+                &critic_paths,
+                mem,
+                &format!("{what} critic{i}"),
+            );
+        }
+        let state = agent.export_state();
+        compare_net(&state, "actor", &u["actor"], &actor_paths, None, &what);
+        for (i, &mem) in members.iter().enumerate() {
+            compare_net(
+                &state,
+                &format!("critic{i}"),
+                &u["critic"],
+                &critic_paths,
+                mem,
+                &what,
+            );
+            compare_net(
+                &state,
+                &format!("critic{i}_target"),
+                &u["target"],
+                &critic_paths,
+                mem,
+                &what,
+            );
+        }
+        let log_temp = floats(&u["temperature"]["log_temp"])[0];
+        close(
+            &format!("{what} log alpha"),
+            &[agent.log_alpha.value],
+            &[log_temp],
+            1e-10,
+            0.0,
+        );
+    }
+}
+
+#[test]
+fn update_matches_the_official_code_with_one_critic() {
+    run("simbav2_dmc.json");
+}
+
+#[test]
+fn update_matches_the_official_code_with_clipped_double_q() {
+    run("simbav2_cdq.json");
+}
+
+/// A snapshot taken mid-training (the schedule's count, the targets and the
+/// scalers' Adam states included) loaded into an agent of another seed
+/// continues bit for bit.
+#[test]
+fn a_snapshot_restores_the_agent_exactly() {
+    let fx = load("simbav2_cdq.json");
+    let make = |seed| SimbaV2::new(F::new(1), config(&fx).check().unwrap(), 4, 2, seed);
+    let batches: Vec<Batch> = fx["updates"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|u| batch_of(&u["batch"], 4, 2))
+        .collect();
+    let mut a = make(1);
+    for b in &batches[..2] {
+        a.update(b);
+    }
+    let mut b = make(2);
+    b.import_state(&a.export_state()).unwrap();
+    for batch in &batches[2..] {
+        let (x, y) = (a.update(batch).clone(), b.update(batch).clone());
+        assert_eq!(x.critic_loss.to_bits(), y.critic_loss.to_bits());
+    }
+    assert_eq!(a.export_state().tensors, b.export_state().tensors);
+    let (mut x, mut y) = ([0.0f32; 2], [0.0f32; 2]);
+    a.explore(&[0.1, 0.2, 0.3, 0.4], &mut x);
+    b.explore(&[0.1, 0.2, 0.3, 0.4], &mut y);
+    assert_eq!(x, y);
+}
