@@ -3,7 +3,7 @@
 
 Applies each mutation below to dac-core's sources, one at a time, runs the
 fast test subset (dac-core's unit tests and dac-core/tests/dac_behaviour.rs,
-dac_ablations.rs, baselines.rs, defaults.rs, reset_order.rs, bro_update.rs, resets.rs, trainer_loop.rs, crossq_official.rs, crossq.rs and simbav2_official.rs, release mode), and requires at least one test to fail. The sources are
+dac_ablations.rs, baselines.rs, defaults.rs, reset_order.rs, bro_update.rs, resets.rs, trainer_loop.rs, crossq_official.rs, crossq.rs, simbav2_official.rs and normalize.rs, release mode), and requires at least one test to fail. The sources are
 restored after each mutation, also on Ctrl-C, SIGTERM or an error. Prints which tests
 caught each mutation and exits non-zero if any mutation survived, if a
 mutation no longer applies (its text is not in the source exactly once), or
@@ -27,7 +27,7 @@ TEST_CMD = [
     "cargo", "test", "--release", "--no-fail-fast", "-p", "dac-core",
     "--lib", "--test", "dac_behaviour", "--test", "dac_ablations", "--test", "baselines",
     "--test", "defaults", "--test", "reset_order", "--test", "bro_update",
-    "--test", "resets", "--test", "trainer_loop", "--test", "crossq_official", "--test", "crossq", "--test", "simbav2_official",
+    "--test", "resets", "--test", "trainer_loop", "--test", "crossq_official", "--test", "crossq", "--test", "simbav2_official", "--test", "normalize",
 ]
 
 # dac-nn's mutations run dac-nn's own tests (thread splits, gradients).
@@ -160,6 +160,8 @@ HYPER = "dac-core/src/nets/hyper.rs"
 CATEGORICAL = "dac-core/src/losses/categorical.rs"
 SIMBAV2 = "dac-core/src/agents/simbav2/mod.rs"
 SIMBAV2_CONFIG = "dac-core/src/agents/simbav2/config.rs"
+
+NORMALIZE = "dac-core/src/agents/normalize.rs"
 
 PY_VEC = "dac-py/src/vec_env.rs"
 PY_AGENT = "dac-py/src/agent.rs"
@@ -872,6 +874,19 @@ MUTATIONS = [
     ("SimbaV2: the larger member's distribution in the target", SIMBAV2, [(
         "            [a, b] if b.value[row] < a.value[row] => 1,",
         "            [a, b] if b.value[row] > a.value[row] => 1,",
+    )]),
+    # The normalisers (normalize.rs).
+    ("normalizer: a transition enters the statistics at once", NORMALIZE, [(
+        "        self.pending = Some(p);",
+        "        self.apply(&p);\n        self.pending = Some(p);",
+    )]),
+    ("normalizer: the return runs on across a done", NORMALIZE, [(
+        "            let keep = if p.done { 0.0 } else { self.config.discount };",
+        "            let keep = self.config.discount;",
+    )]),
+    ("normalizer: the minibatch's rewards unscaled", NORMALIZE, [(
+        "                .map(|&r| (f64::from(r) / divisor) as f32),",
+        "                .map(|&r| r),",
     )]),
     ("batch renorm: renormalises one pass early", BRN, [(
         "        self.steps >= self.hyper.warmup",

@@ -309,8 +309,9 @@ fn crossq_and_dac_crossq_train_on_a_dmc_task() {
 }
 
 /// `dac train --algo simbav2` on a DMC task with small networks at two
-/// updates per agent step; `--hidden`, which SimbaV2's own sizes replace,
-/// is refused by name.
+/// updates per agent step, then `--preset simbav2` (its normalisers in the
+/// agent file); `--hidden`, which SimbaV2's own sizes replace, is refused
+/// by name.
 #[test]
 fn simbav2_trains_on_a_dmc_task() {
     let dir = scratch("simbav2");

@@ -297,6 +297,12 @@ impl<A: Agent, E: Env> Trainer<A, E> {
             &self.next_obs,
         );
         self.episode_return += outcome.reward;
+        self.agent.observe(
+            &self.next_obs,
+            outcome.reward,
+            outcome.terminated,
+            outcome.truncated,
+        );
         std::mem::swap(&mut self.obs, &mut self.next_obs);
         self.step += 1;
         if outcome.done() {

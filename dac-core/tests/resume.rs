@@ -52,6 +52,7 @@ fn trainer_with_resets<A: Agent>(
         reset_steps,
         reset_init,
         reset_timing: ResetTiming::AfterEvaluation,
+        ..TrainerConfig::default()
     };
     Trainer::new(
         config.check().unwrap(),

@@ -306,12 +306,22 @@ pub fn check_sweep_memory(configs: &[&RunConfig], workers: usize) -> Result<u128
 pub fn make_agent(config: &RunConfig, obs_dim: usize, action_dim: usize) -> Result<Box<dyn Agent>> {
     check_memory(config, obs_dim, action_dim)?;
     let recipe = config.recipe()?;
-    Ok(recipe.build(
+    let agent = recipe.build(
         config.backend.build(config.threads.resolve())?,
         obs_dim,
         action_dim,
         config.trainer.seed,
-    ))
+    );
+    let t = &config.trainer;
+    if !(t.normalize_observations || t.normalize_rewards) {
+        return Ok(agent);
+    }
+    let normalize = dac_core::NormalizeConfig {
+        observations: t.normalize_observations,
+        rewards: t.normalize_rewards.then_some(t.reward_g_max),
+        discount: recipe.common().discount,
+    };
+    Ok(Box::new(dac_core::Normalized::new(agent, normalize)))
 }
 
 /// Builds a trainer (agent, training and evaluation environments) for `config`.

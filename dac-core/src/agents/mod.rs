@@ -6,6 +6,7 @@ pub mod adjusters;
 mod algo_config;
 mod for_env;
 mod metrics;
+pub mod normalize;
 pub mod soft_core;
 
 // One line per algorithm: its folder (the agent in `mod.rs`, its config and
@@ -32,6 +33,7 @@ pub use algo_config::AlgoConfig;
 pub use metrics::{
     AlgoMetrics, BroMetrics, DacMetrics, Metric, OptimisticStep, Temperature, UpdateMetrics,
 };
+pub use normalize::{NormalizeConfig, Normalized, RunningMeanStd};
 
 use rand::{RngExt, SeedableRng};
 use rand_distr::StandardNormal;
@@ -104,6 +106,10 @@ pub trait Agent {
     /// (BRO's loop, [`crate::config::ResetTiming::BeforeUpdates`]) right
     /// before [`Self::on_agent_step`].
     fn reset(&mut self, init: ResetInit, step: u64);
+    /// Called after every training environment step, the uniform warm-up's
+    /// included, with the step's next observation, reward and end flags
+    /// (the [`Normalized`] wrapper's statistics learn from them).
+    fn observe(&mut self, _next_obs: &[f32], _reward: f64, _terminated: bool, _truncated: bool) {}
     /// Called when a training episode ends, with its undiscounted return
     /// (ND-TOP's bandit learns from it and picks the next episode's beta).
     fn on_episode_end(&mut self, _episode_return: f64) {}
@@ -145,6 +151,9 @@ impl<A: Agent + ?Sized> Agent for Box<A> {
     }
     fn on_episode_end(&mut self, episode_return: f64) {
         (**self).on_episode_end(episode_return)
+    }
+    fn observe(&mut self, next_obs: &[f32], reward: f64, terminated: bool, truncated: bool) {
+        (**self).observe(next_obs, reward, terminated, truncated)
     }
     fn export_state(&self) -> AgentState {
         (**self).export_state()

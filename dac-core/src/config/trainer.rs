@@ -83,6 +83,15 @@ pub struct TrainerConfig {
     /// updates and evaluation, the DAC authors' loop; BRO's presets: before
     /// the updates).
     pub reset_timing: ResetTiming,
+    /// Normalise the agent's observations by their running mean and
+    /// variance ([`crate::agents::Normalized`]; SimbaV2's runs: true).
+    pub normalize_observations: bool,
+    /// Scale the agent's rewards by the running discounted return's spread
+    /// ([`crate::agents::Normalized`]; SimbaV2's runs: true).
+    pub normalize_rewards: bool,
+    /// The reward scale's `g_max`: rewards are divided by at least
+    /// `max |G| / g_max` (SimbaV2's `normalized_g_max`, 5).
+    pub reward_g_max: f64,
 }
 
 impl Default for TrainerConfig {
@@ -98,6 +107,9 @@ impl Default for TrainerConfig {
             reset_steps: Vec::new(),
             reset_init: ResetInit::Rerun,
             reset_timing: ResetTiming::AfterEvaluation,
+            normalize_observations: false,
+            normalize_rewards: false,
+            reward_g_max: 5.0,
         }
     }
 }
@@ -122,6 +134,13 @@ impl TrainerConfig {
                 "eval_episodes",
                 self.eval_episodes,
                 "an integer from 1 to 10000",
+            ));
+        }
+        if !(self.reward_g_max.is_finite() && self.reward_g_max > 0.0) {
+            return Err(err(
+                "reward_g_max",
+                self.reward_g_max,
+                "a finite number > 0",
             ));
         }
         if self.reset_steps.contains(&0) {

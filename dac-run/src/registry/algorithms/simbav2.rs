@@ -4,15 +4,26 @@
 use dac_core::SimbaV2Config;
 
 use crate::registry::algorithm::{Algo, Entry};
+use crate::registry::preset::Preset;
 
-/// The registry entry, at the released agent settings (its DMC runs use the
-/// trainer's defaults of action repeat 2 and, with `--replay-ratio 2`, its
-/// two updates per agent step). The released observation and reward
-/// normalisers are not applied yet (docs/algorithm.md, "SimbaV2").
+/// The registry entry, at the released agent settings; the preset
+/// `simbav2` adds the released run around them.
 pub const SIMBAV2: Algo = Algo::new(&Entry {
     name: "simbav2",
-    about: "SimbaV2 (Lee et al., 2025): hyperspherical networks, a categorical critic, decaying learning rates (without its observation and reward normalisers yet)",
+    about: "SimbaV2 (Lee et al., 2025): hyperspherical networks, a categorical critic, decaying learning rates, observation and reward normalisers",
     defaults: SimbaV2Config::default,
-    presets: &[],
+    presets: PRESETS,
     action_repeat: None,
 });
+
+/// The presets of SimbaV2.
+const PRESETS: &[Preset] = &[Preset {
+    name: "simbav2",
+    paper: "SimbaV2 (Lee et al., 2025; released configs/online_rl.yaml with env/dmc.yaml): \
+            action repeat 2, two updates per agent step, 5,000 uniform steps, the \
+            observation and reward normalisers (g_max 5), 10 evaluation episodes every \
+            50,000 agent steps",
+    toml: &["action_repeat = 2\n[trainer]\nreplay_ratio = 2\ninitial_steps = 5000\n\
+             normalize_observations = true\nnormalize_rewards = true\nreward_g_max = 5.0\n\
+             eval_every = 50000\neval_episodes = 10\n"],
+}];
