@@ -160,6 +160,7 @@ HYPER = "dac-core/src/nets/hyper.rs"
 CATEGORICAL = "dac-core/src/losses/categorical.rs"
 SIMBAV2 = "dac-core/src/agents/simbav2/mod.rs"
 SIMBAV2_CONFIG = "dac-core/src/agents/simbav2/config.rs"
+SIMBAV2_OPT = "dac-core/src/agents/simbav2/optimistic.rs"
 
 NORMALIZE = "dac-core/src/agents/normalize.rs"
 
@@ -511,8 +512,8 @@ MUTATIONS = [
         "        ((weight * kl - upper).f64(), kl.f64())",
     )]),
     ("trainer: a truncated episode stored as terminal", TRAINER, [(
-        "            outcome.terminated,",
-        "            outcome.done(),",
+        "            outcome.reward as f32,\n            outcome.terminated,",
+        "            outcome.reward as f32,\n            outcome.done(),",
     )]),
     ("trainer: one uniform warm-up step more than initial_steps", TRAINER, [(
         "        if self.step < self.config.initial_steps {",
@@ -874,6 +875,18 @@ MUTATIONS = [
     ("SimbaV2: the larger member's distribution in the target", SIMBAV2, [(
         "            [a, b] if b.value[row] < a.value[row] => 1,",
         "            [a, b] if b.value[row] > a.value[row] => 1,",
+    )]),
+    ("dac-simbav2: explores with pi_c", SIMBAV2, [(
+        "        o.net.forward(&self.backend, &mut o.act_pass, &self.obs, 1);",
+        "        self.actor.forward(&self.backend, &mut o.act_pass, &self.obs, 1);",
+    )]),
+    ("dac-simbav2: no KL gradient into pi_o", SIMBAV2_OPT, [(
+        "                mean: Some(&o.kl_grad_mean),\n                log_std: Some(&o.kl_grad_log_std),",
+        "                mean: None,\n                log_std: None,",
+    )]),
+    ("dac-simbav2: the adjusters stepped against the negated KL", SIMBAV2_OPT, [(
+        "        o.adjusters.step(kl_per_dim);",
+        "        o.adjusters.step(-kl_per_dim);",
     )]),
     # The normalisers (normalize.rs).
     ("normalizer: a transition enters the statistics at once", NORMALIZE, [(

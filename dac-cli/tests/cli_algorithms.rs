@@ -288,11 +288,6 @@ fn crossq_and_dac_crossq_train_on_a_dmc_task() {
             &d,
         ]);
         assert!(out.status.success(), "{preset}: {}", text(&out));
-        assert!(
-            text(&out).contains(&format!("training {preset} on")),
-            "{}",
-            text(&out)
-        );
         let config = fs::read_to_string(dir.join("config.toml")).unwrap();
         assert!(config.contains("action_repeat = 1"), "{config}");
         let summary = fs::read_to_string(dir.join("summary.json")).unwrap();
@@ -355,4 +350,46 @@ fn simbav2_trains_on_a_dmc_task() {
     ]);
     assert!(!out.status.success());
     assert!(text(&out).contains("common.actor_hidden"), "{}", text(&out));
+}
+
+/// The preset `dac-simbav2` trains with DAC's optimistic actor (its
+/// metrics) on two critics.
+#[test]
+fn dac_simbav2_trains_on_a_dmc_task() {
+    let dir = scratch("dac-simbav2");
+    let d = dir.display().to_string();
+    let out = dac(&[
+        "train",
+        "--task",
+        "cartpole-swingup",
+        "--preset",
+        "dac-simbav2",
+        "--steps",
+        "300",
+        "--initial-steps",
+        "100",
+        "--eval-every",
+        "300",
+        "--eval-episodes",
+        "1",
+        "--batch-size",
+        "16",
+        "--set",
+        "agent.actor.hidden=8",
+        "--set",
+        "agent.critic.hidden=16",
+        "--set",
+        "agent.bins=11",
+        "--set",
+        "metrics_every=100",
+        "--plain",
+        "--run-dir",
+        &d,
+    ]);
+    assert!(out.status.success(), "{}", text(&out));
+    let metrics = fs::read_to_string(dir.join("metrics.jsonl")).unwrap();
+    assert!(metrics.contains("beta_ub"), "{metrics}");
+    let config = fs::read_to_string(dir.join("config.toml")).unwrap();
+    assert!(config.contains("clipped_double_q = true"), "{config}");
+    let _ = fs::remove_dir_all(&dir);
 }

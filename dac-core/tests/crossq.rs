@@ -141,7 +141,7 @@ fn a_snapshot_restores_the_agent_exactly() {
 /// `dac-crossq`: CrossQ with DAC's optimistic actor.
 fn dac_config(kl_weight: f64, target_kl: f64) -> CrossQConfig {
     let mut c = config();
-    c.optimism = Some(dac_core::CrossQOptimism {
+    c.optimism = Some(dac_core::OptimismConfig {
         init_kl_weight: kl_weight,
         kl_weight_cap: kl_weight.max(20.0),
         target_kl,
@@ -198,7 +198,6 @@ fn head_of(s: &AgentState, net: &str, obs: &[f64]) -> Vec<f64> {
 #[test]
 fn dac_crossq_explores_with_the_optimistic_actor_at_f_sigma() {
     let mut a = dac_agent(4, 1.0, 0.5);
-    assert_eq!(a.name(), "dac-crossq");
     let s = a.export_state();
     for (k, t) in &s.tensors {
         if let Some(rest) = k

@@ -378,3 +378,138 @@ fn a_snapshot_restores_the_agent_exactly() {
     b.explore(&[0.1, 0.2, 0.3, 0.4], &mut y);
     assert_eq!(x, y);
 }
+
+/// `dac-simbav2`: SimbaV2 with DAC's optimistic actor, on two critics.
+fn dac_agent(seed: u64, f_sigma: f64, kl_weight: f64, target_kl: f64) -> SimbaV2<F> {
+    let fx = load("simbav2_cdq.json");
+    let mut c = config(&fx);
+    c.optimism = Some(dac_core::OptimismConfig {
+        std_multiplier: f_sigma,
+        init_kl_weight: kl_weight,
+        kl_weight_cap: kl_weight.max(20.0),
+        target_kl,
+        ..Default::default()
+    });
+    SimbaV2::new(F::new(1), c.check().unwrap(), 4, 2, seed)
+}
+
+fn cdq_batches() -> Vec<Batch> {
+    let fx = load("simbav2_cdq.json");
+    let mut v: Vec<Batch> = Vec::new();
+    for _ in 0..4 {
+        for u in fx["updates"].as_array().unwrap() {
+            v.push(batch_of(&u["batch"], 4, 2));
+        }
+    }
+    v
+}
+
+/// Exploration samples pi_o: after pi_o has moved away from pi_c, a plain
+/// SimbaV2 agent given pi_o's parameters as its actor, and the same noise
+/// stream, explores to the same action (at f_sigma = 1, its own
+/// temperature), and not to pi_c's.
+#[test]
+fn dac_simbav2_explores_with_the_optimistic_actor() {
+    let mut a = dac_agent(3, 1.0, 1.0, 0.5);
+    for b in &cdq_batches()[..6] {
+        a.update(b);
+    }
+    let s = a.export_state();
+    let mut plain_config = config(&load("simbav2_cdq.json"));
+    plain_config.clipped_double_q = true;
+    let mut plain = SimbaV2::new(F::new(1), plain_config.check().unwrap(), 4, 2, 3);
+    let mut p = plain.export_state();
+    p.meta.rngs = s.meta.rngs.clone();
+    for (k, t) in &s.tensors {
+        if let Some(rest) = k.strip_prefix("optimistic.") {
+            p.tensors.insert(format!("actor.{rest}"), t.clone());
+        }
+    }
+    let mut c = p.clone();
+    for (k, t) in &s.tensors {
+        if k.starts_with("actor.") {
+            c.tensors.insert(k.clone(), t.clone());
+        }
+    }
+    plain.import_state(&p).unwrap();
+    let obs = [0.3f32, -0.2, 0.8, 0.1];
+    let (mut x, mut y) = ([0.0f32; 2], [0.0f32; 2]);
+    a.explore(&obs, &mut x);
+    plain.explore(&obs, &mut y);
+    assert_eq!(x, y);
+    plain.import_state(&c).unwrap();
+    plain.explore(&obs, &mut y);
+    assert_ne!(x, y, "pi_o never moved from pi_c");
+}
+
+/// Eqs. 9-10's signs: with the KL below its target beta_ub rises and tau
+/// falls after the first update; with a target below it, the reverse.
+#[test]
+fn dac_simbav2_adjusters_follow_the_kl_against_its_target() {
+    let batches = cdq_batches();
+    for (target, rises) in [(1e3, true), (1e-9, false)] {
+        let mut a = dac_agent(5, 1.25, 1.0, target);
+        let m = a.update(&batches[0]).clone();
+        let dac_core::AlgoMetrics::Dac(d) = &m.own else {
+            panic!("{:?}", m.own)
+        };
+        let step = d.optimistic.as_ref().unwrap();
+        assert!(step.kl > 0.0);
+        assert_eq!(
+            d.beta_ub > 0.0,
+            rises,
+            "beta_ub {} at target {target}",
+            d.beta_ub
+        );
+        assert_eq!(step.tau < 1.0, rises, "tau {} at target {target}", step.tau);
+    }
+}
+
+/// The KL penalty anchors pi_o to pi_c: a heavy weight keeps the measured
+/// KL below a negligible one's over the same updates.
+#[test]
+fn dac_simbav2_kl_penalty_pulls_pi_o_towards_pi_c() {
+    let batches = cdq_batches();
+    let kl_after = |weight: f64| {
+        let mut a = dac_agent(6, 1.25, weight, 0.5);
+        let mut kl = 0.0;
+        for b in &batches {
+            if let dac_core::AlgoMetrics::Dac(d) = &a.update(b).own {
+                kl = d.optimistic.as_ref().unwrap().kl;
+            }
+        }
+        kl
+    };
+    let (heavy, light) = (kl_after(1e3), kl_after(1e-6));
+    assert!(
+        heavy < 0.5 * light,
+        "KL with a heavy penalty {heavy}, with a negligible one {light}"
+    );
+}
+
+/// A `dac-simbav2` snapshot (pi_o, beta_ub, tau included) restores exactly.
+#[test]
+fn a_dac_simbav2_snapshot_restores_the_agent_exactly() {
+    let batches = cdq_batches();
+    let mut a = dac_agent(7, 1.25, 1.0, 0.5);
+    for b in &batches[..3] {
+        a.update(b);
+    }
+    let mut b = dac_agent(70, 1.25, 1.0, 0.5);
+    b.import_state(&a.export_state()).unwrap();
+    for batch in &batches[3..6] {
+        a.update(batch);
+        b.update(batch);
+    }
+    assert_eq!(a.export_state().tensors, b.export_state().tensors);
+    assert_eq!(a.export_state().meta.scalars, b.export_state().meta.scalars);
+}
+
+/// `optimism` without clipped double Q is refused by name.
+#[test]
+fn dac_simbav2_needs_two_critics() {
+    let mut c = config(&load("simbav2_dmc.json"));
+    c.optimism = Some(dac_core::OptimismConfig::default());
+    let e = c.check().unwrap_err();
+    assert_eq!(e.field, "clipped_double_q");
+}

@@ -15,7 +15,7 @@ pub mod soft_core;
 mod bro;
 pub use bro::{Bro, BroConfig};
 mod crossq;
-pub use crossq::{CrossQ, CrossQConfig, CrossQOptimism};
+pub use crossq::{CrossQ, CrossQConfig, OptimismConfig};
 mod dac;
 pub use dac::{CopySchedule, Dac, DacConfig, OptimisticInit};
 mod oac;

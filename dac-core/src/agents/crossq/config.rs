@@ -35,17 +35,18 @@ pub struct CrossQConfig {
     pub log_std_range: (f64, f64),
     /// DAC's decoupled optimistic actor on these critics (`dac-crossq`);
     /// none (default): CrossQ's single actor.
-    pub optimism: Option<CrossQOptimism>,
+    pub optimism: Option<OptimismConfig>,
 }
 
-/// DAC's optimistic actor pi_o (paper eqs. 7-10) on CrossQ's critics: it
+/// DAC's optimistic actor pi_o (paper eqs. 7-10) on another algorithm's
+/// critics (`dac-crossq`, `dac-simbav2`): it
 /// explores at `std_multiplier` times its std, maximises
 /// `Q_mu + beta_ub Q_sigma` over the critics' running statistics with the
 /// penalty `min(tau, kl_weight_cap) KL(pi_o || pi_c)`, and `beta_ub` and
 /// `tau` follow the KL to `target_kl`. Defaults are DAC's Table 1.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
-pub struct CrossQOptimism {
+pub struct OptimismConfig {
     /// Initial optimism beta_ub_0 (0.0).
     pub init_optimism: f64,
     /// Initial KL weight tau_0 (1.0).
@@ -62,7 +63,7 @@ pub struct CrossQOptimism {
     pub adjustment_beta1: f64,
 }
 
-impl Default for CrossQOptimism {
+impl Default for OptimismConfig {
     fn default() -> Self {
         Self {
             init_optimism: 0.0,
@@ -76,8 +77,9 @@ impl Default for CrossQOptimism {
     }
 }
 
-impl CrossQOptimism {
-    fn check(&self) -> Result<(), ConfigError> {
+impl OptimismConfig {
+    /// Validates every field; errors name it under `optimism.`.
+    pub fn check(&self) -> Result<(), ConfigError> {
         if !(self.init_optimism.is_finite() && self.init_optimism > -1.0) {
             return Err(err(
                 "optimism.init_optimism",

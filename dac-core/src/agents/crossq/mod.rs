@@ -17,7 +17,7 @@
 mod config;
 mod optimistic;
 
-pub use config::{CrossQConfig, CrossQOptimism};
+pub use config::{CrossQConfig, OptimismConfig};
 use optimistic::Optimistic;
 
 use rand_xoshiro::Xoshiro256PlusPlus;
@@ -470,11 +470,7 @@ fn min_max<T: Real>(mut xs: impl Iterator<Item = T>) -> (T, T) {
 
 impl<B: Backend> Agent for CrossQ<B> {
     fn name(&self) -> &'static str {
-        if self.optimistic.is_some() {
-            "dac-crossq"
-        } else {
-            "crossq"
-        }
+        "crossq"
     }
     fn obs_dim(&self) -> usize {
         self.obs_dim

@@ -13,7 +13,7 @@
 //!
 //! pi_o explores at `f_sigma` times its std; evaluation stays pi_c's.
 
-use super::{CrossQ, CrossQOptimism};
+use super::{CrossQ, OptimismConfig};
 use crate::agents::adjusters::{Adjust, Adjusters, Scale};
 use crate::backend::Backend;
 use crate::losses;
@@ -34,7 +34,7 @@ pub(super) struct Optimistic<B: Backend> {
     anchor: TanhNormalBatch<B::Scalar>,
     /// beta_ub and tau with their Adam states.
     pub(super) adjusters: Adjusters,
-    pub(super) config: CrossQOptimism,
+    pub(super) config: OptimismConfig,
     q: Vec<B::Scalar>,
     grad_q: Vec<B::Scalar>,
     kl_grad_mean: Vec<B::Scalar>,
@@ -49,7 +49,7 @@ impl<B: Backend> Optimistic<B> {
     pub(super) fn new(
         backend: &B,
         net: BrnNet<B>,
-        config: CrossQOptimism,
+        config: OptimismConfig,
         action_dim: usize,
     ) -> Self {
         let adjusters = Adjusters::new(

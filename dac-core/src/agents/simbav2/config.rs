@@ -4,7 +4,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::agents::AlgoConfig;
+use crate::agents::{AlgoConfig, OptimismConfig};
 use crate::backend::Backend;
 use crate::config::{Checked, CommonConfig, ConfigError, err, positive};
 use crate::nets::{Footprint, HyperShape, NetworkFootprint};
@@ -91,6 +91,10 @@ pub struct SimbaV2Config {
     /// Updates of the linear decay (1M: DMC's 500k agent steps at two
     /// updates each).
     pub learning_rate_decay_steps: u64,
+    /// DAC's decoupled optimistic actor on these critics (`dac-simbav2`;
+    /// needs `clipped_double_q`, whose two critics give the bound its
+    /// spread); none (default): SimbaV2's single actor.
+    pub optimism: Option<OptimismConfig>,
 }
 
 impl Default for SimbaV2Config {
@@ -113,6 +117,7 @@ impl Default for SimbaV2Config {
             learning_rate_init: 1e-4,
             learning_rate_end: 5e-5,
             learning_rate_decay_steps: 1_000_000,
+            optimism: None,
         }
     }
 }
@@ -174,6 +179,16 @@ impl SimbaV2Config {
         if self.learning_rate_decay_steps == 0 {
             return Err(err("learning_rate_decay_steps", 0, "an integer >= 1"));
         }
+        if let Some(o) = &self.optimism {
+            o.check()?;
+            if !self.clipped_double_q {
+                return Err(err(
+                    "clipped_double_q",
+                    false,
+                    "true with `optimism` (the optimistic bound needs two critics' spread)",
+                ));
+            }
+        }
         Ok(Checked(self))
     }
 
@@ -220,6 +235,9 @@ impl AlgoConfig for SimbaV2Config {
         };
         let critics = if self.clipped_double_q { 2 } else { 1 };
         let mut networks = vec![of(self.actor_shape(obs_dim, action_dim), false)];
+        if self.optimism.is_some() {
+            networks.push(networks[0]);
+        }
         networks.extend((0..critics).map(|_| of(self.critic_shape(obs_dim, action_dim), true)));
         Footprint { networks }
     }

@@ -18,12 +18,17 @@
 //! 4. target critic: Polyak with rate 0.005 on every parameter.
 
 mod config;
+mod optimistic;
 
 pub use config::{HyperSize, SimbaV2Config};
+use optimistic::Optimistic;
 
 use rand_xoshiro::Xoshiro256PlusPlus;
 
-use super::{Agent, AlgoMetrics, Temperature, UpdateMetrics, fill_noise, init_rng, noise_rng};
+use super::{
+    Agent, AlgoMetrics, DacMetrics, OptimisticStep, Temperature, UpdateMetrics, fill_noise,
+    init_rng, noise_rng,
+};
 use crate::backend::Backend;
 use crate::config::{Checked, ResetInit};
 use crate::init::orthogonal;
@@ -64,7 +69,7 @@ fn init_values<T: Real>(shape: &HyperShape, rng: &mut Xoshiro256PlusPlus) -> Vec
 }
 
 /// `[s, a]` rows of `obs` (f32, `od` wide) and `action` (`ad` wide) into `out`.
-fn join<T: Real>(
+pub(super) fn join<T: Real>(
     obs: &[f32],
     action: &[T],
     (od, ad): (usize, usize),
@@ -103,6 +108,9 @@ pub struct SimbaV2<B: Backend> {
     members: Vec<Member<B>>,
     /// log(alpha) with its Adam.
     pub log_alpha: ScalarAdam,
+    /// DAC's optimistic actor, with optimism (`dac-simbav2`).
+    optimistic: Option<Optimistic<B>>,
+    optimistic_step: OptimisticStep,
     target_entropy: f64,
     support: Vec<B::Scalar>,
     seed: u64,
@@ -146,7 +154,12 @@ impl<B: Backend> SimbaV2<B> {
         let mut rng = init_rng(seed, ResetInit::Initial, 0);
         let ashape = config.actor_shape(obs_dim, action_dim);
         let v = init_values(&ashape, &mut rng);
-        let actor = HyperNet::new(&backend, ashape, &v, hyper);
+        let actor = HyperNet::new(&backend, ashape.clone(), &v, hyper);
+        // pi_o starts as pi_c (the paper's phi_0 = eta_0).
+        let optimistic = config.optimism.clone().map(|o| {
+            let net = HyperNet::new(&backend, ashape, &v, hyper);
+            Optimistic::new(&backend, net, o, action_dim)
+        });
         let cshape = config.critic_shape(obs_dim, action_dim);
         let count = if config.clipped_double_q { 2 } else { 1 };
         let members = (0..count)
@@ -172,6 +185,8 @@ impl<B: Backend> SimbaV2<B> {
             actor_pass: actor.new_pass(&backend),
             act_pass: actor.new_pass(&backend),
             log_alpha: Self::initial_log_alpha(&config),
+            optimistic,
+            optimistic_step: OptimisticStep::default(),
             target_entropy: -config.common.target_entropy_per_dim * action_dim as f64,
             support,
             seed,
@@ -246,6 +261,18 @@ impl<B: Backend> SimbaV2<B> {
         let (_, grad) =
             losses::temperature_loss(self.log_alpha.value, entropy, self.target_entropy);
         self.log_alpha.step(grad);
+        if let Some((loss, kl)) = self.optimistic_step(batch, lr) {
+            let o = self.optimistic.as_ref().expect("optimism");
+            let mut kl_per_dim = std::mem::take(&mut self.optimistic_step.kl_per_dim);
+            kl_per_dim.clear();
+            kl_per_dim.extend(o.kl_per_dim.iter().map(|x| x.f64()));
+            self.optimistic_step = OptimisticStep {
+                loss,
+                tau: o.adjusters.tau(),
+                kl,
+                kl_per_dim,
+            };
+        }
         let (critic_loss, q_mean, q_spread) = self.critic_step(batch, critic_noise, lr);
         let tau = self.config.common.polyak;
         for m in &mut self.members {
@@ -257,12 +284,25 @@ impl<B: Backend> SimbaV2<B> {
             actor_loss,
             q_mean,
             q_spread,
-            own: AlgoMetrics::Soft(Temperature {
-                entropy,
-                alpha: self.alpha(),
-            }),
+            own: self.own_metrics(entropy),
         };
         &self.metrics
+    }
+
+    /// SAC's temperature, and with optimism DAC's quantities.
+    fn own_metrics(&self, entropy: f64) -> AlgoMetrics {
+        let temperature = Temperature {
+            entropy,
+            alpha: self.alpha(),
+        };
+        match &self.optimistic {
+            None => AlgoMetrics::Soft(temperature),
+            Some(o) => AlgoMetrics::Dac(DacMetrics {
+                temperature,
+                beta_ub: o.adjusters.beta(),
+                optimistic: Some(self.optimistic_step.clone()),
+            }),
+        }
     }
 
     /// Step 1. Returns `(loss, entropy estimate)`.
@@ -475,9 +515,25 @@ impl<B: Backend> Agent for SimbaV2<B> {
         self.config.common.batch_size
     }
 
+    /// pi's sample, or with optimism pi_o's at `f_sigma` times its std.
     fn explore(&mut self, obs: &[f32], action: &mut [f32]) {
         fill_noise(&mut self.rng, &mut self.act_noise);
-        self.act_with(obs, B::Scalar::one(), action);
+        let Some(o) = &mut self.optimistic else {
+            return self.act_with(obs, B::Scalar::one(), action);
+        };
+        to_scalar(obs, &mut self.obs);
+        o.net.forward(&self.backend, &mut o.act_pass, &self.obs, 1);
+        let f_sigma = B::Scalar::of(o.config.std_multiplier);
+        self.backend.tanh_normal_forward(
+            &o.act_pass.out,
+            &self.act_noise,
+            self.action_dim,
+            f_sigma,
+            &mut o.act_sample,
+        );
+        for (a, &s) in action.iter_mut().zip(&o.act_sample.action) {
+            *a = s.f32().clamp(-1.0, 1.0);
+        }
     }
 
     fn act(&mut self, obs: &[f32], action: &mut [f32]) {
@@ -494,6 +550,10 @@ impl<B: Backend> Agent for SimbaV2<B> {
         c.resize(n, B::Scalar::zero());
         fill_noise(&mut self.rng, &mut a);
         fill_noise(&mut self.rng, &mut c);
+        if let Some(o) = &mut self.optimistic {
+            o.noise.resize(n, B::Scalar::zero());
+            fill_noise(&mut self.rng, &mut o.noise);
+        }
         self.update_with_noise(batch, &a, &c);
         (self.actor_noise, self.critic_noise) = (a, c);
         &self.metrics
@@ -505,6 +565,10 @@ impl<B: Backend> Agent for SimbaV2<B> {
         let mut rng = init_rng(self.seed, init, step);
         let v = init_values(&self.actor.shape, &mut rng);
         self.actor.reinit(&self.backend, &v);
+        if let Some(o) = &mut self.optimistic {
+            o.net.reinit(&self.backend, &v);
+            o.adjusters = optimistic::adjusters(&o.config);
+        }
         for m in &mut self.members {
             let v = init_values(&m.net.shape, &mut rng);
             m.net.reinit(&self.backend, &v);
@@ -523,6 +587,11 @@ impl<B: Backend> Agent for SimbaV2<B> {
         let b = &self.backend;
         self.actor
             .export(b, "actor", &mut state.tensors, &mut state.meta);
+        if let Some(o) = &self.optimistic {
+            o.net
+                .export(b, "optimistic", &mut state.tensors, &mut state.meta);
+            o.adjusters.export(&mut state.meta);
+        }
         for (i, m) in self.members.iter().enumerate() {
             m.net.export(
                 b,
@@ -553,6 +622,10 @@ impl<B: Backend> Agent for SimbaV2<B> {
         state.meta.expect_algo(self.name())?;
         let b = &self.backend;
         self.actor.import(b, "actor", &state.tensors, &state.meta)?;
+        if let Some(o) = &mut self.optimistic {
+            o.net.import(b, "optimistic", &state.tensors, &state.meta)?;
+            o.adjusters.import(&state.meta)?;
+        }
         for (i, m) in self.members.iter_mut().enumerate() {
             m.net
                 .import(b, &format!("critic{i}"), &state.tensors, &state.meta)?;
