@@ -897,6 +897,10 @@ MUTATIONS = [
         "            let keep = if p.done { 0.0 } else { self.config.discount };",
         "            let keep = self.config.discount;",
     )]),
+    ("normalizer: the held transition not restored", NORMALIZE, [(
+        "        self.pending = (s[8] != 0.0).then(|| Pending {",
+        "        self.pending = (s[8] != 0.0 && false).then(|| Pending {",
+    )]),
     ("normalizer: the minibatch's rewards unscaled", NORMALIZE, [(
         "                .map(|&r| (f64::from(r) / divisor) as f32),",
         "                .map(|&r| r),",

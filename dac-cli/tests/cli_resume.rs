@@ -91,16 +91,11 @@ const FILES: [&str; 4] = [
     "episodes.csv",
 ];
 
-// One scenario end to end: train, SIGKILL, resume, compare; its steps share the run directories.
-#[test]
-fn sigkill_then_resume_equals_an_uninterrupted_run() {
-    let root = scratch("resume");
-    let whole = root.join("whole");
-    ok(dac().args(train_args(&whole, &[])).output().unwrap());
-
-    let cut = root.join("cut");
+/// Starts `dac` with `args` (a run into `cut`), waits for its second
+/// checkpoint (which replaces the first atomically) and SIGKILLs it mid-run.
+fn kill_after_two_checkpoints(args: Vec<String>, cut: &Path) {
     let mut child = dac()
-        .args(train_args(&cut, &[]))
+        .args(args)
         .stdout(std::process::Stdio::null())
         .spawn()
         .unwrap();
@@ -143,6 +138,17 @@ fn sigkill_then_resume_equals_an_uninterrupted_run() {
         !cut.join("agent.safetensors").exists(),
         "the run finished before the kill"
     );
+}
+
+// One scenario end to end: train, SIGKILL, resume, compare; its steps share the run directories.
+#[test]
+fn sigkill_then_resume_equals_an_uninterrupted_run() {
+    let root = scratch("resume");
+    let whole = root.join("whole");
+    ok(dac().args(train_args(&whole, &[])).output().unwrap());
+
+    let cut = root.join("cut");
+    kill_after_two_checkpoints(train_args(&cut, &[]), &cut);
 
     let text = ok(dac()
         .args(["resume", cut.to_str().unwrap(), "--plain"])
@@ -421,5 +427,65 @@ fn sweep_skips_complete_runs_then_aggregates_and_plots() {
     }
     let png = fs::read(out.join("aggregate/aggregate.png")).unwrap();
     assert_eq!(&png[1..4], b"PNG");
+    fs::remove_dir_all(&root).unwrap();
+}
+
+/// CrossQ with DAC's optimistic actor (batch-renorm statistics, pi_o, the
+/// adjusters) and SimbaV2 with its normalisers (their statistics and the
+/// held transition) resume from a SIGKILL to the bytes of an uninterrupted
+/// run.
+#[test]
+fn new_algorithms_resume_exactly_after_sigkill() {
+    let root = scratch("resume-new");
+    for (name, preset) in [("dac-crossq", "dac-crossq"), ("simbav2", "simbav2")] {
+        let args = |dir: &Path| {
+            // The pendulum run without DAC's copy schedule (the marker
+            // `algo=sac` leaves it out, then goes), its algorithm and its
+            // `--hidden` (these size their own networks).
+            let mut a = train_args(dir, &["algo=sac"]);
+            a.pop();
+            for flag in ["--hidden", "--algo"] {
+                let at = a.iter().position(|x| x == flag).unwrap();
+                a.drain(at..at + 2);
+            }
+            a.push("--preset".into());
+            a.push(preset.into());
+            let sizes: &[&str] = if preset == "simbav2" {
+                &[
+                    "agent.actor.hidden=16",
+                    "agent.critic.hidden=16",
+                    "agent.bins=11",
+                ]
+            } else {
+                &[
+                    "agent.common.actor_hidden=[32, 32]",
+                    "agent.common.critic_hidden=[32, 32]",
+                ]
+            };
+            for s in sizes {
+                a.push("--set".into());
+                a.push(s.to_string());
+            }
+            a
+        };
+        let whole = root.join(format!("{name}-whole"));
+        ok(dac().args(args(&whole)).output().unwrap());
+        let cut = root.join(format!("{name}-cut"));
+        kill_after_two_checkpoints(args(&cut), &cut);
+        ok(dac()
+            .args(["resume", cut.to_str().unwrap(), "--plain"])
+            .output()
+            .unwrap());
+        for f in FILES {
+            let (a, b) = (
+                fs::read(whole.join(f)).unwrap(),
+                fs::read(cut.join(f)).unwrap(),
+            );
+            assert!(
+                a == b,
+                "{name}: {f} differs between the uninterrupted and the resumed run"
+            );
+        }
+    }
     fs::remove_dir_all(&root).unwrap();
 }
