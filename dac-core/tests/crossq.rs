@@ -44,26 +44,10 @@ fn get<'a>(s: &'a AgentState, name: &str) -> &'a [f64] {
 /// `BRN -> [Dense -> ReLU -> BRN] x 2 -> Dense`, each BRN
 /// `(x - rm) / sqrt(rv + 0.001) scale + bias`.
 fn expected_action(s: &AgentState, obs: &[f64]) -> Vec<f64> {
-    let norm = |l: usize, x: &[f64]| -> Vec<f64> {
-        let p = |k: &str| get(s, &format!("actor.norm{l}.{k}")).to_vec();
-        let (rm, rv, sc, b) = (p("running_mean"), p("running_var"), p("scale"), p("bias"));
-        (0..x.len())
-            .map(|j| (x[j] - rm[j]) / (rv[j] + 1e-3).sqrt() * sc[j] + b[j])
-            .collect()
-    };
-    let dense = |l: usize, x: &[f64]| -> Vec<f64> {
-        let w = get(s, &format!("actor.dense{l}.layer0.weight"));
-        let b = get(s, &format!("actor.dense{l}.layer0.bias"));
-        (0..b.len())
-            .map(|o| b[o] + (0..x.len()).map(|i| x[i] * w[i * b.len() + o]).sum::<f64>())
-            .collect()
-    };
-    let mut x = norm(0, obs);
-    for l in 0..2 {
-        let h: Vec<f64> = dense(l, &x).iter().map(|v| v.max(0.0)).collect();
-        x = norm(l + 1, &h);
-    }
-    dense(2, &x)[..ACT].iter().map(|m| m.tanh()).collect()
+    head_of(s, "actor", obs)[..ACT]
+        .iter()
+        .map(|m| m.tanh())
+        .collect()
 }
 
 /// After training moved the actor's running statistics away from (0, 1),
@@ -232,10 +216,7 @@ fn dac_crossq_explores_with_the_optimistic_actor_at_f_sigma() {
     );
     let mut action = [0.0f32; ACT];
     a.act(&obs, &mut action);
-    let mean: Vec<f64> = head_of(&s, "actor", &obs.map(f64::from))[..ACT]
-        .iter()
-        .map(|m| m.tanh())
-        .collect();
+    let mean = expected_action(&s, &obs.map(f64::from));
     for (got, want) in action.iter().zip(&mean) {
         assert!((f64::from(*got) - want).abs() < 1e-6);
     }

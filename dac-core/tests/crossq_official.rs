@@ -12,24 +12,18 @@
 use dac_core::agents::CrossQ;
 use dac_core::nets::BrnNet;
 use dac_core::replay::Batch;
-use dac_core::state::{Tensor, TensorData};
+use dac_core::state::TensorData;
 use dac_core::{Agent, CrossQConfig};
 use dac_nn::Faer;
 use serde_json::Value;
 
+mod common;
+use common::fixture::{self, close_with, floats, load, tensor};
+
 type F = Faer<f64>;
 
-fn load(name: &str) -> Value {
-    let path = format!("{}/tests/fixtures/{name}", env!("CARGO_MANIFEST_DIR"));
-    serde_json::from_str(&std::fs::read_to_string(&path).expect("fixture")).expect("json")
-}
-
-fn floats(v: &Value) -> Vec<f64> {
-    match v {
-        Value::Array(a) => a.iter().flat_map(floats).collect(),
-        Value::Number(n) => vec![n.as_f64().unwrap()],
-        _ => panic!("not numeric: {v}"),
-    }
+fn close(what: &str, ours: &[f64], official: &[f64], tol: f64) {
+    close_with(what, ours, official, tol, 0.0)
 }
 
 /// Member `i`'s slice of a vmapped (leading critic axis) array, or the
@@ -69,13 +63,6 @@ fn entries(layers: usize) -> Vec<(String, &'static str, String)> {
         }
     }
     e
-}
-
-fn tensor(data: Vec<f64>, shape: Vec<usize>) -> Tensor {
-    Tensor {
-        shape,
-        data: TensorData::F64(data),
-    }
 }
 
 /// The official dense kernel and bias of our layer `l` (the actor's last
@@ -182,22 +169,6 @@ fn write_net(state: &mut dac_core::AgentState, net: &Net, params: &Value, stats:
     }
 }
 
-/// Equal to round-off relative to the tensor's largest entry, plus `floor`.
-fn close_with(what: &str, ours: &[f64], official: &[f64], tol: f64, floor: f64) {
-    assert_eq!(ours.len(), official.len(), "{what}: length");
-    let scale = official.iter().fold(0.0f64, |m, x| m.max(x.abs()));
-    for (k, (a, b)) in ours.iter().zip(official).enumerate() {
-        assert!(
-            (a - b).abs() <= tol * scale + floor,
-            "{what}[{k}]: ours {a}, official {b} (scale {scale})"
-        );
-    }
-}
-
-fn close(what: &str, ours: &[f64], official: &[f64], tol: f64) {
-    close_with(what, ours, official, tol, 0.0)
-}
-
 /// The parameters' absolute floor: Adam divides a gradient by `|g| + eps`,
 /// so for an entry whose gradient is round-off itself (a bias before a
 /// renormalisation, ~1e-16) the two sides' steps differ by up to
@@ -269,18 +240,7 @@ fn compare_grads(net: &BrnNet<F>, b: &F, grads: &Value, i: Option<usize>, actor:
 }
 
 fn batch_of(v: &Value, obs: usize, act: usize) -> Batch {
-    let n = floats(&v["reward"]).len();
-    let mut b = Batch::new(n, obs, act);
-    let f32s = |k: &str| floats(&v[k]).iter().map(|&x| x as f32).collect::<Vec<_>>();
-    b.obs = f32s("obs");
-    b.action = f32s("action");
-    b.reward = f32s("reward");
-    b.mask = floats(&v["done"])
-        .iter()
-        .map(|&d| (1.0 - d) as f32)
-        .collect();
-    b.next_obs = f32s("next_obs");
-    b
+    fixture::batch_of(v, obs, act, ["obs", "action", "reward", "done", "next_obs"])
 }
 
 fn run(name: &str) {

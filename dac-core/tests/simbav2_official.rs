@@ -10,25 +10,15 @@
 
 use dac_core::nets::HyperNet;
 use dac_core::replay::Batch;
-use dac_core::state::{Tensor, TensorData};
+use dac_core::state::TensorData;
 use dac_core::{Agent, AgentState, SimbaV2, SimbaV2Config};
 use dac_nn::Faer;
 use serde_json::Value;
 
+mod common;
+use common::fixture::{self, close_with as close, floats, load, tensor};
+
 type F = Faer<f64>;
-
-fn load(name: &str) -> Value {
-    let path = format!("{}/tests/fixtures/{name}", env!("CARGO_MANIFEST_DIR"));
-    serde_json::from_str(&std::fs::read_to_string(&path).expect("fixture")).expect("json")
-}
-
-fn floats(v: &Value) -> Vec<f64> {
-    match v {
-        Value::Array(a) => a.iter().flat_map(floats).collect(),
-        Value::Number(n) => vec![n.as_f64().unwrap()],
-        _ => panic!("not numeric: {v}"),
-    }
-}
 
 fn usize_of(v: &Value) -> usize {
     v.as_u64().unwrap() as usize
@@ -104,13 +94,6 @@ fn at(tree: &Value, path: &str, member: Option<usize>) -> Vec<f64> {
     }
 }
 
-fn tensor(data: Vec<f64>, shape: Vec<usize>) -> Tensor {
-    Tensor {
-        shape,
-        data: TensorData::F64(data),
-    }
-}
-
 /// The snapshot entries of our net `name` from an official tree.
 fn write_net(state: &mut AgentState, name: &str, tree: &Value, p: &Paths, member: Option<usize>) {
     for (l, (kernel, bias)) in p.dense.iter().enumerate() {
@@ -132,17 +115,6 @@ fn write_net(state: &mut AgentState, name: &str, tree: &Value, p: &Paths, member
         state.tensors.insert(
             format!("{name}.scaler{l}"),
             tensor(v.clone(), vec![v.len()]),
-        );
-    }
-}
-
-fn close(what: &str, ours: &[f64], official: &[f64], tol: f64, floor: f64) {
-    assert_eq!(ours.len(), official.len(), "{what}: length");
-    let scale = official.iter().fold(0.0f64, |m, x| m.max(x.abs()));
-    for (k, (a, b)) in ours.iter().zip(official).enumerate() {
-        assert!(
-            (a - b).abs() <= tol * scale + floor,
-            "{what}[{k}]: ours {a}, official {b} (scale {scale})"
         );
     }
 }
@@ -213,18 +185,14 @@ fn compare_grads(
 }
 
 fn batch_of(v: &Value, obs: usize, act: usize) -> Batch {
-    let n = floats(&v["reward"]).len();
-    let mut b = Batch::new(n, obs, act);
-    let f32s = |k: &str| floats(&v[k]).iter().map(|&x| x as f32).collect::<Vec<_>>();
-    b.obs = f32s("observation");
-    b.action = f32s("action");
-    b.reward = f32s("reward");
-    b.mask = floats(&v["terminated"])
-        .iter()
-        .map(|&d| (1.0 - d) as f32)
-        .collect();
-    b.next_obs = f32s("next_observation");
-    b
+    let keys = [
+        "observation",
+        "action",
+        "reward",
+        "terminated",
+        "next_observation",
+    ];
+    fixture::batch_of(v, obs, act, keys)
 }
 
 fn run(name: &str) {

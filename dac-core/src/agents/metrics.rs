@@ -59,6 +59,21 @@ pub struct OptimisticStep {
     pub kl_per_dim: Vec<f64>,
 }
 
+impl OptimisticStep {
+    /// Overwrites the step's values, reusing the per-dimension buffer.
+    pub(crate) fn record(
+        &mut self,
+        loss: f64,
+        tau: f64,
+        kl: f64,
+        per_dim: impl Iterator<Item = f64>,
+    ) {
+        (self.loss, self.tau, self.kl) = (loss, tau, kl);
+        self.kl_per_dim.clear();
+        self.kl_per_dim.extend(per_dim);
+    }
+}
+
 /// DAC's own quantities.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct DacMetrics {

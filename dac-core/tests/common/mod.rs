@@ -5,6 +5,7 @@
 pub mod batch;
 pub mod configs;
 pub mod dac_agent;
+pub mod fixture;
 pub mod gradcheck;
 pub mod probe;
 

@@ -4,9 +4,11 @@
 use serde::{Deserialize, Serialize};
 
 use crate::agents::AlgoConfig;
+use crate::agents::adjusters::{Adjust, Adjusters, Scale};
 use crate::backend::Backend;
 use crate::config::{Checked, CommonConfig, ConfigError, err, positive};
 use crate::nets::{Footprint, NetworkFootprint, RenormHyper};
+use crate::optim::AdamHyper;
 
 use super::CrossQ;
 
@@ -78,6 +80,25 @@ impl Default for OptimismConfig {
 }
 
 impl OptimismConfig {
+    /// beta_ub and tau at their initial values on DAC's log scale, both
+    /// adjusted, with the adjusters' Adam.
+    pub(crate) fn adjusters(&self) -> Adjusters {
+        Adjusters::new(
+            Scale::Log,
+            Adjust {
+                optimism: true,
+                kl_weight: true,
+            },
+            (self.init_optimism, self.init_kl_weight),
+            self.target_kl,
+            AdamHyper {
+                lr: self.adjustment_learning_rate,
+                beta1: self.adjustment_beta1,
+                ..AdamHyper::NETWORK
+            },
+        )
+    }
+
     /// Validates every field; errors name it under `optimism.`.
     pub fn check(&self) -> Result<(), ConfigError> {
         if !(self.init_optimism.is_finite() && self.init_optimism > -1.0) {

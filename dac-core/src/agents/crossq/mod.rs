@@ -207,18 +207,7 @@ impl<B: Backend> CrossQ<B> {
             let (_, grad) =
                 losses::temperature_loss(self.log_alpha.value, self.entropy, self.target_entropy);
             self.log_alpha.step(grad);
-            if let Some((loss, kl)) = self.optimistic_step(batch) {
-                let o = self.optimistic.as_ref().expect("optimism");
-                let mut kl_per_dim = std::mem::take(&mut self.optimistic_step.kl_per_dim);
-                kl_per_dim.clear();
-                kl_per_dim.extend(o.kl_per_dim.iter().map(|x| x.f64()));
-                self.optimistic_step = OptimisticStep {
-                    loss,
-                    tau: o.adjusters.tau(),
-                    kl,
-                    kl_per_dim,
-                };
-            }
+            self.optimistic_update(batch);
         }
         let temperature = Temperature {
             entropy: self.entropy,

@@ -14,11 +14,10 @@
 //! pi_o explores at `f_sigma` times its std; evaluation stays pi_c's.
 
 use super::{CrossQ, OptimismConfig};
-use crate::agents::adjusters::{Adjust, Adjusters, Scale};
+use crate::agents::adjusters::Adjusters;
 use crate::backend::Backend;
 use crate::losses;
 use crate::nets::{BrnNet, BrnPass, Stats, to_scalar};
-use crate::optim::AdamHyper;
 use crate::real::{One, Real, Zero};
 use crate::replay::Batch;
 use crate::tanh_normal::{self, HeadGrads, TanhNormalBatch};
@@ -52,20 +51,6 @@ impl<B: Backend> Optimistic<B> {
         config: OptimismConfig,
         action_dim: usize,
     ) -> Self {
-        let adjusters = Adjusters::new(
-            Scale::Log,
-            Adjust {
-                optimism: true,
-                kl_weight: true,
-            },
-            (config.init_optimism, config.init_kl_weight),
-            config.target_kl,
-            AdamHyper {
-                lr: config.adjustment_learning_rate,
-                beta1: config.adjustment_beta1,
-                ..AdamHyper::NETWORK
-            },
-        );
         Self {
             pass: net.new_pass(backend),
             act_pass: net.new_pass(backend),
@@ -73,7 +58,7 @@ impl<B: Backend> Optimistic<B> {
             sample: TanhNormalBatch::default(),
             act_sample: TanhNormalBatch::default(),
             anchor: TanhNormalBatch::default(),
-            adjusters,
+            adjusters: config.adjusters(),
             config,
             q: Vec::new(),
             grad_q: Vec::new(),
@@ -92,9 +77,12 @@ impl<B: Backend> Optimistic<B> {
 
 impl<B: Backend> CrossQ<B> {
     /// pi_o's step (eq. 7) with the draws in its `noise`, then beta_ub's and
-    /// tau's (eqs. 9-10). Returns `(loss, KL / |A|)`; `None` without optimism.
-    pub(super) fn optimistic_step(&mut self, batch: &Batch) -> Option<(f64, f64)> {
-        let o = self.optimistic.as_mut()?;
+    /// tau's (eqs. 9-10), recorded in `self.optimistic_step`; nothing
+    /// without optimism.
+    pub(super) fn optimistic_update(&mut self, batch: &Batch) {
+        let Some(o) = self.optimistic.as_mut() else {
+            return;
+        };
         let (b, n) = (&self.backend, batch.size);
         let (od, ad, w) = (
             self.obs_dim,
@@ -189,6 +177,9 @@ impl<B: Backend> CrossQ<B> {
         o.net.step(b);
         let kl_per_dim = kl.f64() / ad as f64;
         o.adjusters.step(kl_per_dim);
-        Some(((weight * kl - upper).f64(), kl_per_dim))
+        let per_dim = o.kl_per_dim.iter().map(|x| x.f64());
+        let loss = (weight * kl - upper).f64();
+        self.optimistic_step
+            .record(loss, o.adjusters.tau(), kl_per_dim, per_dim);
     }
 }

@@ -261,18 +261,7 @@ impl<B: Backend> SimbaV2<B> {
         let (_, grad) =
             losses::temperature_loss(self.log_alpha.value, entropy, self.target_entropy);
         self.log_alpha.step(grad);
-        if let Some((loss, kl)) = self.optimistic_step(batch, lr) {
-            let o = self.optimistic.as_ref().expect("optimism");
-            let mut kl_per_dim = std::mem::take(&mut self.optimistic_step.kl_per_dim);
-            kl_per_dim.clear();
-            kl_per_dim.extend(o.kl_per_dim.iter().map(|x| x.f64()));
-            self.optimistic_step = OptimisticStep {
-                loss,
-                tau: o.adjusters.tau(),
-                kl,
-                kl_per_dim,
-            };
-        }
+        self.optimistic_update(batch, lr);
         let (critic_loss, q_mean, q_spread) = self.critic_step(batch, critic_noise, lr);
         let tau = self.config.common.polyak;
         for m in &mut self.members {
@@ -567,7 +556,7 @@ impl<B: Backend> Agent for SimbaV2<B> {
         self.actor.reinit(&self.backend, &v);
         if let Some(o) = &mut self.optimistic {
             o.net.reinit(&self.backend, &v);
-            o.adjusters = optimistic::adjusters(&o.config);
+            o.adjusters = o.config.adjusters();
         }
         for m in &mut self.members {
             let v = init_values(&m.net.shape, &mut rng);

@@ -14,11 +14,10 @@
 
 use super::{SimbaV2, join};
 use crate::agents::OptimismConfig;
-use crate::agents::adjusters::{Adjust, Adjusters, Scale};
+use crate::agents::adjusters::Adjusters;
 use crate::backend::Backend;
 use crate::losses::{self, categorical};
 use crate::nets::{HyperNet, HyperPass, to_scalar};
-use crate::optim::AdamHyper;
 use crate::real::{One, Real, Zero};
 use crate::replay::Batch;
 use crate::tanh_normal::{HeadGrads, TanhNormalBatch};
@@ -58,7 +57,7 @@ impl<B: Backend> Optimistic<B> {
             sample: TanhNormalBatch::default(),
             act_sample: TanhNormalBatch::default(),
             anchor: TanhNormalBatch::default(),
-            adjusters: adjusters(&config),
+            adjusters: config.adjusters(),
             config,
             q: Vec::new(),
             grad_q: Vec::new(),
@@ -70,29 +69,13 @@ impl<B: Backend> Optimistic<B> {
     }
 }
 
-/// beta_ub and tau at their initial values, DAC's log scale.
-pub(super) fn adjusters(config: &OptimismConfig) -> Adjusters {
-    Adjusters::new(
-        Scale::Log,
-        Adjust {
-            optimism: true,
-            kl_weight: true,
-        },
-        (config.init_optimism, config.init_kl_weight),
-        config.target_kl,
-        AdamHyper {
-            lr: config.adjustment_learning_rate,
-            beta1: config.adjustment_beta1,
-            ..AdamHyper::NETWORK
-        },
-    )
-}
-
 impl<B: Backend> SimbaV2<B> {
-    /// pi_o's step with the draws in its `noise`, then beta_ub's and tau's.
-    /// Returns `(loss, KL / |A|)`; `None` without optimism.
-    pub(super) fn optimistic_step(&mut self, batch: &Batch, lr: f64) -> Option<(f64, f64)> {
-        let o = self.optimistic.as_mut()?;
+    /// pi_o's step with the draws in its `noise`, then beta_ub's and tau's,
+    /// recorded in `self.optimistic_step`; nothing without optimism.
+    pub(super) fn optimistic_update(&mut self, batch: &Batch, lr: f64) {
+        let Some(o) = self.optimistic.as_mut() else {
+            return;
+        };
         let (b, n, ad) = (&self.backend, batch.size, self.action_dim);
         let w = self.obs_dim + ad;
         to_scalar(&batch.obs, &mut self.obs);
@@ -182,6 +165,9 @@ impl<B: Backend> SimbaV2<B> {
         o.net.step(b, lr);
         let kl_per_dim = kl.f64() / ad as f64;
         o.adjusters.step(kl_per_dim);
-        Some(((weight * kl - upper).f64(), kl_per_dim))
+        let per_dim = o.kl_per_dim.iter().map(|x| x.f64());
+        let loss = (weight * kl - upper).f64();
+        self.optimistic_step
+            .record(loss, o.adjusters.tau(), kl_per_dim, per_dim);
     }
 }
