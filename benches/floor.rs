@@ -18,18 +18,25 @@
 //!    timed in rounds interleaved with the 256^3 GEMM so that a change of
 //!    the host's load hits both alike: each update's median time, its rate
 //!    as a fraction of that round's GEMM rate (median over rounds) and of
-//!    the FMA peak, and the targets of docs/performance.md.
+//!    the FMA peak, and the targets of docs/performance.md;
+//! 5. every update again beside a copy of itself that updates without pause
+//!    on another core (how several seeds share a machine: private L1 and L2,
+//!    a shared last-level cache and memory): its fraction of the 256^3 GEMM
+//!    rate of section 4 beside the copy, and the updates per second of the
+//!    two together over one run's alone.
 //!
 //! Run it on a quiet machine: `cargo bench --bench floor` (or `-- --quick`).
 
 mod common;
 
+use std::sync::atomic::{AtomicBool, AtomicU8, AtomicU64, Ordering};
 use std::time::Instant;
 
 use common::*;
 use dac_core::Agent;
 use dac_nn::Faer;
 use dac_nn::probe::{GemmKind, LayerGemm, VectorUnit, fma_peak, fma_rate};
+use dac_run::Algo;
 use dac_run::backend::AnyBackend;
 
 /// `(label, rows, fan_in, fan_out)` of the layers the updates multiply.
@@ -70,6 +77,10 @@ const COLD_SHAPES: [(&str, usize, usize, usize, GemmKind); 8] = [
     ("actor head, cheetah", 256, 256, 12, GemmKind::InputGrad),
 ];
 
+/// Updates per second of two runs side by side over one run's alone that
+/// the project targets (docs/performance.md).
+const BESIDE_TARGET: f64 = 1.9;
+
 /// The update targets (fraction of the 256^3 GEMM rate, one thread).
 fn target(algo: &str) -> f64 {
     match algo {
@@ -93,7 +104,9 @@ fn median(v: &mut [f64]) -> f64 {
 
 struct Case {
     name: String,
-    algo: &'static str,
+    algo: Algo,
+    obs: usize,
+    act: usize,
     flops: u64,
     agent: Box<dyn Agent>,
     batch: dac_core::replay::Batch,
@@ -109,7 +122,9 @@ fn cases() -> Vec<Case> {
             let agent = make(AnyBackend::Faer(Faer::<f32>::new(1)));
             out.push(Case {
                 name: format!("{} update, {size}", algo.name()),
-                algo: algo.name(),
+                algo,
+                obs,
+                act,
                 flops: update_flops(make, obs, act),
                 batch: random_batch_of(agent.batch_size(), obs, act),
                 agent,
@@ -129,7 +144,8 @@ fn main() {
     let mut reference = LayerGemm::new(GemmKind::Forward, 256, 256, 256);
     products_section(seconds, reps, peak, &mut reference);
     cache_section(seconds, reps);
-    updates_section(quick, seconds, peak, &mut reference, widest);
+    let mut cases = updates_section(quick, seconds, peak, &mut reference, widest);
+    beside_section(quick, &mut cases, &mut reference);
 }
 
 /// Section 1: each vector unit's FMA peak. Returns the widest unit's best
@@ -240,12 +256,8 @@ fn updates_section(
     peak: f64,
     reference: &mut LayerGemm,
     widest: Option<(VectorUnit, usize)>,
-) {
-    // Whole cycles of every update per round: with one update a round, TD3's
-    // rounds alternated between critic-only and full updates against its
-    // averaged FLOPs (a "115%" of the GEMM rate under `--quick`).
-    let cycle = COUNTED_UPDATES as usize;
-    let (rounds, per_round) = if quick { (3, cycle) } else { (7, 2 * cycle) };
+) -> Vec<Case> {
+    let (rounds, per_round) = rounds(quick);
     let mut cases = cases();
     for c in &mut cases {
         for _ in 0..if quick { 1 } else { 5 } {
@@ -290,7 +302,7 @@ fn updates_section(
         let ms = median(&mut c.ms);
         let of_gemm = median(&mut c.of_gemm);
         let rate = c.flops as f64 / (ms * 1e-3) * 1e-9;
-        let goal = target(c.algo);
+        let goal = target(c.algo.name());
         println!(
             "| {} | {:.3} | {ms:.2} | {rate:.1} | {:.0}% | {:.0}% | {:.0}% | {} |",
             c.name,
@@ -300,5 +312,207 @@ fn updates_section(
             100.0 * goal,
             if of_gemm >= goal { "yes" } else { "no" }
         );
+    }
+    cases
+}
+
+/// Rounds and updates per round of sections 4 and 5: whole cycles of every
+/// update per round (with one update a round, TD3's rounds alternated
+/// between critic-only and full updates against its averaged FLOPs).
+fn rounds(quick: bool) -> (usize, usize) {
+    let cycle = COUNTED_UPDATES as usize;
+    if quick { (3, cycle) } else { (7, 2 * cycle) }
+}
+
+/// Section 5: each update timed while a copy of it (its own agent and
+/// batch) updates without pause on another core, in rounds that alternate
+/// with the same update alone (the copy paused), each phase after its own
+/// 256^3 GEMM: a change of the host's load hits both phases alike. Both
+/// rates are fractions of the GEMM rate alone, so the `beside` column says
+/// what sharing the machine costs the update; `together` is the updates per
+/// second of both runs over one run's alone.
+fn beside_section(quick: bool, cases: &mut [Case], reference: &mut LayerGemm) {
+    let Some((here, other)) = two_cpus() else {
+        println!("\n## Updates beside a second run: skipped (one CPU allowed to this process)");
+        return;
+    };
+    let (rounds, per_round) = rounds(quick);
+    let seconds = if quick { 0.005 } else { 0.2 };
+    println!(
+        "\n## Updates beside a second run, one thread each (CPUs {here} and {other}), {rounds} \
+         rounds of {per_round} alone and {per_round} beside\n"
+    );
+    println!(
+        "Medians over rounds; fractions of the 256^3 GEMM rate timed alone in the same round; \
+         `together`: the updates per second of both runs over one run's alone (target \
+         {BESIDE_TARGET}x).\n"
+    );
+    println!(
+        "| update | ms alone | ms beside | of GEMM rate alone | beside | target | together | \
+         GEMM alone, beside (GFLOP/s) | reached |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|");
+    for c in cases.iter_mut() {
+        let copy = Companion::default();
+        let mut m = BesideRounds::default();
+        std::thread::scope(|s| {
+            let (obs, act, algo) = (c.obs, c.act, c.algo);
+            let copy = &copy;
+            s.spawn(move || copy.run(other, obs, act, algo));
+            for _ in 0..rounds {
+                copy.pause();
+                let gemm = reference.rate(seconds / 2.0, 1);
+                m.gemm_alone.push(gemm);
+                let ms = time_updates(c, per_round);
+                m.ms_alone.push(ms);
+                m.alone.push(c.flops as f64 / (ms * 1e-3) * 1e-9 / gemm);
+                copy.resume();
+                m.gemm_beside.push(reference.rate(seconds / 2.0, 1));
+                let (t, before) = (Instant::now(), copy.updates());
+                let ms = time_updates(c, per_round);
+                m.copy_rate
+                    .push((copy.updates() - before) as f64 / t.elapsed().as_secs_f64());
+                m.ms_beside.push(ms);
+                m.beside.push(c.flops as f64 / (ms * 1e-3) * 1e-9 / gemm);
+                let alone_rate = 1e3 / m.ms_alone[m.ms_alone.len() - 1];
+                let copy_rate = m.copy_rate[m.copy_rate.len() - 1];
+                m.together.push((1e3 / ms + copy_rate) / alone_rate);
+            }
+            copy.stop();
+        });
+        let beside = median(&mut m.beside);
+        let together = median(&mut m.together);
+        let goal = target(c.algo.name());
+        println!(
+            "| {} | {:.2} | {:.2} | {:.0}% | {:.0}% | {:.0}% | {together:.2}x | {:.1}, {:.1} | {} |",
+            c.name,
+            median(&mut m.ms_alone),
+            median(&mut m.ms_beside),
+            100.0 * median(&mut m.alone),
+            100.0 * beside,
+            100.0 * goal,
+            median(&mut m.gemm_alone),
+            median(&mut m.gemm_beside),
+            if beside >= goal && together >= BESIDE_TARGET {
+                "yes"
+            } else {
+                "no"
+            }
+        );
+    }
+}
+
+/// Milliseconds per update of `n` updates of case `c`.
+fn time_updates(c: &mut Case, n: usize) -> f64 {
+    let t = Instant::now();
+    for _ in 0..n {
+        c.agent.update(&c.batch);
+    }
+    t.elapsed().as_secs_f64() * 1e3 / n as f64
+}
+
+/// Section 5's samples, one per round.
+#[derive(Default)]
+struct BesideRounds {
+    ms_alone: Vec<f64>,
+    ms_beside: Vec<f64>,
+    alone: Vec<f64>,
+    beside: Vec<f64>,
+    together: Vec<f64>,
+    copy_rate: Vec<f64>,
+    gemm_alone: Vec<f64>,
+    gemm_beside: Vec<f64>,
+}
+
+/// The second run of section 5: a copy of an update on its own thread,
+/// which the timing thread pauses (waiting until it is idle) and resumes.
+#[derive(Default)]
+struct Companion {
+    /// 0 run, 1 pause, 2 stop.
+    state: AtomicU8,
+    /// Whether the copy is between updates, paused.
+    idle: AtomicBool,
+    /// Updates the copy has finished.
+    done: AtomicU64,
+}
+
+impl Companion {
+    const RUN: u8 = 0;
+    const PAUSE: u8 = 1;
+    const STOP: u8 = 2;
+
+    /// The copy's loop, pinned to `cpu`: builds its agent, then updates
+    /// while running, idles while paused, until stopped.
+    fn run(&self, cpu: usize, obs: usize, act: usize, algo: Algo) {
+        pin_to(cpu);
+        let mut copy = agent(AnyBackend::Faer(Faer::<f32>::new(1)), obs, act, algo);
+        let batch = random_batch_of(copy.batch_size(), obs, act);
+        copy.update(&batch);
+        loop {
+            match self.state.load(Ordering::Acquire) {
+                Self::RUN => {
+                    self.idle.store(false, Ordering::Release);
+                    copy.update(&batch);
+                    self.done.fetch_add(1, Ordering::Release);
+                }
+                Self::PAUSE => {
+                    self.idle.store(true, Ordering::Release);
+                    std::thread::sleep(std::time::Duration::from_micros(100));
+                }
+                _ => return,
+            }
+        }
+    }
+
+    /// Pauses the copy and waits until it is idle.
+    fn pause(&self) {
+        self.state.store(Self::PAUSE, Ordering::Release);
+        while !self.idle.load(Ordering::Acquire) {
+            std::thread::yield_now();
+        }
+    }
+
+    /// Lets the copy update again and waits until it has started.
+    fn resume(&self) {
+        self.state.store(Self::RUN, Ordering::Release);
+        while self.idle.load(Ordering::Acquire) {
+            std::thread::yield_now();
+        }
+    }
+
+    fn stop(&self) {
+        self.state.store(Self::STOP, Ordering::Release);
+    }
+
+    fn updates(&self) -> u64 {
+        self.done.load(Ordering::Acquire)
+    }
+}
+
+/// The CPU this thread runs on, pinned to it, and another CPU this process
+/// may use; `None` where it may use only one (or the OS will not say).
+fn two_cpus() -> Option<(usize, usize)> {
+    // SAFETY: `set` is a plain bit set the calls fill or read.
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        if libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) != 0 {
+            return None;
+        }
+        let here = usize::try_from(libc::sched_getcpu()).ok()?;
+        let other =
+            (0..libc::CPU_SETSIZE as usize).find(|&c| c != here && libc::CPU_ISSET(c, &set))?;
+        pin_to(here);
+        Some((here, other))
+    }
+}
+
+/// Pins the calling thread to CPU `cpu` (best effort: a refusal leaves the
+/// thread where the OS puts it).
+fn pin_to(cpu: usize) {
+    // SAFETY: as in `two_cpus`.
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        libc::CPU_SET(cpu, &mut set);
+        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
     }
 }
