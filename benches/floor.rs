@@ -4,7 +4,8 @@
 //! 1. this core's peak f32 FMA throughput on each vector unit it has (AVX-512
 //!    and AVX2), over several counts of independent accumulator chains;
 //! 2. the products' rate at the shapes the updates multiply (every layer's
-//!    `x W`, `du W^T` and `x^T du` at batch 256 and 128, BRO's 512-wide
+//!    `x W`, `du W^T` and `x^T du` at batch 256 and 128 and in blocks of
+//!    64 and 32 rows, BRO's 512-wide
 //!    layers and 100-quantile head), by faer's GEMM and by the backend's own
 //!    choice (faer or a narrow kernel), through the backend's row-major
 //!    views, against the 256^3 GEMM and the FMA peak;
@@ -40,9 +41,13 @@ use dac_run::Algo;
 use dac_run::backend::AnyBackend;
 
 /// `(label, rows, fan_in, fan_out)` of the layers the updates multiply.
-const SHAPES: [(&str, usize, usize, usize); 14] = [
+const SHAPES: [(&str, usize, usize, usize); 16] = [
     ("reference 256^3", 256, 256, 256),
     ("hidden, batch 128", 128, 256, 256),
+    // Row blocks of a hidden layer: what a pass in blocks of rows through
+    // faer's GEMM would multiply (docs/performance.md).
+    ("hidden, 64-row block", 64, 256, 256),
+    ("hidden, 32-row block", 32, 256, 256),
     ("critic input, cheetah (17+6)", 256, 23, 256),
     ("critic input, humanoid (67+21)", 256, 88, 256),
     ("actor input, cheetah", 256, 17, 256),
