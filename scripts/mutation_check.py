@@ -70,6 +70,13 @@ AGGREGATE_TESTS = [
 ]
 
 
+# The allocation-free hot loop's mutations run the counting-allocator test.
+ALLOC_TESTS = [
+    "cargo", "test", "--release", "--no-fail-fast", "-p", "dac-core",
+    "--test", "no_alloc_hot_loop",
+]
+
+
 # The Python package's mutations run its pytest suite through the harness
 # (wheel rebuilt, references rewritten).
 PY_TESTS = [
@@ -80,6 +87,8 @@ PY_TESTS = [
 
 def test_cmd(path, name=""):
     """The test subset that guards `path` (for the mutation `name`)."""
+    if name.startswith("no-alloc:"):
+        return ALLOC_TESTS
     if path.startswith("dac-py/"):
         return PY_TESTS
     if path.startswith("dac-env/"):
@@ -920,6 +929,18 @@ MUTATIONS = [
     ("batch renorm: no gradient through the batch variance", BRN, [(
         "            let d_mu2 = d_var * tape.clamp[j];",
         "            let d_mu2 = d_var * tape.clamp[j] * T::zero();",
+    )]),
+    ("no-alloc: the parameter count through the tensor list", "dac-core/src/backend.rs", [(
+        "        let mut fan_in = self.input;\n        let mut per_member = 0;",
+        "        if self.ensemble > 0 {\n            return self.tensors().iter().map(TensorInfo::len).sum();\n        }\n        let mut fan_in = self.input;\n        let mut per_member = 0;",
+    )]),
+    ("no-alloc: the faer layout lists its tensors on every copy", "dac-nn/src/faer/layout.rs", [(
+        "        for &(c, i, n) in &self.blocks {",
+        "        for &(c, i, n) in &blocks(&self.spec, self.per_member, &self.layers) {",
+    )]),
+    ("no-alloc: CrossQ's optimistic step cloned into its metrics", CROSSQ, [(
+        "                    self.optimistic_step\n                        .copied_into(self.metrics.take_kl_buffer()),",
+        "                    self.optimistic_step.clone(),",
     )]),
     ("batch-renorm net: the ReLU's gradient let through", BRN_NET, [(
         "                    if h <= B::Scalar::zero() {",

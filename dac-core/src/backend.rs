@@ -172,9 +172,21 @@ impl MlpSpec {
         out
     }
 
-    /// Total number of scalars in the canonical layout.
+    /// Total number of scalars in the canonical layout (the sum of
+    /// [`Self::tensors`]' lengths), counted without allocating: SimbaV2
+    /// sizes its projection's scratch by it after every step.
     pub fn num_params(&self) -> usize {
-        self.tensors().iter().map(TensorInfo::len).sum()
+        let mut fan_in = self.input;
+        let mut per_member = 0;
+        let outputs = self.hidden.iter().chain(std::iter::once(&self.output));
+        for (l, &fan_out) in outputs.enumerate() {
+            per_member += fan_in * fan_out + fan_out;
+            if self.layer_norm && l < self.hidden.len() {
+                per_member += 2 * fan_out;
+            }
+            fan_in = fan_out;
+        }
+        self.ensemble * per_member
     }
 
     /// [`Self::num_params`] counted in `u128` from the widths alone, so that
@@ -307,5 +319,35 @@ pub trait Backend: Send + Sync + 'static {
         grad_head: &mut [Self::Scalar],
     ) {
         tanh_normal::backward(sample, grads, grad_head);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{MlpSpec, TensorInfo};
+
+    /// The allocation-free count is the tensors' total, with and without
+    /// LayerNorm, hidden layers and members.
+    #[test]
+    fn num_params_is_the_sum_of_the_tensors() {
+        let mut specs = vec![
+            MlpSpec::bronet(2, 7, 16, 1, 4),
+            MlpSpec::bronet(1, 5, 8, 2, 3),
+        ];
+        for (ensemble, hidden, layer_norm) in [
+            (1, vec![], false),
+            (2, vec![5], true),
+            (3, vec![4, 6], false),
+            (10, vec![256, 256], true),
+        ] {
+            let mut s = MlpSpec::bronet(1, 3, 4, 1, 2);
+            (s.ensemble, s.input, s.hidden, s.output) = (ensemble, 9, hidden, 2);
+            (s.layer_norm, s.residual) = (layer_norm, false);
+            specs.push(s);
+        }
+        for s in specs {
+            let total: usize = s.tensors().iter().map(TensorInfo::len).sum();
+            assert_eq!(s.num_params(), total, "{s:?}");
+        }
     }
 }

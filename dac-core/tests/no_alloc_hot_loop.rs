@@ -1,6 +1,8 @@
 //! The training hot loop allocates nothing after warm-up: a DAC, SAC, TD3,
-//! RedQ, OAC and BRO gradient step and exploration step (and DAC with a
-//! BroNet critic and AdamW), and whole trainer steps (act, env step, store, sample,
+//! RedQ, OAC, BRO, CrossQ and SimbaV2 gradient step and exploration step
+//! (and DAC with a BroNet critic and AdamW, DAC's optimistic actor on
+//! CrossQ and on SimbaV2, and SimbaV2 inside its observation and reward
+//! normalisers), and whole trainer steps (act, env step, store, sample,
 //! update), counted by a global allocator. A `harness = false` test: the
 //! counter is process-wide, and libtest's own threads allocate while they
 //! report, so the checks run one after the other in `main`.
@@ -12,7 +14,10 @@ use dac_core::config::BroNetShape;
 use dac_core::config::{CommonConfig, TrainerConfig};
 use dac_core::envs::Pendulum;
 use dac_core::replay::Batch;
-use dac_core::{Agent, Bro, Dac, Oac, Redq, Sac, Td3, Trainer};
+use dac_core::{
+    Agent, Bro, CrossQ, CrossQConfig, Dac, NormalizeConfig, Normalized, Oac, OptimismConfig, Redq,
+    Sac, SimbaV2, SimbaV2Config, Td3, Trainer,
+};
 use dac_core::{DacConfig, OacConfig, RedqConfig, SacConfig, Td3Config};
 use dac_nn::Faer;
 
@@ -71,6 +76,33 @@ struct Agents {
     oac: Oac<Faer<f32>>,
     bro: Bro<Faer<f32>>,
     dac_bronet: Dac<Faer<f32>>,
+    crossq: CrossQ<Faer<f32>>,
+    dac_crossq: CrossQ<Faer<f32>>,
+    simbav2: Normalized<SimbaV2<Faer<f32>>>,
+    dac_simbav2: SimbaV2<Faer<f32>>,
+}
+
+/// CrossQ at small sizes, with DAC's optimistic actor when `optimism`.
+fn crossq(optimism: bool) -> CrossQ<Faer<f32>> {
+    let mut c = CrossQConfig::default();
+    c.common.actor_hidden = vec![32, 32];
+    c.common.critic_hidden = vec![64, 64];
+    c.common.batch_size = 64;
+    c.optimism = optimism.then(OptimismConfig::default);
+    CrossQ::new(Faer::<f32>::new(1), c.check().unwrap(), 3, 1, 0)
+}
+
+/// SimbaV2 at small sizes, with DAC's optimistic actor when `optimism`.
+fn simbav2(optimism: bool) -> SimbaV2<Faer<f32>> {
+    let mut c = SimbaV2Config::default();
+    c.common.batch_size = 64;
+    c.actor.hidden = 16;
+    c.critic.hidden = 32;
+    c.bins = 11;
+    // DAC's bound takes the two critics' spread, so clipped double Q.
+    c.clipped_double_q = optimism;
+    c.optimism = optimism.then(OptimismConfig::default);
+    SimbaV2::new(Faer::<f32>::new(1), c.check().unwrap(), 3, 1, 0)
 }
 
 impl Agents {
@@ -163,6 +195,11 @@ impl Agents {
             1,
             0,
         );
+        let normalize = NormalizeConfig {
+            observations: true,
+            rewards: Some(5.0),
+            discount: 0.99,
+        };
         Agents {
             dac,
             sac,
@@ -171,6 +208,10 @@ impl Agents {
             oac,
             bro,
             dac_bronet,
+            crossq: crossq(false),
+            dac_crossq: crossq(true),
+            simbav2: Normalized::new(simbav2(false), normalize),
+            dac_simbav2: simbav2(true),
         }
     }
 
@@ -192,6 +233,17 @@ impl Agents {
         self.dac.act(&b.obs[..3], action);
         self.td3.explore(&b.obs[..3], action);
         self.td3.act(&b.obs[..3], action);
+        self.crossq.update(b);
+        self.crossq.explore(&b.obs[..3], action);
+        self.crossq.act(&b.obs[..3], action);
+        self.dac_crossq.update(b);
+        self.dac_crossq.explore(&b.obs[..3], action);
+        self.simbav2.update(b);
+        self.simbav2.observe(&b.next_obs[..3], 0.5, false, false);
+        self.simbav2.explore(&b.obs[..3], action);
+        self.simbav2.act(&b.obs[..3], action);
+        self.dac_simbav2.update(b);
+        self.dac_simbav2.explore(&b.obs[..3], action);
     }
 }
 
@@ -243,9 +295,47 @@ fn trainer_steps_allocate_nothing_after_warm_up() {
     assert_eq!(n, 0, "{n} allocations in 400 trainer steps");
 }
 
+/// SimbaV2 in its normalisers through the trainer, which feeds them every
+/// transition (`Agent::observe`) and acts through them.
+fn normalised_trainer_steps_allocate_nothing_after_warm_up() {
+    let agent = Normalized::new(
+        simbav2(false),
+        NormalizeConfig {
+            observations: true,
+            rewards: Some(5.0),
+            discount: 0.99,
+        },
+    );
+    let schedule = TrainerConfig {
+        total_steps: 10_000,
+        initial_steps: 100,
+        replay_ratio: 2,
+        eval_every: 10_000,
+        ..TrainerConfig::default()
+    };
+    let mut t = Trainer::new(
+        schedule.check().unwrap(),
+        agent,
+        Pendulum::new(),
+        Pendulum::new(),
+    )
+    .unwrap();
+    for _ in 0..150 {
+        t.advance(&mut ()).unwrap();
+    }
+    let n = allocations(|| {
+        for _ in 0..400 {
+            t.advance(&mut ()).unwrap();
+        }
+    });
+    assert_eq!(n, 0, "{n} allocations in 400 trainer steps of SimbaV2");
+}
+
 fn main() {
     updates_allocate_nothing_after_warm_up();
     println!("updates_allocate_nothing_after_warm_up ... ok");
     trainer_steps_allocate_nothing_after_warm_up();
     println!("trainer_steps_allocate_nothing_after_warm_up ... ok");
+    normalised_trainer_steps_allocate_nothing_after_warm_up();
+    println!("normalised_trainer_steps_allocate_nothing_after_warm_up ... ok");
 }

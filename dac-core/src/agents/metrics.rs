@@ -72,6 +72,20 @@ impl OptimisticStep {
         self.kl_per_dim.clear();
         self.kl_per_dim.extend(per_dim);
     }
+
+    /// A copy of the step in `buf` (a previous step's buffer, from
+    /// [`UpdateMetrics::take_kl_buffer`]), so a step's metrics are
+    /// reported without allocating.
+    pub(crate) fn copied_into(&self, mut buf: Vec<f64>) -> OptimisticStep {
+        buf.clear();
+        buf.extend_from_slice(&self.kl_per_dim);
+        OptimisticStep {
+            loss: self.loss,
+            tau: self.tau,
+            kl: self.kl,
+            kl_per_dim: buf,
+        }
+    }
 }
 
 /// DAC's own quantities.

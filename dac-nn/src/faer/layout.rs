@@ -29,6 +29,11 @@ pub(super) struct Layout {
     pub(super) max_hidden: usize,
     /// Multiply-adds of one member's forward pass per batch row.
     pub(super) macs_per_row: usize,
+    /// Per canonical tensor and member, in canonical order: (canonical
+    /// offset, internal offset, length). Listed once here, so copying
+    /// parameters to and from the host (SimbaV2's projection after every
+    /// step) allocates nothing.
+    blocks: Vec<(usize, usize, usize)>,
 }
 
 impl Layout {
@@ -63,6 +68,7 @@ impl Layout {
         Self {
             spec: spec.clone(),
             per_member: off,
+            blocks: blocks(spec, off, &layers),
             layers,
             max_hidden: spec.hidden.iter().copied().max().unwrap_or(0),
             macs_per_row: w.windows(2).map(|p| p[0] * p[1]).sum(),
@@ -76,26 +82,40 @@ impl Layout {
     /// For each canonical tensor, per member: (canonical offset, internal
     /// offset, length), in canonical order.
     pub(super) fn for_each_block(&self, mut f: impl FnMut(usize, usize, usize)) {
-        for t in self.spec.tensors() {
-            let (layer, kind) = t
-                .name
-                .strip_prefix("layer")
-                .and_then(|s| s.split_once('.'))
-                .expect("canonical tensor name");
-            let lay = &self.layers[layer.parse::<usize>().expect("layer index")];
-            let inner = match kind {
-                "weight" => lay.weight,
-                "bias" => lay.bias,
-                "ln_scale" => lay.ln.expect("ln").0,
-                "ln_shift" => lay.ln.expect("ln").1,
-                other => panic!("unknown canonical tensor kind {other}"),
-            };
-            let len = t.len() / self.spec.ensemble;
-            for e in 0..self.spec.ensemble {
-                f(t.offset + e * len, e * self.per_member + inner, len);
-            }
+        for &(c, i, n) in &self.blocks {
+            f(c, i, n);
         }
     }
+}
+
+/// [`Layout::blocks`] of `spec` with the member blocks of `per_member`
+/// scalars and the offsets `layers`.
+fn blocks(
+    spec: &MlpSpec,
+    per_member: usize,
+    layers: &[LayerOffsets],
+) -> Vec<(usize, usize, usize)> {
+    let mut out = Vec::new();
+    for t in spec.tensors() {
+        let (layer, kind) = t
+            .name
+            .strip_prefix("layer")
+            .and_then(|s| s.split_once('.'))
+            .expect("canonical tensor name");
+        let lay = &layers[layer.parse::<usize>().expect("layer index")];
+        let inner = match kind {
+            "weight" => lay.weight,
+            "bias" => lay.bias,
+            "ln_scale" => lay.ln.expect("ln").0,
+            "ln_shift" => lay.ln.expect("ln").1,
+            other => panic!("unknown canonical tensor kind {other}"),
+        };
+        let len = t.len() / spec.ensemble;
+        for e in 0..spec.ensemble {
+            out.push((t.offset + e * len, e * per_member + inner, len));
+        }
+    }
+    out
 }
 
 /// Parameters (or gradients, or Adam moments) of one [`MlpSpec`]: one flat

@@ -218,7 +218,10 @@ impl<B: Backend> CrossQ<B> {
             Some(o) => AlgoMetrics::Dac(DacMetrics {
                 temperature,
                 beta_ub: o.adjusters.beta(),
-                optimistic: Some(self.optimistic_step.clone()),
+                optimistic: Some(
+                    self.optimistic_step
+                        .copied_into(self.metrics.take_kl_buffer()),
+                ),
             }),
         };
         self.metrics = UpdateMetrics {

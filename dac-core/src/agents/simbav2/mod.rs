@@ -279,7 +279,7 @@ impl<B: Backend> SimbaV2<B> {
     }
 
     /// SAC's temperature, and with optimism DAC's quantities.
-    fn own_metrics(&self, entropy: f64) -> AlgoMetrics {
+    fn own_metrics(&mut self, entropy: f64) -> AlgoMetrics {
         let temperature = Temperature {
             entropy,
             alpha: self.alpha(),
@@ -289,7 +289,10 @@ impl<B: Backend> SimbaV2<B> {
             Some(o) => AlgoMetrics::Dac(DacMetrics {
                 temperature,
                 beta_ub: o.adjusters.beta(),
-                optimistic: Some(self.optimistic_step.clone()),
+                optimistic: Some(
+                    self.optimistic_step
+                        .copied_into(self.metrics.take_kl_buffer()),
+                ),
             }),
         }
     }
