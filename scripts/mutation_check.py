@@ -930,6 +930,14 @@ MUTATIONS = [
         "            let d_mu2 = d_var * tape.clamp[j];",
         "            let d_mu2 = d_var * tape.clamp[j] * T::zero();",
     )]),
+    ("simbav2 projection: the column norm not rooted", "dac-core/src/nets/model.rs", [(
+        "            let norm = sq.sqrt();\n            *sq = if norm > eps { norm } else { eps };",
+        "            let norm = *sq;\n            *sq = if norm > eps { norm } else { eps };",
+    )]),
+    ("simbav2 projection: no floor under a zero column's norm", "dac-core/src/nets/model.rs", [(
+        "            *sq = if norm > eps { norm } else { eps };",
+        "            *sq = norm;",
+    )]),
     ("no-alloc: the parameter count through the tensor list", "dac-core/src/backend.rs", [(
         "        let mut fan_in = self.input;\n        let mut per_member = 0;",
         "        if self.ensemble > 0 {\n            return self.tensors().iter().map(TensorInfo::len).sum();\n        }\n        let mut fan_in = self.input;\n        let mut per_member = 0;",

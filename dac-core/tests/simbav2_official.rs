@@ -481,3 +481,63 @@ fn dac_simbav2_needs_two_critics() {
     let e = c.check().unwrap_err();
     assert_eq!(e.field, "clipped_double_q");
 }
+
+/// The projection (`Model::normalize_weight_columns`, which sweeps along
+/// the rows) gives, bit for bit, each weight column divided by its norm
+/// summed down the column in row order, the bias untouched, in f32 and f64
+/// (a zero column divided by the floor 1e-8).
+#[test]
+fn the_projection_is_each_column_over_its_norm_bit_for_bit() {
+    use dac_core::nets::Model;
+    use dac_core::optim::AdamHyper;
+    use dac_core::{Backend, MlpSpec};
+
+    fn check<T: dac_nn::FaerScalar>() {
+        let (rows, cols) = (37, 13);
+        let spec = MlpSpec {
+            ensemble: 1,
+            input: rows,
+            hidden: vec![],
+            output: cols,
+            layer_norm: false,
+            residual: false,
+            output_bias: true,
+        };
+        let mut values: Vec<T> = (0..spec.num_params())
+            .map(|k| T::of((((k * 7919) % 211) as f64 - 105.0) / 37.0))
+            .collect();
+        for i in 0..rows {
+            values[i * cols + 4] = T::zero();
+        }
+        let b = Faer::<T>::new(1);
+        let mut model = Model::new(&b, &spec, &values, AdamHyper::NETWORK);
+        let mut scratch = Vec::new();
+        model.normalize_weight_columns(&b, &mut scratch);
+        let mut got = vec![T::zero(); spec.num_params()];
+        b.params_to_host(&model.params, &mut got);
+        let mut want = values.clone();
+        for j in 0..cols {
+            let mut sq = T::zero();
+            for i in 0..rows {
+                sq += values[i * cols + j] * values[i * cols + j];
+            }
+            let norm = sq.sqrt();
+            let norm = if norm > T::of(1e-8) {
+                norm
+            } else {
+                T::of(1e-8)
+            };
+            for i in 0..rows {
+                want[i * cols + j] = values[i * cols + j] / norm;
+            }
+        }
+        let bits = |v: &[T]| v.iter().map(|x| x.f64().to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&got), bits(&want));
+        assert!(
+            got[rows * cols..] == values[rows * cols..],
+            "the bias moved"
+        );
+    }
+    check::<f32>();
+    check::<f64>();
+}

@@ -137,29 +137,38 @@ impl<B: Backend> Model<B> {
     /// weight column of a one-layer model divided by its L2 norm,
     /// `w[:, j] / max(||w[:, j]||, 1e-8)` (`simbaV2_update.py`'s
     /// `l2normalize` on axis 0); the bias is left alone. `scratch` holds the
-    /// canonical values between reading and writing.
+    /// canonical values between reading and writing, then the columns'
+    /// norms. Both sweeps run along the rows of the row-major weight (a
+    /// column at a time would touch a new cache line per element); each
+    /// column's squares are still summed in row order.
     pub fn normalize_weight_columns(&mut self, backend: &B, scratch: &mut Vec<B::Scalar>) {
         let spec = backend.spec(&self.params);
         assert!(
             spec.hidden.is_empty() && spec.ensemble == 1,
             "a one-layer model"
         );
-        let (rows, cols) = (spec.input, spec.output);
-        scratch.resize(spec.num_params(), B::Scalar::zero());
-        backend.params_to_host(&self.params, scratch);
-        let eps = B::Scalar::of(1e-8);
-        for j in 0..cols {
-            let mut sq = B::Scalar::zero();
-            for i in 0..rows {
-                sq += scratch[i * cols + j] * scratch[i * cols + j];
-            }
-            let norm = sq.sqrt();
-            let norm = if norm > eps { norm } else { eps };
-            for i in 0..rows {
-                scratch[i * cols + j] /= norm;
+        let (rows, cols, n) = (spec.input, spec.output, spec.num_params());
+        scratch.resize(n + cols, B::Scalar::zero());
+        let (values, norms) = scratch.split_at_mut(n);
+        backend.params_to_host(&self.params, values);
+        let weight = &mut values[..rows * cols];
+        norms.fill(B::Scalar::zero());
+        for row in weight.chunks_exact(cols) {
+            for (sq, &w) in norms.iter_mut().zip(row) {
+                *sq += w * w;
             }
         }
-        backend.params_load_host(&mut self.params, scratch);
+        let eps = B::Scalar::of(1e-8);
+        for sq in norms.iter_mut() {
+            let norm = sq.sqrt();
+            *sq = if norm > eps { norm } else { eps };
+        }
+        for row in weight.chunks_exact_mut(cols) {
+            for (w, &norm) in row.iter_mut().zip(norms.iter()) {
+                *w /= norm;
+            }
+        }
+        backend.params_load_host(&mut self.params, values);
     }
 
     /// Sets the Adam learning rate of the next steps (a schedule's value).
