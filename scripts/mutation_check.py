@@ -169,7 +169,7 @@ HYPER = "dac-core/src/nets/hyper.rs"
 CATEGORICAL = "dac-core/src/losses/categorical.rs"
 SIMBAV2 = "dac-core/src/agents/simbav2/mod.rs"
 SIMBAV2_CONFIG = "dac-core/src/agents/simbav2/config.rs"
-SIMBAV2_OPT = "dac-core/src/agents/simbav2/optimistic.rs"
+OPT_CORE = "dac-core/src/agents/optimistic_core.rs"
 
 NORMALIZE = "dac-core/src/agents/normalize.rs"
 
@@ -850,15 +850,17 @@ MUTATIONS = [
     )]),
     ("dac-crossq: explores with pi_c", CROSSQ_OPT_MOD, [(
         "        let Some(o) = &mut self.optimistic else {\n            return self.act_with(obs, B::Scalar::one(), action);\n        };",
-        "        let Some(o) = &mut self.optimistic else {\n            return self.act_with(obs, B::Scalar::one(), action);\n        };\n        let f = B::Scalar::of(o.config.std_multiplier);\n        return self.act_with(obs, f, action);",
+        "        let Some(o) = &mut self.optimistic else {\n            return self.act_with(obs, B::Scalar::one(), action);\n        };\n        let f = o.core.f_sigma();\n        return self.act_with(obs, f, action);",
     )]),
-    ("dac-crossq: no KL gradient into pi_o", CROSSQ_OPT, [(
-        "                mean: Some(&o.kl_grad_mean),\n                log_std: Some(&o.kl_grad_log_std),",
+    # pi_o's KL term and adjusters, shared by dac-crossq and dac-simbav2
+    # (optimistic_core.rs): both agents' tests run.
+    ("dac on crossq and simbav2: no KL gradient into pi_o", OPT_CORE, [(
+        "                mean: Some(&self.kl_grad_mean),\n                log_std: Some(&self.kl_grad_log_std),",
         "                mean: None,\n                log_std: None,",
     )]),
-    ("dac-crossq: the adjusters stepped against the negated KL", CROSSQ_OPT, [(
-        "        o.adjusters.step(kl_per_dim);",
-        "        o.adjusters.step(-kl_per_dim);",
+    ("dac on crossq and simbav2: the adjusters stepped against the negated KL", OPT_CORE, [(
+        "        self.adjusters.step(kl_per_dim);",
+        "        self.adjusters.step(-kl_per_dim);",
     )]),
     ("dac-crossq: the KL anchor from pi_c's running statistics", CROSSQ_OPT, [(
         "            .forward(b, &mut self.actor_pass, &self.obs, n, Stats::Batch);",
@@ -888,14 +890,6 @@ MUTATIONS = [
     ("dac-simbav2: explores with pi_c", SIMBAV2, [(
         "        o.net.forward(&self.backend, &mut o.act_pass, &self.obs, 1);",
         "        self.actor.forward(&self.backend, &mut o.act_pass, &self.obs, 1);",
-    )]),
-    ("dac-simbav2: no KL gradient into pi_o", SIMBAV2_OPT, [(
-        "                mean: Some(&o.kl_grad_mean),\n                log_std: Some(&o.kl_grad_log_std),",
-        "                mean: None,\n                log_std: None,",
-    )]),
-    ("dac-simbav2: the adjusters stepped against the negated KL", SIMBAV2_OPT, [(
-        "        o.adjusters.step(kl_per_dim);",
-        "        o.adjusters.step(-kl_per_dim);",
     )]),
     # The normalisers (normalize.rs).
     ("normalizer: a transition enters the statistics at once", NORMALIZE, [(

@@ -92,6 +92,16 @@ fn crossq(optimism: bool) -> CrossQ<Faer<f32>> {
     CrossQ::new(Faer::<f32>::new(1), c.check().unwrap(), 3, 1, 0)
 }
 
+/// SimbaV2 at small sizes inside its observation and reward normalisers.
+fn normalised_simbav2() -> Normalized<SimbaV2<Faer<f32>>> {
+    let normalize = NormalizeConfig {
+        observations: true,
+        rewards: Some(5.0),
+        discount: 0.99,
+    };
+    Normalized::new(simbav2(false), normalize)
+}
+
 /// SimbaV2 at small sizes, with DAC's optimistic actor when `optimism`.
 fn simbav2(optimism: bool) -> SimbaV2<Faer<f32>> {
     let mut c = SimbaV2Config::default();
@@ -195,11 +205,6 @@ impl Agents {
             1,
             0,
         );
-        let normalize = NormalizeConfig {
-            observations: true,
-            rewards: Some(5.0),
-            discount: 0.99,
-        };
         Agents {
             dac,
             sac,
@@ -210,7 +215,7 @@ impl Agents {
             dac_bronet,
             crossq: crossq(false),
             dac_crossq: crossq(true),
-            simbav2: Normalized::new(simbav2(false), normalize),
+            simbav2: normalised_simbav2(),
             dac_simbav2: simbav2(true),
         }
     }
@@ -263,71 +268,48 @@ fn updates_allocate_nothing_after_warm_up() {
     assert_eq!(n, 0, "{n} allocations in 10 updates");
 }
 
+/// Allocations in 400 trainer steps of `agent` on the pendulum after 150
+/// steps of warm-up: steps 150..550 cross two episode boundaries (resets)
+/// and no evaluation.
+fn trainer_allocations(agent: impl Agent) -> usize {
+    let schedule = TrainerConfig {
+        total_steps: 10_000,
+        initial_steps: 100,
+        replay_ratio: 2,
+        eval_every: 10_000,
+        ..TrainerConfig::default()
+    };
+    let mut t = Trainer::new(
+        schedule.check().unwrap(),
+        agent,
+        Pendulum::new(),
+        Pendulum::new(),
+    )
+    .unwrap();
+    for _ in 0..150 {
+        t.advance(&mut ()).unwrap();
+    }
+    allocations(|| {
+        for _ in 0..400 {
+            t.advance(&mut ()).unwrap();
+        }
+    })
+}
+
 fn trainer_steps_allocate_nothing_after_warm_up() {
     let config = DacConfig {
         common: common(),
         ..DacConfig::default()
     };
     let agent = Dac::new(Faer::<f32>::new(1), config.check().unwrap(), 3, 1, 0);
-    let schedule = TrainerConfig {
-        total_steps: 10_000,
-        initial_steps: 100,
-        replay_ratio: 2,
-        eval_every: 10_000,
-        ..TrainerConfig::default()
-    };
-    let mut t = Trainer::new(
-        schedule.check().unwrap(),
-        agent,
-        Pendulum::new(),
-        Pendulum::new(),
-    )
-    .unwrap();
-    for _ in 0..150 {
-        t.advance(&mut ()).unwrap();
-    }
-    // Steps 150..550 cross two episode boundaries (resets) and no evaluation.
-    let n = allocations(|| {
-        for _ in 0..400 {
-            t.advance(&mut ()).unwrap();
-        }
-    });
+    let n = trainer_allocations(agent);
     assert_eq!(n, 0, "{n} allocations in 400 trainer steps");
 }
 
 /// SimbaV2 in its normalisers through the trainer, which feeds them every
 /// transition (`Agent::observe`) and acts through them.
 fn normalised_trainer_steps_allocate_nothing_after_warm_up() {
-    let agent = Normalized::new(
-        simbav2(false),
-        NormalizeConfig {
-            observations: true,
-            rewards: Some(5.0),
-            discount: 0.99,
-        },
-    );
-    let schedule = TrainerConfig {
-        total_steps: 10_000,
-        initial_steps: 100,
-        replay_ratio: 2,
-        eval_every: 10_000,
-        ..TrainerConfig::default()
-    };
-    let mut t = Trainer::new(
-        schedule.check().unwrap(),
-        agent,
-        Pendulum::new(),
-        Pendulum::new(),
-    )
-    .unwrap();
-    for _ in 0..150 {
-        t.advance(&mut ()).unwrap();
-    }
-    let n = allocations(|| {
-        for _ in 0..400 {
-            t.advance(&mut ()).unwrap();
-        }
-    });
+    let n = trainer_allocations(normalised_simbav2());
     assert_eq!(n, 0, "{n} allocations in 400 trainer steps of SimbaV2");
 }
 

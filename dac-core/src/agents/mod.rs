@@ -7,6 +7,7 @@ mod algo_config;
 mod for_env;
 mod metrics;
 pub mod normalize;
+mod optimistic_core;
 pub mod soft_core;
 
 // One line per algorithm: its folder (the agent in `mod.rs`, its config and

@@ -2,6 +2,7 @@
 
 use super::Model;
 use super::params::to_scalar;
+use super::rows::join_rows;
 use crate::backend::{Backend, MlpSpec};
 use crate::config::CommonConfig;
 use crate::init::{OutputInit, RELU_GAIN, init_mlp};
@@ -220,13 +221,7 @@ impl<B: Backend> Critic<B> {
         let (o, w) = (self.obs_dim, self.spec.input);
         let a = w - o;
         let batch = obs.len() / o;
-        self.input.resize(batch * w, B::Scalar::zero());
-        for (j, row) in self.input.chunks_exact_mut(w).enumerate() {
-            for (d, &s) in row[..o].iter_mut().zip(&obs[j * o..(j + 1) * o]) {
-                *d = B::Scalar::of_f32(s);
-            }
-            row[o..].copy_from_slice(&action[j * a..(j + 1) * a]);
-        }
+        join_rows(obs, action, (o, a), batch, &mut self.input);
         batch
     }
 

@@ -18,6 +18,7 @@ mod footprint;
 pub mod hyper;
 mod model;
 mod params;
+pub(crate) mod rows;
 pub(crate) mod shift_actor;
 
 pub use actor::Actor;

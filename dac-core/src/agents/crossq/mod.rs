@@ -30,6 +30,7 @@ use crate::backend::{Backend, MlpSpec};
 use crate::config::{Checked, ResetInit};
 use crate::init::lecun_dense;
 use crate::losses;
+use crate::nets::rows::{add_action_columns, join_rows};
 use crate::nets::{BrnNet, BrnPass, Stats, dense_specs, to_scalar};
 use crate::optim::{AdamHyper, ScalarAdam};
 use crate::real::{One, Real, Zero};
@@ -217,7 +218,7 @@ impl<B: Backend> CrossQ<B> {
             None => AlgoMetrics::Soft(temperature),
             Some(o) => AlgoMetrics::Dac(DacMetrics {
                 temperature,
-                beta_ub: o.adjusters.beta(),
+                beta_ub: o.core.adjusters.beta(),
                 optimistic: Some(
                     self.optimistic_step
                         .copied_into(self.metrics.take_kl_buffer()),
@@ -334,12 +335,13 @@ impl<B: Backend> CrossQ<B> {
             &mut self.sample,
         );
         let w = od + ad;
-        self.joint.resize(n * w, B::Scalar::zero());
-        for j in 0..n {
-            self.joint[j * w..j * w + od].copy_from_slice(&self.obs[j * od..(j + 1) * od]);
-            self.joint[j * w + od..(j + 1) * w]
-                .copy_from_slice(&self.sample.action[j * ad..(j + 1) * ad]);
-        }
+        join_rows(
+            &batch.obs,
+            &self.sample.action,
+            (od, ad),
+            n,
+            &mut self.joint,
+        );
         for ((net, pass), q) in self
             .critics
             .iter_mut()
@@ -384,11 +386,7 @@ impl<B: Backend> CrossQ<B> {
                     false,
                     Some(&mut self.input_grad),
                 );
-                for j in 0..n {
-                    for k in 0..ad {
-                        self.action_grad[j * ad + k] += self.input_grad[j * w + od + k];
-                    }
-                }
+                add_action_columns(&self.input_grad, (od, ad), n, &mut self.action_grad);
             }
         }
         self.grad_log_prob.resize(n, B::Scalar::zero());
@@ -445,7 +443,7 @@ impl<B: Backend> CrossQ<B> {
         self.actor.reinit(&self.backend, &v);
         if let Some(o) = &mut self.optimistic {
             o.net.reinit(&self.backend, &v);
-            o.adjusters.reset();
+            o.core.adjusters.reset();
         }
         self.log_alpha = Self::initial_log_alpha(&self.config);
         self.updates = 0;
@@ -484,16 +482,16 @@ impl<B: Backend> Agent for CrossQ<B> {
         to_scalar(obs, &mut self.obs);
         o.net
             .forward(&self.backend, &mut o.act_pass, &self.obs, 1, Stats::Running);
-        let f_sigma = B::Scalar::of(o.config.std_multiplier);
+        let f_sigma = o.core.f_sigma();
         tanh_normal::forward_clipped(
             &o.act_pass.out,
             &self.act_noise,
             self.action_dim,
             f_sigma,
             self.config.log_std_range,
-            &mut o.act_sample,
+            &mut o.core.act_sample,
         );
-        for (a, &s) in action.iter_mut().zip(&o.act_sample.action) {
+        for (a, &s) in action.iter_mut().zip(&o.core.act_sample.action) {
             *a = s.f32().clamp(-1.0, 1.0);
         }
     }
@@ -510,8 +508,8 @@ impl<B: Backend> Agent for CrossQ<B> {
             actor_noise.resize(critic_noise.len(), B::Scalar::zero());
             fill_noise(&mut self.rng, &mut actor_noise);
             if let Some(o) = &mut self.optimistic {
-                o.noise.resize(critic_noise.len(), B::Scalar::zero());
-                fill_noise(&mut self.rng, &mut o.noise);
+                o.core.noise.resize(critic_noise.len(), B::Scalar::zero());
+                fill_noise(&mut self.rng, &mut o.core.noise);
             }
         }
         self.update_with_noise(batch, &critic_noise, &actor_noise);
@@ -548,7 +546,7 @@ impl<B: Backend> Agent for CrossQ<B> {
         if let Some(o) = &self.optimistic {
             o.net
                 .export(b, "optimistic", &mut state.tensors, &mut state.meta);
-            o.adjusters.export(&mut state.meta);
+            o.core.adjusters.export(&mut state.meta);
         }
         state
             .meta
@@ -571,7 +569,7 @@ impl<B: Backend> Agent for CrossQ<B> {
         self.actor.import(b, "actor", &state.tensors, &state.meta)?;
         if let Some(o) = &mut self.optimistic {
             o.net.import(b, "optimistic", &state.tensors, &state.meta)?;
-            o.adjusters.import(&state.meta)?;
+            o.core.adjusters.import(&state.meta)?;
         }
         self.log_alpha = state.meta.scalar("log_alpha")?;
         self.updates = state.meta.steps("updates")?;

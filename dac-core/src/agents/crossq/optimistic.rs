@@ -14,32 +14,23 @@
 //! pi_o explores at `f_sigma` times its std; evaluation stays pi_c's.
 
 use super::{CrossQ, OptimismConfig};
-use crate::agents::adjusters::Adjusters;
+use crate::agents::optimistic_core::OptimisticCore;
 use crate::backend::Backend;
 use crate::losses;
+use crate::nets::rows::{add_action_columns, join_rows};
 use crate::nets::{BrnNet, BrnPass, Stats, to_scalar};
 use crate::real::{One, Real, Zero};
 use crate::replay::Batch;
-use crate::tanh_normal::{self, HeadGrads, TanhNormalBatch};
+use crate::tanh_normal;
 
-/// pi_o with its passes, adjusters and buffers.
+/// pi_o: its network and passes, and what every pi_o shares.
 pub(super) struct Optimistic<B: Backend> {
     /// The optimistic actor.
     pub(super) net: BrnNet<B>,
     pub(super) pass: BrnPass<B>,
     pub(super) act_pass: BrnPass<B>,
-    pub(super) sample: TanhNormalBatch<B::Scalar>,
-    pub(super) act_sample: TanhNormalBatch<B::Scalar>,
-    anchor: TanhNormalBatch<B::Scalar>,
-    /// beta_ub and tau with their Adam states.
-    pub(super) adjusters: Adjusters,
-    pub(super) config: OptimismConfig,
-    q: Vec<B::Scalar>,
-    grad_q: Vec<B::Scalar>,
-    kl_grad_mean: Vec<B::Scalar>,
-    kl_grad_log_std: Vec<B::Scalar>,
-    pub(super) kl_per_dim: Vec<B::Scalar>,
-    pub(super) noise: Vec<B::Scalar>,
+    /// Samples, adjusters and buffers.
+    pub(super) core: OptimisticCore<B::Scalar>,
 }
 
 impl<B: Backend> Optimistic<B> {
@@ -55,23 +46,8 @@ impl<B: Backend> Optimistic<B> {
             pass: net.new_pass(backend),
             act_pass: net.new_pass(backend),
             net,
-            sample: TanhNormalBatch::default(),
-            act_sample: TanhNormalBatch::default(),
-            anchor: TanhNormalBatch::default(),
-            adjusters: config.adjusters(),
-            config,
-            q: Vec::new(),
-            grad_q: Vec::new(),
-            kl_grad_mean: Vec::new(),
-            kl_grad_log_std: Vec::new(),
-            kl_per_dim: vec![B::Scalar::zero(); action_dim],
-            noise: Vec::new(),
+            core: OptimisticCore::new(config, action_dim),
         }
-    }
-
-    /// `min(tau, cap)`, pi_o's KL weight.
-    fn kl_weight(&self) -> B::Scalar {
-        B::Scalar::of(self.adjusters.tau().min(self.config.kl_weight_cap))
     }
 }
 
@@ -97,26 +73,34 @@ impl<B: Backend> CrossQ<B> {
             .forward(b, &mut self.actor_pass, &self.obs, n, Stats::Batch);
         tanh_normal::forward_clipped(
             &self.actor_pass.out,
-            &o.noise,
+            &o.core.noise,
             ad,
             B::Scalar::one(),
             range,
-            &mut o.anchor,
+            &mut o.core.anchor,
         );
         // a ~ f_sigma(pi_o(.|s)), pi_o's batch statistics.
         o.net.forward(b, &mut o.pass, &self.obs, n, Stats::Train);
-        let f_sigma = B::Scalar::of(o.config.std_multiplier);
-        tanh_normal::forward_clipped(&o.pass.out, &o.noise, ad, f_sigma, range, &mut o.sample);
-        self.joint.resize(n * w, B::Scalar::zero());
-        for j in 0..n {
-            self.joint[j * w..j * w + od].copy_from_slice(&self.obs[j * od..(j + 1) * od]);
-            self.joint[j * w + od..(j + 1) * w]
-                .copy_from_slice(&o.sample.action[j * ad..(j + 1) * ad]);
-        }
+        let f_sigma = o.core.f_sigma();
+        tanh_normal::forward_clipped(
+            &o.pass.out,
+            &o.core.noise,
+            ad,
+            f_sigma,
+            range,
+            &mut o.core.sample,
+        );
+        join_rows(
+            &batch.obs,
+            &o.core.sample.action,
+            (od, ad),
+            n,
+            &mut self.joint,
+        );
         // Q_ub = Q_mu + beta_ub Q_sigma through the critics' running statistics.
         let k = self.critics.len();
-        o.q.resize(k * n, B::Scalar::zero());
-        o.grad_q.resize(k * n, B::Scalar::zero());
+        o.core.q.resize(k * n, B::Scalar::zero());
+        o.core.grad_q.resize(k * n, B::Scalar::zero());
         for (i, (net, pass)) in self
             .critics
             .iter_mut()
@@ -124,15 +108,22 @@ impl<B: Backend> CrossQ<B> {
             .enumerate()
         {
             net.forward(b, pass, &self.joint, n, Stats::Running);
-            o.q[i * n..(i + 1) * n].copy_from_slice(&pass.out);
+            o.core.q[i * n..(i + 1) * n].copy_from_slice(&pass.out);
         }
-        let beta_ub = B::Scalar::of(o.adjusters.beta());
-        let upper = losses::bound_mean(&o.q, k, n, beta_ub, -B::Scalar::one(), &mut o.grad_q);
+        let beta_ub = B::Scalar::of(o.core.adjusters.beta());
+        let upper = losses::bound_mean(
+            &o.core.q,
+            k,
+            n,
+            beta_ub,
+            -B::Scalar::one(),
+            &mut o.core.grad_q,
+        );
         self.action_grad.resize(n * ad, B::Scalar::zero());
         self.action_grad.fill(B::Scalar::zero());
         self.input_grad.resize(n * w, B::Scalar::zero());
         for i in 0..k {
-            let grad = &o.grad_q[i * n..(i + 1) * n];
+            let grad = &o.core.grad_q[i * n..(i + 1) * n];
             self.critics[i].backward(
                 b,
                 &mut self.critic_passes[i],
@@ -140,46 +131,11 @@ impl<B: Backend> CrossQ<B> {
                 false,
                 Some(&mut self.input_grad),
             );
-            for j in 0..n {
-                for a in 0..ad {
-                    self.action_grad[j * ad + a] += self.input_grad[j * w + od + a];
-                }
-            }
+            add_action_columns(&self.input_grad, (od, ad), n, &mut self.action_grad);
         }
-        let weight = o.kl_weight();
-        o.kl_grad_mean.resize(n * ad, B::Scalar::zero());
-        o.kl_grad_log_std.resize(n * ad, B::Scalar::zero());
-        let kl = losses::kl_penalty(
-            losses::NormalPair {
-                mean_o: &o.sample.mean,
-                log_std_o: &o.sample.log_std,
-                mean_c: &o.anchor.mean,
-                log_std_c: &o.anchor.log_std,
-                dim: ad,
-            },
-            weight,
-            &mut o.kl_grad_mean,
-            &mut o.kl_grad_log_std,
-            &mut o.kl_per_dim,
-        );
-        self.grad_head.resize(n * 2 * ad, B::Scalar::zero());
-        b.tanh_normal_backward(
-            &o.sample,
-            HeadGrads {
-                action: Some(&self.action_grad),
-                log_prob: None,
-                mean: Some(&o.kl_grad_mean),
-                log_std: Some(&o.kl_grad_log_std),
-            },
-            &mut self.grad_head,
-        );
+        let penalty = o.core.head_grad(b, &self.action_grad, &mut self.grad_head);
         o.net.backward(b, &mut o.pass, &self.grad_head, true, None);
         o.net.step(b);
-        let kl_per_dim = kl.f64() / ad as f64;
-        o.adjusters.step(kl_per_dim);
-        let per_dim = o.kl_per_dim.iter().map(|x| x.f64());
-        let loss = (weight * kl - upper).f64();
-        self.optimistic_step
-            .record(loss, o.adjusters.tau(), kl_per_dim, per_dim);
+        o.core.finish(penalty, upper, &mut self.optimistic_step);
     }
 }

@@ -33,6 +33,7 @@ use crate::backend::Backend;
 use crate::config::{Checked, ResetInit};
 use crate::init::orthogonal;
 use crate::losses::{self, categorical};
+use crate::nets::rows::{add_action_columns, join_rows};
 use crate::nets::{HyperNet, HyperPass, HyperShape, to_scalar};
 use crate::optim::{AdamHyper, ScalarAdam};
 use crate::real::{One, Real, Zero};
@@ -66,23 +67,6 @@ fn init_values<T: Real>(shape: &HyperShape, rng: &mut Xoshiro256PlusPlus) -> Vec
             v
         })
         .collect()
-}
-
-/// `[s, a]` rows of `obs` (f32, `od` wide) and `action` (`ad` wide) into `out`.
-pub(super) fn join<T: Real>(
-    obs: &[f32],
-    action: &[T],
-    (od, ad): (usize, usize),
-    rows: usize,
-    out: &mut Vec<T>,
-) {
-    out.resize(rows * (od + ad), T::zero());
-    for (r, row) in out.chunks_exact_mut(od + ad).enumerate() {
-        for k in 0..od {
-            row[k] = T::of_f32(obs[r * od + k]);
-        }
-        row[od..].copy_from_slice(&action[r * ad..(r + 1) * ad]);
-    }
 }
 
 /// One critic with its target copy and their passes.
@@ -288,7 +272,7 @@ impl<B: Backend> SimbaV2<B> {
             None => AlgoMetrics::Soft(temperature),
             Some(o) => AlgoMetrics::Dac(DacMetrics {
                 temperature,
-                beta_ub: o.adjusters.beta(),
+                beta_ub: o.core.adjusters.beta(),
                 optimistic: Some(
                     self.optimistic_step
                         .copied_into(self.metrics.take_kl_buffer()),
@@ -312,7 +296,7 @@ impl<B: Backend> SimbaV2<B> {
             B::Scalar::one(),
             &mut self.sample,
         );
-        join(
+        join_rows(
             &batch.obs,
             &self.sample.action,
             (self.obs_dim, ad),
@@ -356,11 +340,12 @@ impl<B: Backend> SimbaV2<B> {
             categorical::value_grad(&m.probs, &self.support, &m.value, &self.scale, &mut m.grad);
             m.net
                 .backward(b, &mut m.pass, &m.grad, false, Some(&mut self.input_grad));
-            for j in 0..n {
-                for a in 0..ad {
-                    self.action_grad[j * ad + a] += self.input_grad[j * w + self.obs_dim + a];
-                }
-            }
+            add_action_columns(
+                &self.input_grad,
+                (self.obs_dim, ad),
+                n,
+                &mut self.action_grad,
+            );
         }
         self.grad_log_prob.clear();
         self.grad_log_prob.resize(n, alpha * inv_n);
@@ -399,7 +384,7 @@ impl<B: Backend> SimbaV2<B> {
         self.entropy_term.clear();
         self.entropy_term
             .extend(self.sample.log_prob.iter().map(|&lp| alpha * lp));
-        join(
+        join_rows(
             &batch.next_obs,
             &self.sample.action,
             (self.obs_dim, ad),
@@ -437,7 +422,7 @@ impl<B: Backend> SimbaV2<B> {
         self.action_grad.clear();
         self.action_grad
             .extend(batch.action.iter().map(|&a| B::Scalar::of_f32(a)));
-        join(
+        join_rows(
             &batch.obs,
             &self.action_grad,
             (self.obs_dim, ad),
@@ -515,15 +500,15 @@ impl<B: Backend> Agent for SimbaV2<B> {
         };
         to_scalar(obs, &mut self.obs);
         o.net.forward(&self.backend, &mut o.act_pass, &self.obs, 1);
-        let f_sigma = B::Scalar::of(o.config.std_multiplier);
+        let f_sigma = o.core.f_sigma();
         self.backend.tanh_normal_forward(
             &o.act_pass.out,
             &self.act_noise,
             self.action_dim,
             f_sigma,
-            &mut o.act_sample,
+            &mut o.core.act_sample,
         );
-        for (a, &s) in action.iter_mut().zip(&o.act_sample.action) {
+        for (a, &s) in action.iter_mut().zip(&o.core.act_sample.action) {
             *a = s.f32().clamp(-1.0, 1.0);
         }
     }
@@ -543,8 +528,8 @@ impl<B: Backend> Agent for SimbaV2<B> {
         fill_noise(&mut self.rng, &mut a);
         fill_noise(&mut self.rng, &mut c);
         if let Some(o) = &mut self.optimistic {
-            o.noise.resize(n, B::Scalar::zero());
-            fill_noise(&mut self.rng, &mut o.noise);
+            o.core.noise.resize(n, B::Scalar::zero());
+            fill_noise(&mut self.rng, &mut o.core.noise);
         }
         self.update_with_noise(batch, &a, &c);
         (self.actor_noise, self.critic_noise) = (a, c);
@@ -559,7 +544,7 @@ impl<B: Backend> Agent for SimbaV2<B> {
         self.actor.reinit(&self.backend, &v);
         if let Some(o) = &mut self.optimistic {
             o.net.reinit(&self.backend, &v);
-            o.adjusters = o.config.adjusters();
+            o.core.adjusters = o.core.config.adjusters();
         }
         for m in &mut self.members {
             let v = init_values(&m.net.shape, &mut rng);
@@ -582,7 +567,7 @@ impl<B: Backend> Agent for SimbaV2<B> {
         if let Some(o) = &self.optimistic {
             o.net
                 .export(b, "optimistic", &mut state.tensors, &mut state.meta);
-            o.adjusters.export(&mut state.meta);
+            o.core.adjusters.export(&mut state.meta);
         }
         for (i, m) in self.members.iter().enumerate() {
             m.net.export(
@@ -616,7 +601,7 @@ impl<B: Backend> Agent for SimbaV2<B> {
         self.actor.import(b, "actor", &state.tensors, &state.meta)?;
         if let Some(o) = &mut self.optimistic {
             o.net.import(b, "optimistic", &state.tensors, &state.meta)?;
-            o.adjusters.import(&state.meta)?;
+            o.core.adjusters.import(&state.meta)?;
         }
         for (i, m) in self.members.iter_mut().enumerate() {
             m.net

@@ -12,34 +12,24 @@
 //!
 //! pi_o explores at `f_sigma` times its std; evaluation stays pi_c's.
 
-use super::{SimbaV2, join};
+use super::SimbaV2;
 use crate::agents::OptimismConfig;
-use crate::agents::adjusters::Adjusters;
+use crate::agents::optimistic_core::OptimisticCore;
 use crate::backend::Backend;
 use crate::losses::{self, categorical};
+use crate::nets::rows::{add_action_columns, join_rows};
 use crate::nets::{HyperNet, HyperPass, to_scalar};
 use crate::real::{One, Real, Zero};
 use crate::replay::Batch;
-use crate::tanh_normal::{HeadGrads, TanhNormalBatch};
 
-/// pi_o with its passes, adjusters and buffers.
+/// pi_o: its network and passes, and what every pi_o shares.
 pub(super) struct Optimistic<B: Backend> {
     /// The optimistic actor.
     pub(super) net: HyperNet<B>,
     pass: HyperPass<B>,
     pub(super) act_pass: HyperPass<B>,
-    sample: TanhNormalBatch<B::Scalar>,
-    pub(super) act_sample: TanhNormalBatch<B::Scalar>,
-    anchor: TanhNormalBatch<B::Scalar>,
-    /// beta_ub and tau with their Adam states.
-    pub(super) adjusters: Adjusters,
-    pub(super) config: OptimismConfig,
-    q: Vec<B::Scalar>,
-    grad_q: Vec<B::Scalar>,
-    kl_grad_mean: Vec<B::Scalar>,
-    kl_grad_log_std: Vec<B::Scalar>,
-    pub(super) kl_per_dim: Vec<B::Scalar>,
-    pub(super) noise: Vec<B::Scalar>,
+    /// Samples, adjusters and buffers.
+    pub(super) core: OptimisticCore<B::Scalar>,
 }
 
 impl<B: Backend> Optimistic<B> {
@@ -54,17 +44,7 @@ impl<B: Backend> Optimistic<B> {
             pass: net.new_pass(backend),
             act_pass: net.new_pass(backend),
             net,
-            sample: TanhNormalBatch::default(),
-            act_sample: TanhNormalBatch::default(),
-            anchor: TanhNormalBatch::default(),
-            adjusters: config.adjusters(),
-            config,
-            q: Vec::new(),
-            grad_q: Vec::new(),
-            kl_grad_mean: Vec::new(),
-            kl_grad_log_std: Vec::new(),
-            kl_per_dim: vec![B::Scalar::zero(); action_dim],
-            noise: Vec::new(),
+            core: OptimisticCore::new(config, action_dim),
         }
     }
 }
@@ -83,24 +63,24 @@ impl<B: Backend> SimbaV2<B> {
         self.actor.forward(b, &mut self.actor_pass, &self.obs, n);
         b.tanh_normal_forward(
             &self.actor_pass.out,
-            &o.noise,
+            &o.core.noise,
             ad,
             B::Scalar::one(),
-            &mut o.anchor,
+            &mut o.core.anchor,
         );
-        let f_sigma = B::Scalar::of(o.config.std_multiplier);
+        let f_sigma = o.core.f_sigma();
         o.net.forward(b, &mut o.pass, &self.obs, n);
-        b.tanh_normal_forward(&o.pass.out, &o.noise, ad, f_sigma, &mut o.sample);
-        join(
+        b.tanh_normal_forward(&o.pass.out, &o.core.noise, ad, f_sigma, &mut o.core.sample);
+        join_rows(
             &batch.obs,
-            &o.sample.action,
+            &o.core.sample.action,
             (self.obs_dim, ad),
             n,
             &mut self.input,
         );
         let k = self.members.len();
-        o.q.resize(k * n, B::Scalar::zero());
-        o.grad_q.resize(k * n, B::Scalar::zero());
+        o.core.q.resize(k * n, B::Scalar::zero());
+        o.core.grad_q.resize(k * n, B::Scalar::zero());
         for (i, m) in self.members.iter_mut().enumerate() {
             m.net.forward(b, &mut m.pass, &self.input, n);
             categorical::softmax_value(
@@ -110,10 +90,17 @@ impl<B: Backend> SimbaV2<B> {
                 &mut m.probs,
                 &mut m.value,
             );
-            o.q[i * n..(i + 1) * n].copy_from_slice(&m.value);
+            o.core.q[i * n..(i + 1) * n].copy_from_slice(&m.value);
         }
-        let beta_ub = B::Scalar::of(o.adjusters.beta());
-        let upper = losses::bound_mean(&o.q, k, n, beta_ub, -B::Scalar::one(), &mut o.grad_q);
+        let beta_ub = B::Scalar::of(o.core.adjusters.beta());
+        let upper = losses::bound_mean(
+            &o.core.q,
+            k,
+            n,
+            beta_ub,
+            -B::Scalar::one(),
+            &mut o.core.grad_q,
+        );
         self.action_grad.clear();
         self.action_grad.resize(n * ad, B::Scalar::zero());
         self.input_grad.resize(n * w, B::Scalar::zero());
@@ -123,51 +110,21 @@ impl<B: Backend> SimbaV2<B> {
                 &m.probs,
                 &self.support,
                 &m.value,
-                &o.grad_q[i * n..(i + 1) * n],
+                &o.core.grad_q[i * n..(i + 1) * n],
                 &mut m.grad,
             );
             m.net
                 .backward(b, &mut m.pass, &m.grad, false, Some(&mut self.input_grad));
-            for j in 0..n {
-                for a in 0..ad {
-                    self.action_grad[j * ad + a] += self.input_grad[j * w + self.obs_dim + a];
-                }
-            }
+            add_action_columns(
+                &self.input_grad,
+                (self.obs_dim, ad),
+                n,
+                &mut self.action_grad,
+            );
         }
-        let weight = B::Scalar::of(o.adjusters.tau().min(o.config.kl_weight_cap));
-        o.kl_grad_mean.resize(n * ad, B::Scalar::zero());
-        o.kl_grad_log_std.resize(n * ad, B::Scalar::zero());
-        let kl = losses::kl_penalty(
-            losses::NormalPair {
-                mean_o: &o.sample.mean,
-                log_std_o: &o.sample.log_std,
-                mean_c: &o.anchor.mean,
-                log_std_c: &o.anchor.log_std,
-                dim: ad,
-            },
-            weight,
-            &mut o.kl_grad_mean,
-            &mut o.kl_grad_log_std,
-            &mut o.kl_per_dim,
-        );
-        self.grad_head.resize(n * 2 * ad, B::Scalar::zero());
-        b.tanh_normal_backward(
-            &o.sample,
-            HeadGrads {
-                action: Some(&self.action_grad),
-                log_prob: None,
-                mean: Some(&o.kl_grad_mean),
-                log_std: Some(&o.kl_grad_log_std),
-            },
-            &mut self.grad_head,
-        );
+        let penalty = o.core.head_grad(b, &self.action_grad, &mut self.grad_head);
         o.net.backward(b, &mut o.pass, &self.grad_head, true, None);
         o.net.step(b, lr);
-        let kl_per_dim = kl.f64() / ad as f64;
-        o.adjusters.step(kl_per_dim);
-        let per_dim = o.kl_per_dim.iter().map(|x| x.f64());
-        let loss = (weight * kl - upper).f64();
-        self.optimistic_step
-            .record(loss, o.adjusters.tau(), kl_per_dim, per_dim);
+        o.core.finish(penalty, upper, &mut self.optimistic_step);
     }
 }
