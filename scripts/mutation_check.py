@@ -932,6 +932,10 @@ MUTATIONS = [
         "            *sq = if norm > eps { norm } else { eps };",
         "            *sq = norm;",
     )]),
+    ("parameter count: LayerNorm's shift left out", "dac-core/src/backend.rs", [(
+        "                per_member += 2 * fan_out;",
+        "                per_member += fan_out;",
+    )]),
     ("no-alloc: the parameter count through the tensor list", "dac-core/src/backend.rs", [(
         "        let mut fan_in = self.input;\n        let mut per_member = 0;",
         "        if self.ensemble > 0 {\n            return self.tensors().iter().map(TensorInfo::len).sum();\n        }\n        let mut fan_in = self.input;\n        let mut per_member = 0;",
