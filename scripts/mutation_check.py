@@ -66,7 +66,7 @@ TB_TESTS = [
 # The aggregate's mutations run `dac aggregate`'s tests.
 AGGREGATE_TESTS = [
     "cargo", "test", "--release", "--no-fail-fast", "-p", "dac-cli",
-    "--test", "cli_aggregate",
+    "--test", "cli_aggregate", "--test", "official_runs",
 ]
 
 
@@ -359,6 +359,14 @@ MUTATIONS = [
     ("aggregate: a copied run directory is one more seed", AGGREGATE, [(
         "    found.check_unique()?;\n",
         "",
+    )]),
+    ("aggregate: --beside keeps the arms' names (no second arm)", AGGREGATE, [(
+        '            r.algo = format!("{} ({label})", r.algo);\n',
+        "            let _ = label;\n",
+    )]),
+    ("aggregate: --beside's runs left out", CLI_ANALYSIS, [(
+        "        found.add_beside(aggregate::find_runs(&dir, a.include_incomplete)?, &label)?;\n",
+        "        let _ = (dir, label);\n",
     )]),
     ("aggregate: --normalizer 1e-320 accepted", AGGREGATE_SCORE, [(
         "(NORMALIZER_MIN..=NORMALIZER_MAX).contains(&n)",

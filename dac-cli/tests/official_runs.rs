@@ -79,6 +79,45 @@ fn official_evaluations_become_run_directories_dac_aggregate_reads() {
         assert!(scores.contains(&row), "no {row} in\n{scores}");
     }
 
+    // `--beside LABEL=DIR`: the same runs again as arms of their own, so
+    // that one aggregate holds this project's and the authors' runs.
+    let both = root.join("both");
+    let text = ok(aggregate(&runs)
+        .args(["--strict", "--point", "final", "--out"])
+        .arg(&both)
+        .arg("--beside")
+        .arg(format!("official={}", runs.display()))
+        .output()
+        .unwrap());
+    assert!(
+        text.contains("aggregating 4 runs: dac (official)/cheetah-run 2, dac/cheetah-run 2"),
+        "{text}"
+    );
+    let scores = fs::read_to_string(both.join("scores.csv")).unwrap();
+    for row in [
+        "dac,cheetah-run,1,900,0.04075",
+        "dac (official),cheetah-run,1,900,0.04075",
+    ] {
+        assert!(scores.contains(row), "no {row} in\n{scores}");
+    }
+    let e = fails(
+        aggregate(&runs)
+            .arg("--beside")
+            .arg(format!("x={}", runs.display()))
+            .arg("--beside")
+            .arg(format!("x={}", runs.display()))
+            .output()
+            .unwrap(),
+    );
+    assert!(e.contains("allowed: one run per arm, task and seed"), "{e}");
+    let e = fails(
+        aggregate(&runs)
+            .args(["--beside", "runs"])
+            .output()
+            .unwrap(),
+    );
+    assert!(e.contains("expected LABEL=DIR"), "{e}");
+
     // A process that died after its first evaluations: its seeds are
     // unfinished, counted only with --include-incomplete.
     let died = root.join("died");

@@ -54,6 +54,12 @@ pub(super) struct AggregateArgs {
     /// Also draw the plots into the output folder.
     #[arg(long)]
     plot: bool,
+    /// `LABEL=DIR`: also aggregate every run under DIR, each of its arms
+    /// renamed `<arm> (LABEL)`, beside the root's runs: the authors' code's
+    /// runs (scripts/official/to_runs.py) next to this project's, in one
+    /// table and one figure per task. Repeatable.
+    #[arg(long, value_name = "LABEL=DIR")]
+    beside: Vec<String>,
 }
 
 #[derive(Args)]
@@ -86,7 +92,11 @@ pub(super) fn aggregate_cmd(a: AggregateArgs) -> Result<()> {
         env_steps: a.env_steps,
     };
     options.check()?;
-    let (found, default_out) = find(&a)?;
+    let (mut found, default_out) = find(&a)?;
+    for b in &a.beside {
+        let (label, dir) = parse_beside(b)?;
+        found.add_beside(aggregate::find_runs(&dir, a.include_incomplete)?, &label)?;
+    }
     list_found(&found, a.strict)?;
     let report = aggregate::aggregate(&found.runs, &options)?;
     for n in &report.notes {
@@ -121,6 +131,20 @@ fn find(a: &AggregateArgs) -> Result<(Found, PathBuf)> {
             aggregate::find_runs(&a.root, a.include_incomplete)?,
             a.root.join("aggregate"),
         ))
+    }
+}
+
+/// `LABEL=DIR` of `--beside`, refused with the allowed form when either
+/// side is empty.
+fn parse_beside(s: &str) -> Result<(String, PathBuf)> {
+    match s.split_once('=') {
+        Some((label, dir)) if !label.trim().is_empty() && !dir.is_empty() => {
+            Ok((label.trim().to_string(), PathBuf::from(dir)))
+        }
+        _ => bail!(
+            "--beside {s:?}: expected LABEL=DIR (a non-empty label, then a folder of runs), \
+             e.g. --beside official=runs-official"
+        ),
     }
 }
 

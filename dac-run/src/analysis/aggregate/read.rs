@@ -232,6 +232,22 @@ impl Found {
         }
         Ok(())
     }
+
+    /// Adds `other`'s runs with each arm renamed `<arm> (label)`, and its
+    /// excluded directories, so that runs of one algorithm from two sources
+    /// (this project's and the authors' code) stay two arms. Refuses, as
+    /// [`Found::check_unique`], two runs of one renamed arm, task and seed.
+    pub fn add_beside(&mut self, other: Found, label: &str) -> Result<()> {
+        for mut r in other.runs {
+            r.algo = format!("{} ({label})", r.algo);
+            self.runs.push(r);
+        }
+        self.excluded.extend(other.excluded);
+        self.runs
+            .sort_by(|a, b| (&a.algo, &a.task, a.seed).cmp(&(&b.algo, &b.task, b.seed)));
+        self.excluded.sort_by(|a, b| a.dir.cmp(&b.dir));
+        self.check_unique()
+    }
 }
 
 /// Every run directory under `root` (any depth; a folder with a
