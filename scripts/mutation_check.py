@@ -652,6 +652,14 @@ MUTATIONS = [
         "    C[i % C.len()]\n",
         "    C[i % 6]\n",
     )]),
+    ("plot: an arm beside its base drawn solid", PLOT, [(
+        "            Some(b) => (colour(own[b].unwrap_or(b)), true),\n",
+        "            Some(b) => (colour(own[b].unwrap_or(b)), false),\n",
+    )]),
+    ("plot: an arm beside its base in a colour of its own", PLOT, [(
+        "        if base_of(a).is_none() {\n            own[i] = Some(next);",
+        "        if true {\n            own[i] = Some(next);",
+    )]),
     ("aggregate: --env-steps ignores the action repeat", AGGREGATE, [(
         "steps: self.steps.iter().map(|s| s * self.action_repeat).collect(),",
         "steps: self.steps.clone(),",

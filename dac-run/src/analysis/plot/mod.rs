@@ -51,6 +51,34 @@ fn colour(i: usize) -> RGBColor {
     C[i % C.len()]
 }
 
+/// The colour and dash of each arm of a curve panel, in order: an arm
+/// `<base> (<label>)` of `dac aggregate --beside` whose base arm is drawn
+/// too takes the base's colour, dashed, so each pair (this project's run
+/// and the authors' code's) reads as one colour; every other arm gets the
+/// next colour, solid.
+fn arm_styles(arms: &[&str]) -> Vec<(RGBColor, bool)> {
+    let base_of = |a: &str| -> Option<usize> {
+        let (base, rest) = a.rsplit_once(" (")?;
+        rest.ends_with(')').then_some(())?;
+        arms.iter().position(|b| *b == base)
+    };
+    let mut next = 0;
+    let mut own: Vec<Option<usize>> = vec![None; arms.len()];
+    for (i, a) in arms.iter().enumerate() {
+        if base_of(a).is_none() {
+            own[i] = Some(next);
+            next += 1;
+        }
+    }
+    arms.iter()
+        .enumerate()
+        .map(|(i, a)| match base_of(a) {
+            Some(b) => (colour(own[b].unwrap_or(b)), true),
+            None => (colour(own[i].unwrap_or(i)), false),
+        })
+        .collect()
+}
+
 /// Draws the series labels of `chart` at `position`, in `font`, on a
 /// translucent white box with a black border (every legend of the plots).
 fn draw_legend<'a, 'b, DB: DrawingBackend + 'a, CT: CoordTranslate>(
@@ -142,21 +170,27 @@ fn curve_png(
         .x_label_formatter(&|x| tick_label(*x, x_max, x_max / X_LABELS as f64))
         .draw()
         .map_err(err)?;
-    for (i, (algo, rows)) in series.iter().enumerate() {
-        let c = colour(i);
+    let arms: Vec<&str> = series.iter().map(|(a, _)| a.as_str()).collect();
+    for ((algo, rows), (c, dashed)) in series.iter().zip(arm_styles(&arms)) {
         let mut band: Vec<(f64, f64)> = rows.iter().map(|r| (r.step as f64, r.ci_high)).collect();
         band.extend(rows.iter().rev().map(|r| (r.step as f64, r.ci_low)));
+        let fill = if dashed { c.mix(0.1) } else { c.mix(0.2) };
         chart
-            .draw_series(std::iter::once(Polygon::new(band, c.mix(0.2).filled())))
+            .draw_series(std::iter::once(Polygon::new(band, fill.filled())))
             .map_err(err)?;
-        chart
-            .draw_series(LineSeries::new(
-                rows.iter().map(|r| (r.step as f64, r.value)),
-                c.stroke_width(3),
-            ))
+        let points = rows.iter().map(|r| (r.step as f64, r.value));
+        let drawn = if dashed {
+            chart.draw_series(DashedLineSeries::new(points, 12, 6, c.stroke_width(3)))
+        } else {
+            chart.draw_series(LineSeries::new(points, c.stroke_width(3)))
+        };
+        drawn
             .map_err(err)?
             .label(algo.to_uppercase())
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(3)));
+            .legend(move |(x, y)| {
+                let ends = if dashed { x + 12 } else { x + 20 };
+                PathElement::new(vec![(x, y), (ends, y)], c.stroke_width(3))
+            });
     }
     draw_legend(
         &mut chart,
@@ -350,7 +384,24 @@ pub fn all(agg_dir: &Path, out: &Path) -> Result<Vec<PathBuf>> {
 
 #[cfg(test)]
 mod tests {
-    use super::{colour, tick_label};
+    use super::{arm_styles, colour, tick_label};
+
+    #[test]
+    fn an_arm_beside_its_base_takes_its_colour_dashed() {
+        let s = arm_styles(&["dac", "sac", "dac (official)", "sac (official)", "bro (x)"]);
+        assert_eq!(s[0], (colour(0), false));
+        assert_eq!(s[1], (colour(1), false));
+        assert_eq!(s[2], (colour(0), true));
+        assert_eq!(s[3], (colour(1), true));
+        // No `bro` arm drawn: its own next colour, solid.
+        assert_eq!(s[4], (colour(2), false));
+        // Without beside arms, the colours are the arms' order.
+        let plain = arm_styles(&["dac", "sac", "dac+minus-kl"]);
+        assert_eq!(
+            plain,
+            (0..3).map(|i| (colour(i), false)).collect::<Vec<_>>()
+        );
+    }
 
     #[test]
     fn figure4s_eleven_arms_get_eleven_colours() {
