@@ -53,6 +53,14 @@ impl<T: Real> OptimisticCore<T> {
         }
     }
 
+    /// pi_o's bound loss `-mean Q_ub`, `Q_ub = Q_mu + beta_ub Q_sigma` over
+    /// the `k` critics' values in `q` at `n` actions (eq. 7), with beta_ub
+    /// from the adjusters; its gradient along `q` into `grad_q`.
+    pub(crate) fn upper_bound(&mut self, k: usize, n: usize) -> T {
+        let beta_ub = T::of(self.adjusters.beta());
+        losses::bound_mean(&self.q, k, n, beta_ub, -T::one(), &mut self.grad_q)
+    }
+
     /// `f_sigma`, the factor on pi_o's std.
     pub(crate) fn f_sigma(&self) -> T {
         T::of(self.config.std_multiplier)

@@ -16,10 +16,10 @@
 use super::{CrossQ, OptimismConfig};
 use crate::agents::optimistic_core::OptimisticCore;
 use crate::backend::Backend;
-use crate::losses;
+
 use crate::nets::rows::{add_action_columns, join_rows};
 use crate::nets::{BrnNet, BrnPass, Stats, to_scalar};
-use crate::real::{One, Real, Zero};
+use crate::real::{One, Zero};
 use crate::replay::Batch;
 use crate::tanh_normal;
 
@@ -110,15 +110,7 @@ impl<B: Backend> CrossQ<B> {
             net.forward(b, pass, &self.joint, n, Stats::Running);
             o.core.q[i * n..(i + 1) * n].copy_from_slice(&pass.out);
         }
-        let beta_ub = B::Scalar::of(o.core.adjusters.beta());
-        let upper = losses::bound_mean(
-            &o.core.q,
-            k,
-            n,
-            beta_ub,
-            -B::Scalar::one(),
-            &mut o.core.grad_q,
-        );
+        let upper = o.core.upper_bound(k, n);
         self.action_grad.resize(n * ad, B::Scalar::zero());
         self.action_grad.fill(B::Scalar::zero());
         self.input_grad.resize(n * w, B::Scalar::zero());

@@ -16,10 +16,10 @@ use super::SimbaV2;
 use crate::agents::OptimismConfig;
 use crate::agents::optimistic_core::OptimisticCore;
 use crate::backend::Backend;
-use crate::losses::{self, categorical};
+use crate::losses::categorical;
 use crate::nets::rows::{add_action_columns, join_rows};
 use crate::nets::{HyperNet, HyperPass, to_scalar};
-use crate::real::{One, Real, Zero};
+use crate::real::{One, Zero};
 use crate::replay::Batch;
 
 /// pi_o: its network and passes, and what every pi_o shares.
@@ -92,15 +92,7 @@ impl<B: Backend> SimbaV2<B> {
             );
             o.core.q[i * n..(i + 1) * n].copy_from_slice(&m.value);
         }
-        let beta_ub = B::Scalar::of(o.core.adjusters.beta());
-        let upper = losses::bound_mean(
-            &o.core.q,
-            k,
-            n,
-            beta_ub,
-            -B::Scalar::one(),
-            &mut o.core.grad_q,
-        );
+        let upper = o.core.upper_bound(k, n);
         self.action_grad.clear();
         self.action_grad.resize(n * ad, B::Scalar::zero());
         self.input_grad.resize(n * w, B::Scalar::zero());
