@@ -98,7 +98,7 @@ def test_cmd(path, name=""):
     if path in (CLI_RENDER, RUN):
         # training.rs also starts runs: cli_limits' full-disk start.
         return CLI_RENDER_TESTS + ["--test", "cli_limits"]
-    if path in (AGGREGATE, AGGREGATE_SCORE, AGGREGATE_WRITE, CLI_ANALYSIS):
+    if path in (AGGREGATE, AGGREGATE_SCORE, AGGREGATE_WRITE, CLI_ANALYSIS, SIDE_BY_SIDE):
         return AGGREGATE_TESTS
     if path.startswith("dac-nn/"):
         return NN_TEST_CMD
@@ -145,6 +145,7 @@ AGGREGATE = "dac-run/src/analysis/aggregate/read.rs"
 AGGREGATE_SCORE = "dac-run/src/analysis/aggregate/score.rs"
 AGGREGATE_WRITE = "dac-run/src/analysis/aggregate/write.rs"
 CLI_ANALYSIS = "dac-run/src/cli/analysis.rs"
+SIDE_BY_SIDE = "scripts/official/side-by-side.sh"
 RUN_CONFIG = "dac-run/src/config/mod.rs"
 PLOT = "dac-run/src/analysis/plot/mod.rs"
 RUN = "dac-run/src/run/training.rs"
@@ -367,6 +368,14 @@ MUTATIONS = [
     ("aggregate: --beside's runs left out", CLI_ANALYSIS, [(
         "        found.add_beside(aggregate::find_runs(&dir, a.include_incomplete)?, &label)?;\n",
         "        let _ = (dir, label);\n",
+    )]),
+    ("side-by-side: a complete official run redone", SIDE_BY_SIDE, [(
+        """official_done() { grep -qs '"exit_status": 0' "$1/official.json"; }\n""",
+        "official_done() { false; }\n",
+    )]),
+    ("side-by-side: this project's DAC arm without the released preset", SIDE_BY_SIDE, [(
+        "ours_preset() { case \"$1\" in DAC) echo released ;;",
+        "ours_preset() { case \"$1\" in DAC) echo dac-plus ;;",
     )]),
     ("aggregate: --normalizer 1e-320 accepted", AGGREGATE_SCORE, [(
         "(NORMALIZER_MIN..=NORMALIZER_MAX).contains(&n)",

@@ -136,3 +136,110 @@ fn official_evaluations_become_run_directories_dac_aggregate_reads() {
     );
     fs::remove_dir_all(&root).unwrap();
 }
+
+/// `scripts/official/side-by-side.sh` with `ARGS` after `--out ROOT`.
+fn side_by_side(root: &std::path::Path, args: &[&str]) -> std::process::Output {
+    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../scripts/official/side-by-side.sh");
+    Command::new("bash")
+        .arg(script)
+        .arg("--official-dir")
+        .arg(root.join("no-official-checkout"))
+        .arg("--out")
+        .arg(root)
+        .args(args)
+        .arg("--dac")
+        .arg(env!("CARGO_BIN_EXE_dac"))
+        .output()
+        .unwrap()
+}
+
+/// The side-by-side script's own work, without the authors' code (which CI
+/// does not have): an official run already complete in ROOT is kept, not
+/// run again; this project's arm of it is trained with the released
+/// preset at the same budget; both land in one aggregate, the official one
+/// as `<arm> (official)`; a second call keeps this project's run too; and
+/// bad options are refused before anything runs.
+#[test]
+fn side_by_side_keeps_complete_runs_and_aggregates_both_sides() {
+    let root = scratch("side-by-side");
+    let official = root.join("official/DAC-cheetah-run-s0");
+    fs::create_dir_all(official.join("evals")).unwrap();
+    let meta = r#"{"algo": "DAC", "task": "cheetah-run", "seed": 0, "num_seeds": 1,
+        "max_steps": 300, "eval_interval": 150, "eval_episodes": 1,
+        "start_training": 100, "updates_per_step": 1, "action_repeat": 2,
+        "replay_buffer_size": 3000000, "eval_dir": "evals", "commit": "2eac6ac",
+        "exit_status": 0, "wall_seconds": 10.0, "extra_flags": []}"#;
+    fs::write(official.join("official.json"), meta).unwrap();
+    fs::write(official.join("evals/0.txt"), "150 0.0\n300 12.5\n").unwrap();
+    let budget = [
+        "--tasks",
+        "cheetah-run",
+        "--seeds",
+        "1",
+        "--steps",
+        "300",
+        "--start-training",
+        "100",
+        "--eval-every",
+        "150",
+        "--eval-episodes",
+        "1",
+        "--replay-ratio",
+        "1",
+        "--algos",
+        "DAC",
+        "--cpus",
+        "0",
+    ];
+    let out = side_by_side(&root, &budget);
+    let said = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(out.status.success(), "{said}");
+    // The official run was kept as it was (the script would have removed
+    // it before calling run.sh, which has no virtual environment here).
+    assert_eq!(
+        fs::read_to_string(official.join("official.json")).unwrap(),
+        meta
+    );
+    let ours = root.join("ours/dac+released/cheetah-run/seed0");
+    let config = fs::read_to_string(ours.join("config.toml")).unwrap();
+    for line in [
+        "preset = \"released\"",
+        "total_steps = 300",
+        "initial_steps = 100",
+        "replay_ratio = 1",
+        "eval_every = 150",
+    ] {
+        assert!(config.contains(line), "no {line} in\n{config}");
+    }
+    let scores = fs::read_to_string(root.join("aggregate/scores.csv")).unwrap();
+    for row in [
+        "dac+released,cheetah-run,0,",
+        "dac+released (official),cheetah-run,0,300,0.0125",
+    ] {
+        assert!(scores.contains(row), "no {row} in\n{scores}");
+    }
+    assert!(root.join("aggregate/curves_cheetah-run.png").exists());
+
+    // Again: both runs are complete, so neither is run again.
+    fs::write(ours.join("kept"), "").unwrap();
+    let out = side_by_side(&root, &budget);
+    assert!(out.status.success());
+    assert!(ours.join("kept").exists(), "this project's run was redone");
+
+    for (args, says) in [
+        (&["--algos", "DAC,BRO"][..], "BRO runs alone"),
+        (&["--algos", "TD3"][..], "TD3 is not DAC, SAC or BRO"),
+        (&["--seeds", "0"][..], "0 is not a positive whole number"),
+    ] {
+        let out = side_by_side(&root, args);
+        let e = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {e}");
+        assert!(e.contains(says), "{args:?}: {e}");
+    }
+    fs::remove_dir_all(&root).unwrap();
+}

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Learning curves of the authors' DAC and SAC (github.com/naumix/
 # Decoupled-Actor-Critic, train_parallel.py, through run.sh beside this
-# script) and of this project's `dac+released` and `sac`, at one budget,
+# script) or BRO (github.com/naumix/BiggerRegularizedOptimistic) and of this
+# project's `dac+released`, `sac` or `bro+bro-fast`, at one budget,
 # on the same tasks and seeds, then one aggregate of both sides with RLiable
 # intervals and one figure per task (`dac aggregate --beside`).
 #
@@ -11,12 +12,15 @@
 #       [--replay-ratio 3] [--algos DAC,SAC] [--cpus 0,1] [--venv DIR]
 #       [--dac PATH]
 #
-# Steps are agent steps (action repeat 2 on both sides: 10,000 agent steps
-# are 20,000 environment steps). Both sides get the same budget: steps,
+# --official-dir is the DAC checkout for DAC and SAC, the BRO checkout for
+# BRO (so BRO runs on its own invocation). Steps are agent steps: DAC and
+# SAC act at action repeat 2 on both sides (10,000 agent steps are 20,000
+# environment steps), BRO at 1. SR-DAC is DAC at --replay-ratio 15 (the
+# released script's own ratio); BRO (Fast) is BRO at --replay-ratio 2.
+# Both sides get the same budget: steps,
 # uniform-random steps (the official --start_training; updates from that
 # step on), replay ratio, evaluation schedule and episodes. Every run is
-# one process pinned to one core of --cpus, one run per core at a time;
-# the official runs go first, then this project's.
+# one process pinned to one core of --cpus, one run per core at a time.
 #
 # ROOT then holds official/<ALGO>-<task>-s<seed>/ (run.sh's folders),
 # ours/<arm>/<task>/seed<seed>/ (this project's run directories),
@@ -56,24 +60,27 @@ IFS=, read -ra TASK_LIST <<<"$TASKS"
 IFS=, read -ra ALGO_LIST <<<"$ALGOS"
 IFS=, read -ra CPU_LIST <<<"$CPUS"
 for a in "${ALGO_LIST[@]}"; do
-  case "$a" in DAC|SAC) ;; *) die "--algos: $a is not DAC or SAC" ;; esac
+  case "$a" in DAC|SAC|BRO) ;; *) die "--algos: $a is not DAC, SAC or BRO" ;; esac
 done
+case ",$ALGOS," in *,BRO,*) [ "$ALGOS" = BRO ] || die "--algos: BRO runs alone (its own --official-dir)" ;; esac
 mkdir -p "$ROOT/claims"; ROOT="$(cd "$ROOT" && pwd)"
 
 # This project's arm of each official algorithm: DAC's train_parallel.py is
-# the `released` preset (docs/cli.md); its SAC is `sac`'s defaults.
-ours_flags() { case "$1" in DAC) echo "--preset released" ;; SAC) echo "--algo sac" ;; esac; }
-ours_arm() { case "$1" in DAC) echo "dac+released" ;; SAC) echo "sac" ;; esac; }
+# the `released` preset (docs/cli.md); its SAC is `sac`'s defaults; BRO's
+# train_parallel.py at updates_per_step 2 is `bro-fast` (its single reset).
+ours_preset() { case "$1" in DAC) echo released ;; BRO) echo bro-fast ;; esac; }
+ours_flags() { case "$1" in SAC) echo "--algo sac" ;; *) echo "--preset $(ours_preset "$1")" ;; esac; }
+ours_arm() { case "$1" in DAC) echo "dac+released" ;; SAC) echo "sac" ;; BRO) echo "bro+bro-fast" ;; esac; }
 official_done() { grep -qs '"exit_status": 0' "$1/official.json"; }
 ours_done() { grep -qs '"complete": true' "$1/summary.json"; }
 
-# One job per line: side algo task seed. Official runs first: they are the
-# long ones.
+# One job per line: side algo task seed. Seed by seed, each official run
+# beside this project's, so that a run cut short leaves whole pairs.
 JOBS=()
-for side in official ours; do
-  for a in "${ALGO_LIST[@]}"; do
-    for t in "${TASK_LIST[@]}"; do
-      for ((s = 0; s < SEEDS; s++)); do JOBS+=("$side $a $t $s"); done
+for ((s = 0; s < SEEDS; s++)); do
+  for t in "${TASK_LIST[@]}"; do
+    for a in "${ALGO_LIST[@]}"; do
+      for side in official ours; do JOBS+=("$side $a $t $s"); done
     done
   done
 done
@@ -116,7 +123,7 @@ wait
 # Both sides into one aggregate: the official runs as `<arm> (official)`.
 rm -rf "$ROOT/official-runs"
 for a in "${ALGO_LIST[@]}"; do
-  preset=(); [ "$a" = DAC ] && preset=(--preset released)
+  preset=(); [ -n "$(ours_preset "$a")" ] && preset=(--preset "$(ours_preset "$a")")
   outs=("$ROOT"/official/"$a"-*)
   [ -e "${outs[0]}" ] && python3 "$HERE/to_runs.py" --root "$ROOT/official-runs" "${preset[@]}" "${outs[@]}"
 done

@@ -6,7 +6,6 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-/// The `dac` binary of this build.
 /// A run's agent file without its metadata (which holds the run's config):
 /// the tensor table and the tensor bytes, for comparing two runs' agents.
 #[allow(dead_code)] // not every test binary compares agents
@@ -18,11 +17,11 @@ pub fn agent_tensors(run: &Path) -> (serde_json::Value, Vec<u8>) {
     (table, b[8 + n..].to_vec())
 }
 
+/// The `dac` binary of this build.
 pub fn dac() -> Command {
     Command::new(env!("CARGO_BIN_EXE_dac"))
 }
 
-/// A fresh scratch folder for one test.
 /// `dac aggregate ROOT` with small bootstraps (the statistics' sizes do
 /// not matter to these tests).
 pub fn aggregate(root: &Path) -> Command {
@@ -33,6 +32,7 @@ pub fn aggregate(root: &Path) -> Command {
     c
 }
 
+/// A fresh scratch folder for one test.
 pub fn scratch(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("dac-cli-{name}-{}", std::process::id()));
     let _ = fs::remove_dir_all(&d);
