@@ -98,7 +98,7 @@ def test_cmd(path, name=""):
     if path in (CLI_RENDER, RUN):
         # training.rs also starts runs: cli_limits' full-disk start.
         return CLI_RENDER_TESTS + ["--test", "cli_limits"]
-    if path in (AGGREGATE, AGGREGATE_SCORE, AGGREGATE_WRITE, CLI_ANALYSIS, SIDE_BY_SIDE):
+    if path in (AGGREGATE, AGGREGATE_SCORE, AGGREGATE_WRITE, CLI_ANALYSIS, SIDE_BY_SIDE, RUN_SH):
         return AGGREGATE_TESTS
     if path.startswith("dac-nn/"):
         return NN_TEST_CMD
@@ -146,6 +146,7 @@ AGGREGATE_SCORE = "dac-run/src/analysis/aggregate/score.rs"
 AGGREGATE_WRITE = "dac-run/src/analysis/aggregate/write.rs"
 CLI_ANALYSIS = "dac-run/src/cli/analysis.rs"
 SIDE_BY_SIDE = "scripts/official/side-by-side.sh"
+RUN_SH = "scripts/official/run.sh"
 RUN_CONFIG = "dac-run/src/config/mod.rs"
 PLOT = "dac-run/src/analysis/plot/mod.rs"
 RUN = "dac-run/src/run/training.rs"
@@ -376,6 +377,10 @@ MUTATIONS = [
     ("side-by-side: this project's DAC arm without the released preset", SIDE_BY_SIDE, [(
         "ours_preset() { case \"$1\" in DAC) echo released ;;",
         "ours_preset() { case \"$1\" in DAC) echo dac-plus ;;",
+    )]),
+    ("run.sh: BRO run at an action repeat its script does not have", RUN_SH, [(
+        """    [ -z "$AR" ] || [ "$AR" = 1 ] || die "BRO's script has no action repeat (it is 1)"\n""",
+        "",
     )]),
     ("aggregate: --normalizer 1e-320 accepted", AGGREGATE_SCORE, [(
         "(NORMALIZER_MIN..=NORMALIZER_MAX).contains(&n)",

@@ -243,3 +243,73 @@ fn side_by_side_keeps_complete_runs_and_aggregates_both_sides() {
     }
     fs::remove_dir_all(&root).unwrap();
 }
+
+/// `scripts/official/run.sh` refuses, before anything runs, what would
+/// make the authors' script run something else than asked: an official
+/// folder of the wrong repository, an action repeat BRO's script does not
+/// have, a budget that is not a whole number, no virtual environment.
+#[test]
+fn run_sh_refuses_what_it_cannot_run_as_asked() {
+    let root = scratch("run-sh");
+    let script =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scripts/official/run.sh");
+    // A stand-in virtual environment: run.sh only checks that its python
+    // runs; every case below is refused before it is called.
+    let venv = root.join("venv/bin");
+    fs::create_dir_all(&venv).unwrap();
+    std::os::unix::fs::symlink("/bin/false", venv.join("python")).unwrap();
+    let dac_like = root.join("dac-checkout/jaxrl/agents/dac");
+    fs::create_dir_all(&dac_like).unwrap();
+    let checkout = root.join("dac-checkout");
+    let bro = root.join("bro-checkout");
+    fs::create_dir_all(bro.join("jaxrl/bro")).unwrap();
+    let run = |official: &std::path::Path, venv: &std::path::Path, args: &[&str]| {
+        let out = Command::new("bash")
+            .arg(&script)
+            .arg("--official-dir")
+            .arg(official)
+            .arg("--venv")
+            .arg(venv)
+            .arg("--out")
+            .arg(root.join("out"))
+            .args(args)
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        String::from_utf8_lossy(&out.stderr).into_owned()
+    };
+    let venv = root.join("venv");
+    for (official, args, says) in [
+        (
+            &checkout,
+            &["--algo", "BRO"][..],
+            "is not a BiggerRegularizedOptimistic checkout",
+        ),
+        (
+            &root,
+            &["--algo", "DAC"][..],
+            "is not a Decoupled-Actor-Critic checkout",
+        ),
+        (
+            &checkout,
+            &["--algo", "TD3"][..],
+            "--algo is DAC, SAC or BRO",
+        ),
+        (
+            &bro,
+            &["--algo", "BRO", "--action-repeat", "2"][..],
+            "BRO's script has no action repeat",
+        ),
+        (
+            &checkout,
+            &["--algo", "DAC", "--max-steps", "1e6"][..],
+            "1e6 is not a whole number",
+        ),
+    ] {
+        let e = run(official, &venv, args);
+        assert!(e.contains(says), "{args:?}: {e}");
+    }
+    let e = run(&checkout, &root.join("no-venv"), &["--algo", "DAC"]);
+    assert!(e.contains("run scripts/official/setup-venv.sh"), "{e}");
+    fs::remove_dir_all(&root).unwrap();
+}
