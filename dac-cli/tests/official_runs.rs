@@ -193,12 +193,7 @@ fn side_by_side_keeps_complete_runs_and_aggregates_both_sides() {
         "0",
     ];
     let out = side_by_side(&root, &budget);
-    let said = format!(
-        "{}{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    assert!(out.status.success(), "{said}");
+    assert!(out.status.success(), "{}", text(&out));
     // The official run was kept as it was (the script would have removed
     // it before calling run.sh, which has no virtual environment here).
     assert_eq!(

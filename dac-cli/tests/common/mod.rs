@@ -40,7 +40,8 @@ pub fn scratch(name: &str) -> PathBuf {
     d
 }
 
-fn text(out: &Output) -> String {
+/// stdout and stderr of a finished command, as one text.
+pub fn text(out: &Output) -> String {
     format!(
         "{}{}",
         String::from_utf8_lossy(&out.stdout),
