@@ -3,7 +3,9 @@
 //! (arguments: updates, threads; `DAC_PROFILE_SIZES=humanoid` for humanoid
 //! sizes; `DAC_PROFILE_ALGO=sac`, `td3`, `bro` or any other registered
 //! algorithm for its update at its default configuration, BRO at its
-//! released sizes).
+//! released sizes; `DAC_PROFILE_PRESET=released` or any other preset for
+//! its algorithm's update with the preset's settings, as the paired timing
+//! against the authors' code in docs/results.md uses).
 
 use dac_core::replay::Batch;
 use dac_nn::Faer;
@@ -23,18 +25,34 @@ fn main() {
         .nth(2)
         .and_then(|s| s.parse().ok())
         .unwrap_or(1);
-    let name = std::env::var("DAC_PROFILE_ALGO").unwrap_or_else(|_| "dac".into());
     let registry = Registry::builtin();
-    let algo = registry.algorithm_named(&name).unwrap_or_else(|| {
-        let known: Vec<_> = registry.algorithms().iter().map(|a| a.name()).collect();
-        panic!(
-            "DAC_PROFILE_ALGO: {name:?} is not one of {}",
-            known.join(", ")
-        )
-    });
+    let (algo, table) = match std::env::var("DAC_PROFILE_PRESET") {
+        Ok(preset) => {
+            let (algo, p) = registry
+                .preset(&preset)
+                .unwrap_or_else(|e| panic!("DAC_PROFILE_PRESET: {e}"));
+            let mut table = algo.defaults();
+            if let Some(toml::Value::Table(own)) = p.table().remove(algo.name()) {
+                dac_run::config::merge(&mut table, own);
+            }
+            (algo, table)
+        }
+        Err(_) => {
+            let name = std::env::var("DAC_PROFILE_ALGO").unwrap_or_else(|_| "dac".into());
+            let algo = registry.algorithm_named(&name).unwrap_or_else(|| {
+                let known: Vec<_> = registry.algorithms().iter().map(|a| a.name()).collect();
+                panic!(
+                    "DAC_PROFILE_ALGO: {name:?} is not one of {}",
+                    known.join(", ")
+                )
+            });
+            (algo, algo.defaults())
+        }
+    };
+    let name = algo.name();
     let recipe = algo
-        .recipe(&algo.defaults())
-        .expect("an algorithm's defaults check");
+        .recipe(&table)
+        .expect("an algorithm's defaults and presets check");
     let batch_size = recipe.common().batch_size;
     let backend = AnyBackend::Faer(Faer::<f32>::new(threads));
     let mut agent = recipe.build(backend, obs, act, 0);

@@ -308,3 +308,48 @@ fn run_sh_refuses_what_it_cannot_run_as_asked() {
     assert!(e.contains("run scripts/official/setup-venv.sh"), "{e}");
     fs::remove_dir_all(&root).unwrap();
 }
+
+/// `time_update.py` refuses, before it imports JAX, a checkout of the other
+/// repository or none, an algorithm it cannot time, and empty counts, each
+/// with exit 2 and the flag named.
+#[test]
+fn time_update_refuses_a_wrong_checkout_or_algorithm() {
+    let root = scratch("time-update");
+    let script =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scripts/official/time_update.py");
+    let dac = root.join("dac-checkout");
+    fs::create_dir_all(dac.join("jaxrl/agents/dac")).unwrap();
+    let bro = root.join("bro-checkout");
+    fs::create_dir_all(bro.join("jaxrl/bro")).unwrap();
+    for (official, args, says) in [
+        (&bro, &["--algo", "DAC"][..], "has no jaxrl/agents/dac"),
+        (&dac, &["--algo", "BRO"][..], "has no jaxrl/bro"),
+        (
+            &root,
+            &["--algo", "SAC"][..],
+            "not a checkout for --algo SAC",
+        ),
+        (
+            &dac,
+            &["--algo", "TD3"][..],
+            "argument --algo: invalid choice",
+        ),
+        (
+            &dac,
+            &["--algo", "DAC", "--updates", "0"][..],
+            "--updates and --calls must be at least 1",
+        ),
+    ] {
+        let out = Command::new("python3")
+            .arg(&script)
+            .arg("--official-dir")
+            .arg(official)
+            .args(args)
+            .output()
+            .unwrap();
+        let e = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {e}");
+        assert!(e.contains(says), "{args:?}: {e}");
+    }
+    fs::remove_dir_all(&root).unwrap();
+}
