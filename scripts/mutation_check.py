@@ -98,7 +98,7 @@ def test_cmd(path, name=""):
     if path in (CLI_RENDER, RUN):
         # training.rs also starts runs: cli_limits' full-disk start.
         return CLI_RENDER_TESTS + ["--test", "cli_limits"]
-    if path in (AGGREGATE, AGGREGATE_SCORE, AGGREGATE_WRITE, CLI_ANALYSIS, SIDE_BY_SIDE, RUN_SH):
+    if path in (AGGREGATE, AGGREGATE_SCORE, AGGREGATE_WRITE, CLI_ANALYSIS, SIDE_BY_SIDE, RUN_SH, TIME_UPDATE):
         return AGGREGATE_TESTS
     if path.startswith("dac-nn/"):
         return NN_TEST_CMD
@@ -147,6 +147,7 @@ AGGREGATE_WRITE = "dac-run/src/analysis/aggregate/write.rs"
 CLI_ANALYSIS = "dac-run/src/cli/analysis.rs"
 SIDE_BY_SIDE = "scripts/official/side-by-side.sh"
 RUN_SH = "scripts/official/run.sh"
+TIME_UPDATE = "scripts/official/time_update.py"
 RUN_CONFIG = "dac-run/src/config/mod.rs"
 PLOT = "dac-run/src/analysis/plot/mod.rs"
 RUN = "dac-run/src/run/training.rs"
@@ -278,6 +279,15 @@ MUTATIONS = [
         "            acc[j] += c[j];",
         "            acc[j] += c[j] - b[j];",
     )]),
+    # Issue 37: the LayerNorm row sums in AVX2.
+    ("vector LayerNorm variance: a fused multiply-add instead of the portable rounding", KERNELS, [(
+        "                lo = _mm256_add_ps(lo, _mm256_mul_ps(d0, d0));",
+        "                lo = _mm256_fmadd_ps(d0, d0, lo);",
+    )]),
+    ("vector bias and mean: the bias summed instead of the biased row", KERNELS, [(
+        "                lo = _mm256_add_ps(lo, c0);",
+        "                lo = _mm256_add_ps(lo, _mm256_loadu_ps(b));",
+    )]),
     # Issue 24: each algorithm's metrics its own.
     ("metrics: BRO's optimism written under DAC's name", METRICS, [(
         '                f("beta_o", Metric::Scalar(b.beta_o));',
@@ -381,6 +391,10 @@ MUTATIONS = [
     ("run.sh: BRO run at an action repeat its script does not have", RUN_SH, [(
         """    [ -z "$AR" ] || [ "$AR" = 1 ] || die "BRO's script has no action repeat (it is 1)"\n""",
         "",
+    )]),
+    ("time_update.py: a BRO checkout timed as DAC", TIME_UPDATE, [(
+        '    marker = "jaxrl/bro" if bro else "jaxrl/agents/dac"\n',
+        '    marker = "jaxrl"\n',
     )]),
     ("aggregate: --normalizer 1e-320 accepted", AGGREGATE_SCORE, [(
         "(NORMALIZER_MIN..=NORMALIZER_MAX).contains(&n)",

@@ -3,6 +3,7 @@
 //! `elem/s` reads as FLOP/s.
 //!
 //! `cargo bench -p dac-nn --bench mlp -- --warm-up-time 1 --measurement-time 3`
+//! (one group: append its name, e.g. `layer_norm_row_sums`)
 
 use std::hint::black_box;
 
@@ -218,6 +219,22 @@ fn small_batches(c: &mut Criterion) {
     group.finish();
 }
 
+/// The LayerNorm forward's two row sums over a hidden layer's output at
+/// batch 256 (256 x 256), by the vector loops and by the portable loops
+/// they replaced (the same bits, `dac-nn/src/faer/kernels.rs`); throughput
+/// in elements.
+fn layer_norm_rows(c: &mut Criterion) {
+    let (rows, width) = (BATCH, 256);
+    let mut group = c.benchmark_group("layer_norm_row_sums");
+    group.throughput(Throughput::Elements((rows * width) as u64));
+    let mut block = dac_nn::probe::LayerNormRows::new(rows, width);
+    for (name, vector) in [("portable", false), ("vector", true)] {
+        block.reset();
+        group.bench_function(name, |b| b.iter(|| black_box(block.run(vector))));
+    }
+    group.finish();
+}
+
 fn benches(c: &mut Criterion) {
     gemm_256(c);
     bench_mlp(c, "critic_train", critic(), Pass::Train);
@@ -226,6 +243,7 @@ fn benches(c: &mut Criterion) {
     bench_mlp(c, "actor_input_grad", actor(), Pass::InputGrad);
     adam(c);
     small_batches(c);
+    layer_norm_rows(c);
 }
 
 criterion_group!(mlp, benches);

@@ -196,6 +196,57 @@ pub fn fma_rate(unit: VectorUnit, chains: usize, seconds: f64, reps: usize) -> O
     Some(best)
 }
 
+/// The two row sums of the LayerNorm forward (`bias_ln_relu`: the biased
+/// row's sum, then its centred squares) over a `[rows, width]` block, by
+/// the vector loops or the portable ones they replaced, for the MLP bench.
+pub struct LayerNormRows {
+    z0: Vec<f32>,
+    z: Vec<f32>,
+    bias: Vec<f32>,
+    width: usize,
+}
+
+impl LayerNormRows {
+    /// A block of deterministic values and a bias.
+    pub fn new(rows: usize, width: usize) -> Self {
+        let z0: Vec<f32> = (0..rows * width)
+            .map(|i| ((i * 7) % 13) as f32 * 0.1 - 0.6)
+            .collect();
+        Self {
+            z: z0.clone(),
+            z0,
+            bias: (0..width).map(|i| (i % 5) as f32 * 0.01).collect(),
+            width,
+        }
+    }
+
+    /// Both sums of every row, the bias added in place as the pass adds it
+    /// (so the block drifts by the bias each call; [`Self::reset`] restores
+    /// it); returns the variances' total.
+    pub fn run(&mut self, vector: bool) -> f32 {
+        use super::kernels::{
+            add_bias_sum, centered_sq_sum, portable_add_bias_sum, portable_centered_sq_sum,
+        };
+        let inv_w = 1.0 / self.width as f32;
+        let mut total = 0.0;
+        for row in self.z.chunks_exact_mut(self.width) {
+            total += if vector {
+                let mean = add_bias_sum(row, &self.bias) * inv_w;
+                centered_sq_sum(row, mean)
+            } else {
+                let mean = portable_add_bias_sum(row, &self.bias) * inv_w;
+                portable_centered_sq_sum(row, mean)
+            };
+        }
+        total
+    }
+
+    /// The block as [`Self::new`] made it.
+    pub fn reset(&mut self) {
+        self.z.copy_from_slice(&self.z0);
+    }
+}
+
 /// The buffers of one layer's products, allocated once.
 pub struct LayerGemm {
     kind: GemmKind,

@@ -2,6 +2,8 @@
 //! exact-length slices (`chunks_exact`, `zip`) so that bounds checks vanish
 //! and the loops vectorise.
 
+use std::any::TypeId;
+
 use dac_core::Real;
 
 /// Independent accumulators for horizontal sums (two AVX2 f32 vectors).
@@ -97,7 +99,18 @@ pub(crate) fn bias_ln_relu<T: Real>(
 /// accumulators, in one pass (the bias is added while the row is in
 /// registers).
 #[inline]
-fn add_bias_sum<T: Real>(x: &mut [T], bias: &[T]) -> T {
+pub(crate) fn add_bias_sum<T: Real>(x: &mut [T], bias: &[T]) -> T {
+    let bias = &bias[..x.len()];
+    if let (Some(b), true) = (as_f32(bias), simd::BUILT) {
+        let x = as_f32_mut(x).expect("T is f32");
+        return from_f32(simd::add_bias_sum(x, b));
+    }
+    portable_add_bias_sum(x, bias)
+}
+
+/// [`add_bias_sum`] in portable loops.
+#[inline]
+pub(crate) fn portable_add_bias_sum<T: Real>(x: &mut [T], bias: &[T]) -> T {
     let bias = &bias[..x.len()];
     let mut acc = [T::zero(); LANES];
     let mut xc = x.chunks_exact_mut(LANES);
@@ -118,7 +131,16 @@ fn add_bias_sum<T: Real>(x: &mut [T], bias: &[T]) -> T {
 
 /// `sum((x - mean)^2)` with [`LANES`] independent accumulators.
 #[inline]
-fn centered_sq_sum<T: Real>(x: &[T], mean: T) -> T {
+pub(crate) fn centered_sq_sum<T: Real>(x: &[T], mean: T) -> T {
+    if let (Some(x), true) = (as_f32(x), simd::BUILT) {
+        return from_f32(simd::centered_sq_sum(x, to_f32(mean)));
+    }
+    portable_centered_sq_sum(x, mean)
+}
+
+/// [`centered_sq_sum`] in portable loops.
+#[inline]
+pub(crate) fn portable_centered_sq_sum<T: Real>(x: &[T], mean: T) -> T {
     let mut acc = [T::zero(); LANES];
     let chunks = x.chunks_exact(LANES);
     let rest = chunks.remainder();
@@ -134,6 +156,131 @@ fn centered_sq_sum<T: Real>(x: &[T], mean: T) -> T {
         tail += d * d;
     }
     reduce(acc) + tail
+}
+
+/// The same slice as `f32`, when `T` is `f32`.
+#[inline(always)]
+fn as_f32<T: Real>(s: &[T]) -> Option<&[f32]> {
+    (TypeId::of::<T>() == TypeId::of::<f32>())
+        // SAFETY: T is f32, so the cast is the identity.
+        .then(|| unsafe { std::slice::from_raw_parts(s.as_ptr().cast::<f32>(), s.len()) })
+}
+
+/// [`as_f32`], mutably.
+#[inline(always)]
+fn as_f32_mut<T: Real>(s: &mut [T]) -> Option<&mut [f32]> {
+    (TypeId::of::<T>() == TypeId::of::<f32>())
+        // SAFETY: T is f32, so the cast is the identity.
+        .then(|| unsafe { std::slice::from_raw_parts_mut(s.as_mut_ptr().cast::<f32>(), s.len()) })
+}
+
+/// A `T` that is `f32` as `f32`.
+#[inline(always)]
+fn to_f32<T: Real>(v: T) -> f32 {
+    assert_eq!(TypeId::of::<T>(), TypeId::of::<f32>());
+    // SAFETY: T is f32 (checked above).
+    unsafe { std::mem::transmute_copy::<T, f32>(&v) }
+}
+
+/// An `f32` as the `T` that is `f32`.
+#[inline(always)]
+fn from_f32<T: Real>(v: f32) -> T {
+    assert_eq!(TypeId::of::<T>(), TypeId::of::<f32>());
+    // SAFETY: T is f32 (checked above).
+    unsafe { std::mem::transmute_copy::<f32, T>(&v) }
+}
+
+/// The row sums of the LayerNorm forward in f32 AVX2 instructions, lane for
+/// lane the portable loops' arithmetic (separate multiply and add, as Rust
+/// compiles `a += d * d`, and [`reduce`]'s pairwise order), so both give the
+/// same bits (tested). Written out because the compiler vectorised the
+/// portable variance loop two lanes wide.
+#[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+mod simd {
+    use std::arch::x86_64::*;
+
+    use super::LANES;
+
+    /// The vector loops exist in this build.
+    pub(super) const BUILT: bool = true;
+
+    /// `lo + hi` summed as [`super::reduce`] sums 16 lanes.
+    #[inline(always)]
+    fn reduce(lo: __m256, hi: __m256) -> f32 {
+        // SAFETY: AVX2 is enabled for this build (the module's cfg).
+        unsafe {
+            let v8 = _mm256_add_ps(lo, hi);
+            let v4 = _mm_add_ps(_mm256_castps256_ps128(v8), _mm256_extractf128_ps::<1>(v8));
+            let v2 = _mm_add_ps(v4, _mm_movehl_ps(v4, v4));
+            _mm_cvtss_f32(_mm_add_ss(v2, _mm_shuffle_ps::<1>(v2, v2)))
+        }
+    }
+
+    /// `super::add_bias_sum` in f32.
+    pub(super) fn add_bias_sum(x: &mut [f32], bias: &[f32]) -> f32 {
+        let n = x.len();
+        let bias = &bias[..n];
+        let body = n - n % LANES;
+        // SAFETY: AVX2 is enabled for this build; every access below lies
+        // in `x[..body]` and `bias[..body]`.
+        let (lo, hi) = unsafe {
+            let (mut lo, mut hi) = (_mm256_setzero_ps(), _mm256_setzero_ps());
+            for j in (0..body).step_by(LANES) {
+                let p = x.as_mut_ptr().add(j);
+                let b = bias.as_ptr().add(j);
+                let c0 = _mm256_add_ps(_mm256_loadu_ps(p), _mm256_loadu_ps(b));
+                let c1 = _mm256_add_ps(_mm256_loadu_ps(p.add(8)), _mm256_loadu_ps(b.add(8)));
+                _mm256_storeu_ps(p, c0);
+                _mm256_storeu_ps(p.add(8), c1);
+                lo = _mm256_add_ps(lo, c0);
+                hi = _mm256_add_ps(hi, c1);
+            }
+            (lo, hi)
+        };
+        let mut tail = 0.0f32;
+        for (v, &b) in x[body..].iter_mut().zip(&bias[body..]) {
+            *v += b;
+            tail += *v;
+        }
+        reduce(lo, hi) + tail
+    }
+
+    /// `super::centered_sq_sum` in f32.
+    pub(super) fn centered_sq_sum(x: &[f32], mean: f32) -> f32 {
+        let body = x.len() - x.len() % LANES;
+        // SAFETY: AVX2 is enabled for this build; every load lies in
+        // `x[..body]`.
+        let (lo, hi) = unsafe {
+            let m = _mm256_set1_ps(mean);
+            let (mut lo, mut hi) = (_mm256_setzero_ps(), _mm256_setzero_ps());
+            for j in (0..body).step_by(LANES) {
+                let p = x.as_ptr().add(j);
+                let d0 = _mm256_sub_ps(_mm256_loadu_ps(p), m);
+                let d1 = _mm256_sub_ps(_mm256_loadu_ps(p.add(8)), m);
+                lo = _mm256_add_ps(lo, _mm256_mul_ps(d0, d0));
+                hi = _mm256_add_ps(hi, _mm256_mul_ps(d1, d1));
+            }
+            (lo, hi)
+        };
+        let mut tail = 0.0f32;
+        for &v in &x[body..] {
+            let d = v - mean;
+            tail += d * d;
+        }
+        reduce(lo, hi) + tail
+    }
+}
+
+/// Builds without AVX2 run the portable loops only.
+#[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
+mod simd {
+    pub(super) const BUILT: bool = false;
+    pub(super) fn add_bias_sum(_: &mut [f32], _: &[f32]) -> f32 {
+        unreachable!("no vector loops in this build")
+    }
+    pub(super) fn centered_sq_sum(_: &[f32], _: f32) -> f32 {
+        unreachable!("no vector loops in this build")
+    }
 }
 
 /// In place `g <- relu'(act) * g * scale`, returning `(sum(g), sum(g * xhat))`
@@ -454,6 +601,37 @@ mod tests {
             }
         }
         reduce(acc) + rest.iter().fold(0.0, |t, &v| t + v)
+    }
+
+    #[test]
+    fn vector_row_sums_equal_the_portable_loops_bit_for_bit() {
+        // Many rows of values of mixed magnitude, so that a different
+        // rounding (a fused multiply-add, another summation order) shows.
+        let mut s = 0x9E37_79B9_7F4A_7C15u64;
+        let mut next = move || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            let u = (s >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0;
+            u * [1.0, 3.7, 0.01, 250.0][(s & 3) as usize]
+        };
+        for w in [1, 7, 15, 16, 17, 23, 64, 256, 300] {
+            for _ in 0..64 {
+                let x: Vec<f32> = (0..w).map(|_| next()).collect();
+                let bias: Vec<f32> = (0..w).map(|_| next()).collect();
+                let (mut a, mut b) = (x.clone(), x.clone());
+                let sa = add_bias_sum(&mut a, &bias);
+                let sb = portable_add_bias_sum(&mut b, &bias);
+                assert_eq!(sa.to_bits(), sb.to_bits(), "add_bias_sum, width {w}");
+                assert_eq!(a, b, "x + bias, width {w}");
+                let mean = sa / w as f32;
+                assert_eq!(
+                    centered_sq_sum(&a, mean).to_bits(),
+                    portable_centered_sq_sum(&a, mean).to_bits(),
+                    "centered_sq_sum, width {w}"
+                );
+            }
+        }
     }
 
     /// Bias, LayerNorm and ReLU as three passes (bias, mean, the rest).

@@ -249,6 +249,6 @@ pub mod probe {
     pub fn spin_time() -> std::time::Duration {
         super::pool::SPIN_FOR
     }
-    pub use super::floor::{FmaPeak, LayerGemm, VectorUnit, fma_peak, fma_rate};
+    pub use super::floor::{FmaPeak, LayerGemm, LayerNormRows, VectorUnit, fma_peak, fma_rate};
     pub use super::products::GemmKind;
 }
