@@ -54,7 +54,9 @@ fn main() {
         .recipe(&table)
         .expect("an algorithm's defaults and presets check");
     let batch_size = recipe.common().batch_size;
-    let backend = AnyBackend::Faer(Faer::<f32>::new(threads));
+    let faer = Faer::<f32>::new(threads);
+    let macs = faer.mac_counter();
+    let backend = AnyBackend::Faer(faer);
     let mut agent = recipe.build(backend, obs, act, 0);
     let name = name.to_uppercase();
     let mut batch = Batch::new(batch_size, obs, act);
@@ -70,10 +72,13 @@ fn main() {
         *x = ((i * 13) % 41) as f32 / 20.0 - 1.0;
     }
     batch.mask.fill(1.0);
-    let start = std::time::Instant::now();
+    let (m0, start) = (macs.get(), std::time::Instant::now());
     for _ in 0..n {
         agent.update(&batch);
     }
     let dt = start.elapsed().as_secs_f64() / n as f64;
-    println!("{:.3} ms per {name} update", dt * 1e3);
+    // The products' FLOPs per update (2 per multiply-add), so a preset's
+    // networks show in the line as well as in the time.
+    let gflop = 2.0 * (macs.get() - m0) as f64 / n.max(1) as f64 / 1e9;
+    println!("{:.3} ms per {name} update ({gflop:.4} GFLOP)", dt * 1e3);
 }

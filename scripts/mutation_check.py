@@ -85,8 +85,19 @@ PY_TESTS = [
 ]
 
 
+# The profiling example's mutations run its tests, the example binary
+# rebuilt first (`cargo test --test` alone does not build examples).
+PROFILE_TESTS = [
+    "bash", "-c",
+    "cargo build --release --example profile_update"
+    " && cargo test --release --no-fail-fast --test profile_update",
+]
+
+
 def test_cmd(path, name=""):
     """The test subset that guards `path` (for the mutation `name`)."""
+    if path == PROFILE_UPDATE:
+        return PROFILE_TESTS
     if name.startswith("no-alloc:"):
         return ALLOC_TESTS
     if path.startswith("dac-py/"):
@@ -148,6 +159,7 @@ CLI_ANALYSIS = "dac-run/src/cli/analysis.rs"
 SIDE_BY_SIDE = "scripts/official/side-by-side.sh"
 RUN_SH = "scripts/official/run.sh"
 TIME_UPDATE = "scripts/official/time_update.py"
+PROFILE_UPDATE = "examples/profile_update.rs"
 RUN_CONFIG = "dac-run/src/config/mod.rs"
 PLOT = "dac-run/src/analysis/plot/mod.rs"
 RUN = "dac-run/src/run/training.rs"
@@ -395,6 +407,10 @@ MUTATIONS = [
     ("time_update.py: a BRO checkout timed as DAC", TIME_UPDATE, [(
         '    marker = "jaxrl/bro" if bro else "jaxrl/agents/dac"\n',
         '    marker = "jaxrl"\n',
+    )]),
+    ("profile_update: the preset's table left out", PROFILE_UPDATE, [(
+        "                dac_run::config::merge(&mut table, own);",
+        "                let _ = own;",
     )]),
     ("aggregate: --normalizer 1e-320 accepted", AGGREGATE_SCORE, [(
         "(NORMALIZER_MIN..=NORMALIZER_MAX).contains(&n)",
