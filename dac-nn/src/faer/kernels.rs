@@ -160,7 +160,7 @@ pub(crate) fn portable_centered_sq_sum<T: Real>(x: &[T], mean: T) -> T {
 
 /// The same slice as `f32`, when `T` is `f32`.
 #[inline(always)]
-fn as_f32<T: Real>(s: &[T]) -> Option<&[f32]> {
+pub(crate) fn as_f32<T: Real>(s: &[T]) -> Option<&[f32]> {
     (TypeId::of::<T>() == TypeId::of::<f32>())
         // SAFETY: T is f32, so the cast is the identity.
         .then(|| unsafe { std::slice::from_raw_parts(s.as_ptr().cast::<f32>(), s.len()) })
@@ -168,7 +168,7 @@ fn as_f32<T: Real>(s: &[T]) -> Option<&[f32]> {
 
 /// [`as_f32`], mutably.
 #[inline(always)]
-fn as_f32_mut<T: Real>(s: &mut [T]) -> Option<&mut [f32]> {
+pub(crate) fn as_f32_mut<T: Real>(s: &mut [T]) -> Option<&mut [f32]> {
     (TypeId::of::<T>() == TypeId::of::<f32>())
         // SAFETY: T is f32, so the cast is the identity.
         .then(|| unsafe { std::slice::from_raw_parts_mut(s.as_mut_ptr().cast::<f32>(), s.len()) })
@@ -206,7 +206,7 @@ mod simd {
 
     /// `lo + hi` summed as [`super::reduce`] sums 16 lanes.
     #[inline(always)]
-    fn reduce(lo: __m256, hi: __m256) -> f32 {
+    pub(crate) fn reduce(lo: __m256, hi: __m256) -> f32 {
         // SAFETY: AVX2 is enabled for this build (the module's cfg).
         unsafe {
             let v8 = _mm256_add_ps(lo, hi);
@@ -270,6 +270,10 @@ mod simd {
         reduce(lo, hi) + tail
     }
 }
+
+/// The 16 lanes of two AVX2 vectors summed in [`reduce`]'s pairwise order.
+#[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+pub(crate) use simd::reduce as simd_reduce;
 
 /// Builds without AVX2 run the portable loops only.
 #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]

@@ -15,11 +15,9 @@
 //! registers; in f64, and in other builds, portable loops compute the same
 //! sequence, so where both exist they give the same bits (tested).
 
-use std::any::TypeId;
-
 use dac_core::Real;
 
-use super::kernels::{LANES, reduce};
+use super::kernels::{self, LANES, reduce};
 
 /// Rows [`dot_rows`] computes at once.
 const ROWS: usize = 6;
@@ -41,17 +39,13 @@ fn mul_add<T: Real>(a: T, b: T, c: T) -> T {
 /// The same slice as `f32`, when `T` is `f32` and the vector loops exist.
 #[inline(always)]
 fn simd_f32<T: Real>(s: &[T]) -> Option<&[f32]> {
-    (simd::BUILT && TypeId::of::<T>() == TypeId::of::<f32>())
-        // SAFETY: T is f32, so the cast is the identity.
-        .then(|| unsafe { std::slice::from_raw_parts(s.as_ptr().cast::<f32>(), s.len()) })
+    kernels::as_f32(s).filter(|_| simd::BUILT)
 }
 
 /// [`simd_f32`], mutably.
 #[inline(always)]
 fn simd_f32_mut<T: Real>(s: &mut [T]) -> Option<&mut [f32]> {
-    (simd::BUILT && TypeId::of::<T>() == TypeId::of::<f32>())
-        // SAFETY: T is f32, so the cast is the identity.
-        .then(|| unsafe { std::slice::from_raw_parts_mut(s.as_mut_ptr().cast::<f32>(), s.len()) })
+    kernels::as_f32_mut(s).filter(|_| simd::BUILT)
 }
 
 /// `c[i] = a[i, :] . w` for row-major `a` `[rows, w.len()]`: a one-output
@@ -182,13 +176,7 @@ mod simd {
             }
         }
         for (r, (acc, ci)) in acc.iter().zip(c).enumerate() {
-            // SAFETY: AVX2 is enabled for this build (the module's cfg).
-            let mut sum = unsafe {
-                let v8 = _mm256_add_ps(acc[0], acc[1]);
-                let v4 = _mm_add_ps(_mm256_castps256_ps128(v8), _mm256_extractf128_ps::<1>(v8));
-                let v2 = _mm_add_ps(v4, _mm_movehl_ps(v4, v4));
-                _mm_cvtss_f32(_mm_add_ss(v2, _mm_shuffle_ps::<1>(v2, v2)))
-            };
+            let mut sum = super::kernels::simd_reduce(acc[0], acc[1]);
             for (&x, &v) in a[r * inner + body..(r + 1) * inner].iter().zip(&w[body..]) {
                 sum = x.mul_add(v, sum);
             }
