@@ -103,7 +103,7 @@ pub(crate) fn add_bias_sum<T: Real>(x: &mut [T], bias: &[T]) -> T {
     let bias = &bias[..x.len()];
     if let (Some(b), true) = (as_f32(bias), simd::BUILT) {
         let x = as_f32_mut(x).expect("T is f32");
-        return from_f32(simd::add_bias_sum(x, b));
+        return T::of_f32(simd::add_bias_sum(x, b));
     }
     portable_add_bias_sum(x, bias)
 }
@@ -133,7 +133,7 @@ pub(crate) fn portable_add_bias_sum<T: Real>(x: &mut [T], bias: &[T]) -> T {
 #[inline]
 pub(crate) fn centered_sq_sum<T: Real>(x: &[T], mean: T) -> T {
     if let (Some(x), true) = (as_f32(x), simd::BUILT) {
-        return from_f32(simd::centered_sq_sum(x, to_f32(mean)));
+        return T::of_f32(simd::centered_sq_sum(x, mean.f32()));
     }
     portable_centered_sq_sum(x, mean)
 }
@@ -172,22 +172,6 @@ pub(crate) fn as_f32_mut<T: Real>(s: &mut [T]) -> Option<&mut [f32]> {
     (TypeId::of::<T>() == TypeId::of::<f32>())
         // SAFETY: T is f32, so the cast is the identity.
         .then(|| unsafe { std::slice::from_raw_parts_mut(s.as_mut_ptr().cast::<f32>(), s.len()) })
-}
-
-/// A `T` that is `f32` as `f32`.
-#[inline(always)]
-fn to_f32<T: Real>(v: T) -> f32 {
-    assert_eq!(TypeId::of::<T>(), TypeId::of::<f32>());
-    // SAFETY: T is f32 (checked above).
-    unsafe { std::mem::transmute_copy::<T, f32>(&v) }
-}
-
-/// An `f32` as the `T` that is `f32`.
-#[inline(always)]
-fn from_f32<T: Real>(v: f32) -> T {
-    assert_eq!(TypeId::of::<T>(), TypeId::of::<f32>());
-    // SAFETY: T is f32 (checked above).
-    unsafe { std::mem::transmute_copy::<f32, T>(&v) }
 }
 
 /// The row sums of the LayerNorm forward in f32 AVX2 instructions, lane for
