@@ -141,7 +141,7 @@ BANDIT = "dac-core/src/bandit.rs"
 SHIFT = "dac-core/src/nets/shift_actor.rs"
 BRO = "dac-core/src/agents/bro/mod.rs"
 METRICS = "dac-core/src/agents/metrics.rs"
-KERNELS = "dac-nn/src/faer/kernels.rs"
+LAYERNORM = "dac-nn/src/faer/layernorm.rs"
 NARROW = "dac-nn/src/faer/narrow.rs"
 PRESETS_DAC = "dac-run/src/registry/algorithms/dac.rs"
 NN_LAYER = "dac-nn/src/faer/layer.rs"
@@ -283,20 +283,20 @@ MUTATIONS = [
         "    portable_weighted_row_sum(g, x, stride, du, (done + 1).min(g.len()));",
     )]),
     # Issue 27: the fused LayerNorm loops.
-    ("fused LayerNorm VJP: scale gradient without the ReLU's mask", KERNELS, [(
+    ("fused LayerNorm VJP: scale gradient without the ReLU's mask", LAYERNORM, [(
         "            ds[j] += dy * x[j];",
         "            ds[j] += g[j] * x[j];",
     )]),
-    ("fused bias and mean: the mean of the row before its bias", KERNELS, [(
+    ("fused bias and mean: the mean of the row before its bias", LAYERNORM, [(
         "            acc[j] += c[j];",
         "            acc[j] += c[j] - b[j];",
     )]),
     # Issue 37: the LayerNorm row sums in AVX2.
-    ("vector LayerNorm variance: a fused multiply-add instead of the portable rounding", KERNELS, [(
+    ("vector LayerNorm variance: a fused multiply-add instead of the portable rounding", LAYERNORM, [(
         "                lo = _mm256_add_ps(lo, _mm256_mul_ps(d0, d0));",
         "                lo = _mm256_fmadd_ps(d0, d0, lo);",
     )]),
-    ("vector bias and mean: the bias summed instead of the biased row", KERNELS, [(
+    ("vector bias and mean: the bias summed instead of the biased row", LAYERNORM, [(
         "                lo = _mm256_add_ps(lo, c0);",
         "                lo = _mm256_add_ps(lo, _mm256_loadu_ps(b));",
     )]),

@@ -18,6 +18,7 @@ use dac_core::backend::LAYER_NORM_EPS;
 use super::FaerScalar;
 use super::kernels;
 use super::layer::{Vjp, layer_grads, ln_vjp_rows};
+use super::layernorm;
 use super::layout::LayerOffsets;
 use super::pool::Team;
 use super::products::{Route, forward_product, input_product, rm};
@@ -61,7 +62,7 @@ pub(crate) fn member_forward<T: FaerScalar>(m: MemberPass<'_, T>, out: RowBuf<T>
         let (s, t) = lo.ln.expect("a BroNet has LayerNorm on every hidden layer");
         let z = unsafe { mv.xhat[l].rows_mut(fo, r.clone()) };
         forward_product(z, x, w, Route::Backend);
-        let layer = kernels::NormedBias {
+        let layer = layernorm::NormedBias {
             bias,
             scale: &p[s..s + fo],
             shift: &p[t..t + fo],
@@ -71,9 +72,9 @@ pub(crate) fn member_forward<T: FaerScalar>(m: MemberPass<'_, T>, out: RowBuf<T>
         let a = unsafe { mv.act[l].rows_mut(fo, r.clone()) };
         if lay.spec.is_block_end(l) {
             let skip = unsafe { mv.act[l - 2].rows(fo, r.clone()) };
-            kernels::bias_ln_add(z, rstd, a, layer, skip);
+            layernorm::bias_ln_add(z, rstd, a, layer, skip);
         } else {
-            kernels::bias_ln_relu(z, rstd, a, layer);
+            layernorm::bias_ln_relu(z, rstd, a, layer);
         }
     }
 }

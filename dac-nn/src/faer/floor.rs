@@ -224,7 +224,7 @@ impl LayerNormRows {
     /// (so the block drifts by the bias each call; [`Self::reset`] restores
     /// it); returns the variances' total.
     pub fn run(&mut self, vector: bool) -> f32 {
-        use super::kernels::{
+        use super::layernorm::{
             add_bias_sum, centered_sq_sum, portable_add_bias_sum, portable_centered_sq_sum,
         };
         let inv_w = 1.0 / self.width as f32;

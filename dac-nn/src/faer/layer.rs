@@ -4,6 +4,7 @@
 
 use super::FaerScalar;
 use super::kernels;
+use super::layernorm;
 use super::layout::LayerOffsets;
 use super::pool::{ROW_CHUNKS, Team, chunk_rows};
 use super::products::{Route, rm, weight_product};
@@ -89,9 +90,9 @@ pub(super) fn ln_vjp_rows<T: FaerScalar>(
         };
         if relu {
             let act = unsafe { mv.act[l].rows(w, rc.clone()) };
-            kernels::ln_relu_backward(&mut g[local], act, xhat, rstd, scale, dparams);
+            layernorm::ln_relu_backward(&mut g[local], act, xhat, rstd, scale, dparams);
         } else {
-            kernels::ln_backward(&mut g[local], xhat, rstd, scale, dparams);
+            layernorm::ln_backward(&mut g[local], xhat, rstd, scale, dparams);
         }
     }
 }

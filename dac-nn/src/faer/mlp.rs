@@ -8,6 +8,7 @@ use dac_core::backend::LAYER_NORM_EPS;
 use super::FaerScalar;
 use super::kernels;
 use super::layer::{Vjp, layer_grads, ln_vjp_rows};
+use super::layernorm;
 use super::pool::Team;
 use super::products::{Route, forward_product, input_product, rm};
 use super::tape::{MemberPass, RowBuf};
@@ -47,11 +48,11 @@ pub(super) fn member_forward<T: FaerScalar>(m: MemberPass<'_, T>, out: RowBuf<T>
         } else if let Some((s, t)) = lo.ln {
             let z = unsafe { mv.xhat[l].rows_mut(fo, r.clone()) };
             forward_product(z, rm(x, n, fi), w, Route::Backend);
-            kernels::bias_ln_relu(
+            layernorm::bias_ln_relu(
                 z,
                 unsafe { mv.rstd[l].rows_mut(1, r.clone()) },
                 unsafe { mv.act[l].rows_mut(fo, r.clone()) },
-                kernels::NormedBias {
+                layernorm::NormedBias {
                     bias,
                     scale: &p[s..s + fo],
                     shift: &p[t..t + fo],

@@ -29,14 +29,16 @@
 //! `products` (a layer's products: faer's GEMM or a `narrow` kernel),
 //! `layer` (the backward steps of one layer both networks share), `mlp` and
 //! `bronet` (one member's passes), `ensemble` (every member's, on the
-//! threads of `pool`), `updates` (Adam and Polyak), with the element-wise
-//! `kernels` and the `floor` benchmark's measurements.
+//! threads of `pool`), `updates` (Adam and Polyak), with the LayerNorm
+//! loops of both passes in `layernorm`, the other element-wise `kernels`
+//! and the `floor` benchmark's measurements.
 
 mod bronet;
 mod ensemble;
 mod floor;
 mod kernels;
 mod layer;
+mod layernorm;
 mod layout;
 mod macs;
 mod mlp;
