@@ -300,6 +300,10 @@ MUTATIONS = [
         "                lo = _mm256_add_ps(lo, c0);",
         "                lo = _mm256_add_ps(lo, _mm256_loadu_ps(b));",
     )]),
+    ("LayerNorm VJP's last step: the xhat term with the wrong sign", LAYERNORM, [(
+        "        *d = r * (*d - m1 - xh * m2);",
+        "        *d = r * (*d - m1 + xh * m2);",
+    )]),
     # Issue 24: each algorithm's metrics its own.
     ("metrics: BRO's optimism written under DAC's name", METRICS, [(
         '                f("beta_o", Metric::Scalar(b.beta_o));',

@@ -208,9 +208,17 @@ pub(crate) fn ln_backward<T: Real>(
             t2 += d * x;
         }
         let (m1, m2) = ((reduce(s1) + t1) * inv_w, (reduce(s2) + t2) * inv_w);
-        for (d, &xh) in gr.iter_mut().zip(xr) {
-            *d = r * (*d - m1 - xh * m2);
-        }
+        norm_input_grad(gr, xr, r, m1, m2);
+    }
+}
+
+/// The LayerNorm VJP's last step on one row, both VJPs' own:
+/// `dxhat <- rstd * (dxhat - mean(dxhat) - xhat * mean(dxhat * xhat))`,
+/// given the two means `m1` and `m2`.
+#[inline(always)]
+fn norm_input_grad<T: Real>(g: &mut [T], xhat: &[T], r: T, m1: T, m2: T) {
+    for (d, &xh) in g.iter_mut().zip(xhat) {
+        *d = r * (*d - m1 - xh * m2);
     }
 }
 
@@ -339,10 +347,7 @@ pub(crate) fn ln_relu_backward<T: Real>(
             Some((dscale, dshift)) => dxhat_sums_and_params(gr, ar, xr, scale, dscale, dshift),
             None => dxhat_sums(gr, ar, xr, scale),
         };
-        let (m1, m2) = (s1 * inv_w, s2 * inv_w);
-        for (d, &xh) in gr.iter_mut().zip(xr) {
-            *d = r * (*d - m1 - xh * m2);
-        }
+        norm_input_grad(gr, xr, r, s1 * inv_w, s2 * inv_w);
     }
 }
 
