@@ -30,10 +30,11 @@ TEST_CMD = [
     "--test", "resets", "--test", "trainer_loop", "--test", "crossq_official", "--test", "crossq", "--test", "simbav2_official", "--test", "normalize",
 ]
 
-# dac-nn's mutations run dac-nn's own tests (thread splits, gradients).
+# dac-nn's mutations run dac-nn's own tests (thread splits, gradients, the
+# conformance suite).
 NN_TEST_CMD = [
     "cargo", "test", "--release", "--no-fail-fast", "-p", "dac-nn",
-    "--lib", "--test", "properties", "--test", "gradcheck",
+    "--lib", "--test", "properties", "--test", "gradcheck", "--test", "conformance",
 ]
 
 
@@ -267,12 +268,24 @@ MUTATIONS = [
     # Issue 27: the one-output layer's kernels.
     # Issue 34: the benchmarks' FLOPs are the products the backend counts.
     ("macs: a VJP's first-layer input gradient is never counted", NN_MACS, [(
-        "    if input {\n        macs += first;\n    }",
-        "    if input {\n        macs += 0;\n    }",
+        "        macs += first_per_col * cols;",
+        "        macs += 0 * cols;",
+    )]),
+    ("macs: the input gradient of some columns counted as of all", NN_MACS, [(
+        "        macs += first_per_col * cols;",
+        "        macs += first_per_col * l0.fan_in + 0 * cols;",
+    )]),
+    ("input columns: the weight rows of the first input column, not of the asked-for ones", NN_LAYER, [(
+        "        let w = rm(&p[lo.weight + self.first * fo..], self.cols, fo);",
+        "        let w = rm(&p[lo.weight..], self.cols, fo);",
+    )]),
+    ("input columns: the other members' gradients left out of the sum", "dac-nn/src/faer/ensemble.rs", [(
+        "            for m in &tape.members[1..] {",
+        "            for m in &tape.members[tape.members.len()..] {",
     )]),
     ("macs: a VJP's weight gradients are never counted", NN_MACS, [(
         "    if weights {\n        macs += all;\n    }",
-        "    if weights {\n        macs += first;\n    }",
+        "    if weights {\n        macs += all - all;\n    }",
     )]),
     ("narrow: the dot product drops a row's leftover columns", NARROW, [(
         "        for (&x, &v) in row[body..].iter().zip(&w[body..]) {",

@@ -13,6 +13,8 @@
 //! [`MlpSpec::tensors`]) so that checkpoints, initialisation and cross-backend
 //! tests do not depend on a backend's internal layout.
 
+use std::ops::Range;
+
 use crate::optim::AdamHyper;
 use crate::real::Real;
 use crate::tanh_normal::{self, TanhNormalBatch};
@@ -275,6 +277,47 @@ pub trait Backend: Send + Sync + 'static {
         param_grads: Option<&mut Self::Params>,
         input_grad: Option<&mut [Self::Scalar]>,
     );
+
+    /// VJP of the last forward pass recorded in `tape` to the input alone,
+    /// and only to its columns `cols`: writes the members' summed gradient
+    /// with respect to `input[:, cols]` into `input_grad`
+    /// `[batch, cols.len()]`. An actor's loss needs the critic's gradient
+    /// with respect to the action, the last columns of the critic's input,
+    /// and nothing else, so a backend may skip the other columns' products.
+    /// The default runs [`Self::mlp_backward`] into a full input gradient
+    /// (allocating it) and copies the columns out.
+    fn mlp_backward_input_cols(
+        &self,
+        params: &Self::Params,
+        tape: &mut Self::Tape,
+        grad_output: &[Self::Scalar],
+        cols: Range<usize>,
+        input_grad: &mut [Self::Scalar],
+    ) {
+        let spec = self.spec(params);
+        let (width, per_row) = (spec.input, (spec.ensemble * spec.output).max(1));
+        let batch = grad_output.len() / per_row;
+        assert!(
+            cols.end <= width,
+            "mlp_backward_input_cols: cols past the input"
+        );
+        assert_eq!(
+            input_grad.len(),
+            batch * cols.len(),
+            "mlp_backward_input_cols: input_grad length"
+        );
+        let mut full = vec![<Self::Scalar as crate::real::Zero>::zero(); batch * width];
+        self.mlp_backward(params, tape, grad_output, None, Some(&mut full));
+        if cols.is_empty() {
+            return;
+        }
+        for (dst, row) in input_grad
+            .chunks_exact_mut(cols.len())
+            .zip(full.chunks_exact(width))
+        {
+            dst.copy_from_slice(&row[cols.clone()]);
+        }
+    }
 
     /// One Adam step (bias-corrected, step count `t >= 1`) on every scalar.
     fn adam_step(

@@ -12,7 +12,8 @@
 //!   LayerNorm, no blocks, width >= 16, an ensemble), and a head whose bias
 //!   is held at zero gets a zero bias gradient and otherwise the same ones;
 //! * skipping a gradient leaves the other unchanged, and gradients
-//!   overwrite their buffers;
+//!   overwrite their buffers; the input gradient of a few columns is those
+//!   columns of the whole one;
 //! * the canonical layout round trips exactly, and parameters of one
 //!   backend load into another unchanged;
 //! * Adam and AdamW are exactly `dac_core::optim::adam_update`, Polyak exactly
@@ -71,6 +72,48 @@ pub fn layout_round_trip<B: Backend<Scalar = f64>>(be: &B) {
         let z = be.zeros_like(&p);
         be.params_to_host(&z, &mut out);
         assert!(out.iter().all(|&x| x == 0.0));
+    }
+}
+
+/// The input gradient of a few columns (the action's, for an actor's loss
+/// through the critic) is those columns of the whole input gradient: to
+/// round-off for the plain MLP (two members, and three: a row split on two
+/// threads) and BroNet; every column at once, bit for bit. A wrongly offset
+/// weight block or a member left out of the sum moves them far past it.
+pub fn input_columns_of_the_whole_gradient<B: Backend<Scalar = f64>>(be: &B) {
+    for s in [
+        spec(2, 23, &[64, 64], 1, true),
+        spec(3, 9, &[16], 4, false),
+        MlpSpec::bronet(2, 23, 32, 1, 5),
+    ] {
+        let mut rng = Rng::new(5);
+        let theta = common::init_params::<f64>(&s, &mut rng);
+        let batch = 37;
+        let x: Vec<f64> = rng.vec(batch * s.input, 1.0);
+        let r: Vec<f64> = rng.vec(s.ensemble * batch * s.output, 1.0);
+        let p = be.params_from_host(&s, &theta);
+        let mut tape = be.new_tape(&s);
+        be.mlp_forward(&p, &x, batch, &mut tape);
+        let mut full = vec![0.0; x.len()];
+        be.mlp_backward(&p, &mut tape, &r, None, Some(&mut full));
+        for cols in [s.input - 6..s.input, 0..4, 2..3, 0..s.input] {
+            let mut got = vec![f64::NAN; batch * cols.len()];
+            be.mlp_backward_input_cols(&p, &mut tape, &r, cols.clone(), &mut got);
+            let want: Vec<f64> = full
+                .chunks_exact(s.input)
+                .flat_map(|row| row[cols.clone()].to_vec())
+                .collect();
+            if cols.len() == s.input {
+                assert_eq!(got, want, "{s:?}, every column");
+                continue;
+            }
+            let scale = want.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+            let d = got
+                .iter()
+                .zip(&want)
+                .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+            assert!(d / scale < 1e-12, "{s:?} {cols:?}: {:.2e}", d / scale);
+        }
     }
 }
 
@@ -258,6 +301,10 @@ macro_rules! conformance {
             #[test]
             fn skipping_gradients_and_overwriting() {
                 skipping_and_overwrite(&$backend);
+            }
+            #[test]
+            fn input_columns_are_the_whole_gradients_columns() {
+                input_columns_of_the_whole_gradient(&$backend);
             }
             #[test]
             fn canonical_layout_round_trips() {

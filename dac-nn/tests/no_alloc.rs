@@ -98,6 +98,15 @@ impl Net {
             None,
             Some(&mut self.gx[..n_in]),
         );
+        // The last two input columns alone (an actor's loss through the critic).
+        let cols = self.spec.input - 2..self.spec.input;
+        be.mlp_backward_input_cols(
+            &self.p,
+            &mut self.tape,
+            &self.gy[..n_out],
+            cols,
+            &mut self.gx[..batch * 2],
+        );
         be.mlp_backward(
             &self.p,
             &mut self.tape,

@@ -74,7 +74,6 @@ pub struct Critic<B: Backend> {
     tape: B::Tape,
     target_tape: B::Tape,
     input: Vec<B::Scalar>,
-    input_grad: Vec<B::Scalar>,
     batch_action: Vec<B::Scalar>,
     probe: Probe<B>,
     obs_dim: usize,
@@ -84,7 +83,6 @@ pub struct Critic<B: Backend> {
 struct Probe<B: Backend> {
     tape: B::Tape,
     input: Vec<B::Scalar>,
-    input_grad: Vec<B::Scalar>,
     grad_q: Vec<B::Scalar>,
 }
 
@@ -132,7 +130,6 @@ impl<B: Backend> Critic<B> {
         let probe = Probe {
             tape: backend.new_tape(&spec),
             input: Vec::new(),
-            input_grad: Vec::new(),
             grad_q: Vec::new(),
         };
         Self {
@@ -146,7 +143,6 @@ impl<B: Backend> Critic<B> {
             grad_q: Vec::new(),
             action_grad: Vec::new(),
             input: Vec::new(),
-            input_grad: Vec::new(),
             batch_action: Vec::new(),
             probe,
             obs_dim,
@@ -172,15 +168,14 @@ impl<B: Backend> Critic<B> {
         let q = backend.mlp_forward(&self.model.params, &p.input, 1, &mut p.tape);
         p.grad_q.resize(k, B::Scalar::zero());
         let bound = losses::bound_mean(q, k, 1, beta, B::Scalar::one(), &mut p.grad_q);
-        p.input_grad.resize(p.input.len(), B::Scalar::zero());
-        backend.mlp_backward(
+        let w = p.input.len();
+        backend.mlp_backward_input_cols(
             &self.model.params,
             &mut p.tape,
             &p.grad_q,
-            None,
-            Some(&mut p.input_grad),
+            o..w,
+            action_grad,
         );
-        action_grad.copy_from_slice(&p.input_grad[o..]);
         bound
     }
 
@@ -259,22 +254,14 @@ impl<B: Backend> Critic<B> {
     pub(crate) fn backward_to_action(&mut self, backend: &B) {
         let (o, w) = (self.obs_dim, self.spec.input);
         let batch = self.input.len() / w;
-        self.input_grad.resize(batch * w, B::Scalar::zero());
-        backend.mlp_backward(
+        self.action_grad.resize(batch * (w - o), B::Scalar::zero());
+        backend.mlp_backward_input_cols(
             &self.model.params,
             &mut self.tape,
             &self.grad_q,
-            None,
-            Some(&mut self.input_grad),
+            o..w,
+            &mut self.action_grad,
         );
-        self.action_grad.resize(batch * (w - o), B::Scalar::zero());
-        for (dst, row) in self
-            .action_grad
-            .chunks_exact_mut(w - o)
-            .zip(self.input_grad.chunks_exact(w))
-        {
-            dst.copy_from_slice(&row[o..]);
-        }
     }
 
     /// Adds the critic (`critic.*`) and its target (`critic_target.*`) to a snapshot.

@@ -17,7 +17,7 @@ use dac_core::backend::LAYER_NORM_EPS;
 
 use super::FaerScalar;
 use super::kernels;
-use super::layer::{Vjp, layer_grads, ln_vjp_rows};
+use super::layer::{InputGrad, Vjp, layer_grads, ln_vjp_rows};
 use super::layernorm;
 use super::layout::LayerOffsets;
 use super::pool::Team;
@@ -87,12 +87,12 @@ fn input_grad<T: FaerScalar>(p: &[T], lo: &LayerOffsets, du: &[T], dx: &mut [T],
 }
 
 /// VJP of one member, shared by the team. `grads` is this member's
-/// parameter-gradient block, `gin` its input gradient `[batch, input]`.
+/// parameter-gradient block, `gin` where its input gradient goes.
 pub(crate) fn member_backward<T: FaerScalar>(
     m: MemberPass<'_, T>,
     gout: &[T],
     grads: Option<RowBuf<T>>,
-    gin: Option<RowBuf<T>>,
+    gin: Option<InputGrad<T>>,
     team: Team<'_>,
 ) {
     let MemberPass { lay, batch, mv, .. } = m;
@@ -221,7 +221,7 @@ fn block_backward<T: FaerScalar>(
 fn input_backward<T: FaerScalar>(
     m: MemberPass<'_, T>,
     grads: Option<RowBuf<T>>,
-    gin: Option<RowBuf<T>>,
+    gin: Option<InputGrad<T>>,
     ga: &mut [T],
     team: Team<'_>,
 ) {
@@ -255,7 +255,6 @@ fn input_backward<T: FaerScalar>(
         );
     }
     if let Some(gi) = gin {
-        let gi = unsafe { gi.rows_mut(lo.fan_in, r.clone()) };
-        input_grad(p, lo, ga, gi, n);
+        gi.write(p, lo, ga, r.start, n);
     }
 }

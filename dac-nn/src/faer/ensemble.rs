@@ -2,6 +2,9 @@
 //! spread over the backend's threads (one member per thread, or all threads
 //! on each member in turn), the MLP's or BroNet's per member.
 
+use std::ops::Range;
+
+use super::layer::InputGrad;
 use super::layout::FaerParams;
 use super::pool::Team;
 use super::tape::{FaerTape, MemberPass, RowBuf};
@@ -68,14 +71,16 @@ impl<T: FaerScalar> Faer<T> {
     }
 
     /// [`dac_core::Backend::mlp_backward`]: every member's VJP, the members'
-    /// input gradients summed in member order.
+    /// input gradients summed in member order; `input_grad`, when given,
+    /// receives the columns `cols` of the input gradient
+    /// `[batch, cols.len()]`.
     pub(super) fn ensemble_backward(
         &self,
         params: &FaerParams<T>,
         tape: &mut FaerTape<T>,
         grad_output: &[T],
         param_grads: Option<&mut FaerParams<T>>,
-        input_grad: Option<&mut [T]>,
+        input_grad: Option<(&mut [T], Range<usize>)>,
     ) {
         let lay = &*params.layout;
         let spec = &lay.spec;
@@ -100,10 +105,19 @@ impl<T: FaerScalar> Faer<T> {
             RowBuf::of(&mut g.data)
         });
         let has_gin = input_grad.is_some();
-        let in_len = batch * spec.input;
-        let gin0 = input_grad.map(|g| {
+        let mut in_len = 0;
+        let gin0 = input_grad.map(|(g, cols)| {
+            assert!(
+                cols.end <= spec.input,
+                "mlp_backward: input columns past the input"
+            );
+            in_len = batch * cols.len();
             assert_eq!(g.len(), in_len, "mlp_backward: input_grad length");
-            RowBuf::of(g)
+            InputGrad {
+                buf: RowBuf::of(g),
+                first: cols.start,
+                cols: cols.len(),
+            }
         });
         let input = &tape.input[..];
         let p = &params.data[..];
@@ -117,7 +131,7 @@ impl<T: FaerScalar> Faer<T> {
             let gi = match (gin0, e) {
                 (None, _) => None,
                 (Some(g), 0) => Some(g),
-                (Some(_), _) => Some(members[e].views.gin),
+                (Some(g), _) => Some(g.into_buf(members[e].views.gin)),
             };
             let go = &grad_output[e * out_len..(e + 1) * out_len];
             let m = MemberPass::of(lay, p, input, batch, members, e);
@@ -130,9 +144,9 @@ impl<T: FaerScalar> Faer<T> {
         });
         if has_gin {
             // SAFETY: the passes are done; this is the caller's exclusive slice.
-            let gi = unsafe { gin0.expect("input gradient").range_mut(0..in_len) };
+            let gi = unsafe { gin0.expect("input gradient").buf.range_mut(0..in_len) };
             for m in &tape.members[1..] {
-                kernels::add_assign(gi, &m.gin);
+                kernels::add_assign(gi, &m.gin[..in_len]);
             }
         }
     }

@@ -7,8 +7,37 @@ use super::kernels;
 use super::layernorm;
 use super::layout::LayerOffsets;
 use super::pool::{ROW_CHUNKS, Team, chunk_rows};
-use super::products::{Route, rm, weight_product};
+use super::products::{Route, input_product, rm, weight_product};
 use super::tape::{MemberPass, RowBuf};
+
+/// Where a VJP writes its input gradient: columns `first..first + cols`
+/// of dL/d(input), into `buf` `[batch, cols]` (every column when the
+/// caller asked for the whole gradient, the action's alone for an actor's
+/// loss through the critic).
+#[derive(Clone, Copy, Debug)]
+pub(super) struct InputGrad<T> {
+    pub(super) buf: RowBuf<T>,
+    pub(super) first: usize,
+    pub(super) cols: usize,
+}
+
+impl<T: FaerScalar> InputGrad<T> {
+    /// The same columns into another buffer (a member's own).
+    pub(super) fn into_buf(self, buf: RowBuf<T>) -> Self {
+        Self { buf, ..self }
+    }
+
+    /// `dx = du W[first..first + cols, :]^T` of the input layer `lo` (`du`
+    /// its pre-activation gradient on this thread's `n` rows from `r0`):
+    /// only the rows of `W` the asked-for columns read.
+    pub(super) fn write(self, p: &[T], lo: &LayerOffsets, du: &[T], r0: usize, n: usize) {
+        let fo = lo.fan_out;
+        // SAFETY: this thread's own rows of the buffer.
+        let dx = unsafe { self.buf.rows_mut(self.cols, r0..r0 + n) };
+        let w = rm(&p[lo.weight + self.first * fo..], self.cols, fo);
+        input_product(dx, rm(du, n, fo), w);
+    }
+}
 
 /// What a layer's VJP reads: its input `x` `[batch, fan_in]` and the
 /// gradient `du` at its pre-activation `[batch, fan_out]`, both complete.

@@ -35,17 +35,22 @@ pub(super) fn forward(layout: &Layout, batch: usize) -> usize {
 /// Multiply-adds of a VJP over `batch` rows: the weight gradients `x^T du`
 /// of every layer when asked for, and the input gradients `du W^T` of
 /// every layer but the first, whose input gradient is computed only when
-/// asked for.
-pub(super) fn backward(layout: &Layout, batch: usize, weights: bool, input: bool) -> usize {
+/// asked for, and then only for the `input_cols` columns asked for.
+pub(super) fn backward(
+    layout: &Layout,
+    batch: usize,
+    weights: bool,
+    input_cols: Option<usize>,
+) -> usize {
     let all = forward(layout, batch);
     let l0 = &layout.layers[0];
-    let first = layout.spec.ensemble * batch * l0.fan_in * l0.fan_out;
-    let mut macs = all - first;
+    let first_per_col = layout.spec.ensemble * batch * l0.fan_out;
+    let mut macs = all - first_per_col * l0.fan_in;
     if weights {
         macs += all;
     }
-    if input {
-        macs += first;
+    if let Some(cols) = input_cols {
+        macs += first_per_col * cols;
     }
     macs
 }
@@ -98,5 +103,12 @@ mod tests {
         counted(true, false, 2 * all - first);
         counted(false, true, all);
         counted(true, true, 2 * all);
+        // The input gradient's columns 3..5 alone: 2 of the 5 columns of
+        // the first layer's `du W^T`.
+        b.mlp_forward(&params, &input, batch, &mut tape);
+        let start = macs.get();
+        let mut dx = vec![0.0; batch * 2];
+        b.mlp_backward_input_cols(&params, &mut tape, &grad_out, 3..5, &mut dx);
+        assert_eq!(macs.get() - start, (all - first + first / 5 * 2) as u64);
     }
 }

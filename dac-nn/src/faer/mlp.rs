@@ -7,7 +7,7 @@ use dac_core::backend::LAYER_NORM_EPS;
 
 use super::FaerScalar;
 use super::kernels;
-use super::layer::{Vjp, layer_grads, ln_vjp_rows};
+use super::layer::{InputGrad, Vjp, layer_grads, ln_vjp_rows};
 use super::layernorm;
 use super::pool::Team;
 use super::products::{Route, forward_product, input_product, rm};
@@ -71,13 +71,13 @@ pub(super) fn member_forward<T: FaerScalar>(m: MemberPass<'_, T>, out: RowBuf<T>
 /// every row-local step (`dx = du W^T`, the ReLU and LayerNorm backward) and
 /// its share of the reductions over rows (weight-gradient rows, bias and
 /// LayerNorm columns), with one barrier per layer between the two. `grads`
-/// is this member's parameter-gradient block, `gin` its input gradient
-/// `[batch, input]`.
+/// is this member's parameter-gradient block, `gin` where its input
+/// gradient goes.
 pub(super) fn member_backward<T: FaerScalar>(
     m: MemberPass<'_, T>,
     gout: &[T],
     grads: Option<RowBuf<T>>,
-    gin: Option<RowBuf<T>>,
+    gin: Option<InputGrad<T>>,
     team: Team<'_>,
 ) {
     let MemberPass {
@@ -124,8 +124,7 @@ pub(super) fn member_backward<T: FaerScalar>(
         let du_own = rm(&du[r.start * fo..r.end * fo], n, fo);
         if l == 0 {
             if let Some(gi) = gin {
-                let gi = unsafe { gi.rows_mut(fi, r.clone()) };
-                input_product(gi, du_own, w);
+                gi.write(p, lo, &du[r.start * fo..r.end * fo], r.start, n);
             }
             break;
         }

@@ -49,6 +49,7 @@ mod tape;
 mod updates;
 
 use std::marker::PhantomData;
+use std::ops::Range;
 
 use dac_core::optim::AdamHyper;
 use dac_core::{Backend, MlpSpec, Real};
@@ -194,10 +195,27 @@ impl<T: FaerScalar> Backend for Faer<T> {
     ) {
         let spec = &params.layout.spec;
         let batch = grad_output.len() / (spec.ensemble * spec.output).max(1);
-        let (weights, input) = (param_grads.is_some(), input_grad.is_some());
-        let work = macs::backward(&params.layout, batch, weights, input);
+        let weights = param_grads.is_some();
+        let cols = input_grad.is_some().then_some(spec.input);
+        let work = macs::backward(&params.layout, batch, weights, cols);
         self.macs.add(work);
+        let input_grad = input_grad.map(|g| (g, 0..spec.input));
         self.ensemble_backward(params, tape, grad_output, param_grads, input_grad);
+    }
+
+    fn mlp_backward_input_cols(
+        &self,
+        params: &FaerParams<T>,
+        tape: &mut FaerTape<T>,
+        grad_output: &[T],
+        cols: Range<usize>,
+        input_grad: &mut [T],
+    ) {
+        let spec = &params.layout.spec;
+        let batch = grad_output.len() / (spec.ensemble * spec.output).max(1);
+        let work = macs::backward(&params.layout, batch, false, Some(cols.len()));
+        self.macs.add(work);
+        self.ensemble_backward(params, tape, grad_output, None, Some((input_grad, cols)));
     }
 
     fn adam_step(
