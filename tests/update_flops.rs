@@ -4,7 +4,9 @@
 //! closed forms of docs/performance.md for the updates they were written
 //! for: a forward pass costs 2 FLOPs per weight and row; a VJP into the
 //! weights adds every layer's weight gradient and every layer's input
-//! gradient but the first's; a VJP to the input alone costs one pass.
+//! gradient but the first's; a VJP to the input alone costs one pass, less
+//! the first layer's input gradient for the columns not asked for (an
+//! actor's loss asks the critic for the action's columns alone).
 
 #[path = "../benches/common/mod.rs"]
 mod common;
@@ -40,10 +42,13 @@ fn closed_form(algo: &str, obs: usize, act: usize) -> u64 {
     let (c, c1) = pass(&mlp(members, obs + act, 1), 256);
     let (a, a1) = pass(&mlp(1, obs, actor_out), 256);
     let into = |f: u64, f1: u64| 2 * f - f1;
+    // The VJP to the action alone: the first layer's input gradient for the
+    // action's columns of the critic's input only.
+    let to_action = c - c1 + c1 / (obs + act) as u64 * act as u64;
     // pi(s') (TD3: the target actor), target Q(s', a'), Q(s, a) and its VJP.
     let critic = a + c + c + into(c, c1);
     // pi(s), Q(s, a), its VJP to a, the VJP into pi.
-    let actor = a + c + c + into(a, a1);
+    let actor = a + c + to_action + into(a, a1);
     // DAC's optimistic actor: pi_c(s) and pi_o(s), then as the actor.
     let optimistic = a + actor;
     match algo {
