@@ -24,7 +24,13 @@
 //!    on another core (how several seeds share a machine: private L1 and L2,
 //!    a shared last-level cache and memory): its fraction of the 256^3 GEMM
 //!    rate of section 4 beside the copy, and the updates per second of the
-//!    two together over one run's alone.
+//!    two together over one run's alone;
+//! 6. where each update's time goes, with the backend's product clock on
+//!    (`dac_nn::probe::time_products`): the share of the update's time
+//!    inside its layers' products (faer's GEMM with its packing, and the
+//!    narrow kernels), the products' rate there as a fraction of the 256^3
+//!    GEMM rate (the update's fraction if the work outside the products
+//!    took no time: the bound the products set), and the time outside.
 //!
 //! Run it on a quiet machine: `cargo bench --bench floor` (or `-- --quick`).
 
@@ -36,7 +42,7 @@ use std::time::Instant;
 use common::*;
 use dac_core::Agent;
 use dac_nn::Faer;
-use dac_nn::probe::{GemmKind, LayerGemm, VectorUnit, fma_peak, fma_rate};
+use dac_nn::probe::{self, GemmKind, LayerGemm, VectorUnit, fma_peak, fma_rate};
 use dac_run::Algo;
 use dac_run::backend::AnyBackend;
 
@@ -151,6 +157,7 @@ fn main() {
     cache_section(seconds, reps);
     let mut cases = updates_section(quick, seconds, peak, &mut reference, widest);
     beside_section(quick, &mut cases, &mut reference);
+    time_split_section(quick, &mut cases, &mut reference);
 }
 
 /// Section 1: each vector unit's FMA peak. Returns the widest unit's best
@@ -403,6 +410,51 @@ fn beside_section(quick: bool, cases: &mut [Case], reference: &mut LayerGemm) {
             } else {
                 "no"
             }
+        );
+    }
+}
+
+/// Section 6: each update's time split between its products and the rest,
+/// the product clock on, in rounds after the 256^3 GEMM (medians over
+/// rounds).
+fn time_split_section(quick: bool, cases: &mut [Case], reference: &mut LayerGemm) {
+    let (rounds, per_round) = rounds(quick);
+    let seconds = if quick { 0.005 } else { 0.2 };
+    println!(
+        "\n## Where the time goes, one thread, {rounds} rounds of {per_round}, the product clock on\n"
+    );
+    println!(
+        "`in products`: the share of the update's time inside its layers' products (GEMM and \
+         packing, narrow kernels); `products, of GEMM rate`: their rate there over the 256^3 \
+         GEMM's of the same round, the update's fraction if the rest took no time.\n"
+    );
+    println!(
+        "| update | ms | in products | products, of GEMM rate | outside products, ms | target |"
+    );
+    println!("|---|---|---|---|---|---|");
+    for c in cases.iter_mut() {
+        let (mut ms, mut share, mut of_gemm, mut outside) =
+            (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        for _ in 0..rounds {
+            let gemm = reference.rate(seconds / 2.0, 1);
+            probe::time_products(true);
+            let before = probe::product_nanos();
+            let t = time_updates(c, per_round);
+            let products = (probe::product_nanos() - before) as f64 * 1e-6 / per_round as f64;
+            probe::time_products(false);
+            ms.push(t);
+            share.push(products / t);
+            of_gemm.push(c.flops as f64 / (products * 1e-3) * 1e-9 / gemm);
+            outside.push(t - products);
+        }
+        println!(
+            "| {} | {:.2} | {:.0}% | {:.0}% | {:.2} | {:.0}% |",
+            c.name,
+            median(&mut ms),
+            100.0 * median(&mut share),
+            100.0 * median(&mut of_gemm),
+            median(&mut outside),
+            100.0 * target(c.algo.name()),
         );
     }
 }

@@ -269,6 +269,23 @@ pub mod probe {
     pub fn spin_time() -> std::time::Duration {
         super::pool::SPIN_FOR
     }
+
+    /// Turns on (or off) the product clock of every faer backend in the
+    /// process: each pass then reads the clock before and after each of its
+    /// layers' products (faer's GEMM, packing included, or a narrow kernel)
+    /// and adds the time to the calling thread's total, [`product_nanos`].
+    /// For benchmarks that split an update's time between its products
+    /// and the rest (`benches/floor.rs`); a one-thread backend runs every
+    /// product on the calling thread. Off by default.
+    pub fn time_products(on: bool) {
+        super::products::set_timing(on);
+    }
+
+    /// Nanoseconds the calling thread has spent in products while the
+    /// clock of [`time_products`] was on.
+    pub fn product_nanos() -> u64 {
+        super::products::product_nanos()
+    }
     pub use super::floor::{FmaPeak, LayerGemm, LayerNormRows, VectorUnit, fma_peak, fma_rate};
     pub use super::products::GemmKind;
 }

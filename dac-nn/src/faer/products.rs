@@ -2,11 +2,48 @@
 //! computes each: faer's GEMM, or a kernel of [`narrow`] at the shapes where
 //! faer's GEMM is slow; [`GemmKind`] names the three.
 
+use std::cell::Cell;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
 use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par};
 
 use super::FaerScalar;
 use super::narrow;
+
+/// Whether the passes time their products ([`crate::probe::time_products`]):
+/// off unless a benchmark asks, and then one clock read before and after
+/// each product.
+static TIMING: AtomicBool = AtomicBool::new(false);
+
+thread_local! {
+    /// Nanoseconds this thread has spent in products while [`TIMING`] was on.
+    static PRODUCT_NANOS: Cell<u64> = const { Cell::new(0) };
+}
+
+/// Turns the product clock on or off for every backend in the process.
+pub(super) fn set_timing(on: bool) {
+    TIMING.store(on, Ordering::Relaxed);
+}
+
+/// This thread's nanoseconds in products so far.
+pub(super) fn product_nanos() -> u64 {
+    PRODUCT_NANOS.with(Cell::get)
+}
+
+/// Runs the product `f`, adding its time to this thread's clock when on.
+#[inline(always)]
+fn timed(f: impl FnOnce()) {
+    if !TIMING.load(Ordering::Relaxed) {
+        f();
+        return;
+    }
+    let start = Instant::now();
+    f();
+    let ns = u64::try_from(start.elapsed().as_nanos()).unwrap_or(u64::MAX);
+    PRODUCT_NANOS.with(|c| c.set(c.get().saturating_add(ns)));
+}
 
 #[inline(always)]
 fn gemm<T: FaerScalar>(dst: MatMut<'_, T>, beta: Accum, lhs: MatRef<'_, T>, rhs: MatRef<'_, T>) {
@@ -90,18 +127,20 @@ pub(super) fn forward_product<T: FaerScalar>(
     route: Route,
 ) {
     let (n, fo) = (x.nrows(), w.ncols());
-    if route == Route::Backend && narrow_shape(GemmKind::Forward, fo) {
-        narrow::dot_rows(out, row_major(x), col(w));
-    } else {
-        gemm(rm_mut(out, n, fo), Accum::Replace, x, w);
-    }
+    timed(|| {
+        if route == Route::Backend && narrow_shape(GemmKind::Forward, fo) {
+            narrow::dot_rows(out, row_major(x), col(w));
+        } else {
+            gemm(rm_mut(out, n, fo), Accum::Replace, x, w);
+        }
+    });
 }
 
 /// `dx = du W^T`, the input gradient of the layer of [`forward_product`],
 /// by faer's GEMM at every shape ([`narrow_shape`] names none for it).
 pub(super) fn input_product<T: FaerScalar>(dx: &mut [T], du: MatRef<'_, T>, w: MatRef<'_, T>) {
     let (n, fi) = (du.nrows(), w.nrows());
-    gemm(rm_mut(dx, n, fi), Accum::Replace, du, w.transpose());
+    timed(|| gemm(rm_mut(dx, n, fi), Accum::Replace, du, w.transpose()));
 }
 
 /// `g = x^T du` into row-major `g` `[x.ncols(), du.ncols()]`, `x` a block
@@ -114,12 +153,14 @@ pub(super) fn weight_product<T: FaerScalar>(
     route: Route,
 ) {
     let (fi, fo) = (x.ncols(), du.ncols());
-    if route == Route::Backend && narrow_shape(GemmKind::WeightGrad, fo) {
-        let (x, stride) = strided_rows(x);
-        narrow::weighted_row_sum(g, x, stride, col(du));
-    } else {
-        gemm(rm_mut(g, fi, fo), Accum::Replace, x.transpose(), du);
-    }
+    timed(|| {
+        if route == Route::Backend && narrow_shape(GemmKind::WeightGrad, fo) {
+            let (x, stride) = strided_rows(x);
+            narrow::weighted_row_sum(g, x, stride, col(du));
+        } else {
+            gemm(rm_mut(g, fi, fo), Accum::Replace, x.transpose(), du);
+        }
+    });
 }
 
 /// The elements of a row-major matrix with unit column stride and rows
@@ -165,4 +206,52 @@ fn col<'a, T>(m: MatRef<'a, T>) -> &'a [T] {
     );
     // SAFETY: the check above makes the column one contiguous run.
     unsafe { std::slice::from_raw_parts(m.as_ptr(), m.nrows()) }
+}
+
+#[cfg(test)]
+mod tests {
+    use dac_core::{Backend, MlpSpec};
+
+    use crate::Faer;
+    use crate::probe::{product_nanos, time_products};
+
+    /// The product clock runs only while on, on the thread that runs the
+    /// products, and counts no more than the pass's whole time.
+    #[test]
+    fn product_clock_runs_only_while_on() {
+        let spec = MlpSpec {
+            ensemble: 2,
+            input: 23,
+            hidden: vec![256, 256],
+            output: 1,
+            layer_norm: true,
+            residual: false,
+            output_bias: true,
+        };
+        let be = Faer::<f32>::new(1);
+        let p = be.params_from_host(&spec, &vec![0.01; spec.num_params()]);
+        let mut tape = be.new_tape(&spec);
+        let x = vec![0.5f32; 256 * spec.input];
+        let before = product_nanos();
+        be.mlp_forward(&p, &x, 256, &mut tape);
+        assert_eq!(product_nanos(), before, "the clock ran while off");
+        time_products(true);
+        let start = std::time::Instant::now();
+        be.mlp_forward(&p, &x, 256, &mut tape);
+        let wall = start.elapsed().as_nanos() as u64;
+        time_products(false);
+        let counted = product_nanos() - before;
+        assert!(counted > 0, "the clock did not run while on");
+        assert!(
+            counted <= wall,
+            "{counted} ns of products in a {wall} ns pass"
+        );
+        let after = product_nanos();
+        be.mlp_forward(&p, &x, 256, &mut tape);
+        assert_eq!(
+            product_nanos(),
+            after,
+            "the clock ran after it was turned off"
+        );
+    }
 }
