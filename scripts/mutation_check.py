@@ -279,6 +279,10 @@ MUTATIONS = [
         "        let w = rm(&p[lo.weight + self.first * fo..], self.cols, fo);",
         "        let w = rm(&p[lo.weight..], self.cols, fo);",
     )]),
+    ("input columns: one column through faer's matrix-vector path, whose order is the CPU's", NN_LAYER, [(
+        "        if self.cols == 1 {",
+        "        if self.cols == usize::MAX {",
+    )]),
     ("input columns: the other members' gradients left out of the sum", "dac-nn/src/faer/ensemble.rs", [(
         "            for m in &tape.members[1..] {",
         "            for m in &tape.members[tape.members.len()..] {",

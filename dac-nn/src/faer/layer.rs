@@ -6,6 +6,7 @@ use super::FaerScalar;
 use super::kernels;
 use super::layernorm;
 use super::layout::LayerOffsets;
+use super::narrow;
 use super::pool::{ROW_CHUNKS, Team, chunk_rows};
 use super::products::{Route, input_product, rm, weight_product};
 use super::tape::{MemberPass, RowBuf};
@@ -34,8 +35,15 @@ impl<T: FaerScalar> InputGrad<T> {
         let fo = lo.fan_out;
         // SAFETY: this thread's own rows of the buffer.
         let dx = unsafe { self.buf.rows_mut(self.cols, r0..r0 + n) };
-        let w = rm(&p[lo.weight + self.first * fo..], self.cols, fo);
-        input_product(dx, rm(du, n, fo), w);
+        let w = &p[lo.weight + self.first * fo..];
+        if self.cols == 1 {
+            // One column (a one-dimensional action): a dot product per row
+            // in the backend's own order, the same on every CPU (faer's
+            // matrix-vector path picks its order by the CPU's vector width).
+            narrow::dot_rows(dx, &du[..n * fo], &w[..fo]);
+        } else {
+            input_product(dx, rm(du, n, fo), rm(w, self.cols, fo));
+        }
     }
 }
 
@@ -123,5 +131,49 @@ pub(super) fn ln_vjp_rows<T: FaerScalar>(
         } else {
             layernorm::ln_backward(&mut g[local], xhat, rstd, scale, dparams);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use dac_core::{Backend, MlpSpec};
+
+    use crate::Faer;
+
+    /// A one-column input gradient is the backend's own dot product of each
+    /// row's gradient with the column's weights, bit for bit, so that its
+    /// bits do not depend on the CPU faer's matrix-vector path picks an
+    /// order for.
+    #[test]
+    fn one_input_column_is_the_backends_dot_product() {
+        let spec = MlpSpec {
+            ensemble: 1,
+            input: 5,
+            hidden: vec![],
+            output: 37,
+            layer_norm: false,
+            residual: false,
+            output_bias: true,
+        };
+        let theta: Vec<f32> = (0..spec.num_params())
+            .map(|i| ((i * 7919) % 1000) as f32 / 500.0 - 1.0)
+            .collect();
+        let be = Faer::<f32>::new(1);
+        let p = be.params_from_host(&spec, &theta);
+        let mut tape = be.new_tape(&spec);
+        let batch = 9;
+        let x = vec![0.25f32; batch * spec.input];
+        be.mlp_forward(&p, &x, batch, &mut tape);
+        let r: Vec<f32> = (0..batch * spec.output)
+            .map(|i| ((i * 104729) % 997) as f32 / 498.5 - 1.0)
+            .collect();
+        let mut got = vec![0.0f32; batch];
+        be.mlp_backward_input_cols(&p, &mut tape, &r, 2..3, &mut got);
+        // The canonical layout's first tensor is the weight `[in, out]`.
+        let w = &theta[2 * spec.output..3 * spec.output];
+        let mut want = vec![0.0f32; batch];
+        super::narrow::dot_rows(&mut want, &r, w);
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&got), bits(&want));
     }
 }
