@@ -265,6 +265,11 @@ pub trait Backend: Send + Sync + 'static {
         tape: &'t mut Self::Tape,
     ) -> &'t [Self::Scalar];
 
+    /// The output of the last forward pass recorded in `tape`, as
+    /// [`Self::mlp_forward`] returned it: for a caller that reads it again
+    /// later (a layer-by-layer net's backward) without keeping a copy.
+    fn tape_output<'t>(&self, tape: &'t Self::Tape) -> &'t [Self::Scalar];
+
     /// VJP of the last forward pass recorded in `tape`, with incoming gradient
     /// `grad_output` `[ensemble, batch, output]`. Writes (overwrites) the
     /// parameter gradient into `param_grads` and the input gradient, summed

@@ -13,7 +13,7 @@
 //!   is held at zero gets a zero bias gradient and otherwise the same ones;
 //! * skipping a gradient leaves the other unchanged, and gradients
 //!   overwrite their buffers; the input gradient of a few columns is those
-//!   columns of the whole one;
+//!   columns of the whole one; the tape keeps the last forward's output;
 //! * the canonical layout round trips exactly, and parameters of one
 //!   backend load into another unchanged;
 //! * Adam and AdamW are exactly `dac_core::optim::adam_update`, Polyak exactly
@@ -114,6 +114,29 @@ pub fn input_columns_of_the_whole_gradient<B: Backend<Scalar = f64>>(be: &B) {
                 .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
             assert!(d / scale < 1e-12, "{s:?} {cols:?}: {:.2e}", d / scale);
         }
+    }
+}
+
+/// `tape_output` is the last forward pass's output, as `mlp_forward`
+/// returned it, for a tape reused across batch sizes too, and a VJP leaves
+/// it as it was.
+pub fn tape_output_is_the_last_forward<B: Backend<Scalar = f64>>(be: &B) {
+    let s = spec(2, 5, &[7], 3, true);
+    let mut rng = Rng::new(9);
+    let p = be.params_from_host(&s, &common::init_params::<f64>(&s, &mut rng));
+    let mut tape = be.new_tape(&s);
+    for batch in [6, 2] {
+        let x: Vec<f64> = rng.vec(batch * s.input, 1.0);
+        let y = be.mlp_forward(&p, &x, batch, &mut tape).to_vec();
+        assert_eq!(be.tape_output(&tape), &y[..], "batch {batch}");
+        let r: Vec<f64> = rng.vec(y.len(), 1.0);
+        let mut gx = vec![0.0; x.len()];
+        be.mlp_backward(&p, &mut tape, &r, None, Some(&mut gx));
+        assert_eq!(
+            be.tape_output(&tape),
+            &y[..],
+            "batch {batch}, after the VJP"
+        );
     }
 }
 
@@ -305,6 +328,10 @@ macro_rules! conformance {
             #[test]
             fn input_columns_are_the_whole_gradients_columns() {
                 input_columns_of_the_whole_gradient(&$backend);
+            }
+            #[test]
+            fn tape_output_is_the_last_forwards() {
+                tape_output_is_the_last_forward(&$backend);
             }
             #[test]
             fn canonical_layout_round_trips() {

@@ -215,8 +215,6 @@ pub struct HyperPass<B: Backend> {
     xa: Vec<B::Scalar>,
     xn: Vec<B::Scalar>,
     xn_norms: Vec<B::Scalar>,
-    /// Each dense layer's output.
-    z: Vec<Vec<B::Scalar>>,
     /// Each scaler's output.
     scaled: Vec<Vec<B::Scalar>>,
     /// The residual stream: the embedder's output, then each block's.
@@ -267,7 +265,7 @@ impl<B: Backend> HyperNet<B> {
 
     /// An empty pass.
     pub fn new_pass(&self, backend: &B) -> HyperPass<B> {
-        let (nd, ns, nb) = (self.dense.len(), self.scalers.len(), self.shape.blocks);
+        let (ns, nb) = (self.scalers.len(), self.shape.blocks);
         HyperPass {
             rows: 0,
             tapes: self
@@ -278,7 +276,6 @@ impl<B: Backend> HyperNet<B> {
             xa: Vec::new(),
             xn: Vec::new(),
             xn_norms: Vec::new(),
-            z: vec![Vec::new(); nd],
             scaled: vec![Vec::new(); ns],
             ys: vec![Vec::new(); nb + 1],
             y_norms: vec![Vec::new(); nb + 1],
@@ -295,9 +292,8 @@ impl<B: Backend> HyperNet<B> {
     }
 
     fn dense_forward(&self, backend: &B, pass: &mut HyperPass<B>, l: usize, input: &[B::Scalar]) {
-        let z = backend.mlp_forward(&self.dense[l].params, input, pass.rows, &mut pass.tapes[l]);
-        pass.z[l].clear();
-        pass.z[l].extend_from_slice(z);
+        // Its output stays on the tape (`Backend::tape_output`).
+        backend.mlp_forward(&self.dense[l].params, input, pass.rows, &mut pass.tapes[l]);
     }
 
     /// Forward pass of `rows` rows of `input` `[rows, shape.input]` into `pass.out`.
@@ -313,13 +309,13 @@ impl<B: Backend> HyperNet<B> {
         let xn = std::mem::take(&mut pass.xn);
         self.dense_forward(backend, pass, 0, &xn);
         pass.xn = xn;
-        self.scalers[0].forward(&pass.z[0], &mut pass.scaled[0]);
+        self.scalers[0].forward(backend.tape_output(&pass.tapes[0]), &mut pass.scaled[0]);
         l2n(&pass.scaled[0], h, &mut pass.ys[0], &mut pass.y_norms[0]);
         for b in 0..nb {
             let (w1, w2, s1, sa) = (1 + 2 * b, 2 + 2 * b, 1 + 2 * b, 2 + 2 * b);
             let y = std::mem::take(&mut pass.ys[b]);
             self.dense_forward(backend, pass, w1, &y);
-            self.scalers[s1].forward(&pass.z[w1], &mut pass.scaled[s1]);
+            self.scalers[s1].forward(backend.tape_output(&pass.tapes[w1]), &mut pass.scaled[s1]);
             let eps = B::Scalar::of(RELU_EPS);
             pass.relu[b].resize(pass.scaled[s1].len(), B::Scalar::zero());
             for (r, &v) in pass.relu[b].iter_mut().zip(&pass.scaled[s1]) {
@@ -332,7 +328,12 @@ impl<B: Backend> HyperNet<B> {
             let relu = std::mem::take(&mut pass.relu[b]);
             self.dense_forward(backend, pass, w2, &relu);
             pass.relu[b] = relu;
-            l2n(&pass.z[w2], h, &mut pass.m[b], &mut pass.m_norms[b]);
+            l2n(
+                backend.tape_output(&pass.tapes[w2]),
+                h,
+                &mut pass.m[b],
+                &mut pass.m_norms[b],
+            );
             // y + alpha (m - y), alpha = s factor per feature.
             let a = &self.scalers[sa];
             pass.lerp[b].resize(y.len(), B::Scalar::zero());
@@ -356,14 +357,14 @@ impl<B: Backend> HyperNet<B> {
         for (k, &width) in self.shape.heads.iter().enumerate() {
             let (w1, w2, s) = (1 + 2 * nb + 2 * k, 2 + 2 * nb + 2 * k, 1 + 2 * nb + k);
             self.dense_forward(backend, pass, w1, &y);
-            self.scalers[s].forward(&pass.z[w1], &mut pass.scaled[s]);
+            self.scalers[s].forward(backend.tape_output(&pass.tapes[w1]), &mut pass.scaled[s]);
             let scaled = std::mem::take(&mut pass.scaled[s]);
             self.dense_forward(backend, pass, w2, &scaled);
             pass.scaled[s] = scaled;
             for (o, z) in pass
                 .out
                 .chunks_exact_mut(out_w)
-                .zip(pass.z[w2].chunks_exact(width))
+                .zip(backend.tape_output(&pass.tapes[w2]).chunks_exact(width))
             {
                 o[col..col + width].copy_from_slice(z);
             }
@@ -407,8 +408,8 @@ impl<B: Backend> HyperNet<B> {
             }
             col += width;
             self.dense_backward(backend, pass, w2, param_grads, Grad::G, Grad::G2);
-            let HyperPass { z, g2, g3, .. } = &mut *pass;
-            self.scalers[s].backward(&z[w1], g2, g3);
+            let HyperPass { tapes, g2, g3, .. } = &mut *pass;
+            self.scalers[s].backward(backend.tape_output(&tapes[w1]), g2, g3);
             self.dense_backward(backend, pass, w1, param_grads, Grad::G3, Grad::G);
             for (a, &b) in pass.gy.iter_mut().zip(&pass.g) {
                 *a += b;
@@ -452,8 +453,8 @@ impl<B: Backend> HyperNet<B> {
                     *g = B::Scalar::zero();
                 }
             }
-            let HyperPass { z, g2, g3, .. } = &mut *pass;
-            self.scalers[s1].backward(&z[w1], g2, g3);
+            let HyperPass { tapes, g2, g3, .. } = &mut *pass;
+            self.scalers[s1].backward(backend.tape_output(&tapes[w1]), g2, g3);
             self.dense_backward(backend, pass, w1, param_grads, Grad::G3, Grad::G);
             for (a, &b) in pass.gy.iter_mut().zip(&pass.g) {
                 *a += b;
@@ -461,8 +462,8 @@ impl<B: Backend> HyperNet<B> {
         }
         // The embedder.
         l2n_backward(&pass.ys[0], &pass.y_norms[0], &pass.gy, h, &mut pass.g);
-        let HyperPass { z, g, g2, .. } = &mut *pass;
-        self.scalers[0].backward(&z[0], g, g2);
+        let HyperPass { tapes, g, g2, .. } = &mut *pass;
+        self.scalers[0].backward(backend.tape_output(&tapes[0]), g, g2);
         if let Some(out) = input_grad {
             self.dense_backward(backend, pass, 0, param_grads, Grad::G2, Grad::G3);
             let HyperPass {

@@ -265,6 +265,10 @@ impl<T: CandleScalar> Backend for Candle<T> {
         self.forward_pass(params, input, batch, tape)
     }
 
+    fn tape_output<'t>(&self, tape: &'t CandleTape<T>) -> &'t [T] {
+        &tape.output
+    }
+
     fn mlp_backward(
         &self,
         params: &CandleParams<T>,

@@ -185,6 +185,10 @@ impl<T: FaerScalar> Backend for Faer<T> {
         self.ensemble_forward(params, input, batch, tape)
     }
 
+    fn tape_output<'t>(&self, tape: &'t FaerTape<T>) -> &'t [T] {
+        &tape.output
+    }
+
     fn mlp_backward(
         &self,
         params: &FaerParams<T>,
