@@ -276,8 +276,8 @@ MUTATIONS = [
         "        macs += first_per_col * l0.fan_in + 0 * cols;",
     )]),
     ("input columns: the weight rows of the first input column, not of the asked-for ones", NN_LAYER, [(
-        "        let w = rm(&p[lo.weight + self.first * fo..], self.cols, fo);",
-        "        let w = rm(&p[lo.weight..], self.cols, fo);",
+        "        let w = &p[lo.weight + self.first * fo..];",
+        "        let w = &p[lo.weight..];",
     )]),
     ("input columns: one column through faer's matrix-vector path, whose order is the CPU's", NN_LAYER, [(
         "        if self.cols == 1 {",
