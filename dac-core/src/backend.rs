@@ -311,11 +311,11 @@ pub trait Backend: Send + Sync + 'static {
             batch * cols.len(),
             "mlp_backward_input_cols: input_grad length"
         );
-        let mut full = vec![<Self::Scalar as crate::real::Zero>::zero(); batch * width];
-        self.mlp_backward(params, tape, grad_output, None, Some(&mut full));
         if cols.is_empty() {
             return;
         }
+        let mut full = vec![<Self::Scalar as crate::real::Zero>::zero(); batch * width];
+        self.mlp_backward(params, tape, grad_output, None, Some(&mut full));
         for (dst, row) in input_grad
             .chunks_exact_mut(cols.len())
             .zip(full.chunks_exact(width))

@@ -104,15 +104,16 @@ impl<T: FaerScalar> Faer<T> {
             );
             RowBuf::of(&mut g.data)
         });
-        let has_gin = input_grad.is_some();
-        let mut in_len = 0;
         let gin0 = input_grad.map(|(g, cols)| {
             assert!(
                 cols.end <= spec.input,
                 "mlp_backward: input columns past the input"
             );
-            in_len = batch * cols.len();
-            assert_eq!(g.len(), in_len, "mlp_backward: input_grad length");
+            assert_eq!(
+                g.len(),
+                batch * cols.len(),
+                "mlp_backward: input_grad length"
+            );
             InputGrad {
                 buf: RowBuf::of(g),
                 first: cols.start,
@@ -142,9 +143,10 @@ impl<T: FaerScalar> Faer<T> {
                 mlp::member_backward(m, go, g, gi, team);
             }
         });
-        if has_gin {
+        if let Some(g) = gin0 {
+            let in_len = batch * g.cols;
             // SAFETY: the passes are done; this is the caller's exclusive slice.
-            let gi = unsafe { gin0.expect("input gradient").buf.range_mut(0..in_len) };
+            let gi = unsafe { g.buf.range_mut(0..in_len) };
             for m in &tape.members[1..] {
                 kernels::add_assign(gi, &m.gin[..in_len]);
             }

@@ -120,14 +120,14 @@ pub(super) fn member_backward<T: FaerScalar>(
             let bias_trainable = hidden || lay.spec.output_bias;
             layer_grads(g, lo, Vjp { x, du, batch }, bias_trainable, part, team);
         }
-        let w = rm(&p[lo.weight..], fi, fo);
-        let du_own = rm(&du[r.start * fo..r.end * fo], n, fo);
+        let du_rows = &du[r.start * fo..r.end * fo];
         if l == 0 {
             if let Some(gi) = gin {
-                gi.write(p, lo, &du[r.start * fo..r.end * fo], r.start, n);
+                gi.write(p, lo, du_rows, r.start, n);
             }
             break;
         }
+        let (w, du_own) = (rm(&p[lo.weight..], fi, fo), rm(du_rows, n, fo));
         let dx = unsafe { next.rows_mut(fi, r.clone()) };
         input_product(dx, du_own, w);
         // Through layer l-1's activation (and LayerNorm) to its pre-activation.
