@@ -279,6 +279,18 @@ MUTATIONS = [
         "        let w = &p[lo.weight + self.first * fo..];",
         "        let w = &p[lo.weight..];",
     )]),
+    ("product clock: never runs", "dac-nn/src/faer/products.rs", [(
+        "    if !TIMING.load(Ordering::Relaxed) {",
+        "    if true || !TIMING.load(Ordering::Relaxed) {",
+    )]),
+    ("product clock: runs while off", "dac-nn/src/faer/products.rs", [(
+        "    if !TIMING.load(Ordering::Relaxed) {",
+        "    if false && !TIMING.load(Ordering::Relaxed) {",
+    )]),
+    ("tape_output: faer's returns the tape's input", "dac-nn/src/faer/mod.rs", [(
+        "    fn tape_output<'t>(&self, tape: &'t FaerTape<T>) -> &'t [T] {\n        &tape.output",
+        "    fn tape_output<'t>(&self, tape: &'t FaerTape<T>) -> &'t [T] {\n        &tape.input",
+    )]),
     ("input columns: one column through faer's matrix-vector path, whose order is the CPU's", NN_LAYER, [(
         "        if self.cols == 1 {",
         "        if self.cols == usize::MAX {",
