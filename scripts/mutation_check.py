@@ -181,9 +181,10 @@ CROSSQ_OPT = "dac-core/src/agents/crossq/optimistic.rs"
 BRN = "dac-core/src/nets/batch_renorm.rs"
 BRN_NET = "dac-core/src/nets/brn_net.rs"
 
-HYPER = "dac-core/src/nets/hyper.rs"
+HYPER = "dac-core/src/nets/hyper/mod.rs"
 CATEGORICAL = "dac-core/src/losses/categorical.rs"
 SIMBAV2 = "dac-core/src/agents/simbav2/mod.rs"
+SIMBAV2_STEPS = "dac-core/src/agents/simbav2/steps.rs"
 SIMBAV2_CONFIG = "dac-core/src/agents/simbav2/config.rs"
 OPT_CORE = "dac-core/src/agents/optimistic_core.rs"
 
@@ -972,7 +973,7 @@ MUTATIONS = [
         "        let frac = 1.0 - count.min(steps) as f64 / steps as f64;",
         "        let frac = 1.0 - 0.0 * count.min(steps) as f64 / steps as f64;",
     )]),
-    ("SimbaV2: the TD target from the critic, not its target", SIMBAV2, [(
+    ("SimbaV2: the TD target from the critic, not its target", SIMBAV2_STEPS, [(
         "            m.target.forward(b, &mut m.target_pass, &self.input, n);",
         "            m.net.forward(b, &mut m.target_pass, &self.input, n);",
     )]),
