@@ -12,11 +12,13 @@ const NORM_EPS: f64 = 1e-8;
 pub struct Scaler<T> {
     /// The parameter `s`.
     pub value: Vec<T>,
+    /// `init / scale`: the factor the parameterisation multiplies `s` by.
     pub(super) factor: T,
     /// Its gradient from the last backward pass.
     pub grad: Vec<T>,
-    /// Adam's moments.
+    /// Adam's first moment.
     pub(super) m: Vec<T>,
+    /// Adam's second moment.
     pub(super) v: Vec<T>,
 }
 
