@@ -3,7 +3,7 @@
 
 Applies each mutation below to dac-core's sources, one at a time, runs the
 fast test subset (dac-core's unit tests and dac-core/tests/dac_behaviour.rs,
-dac_ablations.rs, baselines.rs, defaults.rs, reset_order.rs, bro_update.rs, resets.rs, trainer_loop.rs, crossq_official.rs, crossq.rs, simbav2_official.rs and normalize.rs, release mode), and requires at least one test to fail. The sources are
+dac_ablations.rs, baselines.rs, baselines_targets.rs, defaults.rs, reset_order.rs, bro_update.rs, resets.rs, trainer_loop.rs, crossq_official.rs, crossq.rs, simbav2_official.rs and normalize.rs, release mode), and requires at least one test to fail. The sources are
 restored after each mutation, also on Ctrl-C, SIGTERM or an error. Prints which tests
 caught each mutation and exits non-zero if any mutation survived, if a
 mutation no longer applies (its text is not in the source exactly once), or
@@ -26,6 +26,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 TEST_CMD = [
     "cargo", "test", "--release", "--no-fail-fast", "-p", "dac-core",
     "--lib", "--test", "dac_behaviour", "--test", "dac_ablations", "--test", "baselines",
+    "--test", "baselines_targets",
     "--test", "defaults", "--test", "reset_order", "--test", "bro_update",
     "--test", "resets", "--test", "trainer_loop", "--test", "crossq_official", "--test", "crossq", "--test", "simbav2_official", "--test", "normalize",
 ]
@@ -618,7 +619,7 @@ MUTATIONS = [
         "        *t = T::of((2 * i + 1) as f64 / (2.0 * n));",
         "        *t = T::of((2 * i) as f64 / (2.0 * n));",
     )]),
-    # Issue 36: each baseline's mechanism against an independent computation (baselines.rs).
+    # Issue 36: each baseline's mechanism against an independent computation (baselines.rs, baselines_targets.rs).
     ("TD3 explores with noise around 0, not around mu(s)", TD3, [(
         "            *a = (*a as f64 + eps).clamp(-1.0, 1.0) as f32;",
         "            *a = eps.clamp(-1.0, 1.0) as f32;",
@@ -657,7 +658,7 @@ MUTATIONS = [
         "            temperature_beta1: 0.9,", "            temperature_beta1: 0.5,")]),
     ("BRO: kappa 0.5", BRO_CONFIG, [(
         "            kappa: 1.0,", "            kappa: 0.5,")]),
-    # Mechanisms (baselines.rs).
+    # Mechanisms (baselines.rs, baselines_targets.rs).
     ("TD3: exploration noise of TD3's 0.1 whatever the config", TD3, [(
         "        let sd = self.config.exploration_std;", "        let sd = 0.1;")]),
     ("TD3: no target-policy smoothing", TD3, [(

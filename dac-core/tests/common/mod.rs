@@ -2,6 +2,7 @@
 //! of them.
 #![allow(dead_code, unused_imports)]
 
+pub mod baselines;
 pub mod batch;
 pub mod configs;
 pub mod dac_agent;
