@@ -185,7 +185,6 @@ BRN_NET = "dac-core/src/nets/brn_net.rs"
 HYPER = "dac-core/src/nets/hyper/mod.rs"
 CATEGORICAL = "dac-core/src/losses/categorical.rs"
 SIMBAV2 = "dac-core/src/agents/simbav2/mod.rs"
-SIMBAV2_STEPS = "dac-core/src/agents/simbav2/steps.rs"
 SIMBAV2_CONFIG = "dac-core/src/agents/simbav2/config.rs"
 OPT_CORE = "dac-core/src/agents/optimistic_core.rs"
 
@@ -974,9 +973,9 @@ MUTATIONS = [
         "        let frac = 1.0 - count.min(steps) as f64 / steps as f64;",
         "        let frac = 1.0 - 0.0 * count.min(steps) as f64 / steps as f64;",
     )]),
-    ("SimbaV2: the TD target from the critic, not its target", SIMBAV2_STEPS, [(
-        "            m.target.forward(b, &mut m.target_pass, &self.input, n);",
-        "            m.net.forward(b, &mut m.target_pass, &self.input, n);",
+    ("SimbaV2: the TD target from the critic, not its target", SIMBAV2, [(
+        "        self.target.forward(b, &mut self.target_pass, input, n);",
+        "        self.net.forward(b, &mut self.target_pass, input, n);",
     )]),
     ("SimbaV2: the larger member's distribution in the target", SIMBAV2, [(
         "            [a, b] if b.value[row] < a.value[row] => 1,",

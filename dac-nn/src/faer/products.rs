@@ -210,7 +210,8 @@ fn col<'a, T>(m: MatRef<'a, T>) -> &'a [T] {
 
 #[cfg(test)]
 mod tests {
-    use dac_core::{Backend, MlpSpec};
+    use dac_core::Backend;
+    use dac_core::nets::Critic;
 
     use crate::Faer;
     use crate::probe::{product_nanos, time_products};
@@ -219,15 +220,8 @@ mod tests {
     /// products, and counts no more than the pass's whole time.
     #[test]
     fn product_clock_runs_only_while_on() {
-        let spec = MlpSpec {
-            ensemble: 2,
-            input: 23,
-            hidden: vec![256, 256],
-            output: 1,
-            layer_norm: true,
-            residual: false,
-            output_bias: true,
-        };
+        // DAC's critic at cheetah-run sizes (17 observations, 6 actions).
+        let spec = Critic::<Faer<f32>>::spec(17, 6, &[256, 256], 2, true);
         let be = Faer::<f32>::new(1);
         let p = be.params_from_host(&spec, &vec![0.01; spec.num_params()]);
         let mut tape = be.new_tape(&spec);

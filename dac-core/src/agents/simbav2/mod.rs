@@ -81,6 +81,38 @@ struct Member<B: Backend> {
     grad: Vec<B::Scalar>,
 }
 
+impl<B: Backend> Member<B> {
+    /// The critic at `input` (`n` rows): its logits, then their softmax over
+    /// `support` and the expected value into the member's buffers.
+    fn evaluate(&mut self, b: &B, input: &[B::Scalar], n: usize, support: &[B::Scalar]) {
+        self.net.forward(b, &mut self.pass, input, n);
+        self.read_distribution(false, support);
+    }
+
+    /// [`Self::evaluate`] through the target copy (the TD target's).
+    fn evaluate_target(&mut self, b: &B, input: &[B::Scalar], n: usize, support: &[B::Scalar]) {
+        self.target.forward(b, &mut self.target_pass, input, n);
+        self.read_distribution(true, support);
+    }
+
+    /// Log-probabilities, probabilities and expected value of the online
+    /// (or with `target` the target) pass's logits.
+    fn read_distribution(&mut self, target: bool, support: &[B::Scalar]) {
+        let logits = if target {
+            &self.target_pass.out
+        } else {
+            &self.pass.out
+        };
+        categorical::softmax_value(
+            logits,
+            support,
+            &mut self.log_probs,
+            &mut self.probs,
+            &mut self.value,
+        );
+    }
+}
+
 /// SimbaV2's agent.
 pub struct SimbaV2<B: Backend> {
     backend: B,

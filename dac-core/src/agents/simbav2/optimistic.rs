@@ -82,14 +82,7 @@ impl<B: Backend> SimbaV2<B> {
         o.core.q.resize(k * n, B::Scalar::zero());
         o.core.grad_q.resize(k * n, B::Scalar::zero());
         for (i, m) in self.members.iter_mut().enumerate() {
-            m.net.forward(b, &mut m.pass, &self.input, n);
-            categorical::softmax_value(
-                &m.pass.out,
-                &self.support,
-                &mut m.log_probs,
-                &mut m.probs,
-                &mut m.value,
-            );
+            m.evaluate(b, &self.input, n, &self.support);
             o.core.q[i * n..(i + 1) * n].copy_from_slice(&m.value);
         }
         let upper = o.core.upper_bound(k, n);

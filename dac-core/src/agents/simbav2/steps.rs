@@ -34,14 +34,7 @@ impl<B: Backend> SimbaV2<B> {
             &mut self.input,
         );
         for m in &mut self.members {
-            m.net.forward(b, &mut m.pass, &self.input, n);
-            categorical::softmax_value(
-                &m.pass.out,
-                &self.support,
-                &mut m.log_probs,
-                &mut m.probs,
-                &mut m.value,
-            );
+            m.evaluate(b, &self.input, n, &self.support);
         }
         // Q = the value, or jnp.minimum(q1, q2): the gradient to the smaller
         // (to the first on a tie, as jnp.minimum's).
@@ -127,14 +120,7 @@ impl<B: Backend> SimbaV2<B> {
             &mut self.input,
         );
         for m in &mut self.members {
-            m.target.forward(b, &mut m.target_pass, &self.input, n);
-            categorical::softmax_value(
-                &m.target_pass.out,
-                &self.support,
-                &mut m.log_probs,
-                &mut m.probs,
-                &mut m.value,
-            );
+            m.evaluate_target(b, &self.input, n, &self.support);
         }
         // The next distribution: the target member with the smaller value
         // (argmin: the first on a tie).
@@ -166,14 +152,7 @@ impl<B: Backend> SimbaV2<B> {
         );
         let mut loss = B::Scalar::zero();
         for m in &mut self.members {
-            m.net.forward(b, &mut m.pass, &self.input, n);
-            categorical::softmax_value(
-                &m.pass.out,
-                &self.support,
-                &mut m.log_probs,
-                &mut m.probs,
-                &mut m.value,
-            );
+            m.evaluate(b, &self.input, n, &self.support);
             m.grad.resize(m.probs.len(), B::Scalar::zero());
             loss += categorical::cross_entropy(
                 &self.projected,
